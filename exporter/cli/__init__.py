@@ -1,0 +1,78 @@
+"""The `wakeup` command line: argument parsing, progress and exit codes, no algorithms.
+
+Each command lives in its own module of this package with two functions, ``add(sub)`` that
+declares its arguments and ``run(args) -> int`` that calls the Python API. User errors
+(`WakeupError`) become a one-line message and their documented exit code; anything else is a
+bug and exits 70 with a short pointer to the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import traceback
+
+from exporter import __version__
+from exporter.errors import WakeupError
+
+# command name -> module in this package; imported lazily so `wakeup --help` stays fast.
+COMMANDS: dict[str, str] = {
+    "demo": "demo",
+    "build": "build",
+    "analyze": "analyze",
+    "fit": "fit",
+    "template": "template",
+    "motion": "motion",
+    "convert": "convert",
+    "validate": "validate",
+    "view": "view",
+}
+
+EXIT_INTERNAL = 70
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that exits with our usage code (2) and a hint, like every other user error."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(2, f"wakeup: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="wakeup", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"wakeup {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name, module in COMMANDS.items():
+        importlib.import_module(f"exporter.cli.{module}").add(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except WakeupError as exc:
+        print(f"wakeup: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("wakeup: interrupted", file=sys.stderr)
+        return 130
+    except Exception:
+        if os.environ.get("WAKEUP_TRACEBACK"):
+            traceback.print_exc()
+        else:
+            kind, value, _ = sys.exc_info()
+            print(
+                f"wakeup: internal error: {kind.__name__}: {value}\n"
+                "This is a bug in wakeup. Re-run with WAKEUP_TRACEBACK=1 for the traceback.",
+                file=sys.stderr,
+            )
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,16 @@
+"""`wakeup convert`: not built yet."""
+
+from __future__ import annotations
+
+import argparse
+
+from exporter.errors import NotImplementedYet
+
+
+def add(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("convert", help="(not built yet)")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    raise NotImplementedYet("`wakeup convert` is not built yet")
