@@ -1,0 +1,174 @@
+"""The template body: the MakeHuman base mesh with the `game_engine` rig, shaped by macros.
+
+`load_template()` returns a `Template` (topology, joint names, part labels; cached per
+process and on disk). `Template.shape(params)` mixes the macro targets, converts to the world
+convention (metres, +Y up, facing +Z, feet on y = 0) and evaluates the rig on the shaped
+mesh, giving a `Body` in its rest pose, ready for skinning and export.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cache
+
+import numpy as np
+
+from exporter.body import assets as _assets
+from exporter.body.macros import ShapeParams, read_sliders, target_weights
+from exporter.body.parts import vertex_parts
+from exporter.body.rig import BLENDER_TO_WORLD, bone_ends, joint_frames, local_from_world
+from exporter.character import Mesh, Skeleton, Skin
+from exporter.errors import UsageError
+
+__all__ = ["Body", "ShapeParams", "Template", "load_template", "vertex_normals"]
+
+OBJ_TO_METRES = 0.1  # hm08 is modelled in decimetres
+ALLOWED_INFLUENCES = (1, 2, 3, 4, 5, 6, 7, 8)
+DEFAULT_SHAPE = ShapeParams()  # every slider at 0.5: MakeHuman's default adult
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals (V, 3) float32 of a CCW triangle mesh."""
+    p = np.asarray(points, dtype=np.float64)
+    fn = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
+    n = np.zeros_like(p)
+    for k in range(3):
+        np.add.at(n, faces[:, k], fn)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return (n / np.where(length > 0, length, 1.0)).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class Body:
+    """A shaped template in its rest pose, in world units (metres, +Y up, facing +Z)."""
+
+    params: ShapeParams
+    names: tuple[str, ...]  # joint names, parents first
+    parents: np.ndarray  # (J,) int32
+    points: np.ndarray  # (V, 3) float64 rest-pose vertices
+    faces: np.ndarray  # (F, 3) int32, CCW seen from outside
+    part_labels: np.ndarray  # (V,) int16, see exporter.body.parts.PART_NAMES
+    heads: np.ndarray  # (J, 3) float64 joint heads (the joint positions)
+    tails: np.ndarray  # (J, 3) float64 bone tails
+    rest_world: np.ndarray  # (J, 4, 4) joint frames in world (Blender bone axes, Y along bone)
+    rest_local: np.ndarray  # (J, 4, 4) parent-relative joint frames
+    skin: Skin  # top-K influences
+
+    def joint_index(self, name: str) -> int:
+        return self.names.index(name)
+
+    def skeleton(self) -> Skeleton:
+        """The rig as a `Skeleton` whose bind pose is this rest pose."""
+        return Skeleton(
+            names=self.names,
+            parents=self.parents.copy(),
+            bind_world=self.rest_world.copy(),
+            rest_local=self.rest_local.copy(),
+        )
+
+    def normals(self) -> np.ndarray:
+        """Unit vertex normals (V, 3) float32 of the rest mesh."""
+        return vertex_normals(self.points, self.faces)
+
+    def mesh(self) -> Mesh:
+        """The rest mesh as a `Mesh` (float32 points, normals, part labels; no UVs)."""
+        return Mesh(
+            points=self.points.astype(np.float32),
+            faces=np.array(self.faces, dtype=np.int32),
+            normals=self.normals(),
+            part_labels=np.array(self.part_labels),
+        )
+
+
+class Template:
+    """The MakeHuman template: fixed topology and rig; `shape()` makes a `Body`."""
+
+    def __init__(self, assets: _assets.TemplateAssets) -> None:
+        self._a = assets
+        self.names: tuple[str, ...] = assets.bone_names
+        self.parents: np.ndarray = _frozen(assets.parents.astype(np.int32))
+        self.faces: np.ndarray = _frozen(assets.faces.astype(np.int32))
+        self.vertex_count: int = _assets.BODY_VERTEX_COUNT
+        self.part_labels: np.ndarray = _frozen(
+            vertex_parts(self.names, assets.weight_indices[:, 0])
+        )
+        self._sliders = read_sliders(_assets.anny_data_dir() / _assets.MACRO_FOLDER / "macro.json")
+        self._index = {n: j for j, n in enumerate(self.names)}
+
+    def joint_index(self, name: str) -> int:
+        """Index of joint `name`; KeyError when the rig has no such joint."""
+        try:
+            return self._index[name]
+        except KeyError:
+            raise KeyError(f"the template rig has no joint {name!r}") from None
+
+    def skin(self, max_influences: int = 4) -> Skin:
+        """Top-K skin weights, sorted descending, renormalised in float32 (shape-independent)."""
+        if max_influences not in ALLOWED_INFLUENCES:
+            raise UsageError(f"max influences must be 1..8, got {max_influences}")
+        idx = self._a.weight_indices[:, :max_influences].astype(np.int32)
+        w = self._a.weight_values[:, :max_influences].astype(np.float32)
+        w = w / w.sum(axis=1, keepdims=True, dtype=np.float32)
+        return Skin(indices=np.ascontiguousarray(idx), weights=np.ascontiguousarray(w))
+
+    def shaped_points(self, params: ShapeParams = DEFAULT_SHAPE) -> np.ndarray:
+        """All kept vertices (body + rig helpers) after the macro targets, OBJ units/axes."""
+        pts = self._a.points.copy()
+        for name, w in sorted(target_weights(params, self._sliders).items()):
+            target = self._a.target(name)
+            if target is None or w == 0.0:
+                continue
+            vidx, delta = target
+            pts[vidx] += w * delta.astype(np.float64)
+        return pts
+
+    def shape(self, params: ShapeParams = DEFAULT_SHAPE, max_influences: int = 4) -> Body:
+        """The template shaped by `params`, in its rest pose, in world convention."""
+        if not isinstance(params, ShapeParams):
+            raise UsageError("shape() expects a ShapeParams")
+        skin = self.skin(max_influences)
+        pts = self.shaped_points(params) * OBJ_TO_METRES  # OBJ axes already +Y up, +Z front
+        floor = pts[: self.vertex_count, 1].min()
+        pts[:, 1] -= floor
+        heads, tails = bone_ends(pts, self._a.end_vertices, self._a.end_weights)
+        rest_world = joint_frames(heads, tails, self._a.roll)
+        return Body(
+            params=params,
+            names=self.names,
+            parents=self.parents,
+            points=pts[: self.vertex_count],
+            faces=self.faces,
+            part_labels=self.part_labels,
+            heads=heads,
+            tails=tails,
+            rest_world=rest_world,
+            rest_local=local_from_world(self.parents, rest_world),
+            skin=skin,
+        )
+
+    def default_joint_positions(self, floor: float) -> tuple[np.ndarray, np.ndarray]:
+        """The rig file's recorded head/tail positions (J, 3) in world, OBJ origin at -floor.
+
+        Only for sanity checks: they were recorded on one particular body shape.
+        """
+        heads = self._a.default_heads @ BLENDER_TO_WORLD.T
+        tails = self._a.default_tails @ BLENDER_TO_WORLD.T
+        heads[:, 1] -= floor
+        tails[:, 1] -= floor
+        return heads, tails
+
+    def floor_offset(self, params: ShapeParams = DEFAULT_SHAPE) -> float:
+        """Height (m) of the lowest body vertex above the OBJ origin for `params`."""
+        return float(self.shaped_points(params)[: self.vertex_count, 1].min() * OBJ_TO_METRES)
+
+
+@cache
+def load_template() -> Template:
+    """The template, parsed once per process (and cached on disk across processes)."""
+    return Template(_assets.load_assets())
