@@ -226,9 +226,8 @@ def _clip(
         if len(times) > 1:
             spacing.append(float(np.median(np.diff(times))))
     fps = float(info.get("fps", 1.0 / min(spacing) if spacing else 30.0))
-    frames = int(math.floor(t_max * fps + 1e-6)) + 1
+    frames = math.floor(t_max * fps + 1e-6) + 1
     grid = np.arange(frames) / fps
-    n = len(joints)
     rest_q = Rotation.from_matrix(
         rest_local[:, :3, :3] / np.linalg.norm(rest_local[:, :3, :3], axis=1, keepdims=True)
     ).as_quat()
