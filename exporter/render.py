@@ -1,0 +1,129 @@
+"""Shaded debug renders of a mesh (preview contact sheet, debug pictures), on the maps rasterizer.
+
+Main entry::
+
+    shaded(points, faces, view="front", size=512, colors=None, uvs=None, texture=None,
+           camera=None, background=(255, 255, 255)) -> (H, W, 3) uint8 RGB
+
+* ``view``: ``"front"`` (looking at the character's face, from +Z towards -Z), ``"back"``
+  (from -Z), ``"side"`` (from +X, i.e. the character's left side), ``"right"`` (from -X), or a
+  yaw angle in degrees about +Y (0 = front, 90 = side, 180 = back). Orthographic, framed on the
+  mesh's bounding box with a 5 % margin, +Y up in the image.
+* ``camera``: a `PhotoCamera` to render a perspective view through instead (e.g. the photo's
+  camera, for overlays); then ``view`` and ``size`` are ignored (the image is the camera's).
+* ``colors``: per-vertex RGB (V, 3) in [0, 1] float or uint8; ``uvs`` (V, 2) in [0, 1] with v
+  up plus ``texture`` (H, W, 3) uint8 RGB, row 0 = top; otherwise a light grey.
+* Lighting: Lambert with a key light from the upper left front of the view plus a headlight
+  and ambient; two-sided (back faces are lit as front faces), smooth vertex normals.
+
+Returns RGB (convert with ``[..., ::-1]`` for ``cv2.imwrite``).
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from exporter.character import PhotoCamera
+from exporter.maps.geometry import vertex_normals
+from exporter.maps.raster import Raster, rasterize, rasterize_screen
+
+_VIEWS = {"front": 0.0, "side": 90.0, "left": 90.0, "back": 180.0, "right": -90.0}
+
+
+def view_rotation(view: str | float) -> np.ndarray:
+    """(3, 3) rotation taking world coordinates to the view frame (x right, y up, z to viewer)."""
+    if isinstance(view, str):
+        if view not in _VIEWS:
+            raise ValueError(f"unknown view {view!r}; use one of {sorted(_VIEWS)} or a yaw angle")
+        yaw = _VIEWS[view]
+    else:
+        yaw = float(view)
+    a = np.radians(yaw)
+    c, s = np.cos(a), np.sin(a)
+    # A viewer at yaw a sits at direction (sin a, 0, cos a); rotate that direction onto +Z.
+    return np.array([[c, 0.0, -s], [0.0, 1.0, 0.0], [s, 0.0, c]])
+
+
+def rasterize_view(
+    points: np.ndarray, faces: np.ndarray, view: str | float = "front", size: int | tuple = 512
+) -> tuple[Raster, np.ndarray]:
+    """Orthographic raster of the mesh from `view`, framed on its bounds; returns (raster, R)."""
+    w, h = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
+    rot = view_rotation(view)
+    q = np.asarray(points, dtype=np.float64) @ rot.T
+    lo, hi = q.min(0), q.max(0)
+    extent = max((hi[0] - lo[0]) / w, (hi[1] - lo[1]) / h, 1e-12) * 1.05
+    centre = (lo + hi) / 2
+    xy = np.stack(
+        [(q[:, 0] - centre[0]) / extent + w / 2, (centre[1] - q[:, 1]) / extent + h / 2], 1
+    )
+    raster = rasterize_screen(xy, hi[2] - q[:, 2], faces, w, h, perspective=False)
+    return raster, rot
+
+
+def shaded(
+    points: np.ndarray,
+    faces: np.ndarray,
+    *,
+    view: str | float = "front",
+    size: int | tuple[int, int] = 512,
+    colors: np.ndarray | None = None,
+    uvs: np.ndarray | None = None,
+    texture: np.ndarray | None = None,
+    camera: PhotoCamera | None = None,
+    background: tuple[int, int, int] = (255, 255, 255),
+) -> np.ndarray:
+    """A Lambert-shaded RGB uint8 render of the mesh (see the module docstring)."""
+    points = np.asarray(points, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    if camera is not None:
+        raster = rasterize(points, faces, camera)
+        rot = np.linalg.inv(camera.world_from_camera)[:3, :3]
+    else:
+        raster, rot = rasterize_view(points, faces, view, size)
+    h, w = raster.tri.shape
+    img = np.empty((h, w, 3), dtype=np.float32)
+    img[:] = np.asarray(background, dtype=np.float32) / 255.0
+    m = raster.mask
+    if not m.any():
+        return (img * 255).round().astype(np.uint8)
+    tri = faces[raster.tri[m]]  # (N, 3) vertex ids
+    b = raster.bary[m][:, :, None]  # (N, 3, 1)
+    n = (vertex_normals(points, faces)[tri] * b).sum(1) @ rot.T  # view-frame normals
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    key = np.array([-0.4, 0.6, 0.7])
+    key /= np.linalg.norm(key)
+    light = 0.25 + 0.55 * np.abs(n @ key) + 0.2 * np.abs(n[:, 2])
+    if uvs is not None and texture is not None:
+        uv = (np.asarray(uvs, dtype=np.float64)[tri] * b).sum(1)
+        tex = np.asarray(texture)[..., :3]
+        mapx = (uv[:, 0] * tex.shape[1] - 0.5).astype(np.float32)
+        mapy = ((1.0 - uv[:, 1]) * tex.shape[0] - 0.5).astype(np.float32)
+        albedo = cv2.remap(
+            tex, mapx[:, None], mapy[:, None], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+        )[:, 0].astype(np.float32)
+        albedo /= 255.0
+    elif colors is not None:
+        c = np.asarray(colors)
+        c = c.astype(np.float32) / 255.0 if c.dtype == np.uint8 else c.astype(np.float32)
+        albedo = (c[tri][..., :3] * b).sum(1)
+    else:
+        albedo = np.full((len(tri), 3), 0.8, dtype=np.float32)
+    img[m] = np.clip(albedo * light[:, None], 0.0, 1.0)
+    return (img * 255).round().astype(np.uint8)
+
+
+def grid(images: list[np.ndarray], columns: int, background: int = 255) -> np.ndarray:
+    """Tile RGB uint8 images (any sizes) into one sheet, row-major, cells sized to the largest."""
+    if not images:
+        raise ValueError("grid needs at least one image")
+    ch = max(i.shape[0] for i in images)
+    cw = max(i.shape[1] for i in images)
+    rows = -(-len(images) // columns)
+    sheet = np.full((rows * ch, columns * cw, 3), background, dtype=np.uint8)
+    for k, im in enumerate(images):
+        r, c = divmod(k, columns)
+        im3 = np.repeat(im[..., None], 3, 2) if im.ndim == 2 else im[..., :3]
+        sheet[r * ch : r * ch + im.shape[0], c * cw : c * cw + im.shape[1]] = im3
+    return sheet

@@ -1,0 +1,56 @@
+"""Debug renderer: framing, views, lighting direction, per-vertex colours, textures."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+from exporter.character import PhotoCamera
+from exporter.render import grid, shaded, view_rotation
+
+
+def _sphere():
+    s = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    return np.asarray(s.vertices), np.asarray(s.faces)
+
+
+def test_sphere_front_is_framed_round_and_lit_from_upper_left():
+    p, f = _sphere()
+    img = shaded(p, f, size=128)
+    assert img.shape == (128, 128, 3) and img.dtype == np.uint8
+    fg = np.any(img != 255, axis=2)
+    area = fg.sum() / (np.pi * (128 / 2 / 1.05) ** 2)
+    assert 0.95 < area < 1.03
+    grey = img[..., 0].astype(float)
+    assert grey[40, 40] > grey[88, 88]  # key light from the upper left
+
+
+def test_views_rotate_about_y():
+    r = view_rotation("side")
+    assert np.allclose(r @ [1, 0, 0], [0, 0, 1])  # the viewer sits on +X
+    assert np.allclose(view_rotation("back") @ [0, 0, 1], [0, 0, -1])
+    assert np.allclose(view_rotation(0.0), np.eye(3))
+    # A box longer along Z looks wide from the side and narrow from the front.
+    b = trimesh.creation.box(extents=(0.2, 1.0, 1.0))
+    front = np.any(shaded(b.vertices, b.faces, view="front", size=100) != 255, axis=2)
+    side = np.any(shaded(b.vertices, b.faces, view="side", size=100) != 255, axis=2)
+    assert side.sum() > 3 * front.sum()
+
+
+def test_vertex_colours_texture_and_camera():
+    p, f = _sphere()
+    colors = np.where(p[:, :1] > 0, [[1.0, 0, 0]], [[0, 0, 1.0]])
+    img = shaded(p, f, size=64, colors=colors)
+    assert img[32, 50, 0] > 100 and img[32, 50, 2] < 30  # +x is on the right: red
+    assert img[32, 14, 2] > 100 and img[32, 14, 0] < 30
+    uvs = np.stack([(p[:, 0] + 1) / 2, (p[:, 1] + 1) / 2], 1)
+    tex = np.zeros((8, 8, 3), np.uint8)
+    tex[:4] = (0, 255, 0)  # top half green (v up => +y)
+    img = shaded(p, f, size=64, uvs=uvs, texture=tex)
+    assert img[12, 32, 1] > 100 and img[52, 32, 1] < 30
+    m = np.eye(4)
+    m[:3, 3] = [0, 0, 5]
+    cam = PhotoCamera(80, 60, 100.0, (40.0, 30.0), m)
+    img = shaded(p, f, camera=cam)
+    assert img.shape == (60, 80, 3) and (img[30, 40] != 255).any() and (img[2, 2] == 255).all()
+    assert grid([img, img[..., 0]], 2).shape == (60, 160, 3)
