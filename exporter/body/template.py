@@ -16,7 +16,13 @@ import numpy as np
 from exporter.body import assets as _assets
 from exporter.body.macros import ShapeParams, read_sliders, target_weights
 from exporter.body.parts import vertex_parts
-from exporter.body.rig import BLENDER_TO_WORLD, bone_ends, joint_frames, local_from_world
+from exporter.body.rig import (
+    BLENDER_TO_WORLD,
+    bone_ends,
+    joint_frames,
+    local_from_world,
+    reference_rotations,
+)
 from exporter.character import Mesh, Skeleton, Skin
 from exporter.errors import UsageError
 
@@ -100,6 +106,10 @@ class Template:
         )
         self._sliders = read_sliders(_assets.anny_data_dir() / _assets.MACRO_FOLDER / "macro.json")
         self._index = {n: j for j, n in enumerate(self.names)}
+        self._reference = reference_rotations(
+            assets.default_heads, assets.default_tails, assets.roll
+        )
+        self._roots = np.flatnonzero(self.parents < 0)
 
     def joint_index(self, name: str) -> int:
         """Index of joint `name`; KeyError when the rig has no such joint."""
@@ -137,7 +147,12 @@ class Template:
         floor = pts[: self.vertex_count, 1].min()
         pts[:, 1] -= floor
         heads, tails = bone_ends(pts, self._a.end_vertices, self._a.end_weights)
-        rest_world = joint_frames(heads, tails, self._a.roll)
+        # The root lies on the ground pointing forward as recorded; its tail strategy averages
+        # two asymmetric helper vertices, so only the length is taken from the shaped mesh.
+        r = self._roots
+        length = np.linalg.norm(tails[r] - heads[r], axis=-1, keepdims=True)
+        tails[r] = heads[r] + length * self._reference[r, :, 1]
+        rest_world = joint_frames(heads, tails, self._reference)
         return Body(
             params=params,
             names=self.names,
