@@ -1,0 +1,136 @@
+"""Write a `Character` to `.usda`, `.usdc` or `.usdz`, atomically.
+
+Every output (the layer, its textures, the per-clip layers of `split_clips`) is first
+written to a temporary sibling and renamed into place only when all of them succeeded, so a
+failure leaves nothing half-written. The `.usdz` is made by USD's own packager
+(`UsdUtils.CreateNewARKitUsdzPackage`: stored entries, 64-byte aligned, root layer first).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import time
+from pathlib import Path
+
+from pxr import Sdf, Usd, UsdGeom, UsdUtils
+
+from exporter.character import Character
+from exporter.errors import OutputError, UsageError
+from exporter.fileio import atomic_path, check_output
+from exporter.usd.material import TEXTURE_DIR, TextureFile, texture_files
+from exporter.usd.options import ExportOptions
+from exporter.usd.stage import (
+    CLIP_VARIANT_SET,
+    ROOT,
+    asset_version,
+    build_stage,
+    clip_prim_names,
+    time_codes_per_second,
+)
+
+FORMATS = (".usda", ".usdc", ".usdz")
+
+
+def write_character(
+    character: Character, path: str | Path, options: ExportOptions | None = None
+) -> Path:
+    """Write `character` to `path` (format from the extension) and return `path`.
+
+    With `options.split_clips`, also writes `<stem>_<clip>.usda` beside it for every clip.
+    Raises `UsageError` for an unknown extension, `OutputError` when an output exists
+    (without `overwrite`) or cannot be written.
+    """
+    options = options or ExportOptions()
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in FORMATS:
+        raise UsageError(f"cannot write {path.name}: the extension must be one of {FORMATS}")
+    textures = texture_files(character.material, path.stem)
+    split = split_clip_paths(character, path) if options.split_clips else {}
+    loose = [path.parent / t.relpath for t in textures] if ext != ".usdz" else []
+    for out in [path, *loose, *split.values()]:
+        check_output(out, options.overwrite)
+
+    stage = build_stage(character, options, path.name, textures)
+    tex_dir = path.parent / TEXTURE_DIR
+    made_tex_dir = bool(loose) and not tex_dir.exists()
+    try:
+        with contextlib.ExitStack() as stack:
+            for tex in textures if loose else []:
+                tmp = stack.enter_context(atomic_path(path.parent / tex.relpath, options.overwrite))
+                tmp.write_bytes(tex.png)
+            for clip_name, clip_path in split.items():
+                tmp = stack.enter_context(atomic_path(clip_path, options.overwrite))
+                _write_clip_layer(character, options, path.name, clip_name, clip_path.name, tmp)
+            tmp = stack.enter_context(atomic_path(path, options.overwrite))
+            if ext == ".usdz":
+                _write_usdz(stage, textures, tmp)
+            elif not stage.GetRootLayer().Export(str(tmp)):
+                raise OutputError(f"USD could not write {path}")
+    except BaseException:
+        if made_tex_dir:
+            with contextlib.suppress(OSError):
+                tex_dir.rmdir()
+        raise
+    return path
+
+
+def split_clip_paths(character: Character, path: Path) -> dict[str, Path]:
+    """Variant name -> path of the per-clip layer `<stem>_<clip>.usda` beside `path`."""
+    return {n: path.with_name(f"{path.stem}_{n}.usda") for n in clip_prim_names(character)}
+
+
+def _write_usdz(stage: Usd.Stage, textures: list[TextureFile], target: Path) -> None:
+    """Package the stage and its textures with USD's packager into `target`."""
+    work = target.parent / "usdz"
+    (work / TEXTURE_DIR).mkdir(parents=True)
+    root = work / f"{target.stem}.usdc"
+    for tex in textures:
+        (work / tex.relpath).write_bytes(tex.png)
+    if not stage.GetRootLayer().Export(str(root)):
+        raise OutputError(f"USD could not write {root}")
+    # the packager stamps each entry with its file's modification time: pin it, so the
+    # same character gives a byte-identical package (DOS time is local time, hence mktime)
+    fixed = time.mktime((1980, 1, 2, 0, 0, 0, 0, 0, -1))
+    for f in work.rglob("*"):
+        os.utime(f, (fixed, fixed))
+    if not UsdUtils.CreateNewARKitUsdzPackage(Sdf.AssetPath(str(root)), str(target)):
+        raise OutputError(f"USD could not package {target.name}")
+
+
+def _write_clip_layer(
+    character: Character,
+    options: ExportOptions,
+    main_name: str,
+    variant: str,
+    own_name: str,
+    target: Path,
+) -> None:
+    """A small layer referencing the character with just the clip `variant` bound.
+
+    Authored with Sdf (no composition), because the referenced file is renamed into place
+    only after every output was written.
+    """
+    clip = character.clips[clip_prim_names(character).index(variant)]
+    tcps = time_codes_per_second(character)
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    layer.pseudoRoot.SetInfo(
+        UsdGeom.Tokens.upAxis, UsdGeom.Tokens.z if options.up_axis == "Z" else UsdGeom.Tokens.y
+    )
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, options.meters_per_unit)
+    layer.timeCodesPerSecond = tcps
+    layer.framesPerSecond = tcps
+    layer.startTimeCode = 0.0
+    layer.endTimeCode = (clip.frame_count - 1) * tcps / clip.fps
+    layer.defaultPrim = ROOT.name
+    spec = Sdf.PrimSpec(layer, ROOT.name, Sdf.SpecifierDef)
+    spec.referenceList.Prepend(Sdf.Reference(f"./{main_name}"))
+    spec.variantSelections[CLIP_VARIANT_SET] = variant
+    spec.assetInfo = {
+        "name": f"{character.name}_{variant}",
+        "identifier": Sdf.AssetPath(own_name),
+        "version": asset_version(character),
+    }
+    if not layer.Export(str(target)):
+        raise OutputError(f"USD could not write {target}")
