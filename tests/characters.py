@@ -10,11 +10,13 @@ camera and a background plate. Other test modules may use it.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from exporter.body.skinning import forward_kinematics, skin_points
 from exporter.character import (
     Character,
     Clip,
@@ -46,23 +48,24 @@ def _matrix(rotvec: tuple[float, float, float], t: tuple[float, float, float]) -
     return m
 
 
-def forward_kinematics(parents: np.ndarray, local: np.ndarray) -> np.ndarray:
-    """World transforms (..., J, 4, 4) from local ones, parents first."""
-    world = np.empty_like(local)
-    for j, p in enumerate(parents):
-        world[..., j, :, :] = (
-            local[..., j, :, :] if p < 0 else world[..., p, :, :] @ local[..., j, :, :]
-        )
-    return world
+def posed_world(character: Character, clip: Clip, frame: int) -> np.ndarray:
+    """World joint transforms (J, 4, 4) of `clip` at `frame`."""
+    local = np.repeat(np.eye(4)[None], len(character.skeleton.names), axis=0)
+    local[:, :3, :3] = Rotation.from_quat(
+        clip.rotations[frame].astype(np.float64), scalar_first=True
+    ).as_matrix()
+    local[:, :3, 3] = clip.translations[frame]
+    if clip.scales is not None:
+        local[:, :3, :3] *= clip.scales[frame][:, None, :]
+    return forward_kinematics(character.skeleton.parents, local)
 
 
-def skin_points(
-    points: np.ndarray, skin: Skin, bind_world: np.ndarray, posed_world: np.ndarray
-) -> np.ndarray:
-    """Linear blend skinning of (V, 3) points: sum_k w_k * posed_k @ inv(bind_k) @ p."""
-    deform = posed_world @ np.linalg.inv(bind_world)  # (J, 4, 4)
-    mats = np.einsum("vk,vkij->vij", skin.weights.astype(np.float64), deform[skin.indices])
-    return np.einsum("vij,vj->vi", mats[:, :3, :3], points.astype(np.float64)) + mats[:, :3, 3]
+def posed_points(character: Character, clip: Clip, frame: int) -> np.ndarray:
+    """Linear-blend-skinned mesh points (V, 3) float64 of `clip` at `frame`."""
+    sk = character.skeleton
+    return skin_points(
+        character.mesh.points, character.skin, sk.bind_world, posed_world(character, clip, frame)
+    )
 
 
 def _skeleton() -> Skeleton:
@@ -205,40 +208,54 @@ def synthetic_character() -> Character:
     )
 
 
-def template_character() -> Character | None:
-    """The real template body with its built-in clips, or None while those rooms are missing."""
-    try:
-        from exporter.body.template import load_template
-        from exporter.motion import builtin_clip
-    except ImportError:
-        return None
+def template_character() -> Character:
+    """The real template body (53 joints) with planar front UVs, the synthetic textures and
+    two clips: the motion room's built-in walk when it exists, and a computed arm/leg swing."""
+    from exporter.body.skinning import posed_locals
+    from exporter.body.template import load_template
+
     template = load_template()
     body = template.shape()
     skeleton = body.skeleton()
-    clips = tuple(builtin_clip(name, skeleton) for name in ("walk", "run"))
-    tex = synthetic_character().material
-    points = np.asarray(body.points, dtype=np.float32)
-    faces = np.asarray(body.faces, dtype=np.int32)
-    normals = _vertex_normals(points, faces)
-    # planar UVs from the front view: enough to carry a texture through importers
-    lo, hi = points.min(0), points.max(0)
-    uvs = ((points[:, :2] - lo[:2]) / (hi[:2] - lo[:2])).astype(np.float32)
+    mesh = body.mesh()
+    lo, hi = mesh.points.min(0), mesh.points.max(0)
+    uvs = ((mesh.points[:, :2] - lo[:2]) / (hi[:2] - lo[:2])).astype(np.float32)
+    frames, fps = 30, 30.0
+    phase = 2 * np.pi * np.arange(frames) / frames
+    swing = {
+        "upperarm_l": 0.8,
+        "upperarm_r": -0.8,
+        "thigh_l": 0.5,
+        "thigh_r": -0.5,
+        "spine_02": 0.15,
+    }
+    rot = np.tile(np.eye(3), (frames, len(skeleton.names), 1, 1))
+    for name, amp in swing.items():
+        j = skeleton.names.index(name)
+        rot[:, j] = Rotation.from_rotvec(np.outer(amp * np.sin(phase), [1.0, 0.0, 0.0])).as_matrix()
+    local = np.stack([posed_locals(skeleton.rest_local, r) for r in rot])
+    quats = Rotation.from_matrix(local[..., :3, :3].reshape(-1, 3, 3)).as_quat(scalar_first=True)
+    clips = [
+        Clip(
+            name="swing",
+            fps=fps,
+            rotations=quats.reshape(frames, -1, 4).astype(np.float32),
+            translations=local[..., :3, 3].astype(np.float32),
+            loop=True,
+        )
+    ]
+    try:
+        from exporter.motion import builtin_clip
+
+        clips.insert(0, builtin_clip("walk", skeleton))
+    except ImportError:
+        pass
     return Character(
         name="template",
-        mesh=Mesh(points=points, faces=faces, normals=normals, uvs=uvs),
+        mesh=replace(mesh, uvs=uvs),
         skin=body.skin,
         skeleton=skeleton,
-        material=tex,
-        clips=clips,
+        material=synthetic_character().material,
+        clips=tuple(clips),
         provenance=Provenance(tool_version="test"),
     )
-
-
-def _vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    p = points.astype(np.float64)
-    fn = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
-    n = np.zeros_like(p)
-    for k in range(3):
-        np.add.at(n, faces[:, k], fn)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    return n.astype(np.float32)

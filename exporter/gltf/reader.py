@@ -15,6 +15,8 @@ import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from exporter.body.skinning import forward_kinematics
+from exporter.body.template import vertex_normals
 from exporter.character import (
     Character,
     Clip,
@@ -85,7 +87,7 @@ def _character(doc: dict, binary: bytes, default_name: str) -> Character:
         ibm = read_accessor(doc, binary, skin_doc["inverseBindMatrices"]).astype(np.float64)
         bind_world = np.linalg.inv(ibm)[np.argsort(remap)]
     else:
-        bind_world = _fk(parents, rest_local)
+        bind_world = forward_kinematics(parents, rest_local)
     skeleton = Skeleton(names, parents, bind_world, rest_local)
 
     prims = doc["meshes"][mesh_node["mesh"]]["primitives"]
@@ -101,7 +103,7 @@ def _character(doc: dict, binary: bytes, default_name: str) -> Character:
     normals = (
         read_accessor(doc, binary, attrs["NORMAL"]).astype(np.float32)
         if "NORMAL" in attrs
-        else _vertex_normals(points, faces)
+        else vertex_normals(points, faces)
     )
     uvs = None
     if "TEXCOORD_0" in attrs:
@@ -153,22 +155,6 @@ def _parents_first(parents: np.ndarray) -> list[int]:
         if not progress:
             raise InputError("the skin's joints do not form a hierarchy")
     return order
-
-
-def _fk(parents: np.ndarray, local: np.ndarray) -> np.ndarray:
-    world = np.empty_like(local)
-    for j, p in enumerate(parents):
-        world[j] = local[j] if p < 0 else world[p] @ local[j]
-    return world
-
-
-def _vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    p = points.astype(np.float64)
-    fn = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
-    n = np.zeros_like(p)
-    for k in range(3):
-        np.add.at(n, faces[:, k], fn)
-    return (n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)).astype(np.float32)
 
 
 def _image(doc: dict, binary: bytes, texture_ref: dict | None) -> np.ndarray | None:

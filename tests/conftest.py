@@ -1,0 +1,60 @@
+"""Shared pytest fixtures. Kept small: locating the external consumers the import tests drive.
+
+A consumer that is not installed skips its tests with the reason, except in CI (env CI=true),
+where a missing consumer is a failure: CI runs tools/setup_consumers.sh first, so there
+"not installed" means the setup broke.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+CONSUMERS = Path(os.environ.get("WAKEUP_CONSUMERS_DIR", Path.home() / ".cache/wakeup/consumers"))
+
+
+def missing_consumer(what: str, how: str) -> None:
+    """Skip (locally) or fail (in CI) because the consumer `what` is not installed."""
+    message = f"{what} is not installed; run {how}"
+    if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+        pytest.fail(f"CI: {message}", pytrace=False)
+    pytest.skip(message)
+
+
+@pytest.fixture(scope="session")
+def node() -> str:
+    """The `node` executable, with the project's npm packages installed."""
+    exe = shutil.which("node")
+    if exe is None or not (REPO / "node_modules").is_dir():
+        missing_consumer("node with the project's npm packages", "`npm ci`")
+    return exe
+
+
+@pytest.fixture(scope="session")
+def bpy_python() -> Path:
+    """The interpreter of the Blender-as-a-module environment."""
+    exe = Path(os.environ.get("WAKEUP_BPY_PYTHON", CONSUMERS / "bpy" / "bin" / "python"))
+    if not exe.exists():
+        missing_consumer(f"Blender as a module ({exe})", "tools/setup_consumers.sh")
+    return exe
+
+
+@pytest.fixture(scope="session")
+def chromium() -> Path:
+    """Debian's chromium, driven headless by playwright-core."""
+    exe = Path(os.environ.get("WAKEUP_CHROMIUM", "/usr/bin/chromium"))
+    if not exe.exists() or not (REPO / "node_modules" / "playwright-core").is_dir():
+        missing_consumer(f"chromium ({exe}) with playwright-core", "tools/setup_consumers.sh")
+    return exe
+
+
+@pytest.fixture(scope="session")
+def debug_dir() -> Path:
+    """Where consumer tests keep the pictures a person should look at (build/consumers/)."""
+    out = Path(os.environ.get("WAKEUP_DEBUG_DIR", REPO / "build" / "consumers"))
+    out.mkdir(parents=True, exist_ok=True)
+    return out
