@@ -1,0 +1,83 @@
+"""Operating-range checks: the paper needs a whole, fairly frontal person of useful size.
+
+`check_operating_range` raises `OperatingRangeError` for what the method cannot do (no head,
+no feet, side view, tiny person, empty mask) and returns warnings for what it can do badly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from exporter.errors import OperatingRangeError
+from exporter.photo import keypoints as kpt
+
+MIN_CONF = 0.3
+MIN_HEIGHT_PX = 200
+TURNED_ERROR = 0.2  # shoulder width / torso height below this: side view
+TURNED_WARNING = 0.4  # ... below this: strongly turned
+BORDER_PX = 2
+
+_HEAD = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "head_top")
+
+
+def _ok(kp: np.ndarray, name: str) -> bool:
+    return kpt.present(kp, name, MIN_CONF)
+
+
+def _dist(kp: np.ndarray, a: str, b: str) -> float:
+    pa, pb = kp[kpt.INDEX[a], :2], kp[kpt.INDEX[b], :2]
+    return float(np.hypot(*(pa - pb)))
+
+
+def check_operating_range(kp: np.ndarray, mask: np.ndarray) -> list[str]:
+    """Raise OperatingRangeError when the person is outside the method's range; else warnings.
+
+    `kp` and `mask` are in the same (full-resolution) pixel frame.
+    """
+    warnings: list[str] = []
+    hint = "Photo Wake-Up needs one whole, fairly frontal person"
+    if not mask.any():
+        raise OperatingRangeError(f"the person mask is empty; {hint} (or pass --mask)")
+    if not any(_ok(kp, n) for n in _HEAD):
+        raise OperatingRangeError(
+            f"no head found (nose, eyes, ears or head top); {hint}. If the head is there, "
+            "mark it in an annotations file (--annotations)"
+        )
+    ankles = [_ok(kp, "left_ankle"), _ok(kp, "right_ankle")]
+    knees = [_ok(kp, "left_knee"), _ok(kp, "right_knee")]
+    if not any(ankles):
+        what = "ankles and knees" if not any(knees) else "ankles"
+        raise OperatingRangeError(
+            f"no {what} found: the body looks cropped; {hint}, head to feet, in the frame"
+        )
+    if not all(ankles):
+        side = "left" if not ankles[0] else "right"
+        warnings.append(f"the {side} ankle was not found; that leg's pose is a guess")
+    if not (_ok(kp, "left_shoulder") and _ok(kp, "right_shoulder")):
+        raise OperatingRangeError(f"both shoulders must be visible; {hint}")
+    if _ok(kp, "neck") and _ok(kp, "mid_hip"):
+        torso = _dist(kp, "neck", "mid_hip")
+        ratio = _dist(kp, "left_shoulder", "right_shoulder") / max(torso, 1e-6)
+        if ratio < TURNED_ERROR:
+            raise OperatingRangeError(
+                f"the body is turned sideways (shoulder width is {ratio:.2f} of the torso "
+                f"height); {hint}"
+            )
+        if ratio < TURNED_WARNING:
+            warnings.append(
+                f"the body is strongly turned (shoulder width {ratio:.2f} of torso height); "
+                "the reconstruction assumes a frontal view"
+            )
+    rows = np.flatnonzero(mask.any(axis=1))
+    height = max(float(rows[-1] - rows[0] + 1), kpt.person_height(kp))
+    if height < MIN_HEIGHT_PX:
+        raise OperatingRangeError(
+            f"the person is only {height:.0f} px tall (at least {MIN_HEIGHT_PX} px needed); "
+            "use a larger photo or crop closer around the person"
+        )
+    h = mask.shape[0]
+    if mask[h - BORDER_PX :].any():
+        warnings.append("the person touches the bottom edge of the photo: the feet may be cut off")
+    if mask[:BORDER_PX].any():
+        warnings.append("the person touches the top edge of the photo: the head may be cut off")
+    return warnings

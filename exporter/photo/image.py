@@ -1,0 +1,181 @@
+"""Reading photos and masks with OpenImageIO: orientation, bit depth, colour, alpha, size.
+
+Whatever the file (8/16-bit PNG/JPEG/TIFF, float EXR, grey or RGBA), `read_photo` returns the
+picture as the viewer would see it: EXIF orientation applied, 8-bit sRGB RGB, plus the
+un-premultiplied alpha channel when the file has one. The full resolution is kept for
+texturing; `analysis_image` gives the downscaled copy detection works on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import OpenImageIO as oiio
+
+from exporter.errors import InputError
+
+MAX_PIXELS = 120_000_000  # beyond this the photo is refused rather than read (memory)
+ANALYSIS_SIZE = 1024  # longest side of the image detection and mask refinement run on
+
+_FLOAT_TYPES = {"half", "float", "double"}
+
+
+@dataclass(frozen=True)
+class Photo:
+    """A decoded photo: `image (H, W, 3) uint8` sRGB, `alpha (H, W) float32` in [0, 1] or None."""
+
+    image: np.ndarray
+    alpha: np.ndarray | None
+    path: str
+    orientation: int = 1  # EXIF orientation found in the file (already applied to `image`)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) in pixels."""
+        return int(self.image.shape[1]), int(self.image.shape[0])
+
+
+def _open(path: Path, what: str) -> oiio.ImageBuf:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{what} {path} does not exist (or is not a file)")
+    if path.stat().st_size == 0:
+        raise InputError(f"{what} {path} is an empty file; give a PNG, JPEG, TIFF or EXR image")
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    buf = oiio.ImageBuf(str(path), 0, 0, config)
+    if buf.has_error or not buf.init_spec(str(path), 0, 0):
+        msg = buf.geterror().strip().splitlines()
+        detail = f" ({msg[0]})" if msg else ""
+        raise InputError(
+            f"{what} {path} cannot be read as an image{detail}; give a PNG, JPEG, TIFF or EXR"
+        )
+    spec = buf.spec()
+    if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0:
+        raise InputError(f"{what} {path} has zero size ({spec.width}x{spec.height})")
+    if spec.width * spec.height > MAX_PIXELS:
+        raise InputError(
+            f"{what} {path} is {spec.width}x{spec.height}, more than {MAX_PIXELS // 1_000_000} "
+            "megapixels; downscale it first"
+        )
+    return buf
+
+
+def _alpha_channel(spec: oiio.ImageSpec) -> int:
+    if spec.alpha_channel >= 0:
+        return int(spec.alpha_channel)
+    names = [n.upper() for n in spec.channelnames]
+    if spec.nchannels in (2, 4) and names[-1] in ("A", "ALPHA"):
+        return spec.nchannels - 1
+    return -1
+
+
+def read_photo(path: str | Path) -> Photo:
+    """Decode `path` into a `Photo`; InputError for anything that is not a usable image."""
+    path = Path(path)
+    buf = _open(path, "photo")
+    orientation = int(buf.spec().get_int_attribute("Orientation", 1))
+    if orientation != 1:
+        buf = oiio.ImageBufAlgo.reorient(buf)
+    spec = buf.spec()
+    alpha_ch = _alpha_channel(spec)
+    is_float = str(spec.format) in _FLOAT_TYPES
+    data = buf.get_pixels(oiio.FLOAT)
+    if data is None or buf.has_error:
+        raise InputError(f"photo {path} could not be decoded: {buf.geterror().strip()}")
+    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    alpha = None
+    if alpha_ch >= 0:
+        alpha = np.clip(data[..., alpha_ch], 0.0, 1.0)
+        colour = np.delete(data, alpha_ch, axis=2)
+        associated = is_float or not spec.get_int_attribute("oiio:UnassociatedAlpha", 0)
+        if associated:  # premultiplied on disk (EXR always): divide it back out
+            colour = np.where(
+                alpha[..., None] > 1e-6, colour / np.maximum(alpha, 1e-6)[..., None], 0
+            )
+    else:
+        colour = data
+    if colour.shape[2] == 1 or colour.shape[2] == 2:
+        colour = np.repeat(colour[..., :1], 3, axis=2)
+    colour = colour[..., :3]
+    if is_float:  # scene-linear data (EXR, float TIFF): encode with the sRGB curve
+        colour = np.clip(colour, 0.0, 1.0)
+        colour = np.where(
+            colour <= 0.0031308, colour * 12.92, 1.055 * np.power(colour, 1 / 2.4) - 0.055
+        )
+    image = np.clip(np.rint(colour * 255.0), 0, 255).astype(np.uint8)
+    return Photo(np.ascontiguousarray(image), alpha, str(path), orientation)
+
+
+def meaningful_alpha(alpha: np.ndarray | None) -> bool:
+    """Whether an alpha channel cuts out a figure (both clearly transparent and opaque areas).
+
+    A PNG saved with a nearly all-opaque alpha (a few stray pixels) says nothing about the
+    person; one whose transparent part is between 2 % and 98 % of the frame does.
+    """
+    if alpha is None:
+        return False
+    opaque = float((alpha >= 0.5).mean())
+    return 0.02 <= opaque <= 0.98
+
+
+def read_mask(path: str | Path, size: tuple[int, int]) -> np.ndarray:
+    """A user's mask file as (H, W) bool at image `size` (width, height).
+
+    White (or opaque, for an RGBA mask with a meaningful alpha) is the person. A mask of the
+    same aspect ratio but another resolution is resized.
+    """
+    path = Path(path)
+    buf = _open(path, "mask")
+    if buf.spec().get_int_attribute("Orientation", 1) != 1:
+        buf = oiio.ImageBufAlgo.reorient(buf)
+    spec = buf.spec()
+    data = np.asarray(buf.get_pixels(oiio.FLOAT), np.float32).reshape(
+        spec.height, spec.width, spec.nchannels
+    )
+    alpha_ch = _alpha_channel(spec)
+    if alpha_ch >= 0 and meaningful_alpha(data[..., alpha_ch]):
+        value = data[..., alpha_ch]
+    else:
+        chans = [c for c in range(spec.nchannels) if c != alpha_ch] or [0]
+        value = data[..., chans[:3]].mean(axis=2)
+    mask = value >= 0.5
+    w, h = size
+    if mask.shape != (h, w):
+        if abs(mask.shape[1] / mask.shape[0] - w / h) > 0.01 * (w / h):
+            raise InputError(
+                f"mask {path} is {mask.shape[1]}x{mask.shape[0]} but the photo is {w}x{h}; "
+                "give a mask of the photo's size"
+            )
+        mask = cv2.resize(mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+    return mask
+
+
+def analysis_scale(size: tuple[int, int], max_side: int = ANALYSIS_SIZE) -> float:
+    """Factor (<= 1) that brings the longest side of `size` down to `max_side`."""
+    return min(1.0, max_side / max(size))
+
+
+def resize(image: np.ndarray, factor: float) -> np.ndarray:
+    """Image scaled by `factor` (area filter when shrinking), identity when factor == 1."""
+    if factor == 1.0:
+        return image
+    h, w = image.shape[:2]
+    size = (max(1, round(w * factor)), max(1, round(h * factor)))
+    interp = cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR
+    return cv2.resize(image, size, interpolation=interp)
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """PNG bytes of an RGB uint8, grey uint8 or bool image (deterministic)."""
+    if image.dtype == bool:
+        image = image.astype(np.uint8) * 255
+    if image.ndim == 3:
+        image = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
+    ok, data = cv2.imencode(".png", image, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    if not ok:
+        raise RuntimeError("PNG encoding failed")
+    return data.tobytes()
