@@ -58,6 +58,19 @@ class Slider:
     stops: tuple[float, ...]  # breakpoints, 0 … 1, increasing
 
 
+def _breakpoint(highest: float, lowest: float) -> float:
+    """The value between two slider parts.
+
+    macro.json pads the parts by a hair (``0.49998`` / ``0.49999``, ``0.49`` / ``0.51``);
+    MakeHuman's breakpoints are sixteenths (3/16 = one year old, 1/2 = 25 years / average),
+    so a midpoint within 0.01 of a sixteenth snaps to it and the default of 0.5 selects
+    exactly the average targets.
+    """
+    mid = 0.5 * (highest + lowest)
+    snapped = round(mid * 16.0) / 16.0
+    return snapped if abs(snapped - mid) <= 0.01 else mid
+
+
 @cache
 def read_sliders(macro_json: Path) -> dict[str, Slider]:
     """Parse macro.json: part i spans [lowest_i, highest_i]; breakpoints sit between parts."""
@@ -68,7 +81,7 @@ def read_sliders(macro_json: Path) -> dict[str, Slider]:
         names = [parts[0]["low"]] + [p["high"] for p in parts]
         stops = [0.0]
         for a, b in itertools.pairwise(parts):
-            stops.append(0.5 * (float(a["highest"]) + float(b["lowest"])))
+            stops.append(_breakpoint(float(a["highest"]), float(b["lowest"])))
         stops.append(1.0)
         out[key] = Slider(tuple(names), tuple(stops))
     return out

@@ -59,6 +59,9 @@ def skin_points(
     """
     m = skinning_matrices(bind_world, posed_world)[:, :3, :]  # (J, 3, 4)
     w = np.asarray(skin.weights, dtype=np.float64)
+    # float32 weights sum to 1 only within ~1e-7; blending with the exact float64 partition
+    # of unity keeps LBS affine, so the bind pose reproduces the mesh to float64 precision.
+    w = w / w.sum(axis=1, keepdims=True)
     blended = np.einsum("vk,vkij->vij", w, m[skin.indices])  # (V, 3, 4)
     p = np.asarray(points, dtype=np.float64)
     return np.einsum("vij,vj->vi", blended[:, :, :3], p) + blended[:, :, 3]

@@ -15,7 +15,7 @@ import numpy as np
 
 from exporter.body import assets as _assets
 from exporter.body.macros import ShapeParams, read_sliders, target_weights
-from exporter.body.parts import vertex_parts
+from exporter.body.parts import PART_INDEX, PART_NAMES, bone_parts, vertex_parts
 from exporter.body.rig import (
     BLENDER_TO_WORLD,
     bone_ends,
@@ -48,6 +48,29 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
         np.add.at(n, faces[:, k], fn)
     length = np.linalg.norm(n, axis=1, keepdims=True)
     return (n / np.where(length > 0, length, 1.0)).astype(np.float32)
+
+
+def _without_cross_side(
+    names: tuple[str, ...], labels: np.ndarray, indices: np.ndarray, weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Drop influences of a limb bone on the other side's limb, re-sorted (OBJ weight noise).
+
+    The MakeHuman weights give 11 limb vertices tiny (<= 0.5 %) weights from the opposite
+    limb (e.g. ``calf_l`` on the right shin), which drags them when legs cross. Weights are
+    not renormalised here; `Template.skin` does that after pruning.
+    """
+    bone_side = np.array([n[-2:] if n[-2:] in ("_l", "_r") else "" for n in names])
+    part_side = np.array([p[-2:] if p[-2:] in ("_l", "_r") else "" for p in PART_NAMES])
+    vside = part_side[labels][:, None]
+    bside = bone_side[indices]
+    limb_bone = bone_parts(names)[indices] >= PART_INDEX["arm_l"]
+    cross = (vside != "") & (bside != "") & (bside != vside) & limb_bone & (weights > 0)
+    w = np.where(cross, 0.0, weights).astype(np.float32)
+    order = np.argsort(-w, axis=1, kind="stable")
+    idx = np.take_along_axis(indices, order, axis=1)
+    w = np.take_along_axis(w, order, axis=1)
+    idx[w <= 0] = 0
+    return _frozen(idx.astype(np.int32)), _frozen(w)
 
 
 @dataclass(frozen=True)
@@ -104,6 +127,9 @@ class Template:
         self.part_labels: np.ndarray = _frozen(
             vertex_parts(self.names, assets.weight_indices[:, 0])
         )
+        self._weight_indices, self._weight_values = _without_cross_side(
+            self.names, self.part_labels, assets.weight_indices, assets.weight_values
+        )
         self._sliders = read_sliders(_assets.anny_data_dir() / _assets.MACRO_FOLDER / "macro.json")
         self._index = {n: j for j, n in enumerate(self.names)}
         self._reference = reference_rotations(
@@ -122,8 +148,8 @@ class Template:
         """Top-K skin weights, sorted descending, renormalised in float32 (shape-independent)."""
         if max_influences not in ALLOWED_INFLUENCES:
             raise UsageError(f"max influences must be 1..8, got {max_influences}")
-        idx = self._a.weight_indices[:, :max_influences].astype(np.int32)
-        w = self._a.weight_values[:, :max_influences].astype(np.float32)
+        idx = self._weight_indices[:, :max_influences].astype(np.int32)
+        w = self._weight_values[:, :max_influences].astype(np.float32)
         w = w / w.sum(axis=1, keepdims=True, dtype=np.float32)
         return Skin(indices=np.ascontiguousarray(idx), weights=np.ascontiguousarray(w))
 
