@@ -7,13 +7,14 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from pxr import Usd, UsdGeom, UsdSkel, UsdValidation
+from pxr import Usd, UsdValidation
 from scipy.spatial.transform import Rotation
 
 from exporter.body.skinning import forward_kinematics, skin_points
 from exporter.body.template import vertex_normals
 from exporter.character import Character, Clip, Material, Mesh, PhotoCamera, Skeleton, Skin
 from exporter.usd.options import ExportOptions, WorldConversion
+from exporter.usd.preview import usd_skinned_points  # noqa: F401  (re-exported for tests)
 
 
 def _frame(rot: np.ndarray, t) -> np.ndarray:
@@ -109,13 +110,13 @@ def synthetic_character(
     normal = np.zeros((16, 16, 3), np.uint8) + np.array([128, 128, 255], np.uint8)
     cam = None
     if camera:
-        cam = PhotoCamera(
-            width=640, height=480, focal_px=700.0, principal=(300.0, 260.0),
-            world_from_camera=_frame(Rotation.from_euler("y", 5, degrees=True).as_matrix(), [0.1, 1.1, 3.0]),
-        )  # fmt: skip
+        turn = Rotation.from_euler("y", 5, degrees=True).as_matrix()
+        cam = PhotoCamera(640, 480, 700.0, (300.0, 260.0), _frame(turn, [0.1, 1.1, 3.0]))
     return Character(
         name="stick",
-        mesh=Mesh(points.astype(np.float32), faces, vertex_normals(points, faces).astype(np.float32), uv),
+        mesh=Mesh(
+            points.astype(np.float32), faces, vertex_normals(points, faces).astype(np.float32), uv
+        ),
         skin=Skin(idx, wk),
         skeleton=Skeleton(names, parents, bind, rest_local),
         material=Material(
@@ -136,7 +137,7 @@ def arm_swing(
 ) -> Clip:
     """A computed test clip: the arm joints swing about their local z by ±`degrees` over one
     sine period; every other joint keeps its rest transform; the root bobs up and down."""
-    frames = int(round(seconds * fps)) + 1
+    frames = round(seconds * fps) + 1
     t = np.arange(frames) / fps
     local = np.repeat(skeleton.rest_local[None], frames, axis=0)
     for k, arm in enumerate(arms):
@@ -169,22 +170,6 @@ def our_skinned_points(
     world = forward_kinematics(character.skeleton.parents, clip_locals(clip, frame))
     p = skin_points(character.mesh.points, character.skin, character.skeleton.bind_world, world)
     return WorldConversion.from_options(options).points(p)
-
-
-def usd_skinned_points(stage: Usd.Stage, time: float, mesh_path="/Character/Body") -> np.ndarray:
-    """USD's own skinning (UsdSkel.Cache + SkinningQuery) of the mesh at `time`."""
-    cache = UsdSkel.Cache()
-    root = UsdSkel.Root(stage.GetDefaultPrim())
-    cache.Populate(root, Usd.TraverseInstanceProxies())
-    (binding,) = cache.ComputeSkelBindings(root, Usd.TraverseInstanceProxies())
-    skel_query = cache.GetSkelQuery(binding.GetSkeleton())
-    xforms = skel_query.ComputeSkinningTransforms(time)
-    (skinning,) = [
-        q for q in binding.GetSkinningTargets() if str(q.GetPrim().GetPath()) == mesh_path
-    ]
-    points = UsdGeom.Mesh(skinning.GetPrim()).GetPointsAttr().Get(time)
-    assert skinning.ComputeSkinnedPoints(xforms, points, time)
-    return np.array(points, np.float64)
 
 
 def validation_errors(path: Path) -> list[str]:

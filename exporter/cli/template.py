@@ -1,16 +1,157 @@
-"""`wakeup template`: not built yet."""
+"""`wakeup template`: export the template body as an animated UsdSkel character.
+
+    wakeup template --out PATH [--clip NAME]... [--motion BVH]... [--up-axis Y|Z]
+                    [--meters-per-unit 1|0.01] [--influences 4|8] [--split-clips]
+                    [--overwrite] [--debug-dir D]
+
+The format follows the extension of PATH (.usda, .usdc, .usdz). Without --clip and --motion
+every built-in clip is baked. --debug-dir writes `bind.png` and `clip.png` renders of the
+written asset as USD itself skins it.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from exporter.errors import NotImplementedYet
+import numpy as np
+
+from exporter import __version__
+from exporter.character import Character, Clip, Material, Provenance, Skeleton
+from exporter.errors import NotImplementedYet, OutputError, UsageError
+from exporter.fileio import check_output
+
+FORMATS = (".usda", ".usdc", ".usdz")
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("template", help="(not built yet)")
+    p = sub.add_parser(
+        "template",
+        help="export the template body as an animated UsdSkel character",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument("--out", required=True, type=Path, help="output .usda, .usdc or .usdz")
+    p.add_argument(
+        "--clip",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="built-in clip to bake (repeatable; default: all built-in clips)",
+    )
+    p.add_argument(
+        "--motion", action="append", default=[], type=Path, metavar="BVH", help="BVH to bake"
+    )
+    p.add_argument("--up-axis", choices=("Y", "Z"), default="Y")
+    p.add_argument("--meters-per-unit", type=float, choices=(1.0, 0.01), default=1.0)
+    p.add_argument("--influences", type=int, choices=(4, 8), default=4)
+    p.add_argument(
+        "--split-clips",
+        action="store_true",
+        help="also write one .usda per clip, binding only that clip (Blender, Unreal)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--debug-dir", type=Path, help="write bind-pose and clip-frame renders here")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise NotImplementedYet("`wakeup template` is not built yet")
+    from exporter.usd import ExportOptions, write_character
+
+    out = Path(args.out)
+    if out.suffix.lower() not in FORMATS:
+        raise UsageError(f"--out must end in one of {', '.join(FORMATS)}, not {out.name!r}")
+    options = ExportOptions(
+        up_axis=args.up_axis,
+        meters_per_unit=args.meters_per_unit,
+        max_influences=args.influences,
+        split_clips=args.split_clips,
+        overwrite=args.overwrite,
+    )
+    check_output(out, args.overwrite)  # fail before any work
+    for bvh in args.motion:
+        if not Path(bvh).is_file():
+            from exporter.errors import InputError
+
+            raise InputError(f"--motion {bvh}: no such file")
+    character = template_character(args.clip, args.motion, args.influences)
+    path = write_character(character, out, options)
+    print(f"wrote {path}")
+    if args.debug_dir:
+        for written in write_debug_renders(path, Path(args.debug_dir), args.overwrite):
+            print(f"wrote {written}")
+    return 0
+
+
+def _motion():
+    try:
+        from exporter.motion import BUILTIN_CLIPS, builtin_clip, bvh_clip
+    except ImportError as exc:
+        raise NotImplementedYet(
+            "clips for `wakeup template` come from exporter.motion (the motion room: "
+            "builtin_clip, bvh_clip), which is not built yet"
+        ) from exc
+    return BUILTIN_CLIPS, builtin_clip, bvh_clip
+
+
+def template_clips(skeleton: Skeleton, names: list[str], motions: list[Path]) -> tuple[Clip, ...]:
+    """Built-in clips `names` (all of them when neither names nor motions are given) and
+    the BVH files `motions`, baked onto `skeleton`. Unknown names raise `UsageError`."""
+    available, builtin_clip, bvh_clip = _motion()
+    if not names and not motions:
+        names = list(available)
+    unknown = [n for n in names if n not in available]
+    if unknown:
+        raise UsageError(f"unknown clip {unknown[0]!r}; available clips: {', '.join(available)}")
+    clips = [builtin_clip(n, skeleton) for n in dict.fromkeys(names)]
+    clips += [bvh_clip(Path(m), skeleton) for m in motions]
+    return tuple(clips)
+
+
+def template_character(
+    clip_names: list[str], motions: list[Path], max_influences: int = 4
+) -> Character:
+    """The default-shaped template body as a `Character` with the requested clips."""
+    from exporter.body.template import load_template
+
+    body = load_template().shape(max_influences=max_influences)
+    skeleton = body.skeleton()
+    clips = template_clips(skeleton, list(clip_names), list(motions))
+    return Character(
+        name="template",
+        mesh=body.mesh(),
+        skin=body.skin,
+        skeleton=skeleton,
+        material=Material(name="Skin", base_color=(0.8, 0.62, 0.52), roughness=0.7),
+        clips=clips,
+        provenance=Provenance(
+            tool_version=__version__,
+            options={"clips": [c.name for c in clips], "motions": [str(m) for m in motions]},
+        ),
+    )
+
+
+def write_debug_renders(asset: Path, folder: Path, overwrite: bool) -> list[Path]:
+    """Render the asset's bind pose and its bound clip's middle frame, as USD skins them,
+    to `folder/bind.png` and `folder/clip.png`."""
+    import cv2
+
+    from exporter.fileio import atomic_path
+    from exporter.usd.preview import skinned_points_project_world
+
+    try:
+        from exporter.render import shaded
+    except ImportError as exc:
+        raise NotImplementedYet("--debug-dir needs exporter.render (maps room)") from exc
+    frames = skinned_points_project_world(asset)
+    written = []
+    for name, (points, faces) in frames.items():
+        target = folder / f"{name}.png"
+        img = np.concatenate(
+            [shaded(points, faces, view="front", size=512), shaded(points, faces, view="side")],
+            axis=1,
+        )
+        with atomic_path(target, overwrite) as tmp:
+            if not cv2.imwrite(str(tmp), img[..., ::-1]):
+                raise OutputError(f"cannot write {target}")
+        written.append(target)
+    return written

@@ -5,6 +5,7 @@ Nothing else in the project talks to the USD API for characters; other rooms han
 """
 
 from exporter.usd.options import ExportOptions
+from exporter.usd.reader import read_character
 from exporter.usd.writer import write_character
 
-__all__ = ["ExportOptions", "write_character"]
+__all__ = ["ExportOptions", "read_character", "write_character"]

@@ -47,9 +47,8 @@ def read_camera(prim: Usd.Prim, conv_back: WorldConversion) -> PhotoCamera | Non
     inverse of the conversion used when writing); None when the prim does not record the
     photo's pixel size (a camera not written by us: pixels cannot be recovered)."""
     cam = UsdGeom.Camera(prim)
-    data = prim.GetCustomData()
-    w = int(data.get("wakeup:imageWidth", 0))
-    h = int(data.get("wakeup:imageHeight", 0))
+    w = int(prim.GetCustomDataByKey("wakeup:imageWidth") or 0)
+    h = int(prim.GetCustomDataByKey("wakeup:imageHeight") or 0)
     if w <= 0 or h <= 0:
         return None
     h_ap = float(cam.GetHorizontalApertureAttr().Get())

@@ -66,6 +66,9 @@ def limit_influences(skin: Skin, k: int) -> tuple[np.ndarray, np.ndarray]:
     w32 = w.astype(np.float32)
     # fold the float32 rounding residue into the largest weight so rows sum to 1 in float32
     w32[:, 0] += (1.0 - w32.astype(np.float64).sum(axis=1)).astype(np.float32)
+    order = np.argsort(-w32, axis=1, kind="stable")  # the fold may break an exact tie
+    idx = np.take_along_axis(idx, order, axis=1)
+    w32 = np.take_along_axis(w32, order, axis=1)
     return idx.astype(np.int32), w32
 
 
