@@ -98,3 +98,22 @@ def test_no_cross_side_limb_influences(body):
         used = body.skin.indices[rows][body.skin.weights[rows] > 0]
         names = {body.names[j] for j in np.unique(used)}
         assert not {n for n in names if n.endswith(other) and not n.startswith("clavicle")}
+
+
+def test_rig_t_pose_makes_arms_horizontal(body):
+    """The rig's own T-pose (Blender Euler angles per bone) through our frames: a T-pose.
+
+    This checks that head/tail/roll frames and the rest-frame rotation convention match
+    Blender's, where the pose was authored.
+    """
+    rot = load_template().pose_rotations("t-pose")
+    world = forward_kinematics(body.parents, posed_locals(body.rest_local, rot))
+    for side, sign in (("l", 1.0), ("r", -1.0)):
+        for bone in ("upperarm", "lowerarm"):
+            axis = world[body.joint_index(f"{bone}_{side}"), :3, 1]
+            assert axis[0] * sign > 0.99, (bone, side, axis)
+        thigh = world[body.joint_index(f"thigh_{side}"), :3, 1]
+        assert thigh[1] < -0.99
+    hands = world[[body.joint_index("hand_l"), body.joint_index("hand_r")], :3, 3]
+    shoulders = body.heads[[body.joint_index("upperarm_l"), body.joint_index("upperarm_r")]]
+    assert np.allclose(hands[:, 1], shoulders[:, 1], atol=0.05)

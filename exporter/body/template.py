@@ -8,10 +8,12 @@ mesh, giving a `Body` in its rest pose, ready for skinning and export.
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from exporter.body import assets as _assets
 from exporter.body.macros import ShapeParams, read_sliders, target_weights
@@ -152,6 +154,24 @@ class Template:
         w = self._weight_values[:, :max_influences].astype(np.float32)
         w = w / w.sum(axis=1, keepdims=True, dtype=np.float32)
         return Skin(indices=np.ascontiguousarray(idx), weights=np.ascontiguousarray(w))
+
+    def pose_rotations(self, name: str = "t-pose") -> np.ndarray:
+        """(J, 3, 3) rotations of a pose shipped with the rig (``poses/game_engine_fk/``).
+
+        The files store Blender pose-bone Euler XYZ angles in each bone's rest frame, which is
+        exactly the `skinning.posed_locals` convention; "t-pose" turns the A-pose rest into a
+        T-pose (arms horizontal), the rest pose most mocap (BVH) files use.
+        """
+        path = _assets.anny_data_dir() / "poses" / f"{_assets.RIG_NAME}_fk" / f"{name}.json"
+        if not path.is_file():
+            raise UsageError(f"the template rig has no pose {name!r} (looked for {path})")
+        angles = json.loads(path.read_text()).get("bone_rotations", {})
+        rot = np.tile(np.eye(3), (len(self.names), 1, 1))
+        for bone, euler in angles.items():
+            if bone in self._index:
+                # Blender XYZ Euler = extrinsic x, then y, then z: R = Rz Ry Rx
+                rot[self._index[bone]] = Rotation.from_euler("xyz", euler).as_matrix()
+        return rot
 
     def shaped_points(self, params: ShapeParams = DEFAULT_SHAPE) -> np.ndarray:
         """All kept vertices (body + rig helpers) after the macro targets, OBJ units/axes."""

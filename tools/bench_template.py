@@ -1,0 +1,82 @@
+"""Benchmark section `template`: cold/warm template load, shape() and skinning times.
+
+Cold = parsing the anny/MakeHuman files and writing the cache (into a fresh temporary cache
+folder, so the user's cache is neither used nor touched); warm = a new process's start from
+that cache (npz read + Template construction). The in-process `load_template` memo is
+bypassed throughout.
+"""
+
+from __future__ import annotations
+
+import os
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _best_and_median(fn, repeat: int) -> tuple[float, float]:
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times), statistics.median(times)
+
+
+def run() -> dict:
+    from exporter.body import assets
+    from exporter.body.macros import ShapeParams
+    from exporter.body.skinning import forward_kinematics, posed_locals, skin_points
+    from exporter.body.template import Template
+
+    old = os.environ.get("WAKEUP_CACHE_DIR")
+    with tempfile.TemporaryDirectory(prefix="wakeup-bench-") as tmp:
+        os.environ["WAKEUP_CACHE_DIR"] = tmp
+        try:
+            t = time.perf_counter()
+            template = Template(assets.load_assets())
+            cold = time.perf_counter() - t
+            cache_bytes = Path(assets.cache_path()).stat().st_size
+            warm_best, warm_median = _best_and_median(
+                lambda: Template(assets.load_assets()), repeat=5
+            )
+        finally:
+            if old is None:
+                os.environ.pop("WAKEUP_CACHE_DIR", None)
+            else:
+                os.environ["WAKEUP_CACHE_DIR"] = old
+
+    params = ShapeParams(gender=0.3, age=0.6, muscle=0.7, weight=0.4, height=0.55, proportions=0.8)
+    shape_best, shape_median = _best_and_median(lambda: template.shape(params), repeat=20)
+    body = template.shape(params, max_influences=4)
+    rng = np.random.default_rng(0)
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_rotvec(rng.normal(scale=0.3, size=(len(body.names), 3))).as_matrix()
+
+    def pose_and_skin():
+        world = forward_kinematics(body.parents, posed_locals(body.rest_local, rot))
+        return skin_points(body.points, body.skin, body.rest_world, world)
+
+    skin_best, skin_median = _best_and_median(pose_and_skin, repeat=20)
+    return {
+        "cold_load_s": round(cold, 4),
+        "warm_load_s": {"best": round(warm_best, 4), "median": round(warm_median, 4)},
+        "shape_s": {"best": round(shape_best, 5), "median": round(shape_median, 5)},
+        "pose_skin_k4_s": {"best": round(skin_best, 5), "median": round(skin_median, 5)},
+        "cache_mb": round(cache_bytes / 1e6, 1),
+        "vertices": int(body.points.shape[0]),
+        "faces": int(body.faces.shape[0]),
+        "joints": len(body.names),
+    }
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+    print(json.dumps(run(), indent=2))
