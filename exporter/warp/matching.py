@@ -1,0 +1,167 @@
+"""Boundary matching φ between two closed polygons by dynamic programming (Photo Wake-Up §4.1).
+
+Objective (the paper's Eq. for φ): minimise  Σ_i D(p_i, q_φ[i]) + T(φ[i], φ[i+1])  with
+D = Euclidean distance and T = 1 when 0 ≤ φ[i+1] − φ[i] ≤ κ, ∞ otherwise; indices are
+cyclic (φ[i % m] % n). T is a constant 1 on every allowed step, so it only constrains the
+path. In unwrapped indices a matching is a path φ[0] = s ≤ φ[1] ≤ … ≤ φ[m−1] ≤ s + n with
+steps in [0, κ], closed by the step from φ[m−1] back to φ[0] + n (also in [0, κ]): the
+person's outline goes once around the template's outline.
+
+The best start s is *found*, not assumed, exactly: optimal paths for different starts never
+cross (swapping the tails of two crossing paths keeps both valid and costs the same), so the
+path of a start between two solved starts lies between their paths (Maes 1990, cyclic string
+correction). Starts are solved by bisection, one level of the bisection at a time, with all
+the level's banded DPs vectorised together in a ragged flat layout, which costs about
+O(m · n · log n) element operations instead of O(m · n²) for trying every start.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from scipy.spatial.distance import cdist
+
+KAPPA = 32  # the paper's maximum index step
+_SPLIT = 4  # starts solved per open interval and level
+
+
+def match_boundaries(p: np.ndarray, q: np.ndarray, kappa: int = KAPPA) -> tuple[np.ndarray, float]:
+    """Optimal cyclic correspondence φ (m,) int64 in [0, n) from polygon `p` (m, 2) to `q` (n, 2).
+
+    Returns ``(phi, cost)`` where cost = Σ_i ||p_i − q_φ[i]|| (the constant Σ T = m is left
+    out). Both polygons must have the same orientation. Raises ValueError when m · κ < n (no
+    path can go around q).
+    """
+    p = np.asarray(p, dtype=np.float64)
+    q = np.asarray(q, dtype=np.float64)
+    m, n = len(p), len(q)
+    kappa = int(kappa)
+    if m < 2 or n < 2 or kappa < 1:
+        raise ValueError("matching needs two polygons of at least 2 points and kappa >= 1")
+    if m * kappa < n:
+        raise ValueError(f"cannot go around a {n}-point polygon with {m} steps of at most {kappa}")
+    dist = cdist(p, q)
+    full_lo = np.zeros((1, m), dtype=np.int64)
+    full_hi = np.full((1, m), n, dtype=np.int64)
+    path0, cost0 = _solve(dist, np.array([0]), full_lo, full_hi, kappa)
+    paths = {0: path0[0], n: path0[0] + n}
+    costs = {0: float(cost0[0])}
+    intervals = [(0, n)]
+    while intervals:
+        # Split every open interval (a, b) at up to `_SPLIT - 1` starts, all bounded by the
+        # paths of a and b; this cuts the number of levels (each a Python loop over rows).
+        subs = []
+        for a, b in intervals:
+            inner = np.unique(np.linspace(a, b, _SPLIT + 1).round().astype(np.int64))[1:-1]
+            subs += [(a, b, int(s)) for s in inner]
+        if not subs:
+            break
+        mids = np.array([s for _, _, s in subs], dtype=np.int64)
+        lo = np.stack([np.maximum(paths[a], s) for a, _, s in subs])
+        hi = np.stack([np.minimum(paths[b], s + n) for _, b, s in subs])
+        level_paths, level_costs = _solve(dist, mids, lo, hi, kappa)
+        for k, (_, _, s) in enumerate(subs):
+            paths[s] = level_paths[k]
+            costs[s] = float(level_costs[k])
+        # Bounds must be the paths of *adjacent* solved starts: re-split by sorted starts.
+        solved = sorted(paths)
+        intervals = [(a, b) for a, b in itertools.pairwise(solved) if b - a > 1]
+    best = min(range(n), key=lambda s: (costs[s], s))
+    return paths[best] % n, costs[best]
+
+
+def _range_min_table(x: np.ndarray, levels: int, out: np.ndarray) -> np.ndarray:
+    """Fill sparse table `out` (levels, len(x)): row j = min(x[c : c + 2**j]), inf past the end."""
+    t = len(x)
+    out[0, :t] = x
+    span = 1
+    for j in range(1, levels):
+        if span < t:
+            np.minimum(out[j - 1, : t - span], out[j - 1, span:t], out=out[j, : t - span])
+        tail = max(t - span, 0)
+        out[j, tail:t] = out[j - 1, tail:t]
+        span *= 2
+    return out
+
+
+def _solve(
+    dist: np.ndarray, starts: np.ndarray, lo: np.ndarray, hi: np.ndarray, kappa: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Banded DPs for K starts at once: row i of start k ranges over [lo[k, i], hi[k, i]].
+
+    Returns the optimal paths (K, m) in unwrapped indices and their costs (K,).
+    """
+    m, n = dist.shape
+    k_count = len(starts)
+    lo = lo.astype(np.int64).copy()
+    hi = hi.astype(np.int64).copy()
+    lo[:, 0] = hi[:, 0] = starts
+    lo[:, -1] = np.maximum(lo[:, -1], starts + n - kappa)  # closing step back to s + n
+    hi[:, -1] = np.minimum(hi[:, -1], starts + n)
+    width = np.maximum(hi - lo + 1, 0)  # (K, m)
+    if np.any(width == 0):
+        raise ValueError("empty band in boundary matching (inconsistent bounds)")
+    # Global flat layout: row i, start k occupies seg[k, i] .. seg[k, i] + width[k, i].
+    row_len = width.sum(0)  # (m,)
+    row_start = np.concatenate([[0], np.cumsum(row_len)])
+    seg = row_start[None, :-1] + np.concatenate(
+        [np.zeros((1, m), np.int64), np.cumsum(width, 0)[:-1]], 0
+    )
+    total = int(row_start[-1])
+    # Linear (k, i) cell index of every element; 1-D takes are much faster than 2-D indexing.
+    cell = np.repeat(
+        (np.arange(k_count)[None, :] * m + np.arange(m)[:, None]).reshape(-1), width.T.reshape(-1)
+    )
+    lo_f, hi_f, seg_f = lo.reshape(-1), hi.reshape(-1), seg.reshape(-1)
+    phi = lo_f.take(cell) + (np.arange(total) - seg_f.take(cell))
+    # Predecessor window φ' in [φ − κ, φ] ∩ [lo, hi] of the previous row, as a range of the
+    # previous row's flat slice, answered with a sparse table (two lookups per element).
+    levels = int(np.floor(np.log2(kappa + 1))) + 1
+    log2 = np.zeros(kappa + 2, dtype=np.int64)
+    log2[2:] = np.floor(np.log2(np.arange(2, kappa + 2))).astype(np.int64)
+    first = int(row_start[1])
+    pc = cell[first:] - 1  # the same start's cell in the previous row
+    pr = phi[first:]
+    ir = pc % m  # previous row index
+    plo = lo_f.take(pc)
+    a_lo = np.maximum(pr - kappa, plo)
+    b_hi = np.minimum(pr, hi_f.take(pc))
+    ok = b_hi >= a_lo
+    j = log2.take(np.where(ok, b_hi - a_lo + 1, 1))
+    base = seg_f.take(pc) - row_start.take(ir) - plo + row_len.take(ir) * j
+    left = np.where(ok, base + a_lo, 0)
+    right = np.where(ok, base + b_hi - (1 << j) + 1, 0)
+    wrapped = np.where(pr >= n, pr - n, pr)
+    unary = np.where(ok, dist.reshape(-1).take((ir + 1) * n + wrapped), np.inf)
+    cost = np.empty(total, dtype=np.float64)
+    cost[: row_len[0]] = dist[0, starts % n]
+    for i in range(1, m):
+        prev = cost[row_start[i - 1] : row_start[i]]
+        t = _range_min_table(prev, levels, np.empty((levels, len(prev)))).reshape(-1)
+        e0, e1 = row_start[i] - row_start[1], row_start[i + 1] - row_start[1]
+        cost[row_start[i] : row_start[i + 1]] = unary[e0:e1] + np.minimum(
+            t[left[e0:e1]], t[right[e0:e1]]
+        )
+    rows = [cost[row_start[i] : row_start[i + 1]] for i in range(m)]
+    offsets = [np.concatenate([seg[:, i] - row_start[i], [row_len[i]]]) for i in range(m)]
+    # Backtrack all K paths together.
+    last, off = rows[-1], offsets[-1]
+    kk = np.repeat(np.arange(k_count), width[:, -1])
+    order = np.lexsort((np.arange(len(last)), last, kk))  # per k: smallest cost, then index
+    first = np.searchsorted(kk[order], np.arange(k_count))
+    best_pos = order[first]
+    best_val = last[best_pos].astype(np.float64)
+    if not np.all(np.isfinite(best_val)):
+        raise ValueError("no valid boundary matching within the bounds")
+    path = np.zeros((k_count, m), dtype=np.int64)
+    path[:, -1] = lo[:, -1] + (best_pos - off[:-1])
+    steps = np.arange(kappa + 1)
+    for i in range(m - 1, 0, -1):
+        prev, poff = rows[i - 1], offsets[i - 1]
+        cand = path[:, i, None] - steps[None, :]  # (K, kappa + 1) candidate φ[i − 1]
+        col = cand - lo[:, i - 1, None]
+        ok = (col >= 0) & (col < width[:, i - 1, None])
+        vals = np.where(ok, prev[np.clip(poff[:-1, None] + col, 0, len(prev) - 1)], np.inf)
+        path[:, i - 1] = cand[np.arange(k_count), np.argmin(vals, axis=1)]
+    return path, best_val
