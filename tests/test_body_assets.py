@@ -22,10 +22,12 @@ def test_parsed_layout(parsed):
     assert parsed.end_weights.sum(axis=2) == pytest.approx(np.ones((53, 2)))
     assert parsed.weight_indices.shape == (13380, assets.MAX_STORED_INFLUENCES)
     assert len(parsed.target_names) == len(parsed.target_offsets) - 1 > 300
-    idx, delta = parsed.target("universal-male-young-maxmuscle-maxweight")
+    targets = parsed.targets()
+    idx, delta = targets["universal-male-young-maxmuscle-maxweight"]
     assert len(idx) == len(delta) > 1000 and idx.max() < len(parsed.points)
-    assert parsed.target("universal-female-young-averagemuscle-averageweight")[0].size == 0
-    assert parsed.target("no-such-target") is None
+    # one offset per vertex and target (shaping adds them with fancy indexing)
+    assert all(len(np.unique(v)) == len(v) for v, _ in targets.values())
+    assert targets["universal-female-young-averagemuscle-averageweight"][0].size == 0
 
 
 def test_cache_round_trip(parsed, tmp_path, monkeypatch):

@@ -78,7 +78,7 @@ def test_target_weights_multiply(sliders):
 def test_default_names_exist_in_data(sliders):
     from exporter.body.template import load_template
 
-    names = set(load_template()._a.target_names)
+    names = set(load_template()._targets)
     for params in (ShapeParams(), ShapeParams(gender=1, age=1, muscle=0, weight=1, height=0)):
         used = target_weights(params, sliders)
         missing = [k for k in used if k not in names and "baby" not in k]

@@ -63,22 +63,13 @@ class TemplateAssets:
     target_vertex: np.ndarray  # (E,) int32 kept-vertex indices
     target_delta: np.ndarray  # (E, 3) float32 offsets, decimetres
 
-    def target(self, name: str) -> tuple[np.ndarray, np.ndarray] | None:
-        """(kept-vertex indices, offsets) of the named macro target; None if it is absent."""
-        try:
-            t = self.target_index[name]
-        except KeyError:
-            return None
-        a, b = self.target_offsets[t], self.target_offsets[t + 1]
-        return self.target_vertex[a:b], self.target_delta[a:b]
-
-    @property
-    def target_index(self) -> dict[str, int]:
-        cached = self.__dict__.get("_target_index")
-        if cached is None:
-            cached = {n: i for i, n in enumerate(self.target_names)}
-            object.__setattr__(self, "_target_index", cached)
-        return cached
+    def targets(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """Every macro target by name: (kept-vertex indices (n,), offsets (n, 3)) views."""
+        o = self.target_offsets
+        return {
+            name: (self.target_vertex[o[t] : o[t + 1]], self.target_delta[o[t] : o[t + 1]])
+            for t, name in enumerate(self.target_names)
+        }
 
 
 def anny_data_dir() -> Path:

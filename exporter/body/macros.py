@@ -31,6 +31,8 @@ class ShapeParams:
 
     gender: 0 female … 1 male; age: 0 baby, 0.1875 child, 0.5 young adult (25), 1 old;
     muscle, weight: min … max; height: min … max; proportions: 0 uncommon … 1 ideal.
+    The data's ranges are wide: at 0.5 elsewhere, height 0 → 1.29 m and 1 → 2.38 m tall
+    (default 1.66 m); gender 0 → 1.59 m, 1 → 1.73 m; age 0.1875 (child) → 1.31 m.
     """
 
     gender: float = 0.5

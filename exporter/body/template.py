@@ -134,6 +134,7 @@ class Template:
         )
         self._sliders = read_sliders(_assets.anny_data_dir() / _assets.MACRO_FOLDER / "macro.json")
         self._index = {n: j for j, n in enumerate(self.names)}
+        self._targets = assets.targets()
         self._reference = reference_rotations(
             assets.default_heads, assets.default_tails, assets.roll
         )
@@ -177,9 +178,9 @@ class Template:
         """All kept vertices (body + rig helpers) after the macro targets, OBJ units/axes."""
         pts = self._a.points.copy()
         for name, w in sorted(target_weights(params, self._sliders).items()):
-            target = self._a.target(name)
+            target = self._targets.get(name)
             if target is None or w == 0.0:
-                continue
+                continue  # a combination MakeHuman has no file for (e.g. baby proportions)
             vidx, delta = target
             pts[vidx] += w * delta.astype(np.float64)
         return pts
