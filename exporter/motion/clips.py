@@ -1,0 +1,222 @@
+"""BVH files to baked clips: the whole chain, plus the options that steer it.
+
+read → map joints (dialect or user map) → trim → resample → FK → units and axes → retarget
+→ place pelvis / Root → loop → foot lock → fixed joints → in-place.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from exporter.character import Clip, Skeleton
+from exporter.errors import InputError, UsageError
+from exporter.motion import bake, contact, source
+from exporter.motion.bvh import Bvh, read_bvh
+from exporter.motion.dialects import JointMap, detect_dialect, load_map, unmapped_error
+from exporter.motion.retarget import SourceWorld, retarget_rotations
+
+
+@dataclass(frozen=True)
+class MotionOptions:
+    """How BVH files become clips (the `--motion` family of CLI options)."""
+
+    fps: float = 30.0  # output frame rate
+    root: str = "in-place"  # "in-place" or "root-motion"
+    start: float | None = None  # trim start, seconds
+    end: float | None = None  # trim end, seconds
+    loop: str = "auto"  # "auto", "on" or "off"
+    fix_joints: tuple[str, ...] = ()  # joint names or parts: spine, head, arm_l, leg_r, ...
+    foot_lock: bool = False
+    joint_map: Path | None = None  # user joint map JSON (schemas/motion-map.schema.json)
+    meters_per_unit: float | None = None  # override the detected units
+    up_axis: str | None = None  # override the detected up axis: x, y, z, -x, -y, -z
+    name: str | None = None  # clip name (default: the file's stem)
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class SourceInfo:
+    """What was found out about a BVH: dialect, units, axes, proportions."""
+
+    path: str
+    joints: int
+    frames: int
+    fps: float
+    dialect: str
+    units: str
+    meters_per_unit: float
+    units_assumed: bool
+    height_units: float
+    up_axis: str
+    leg_length_m: float
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A source motion in our world, ready to retarget."""
+
+    info: SourceInfo
+    jmap: JointMap
+    world: SourceWorld
+
+
+def joint_map_for(bvh: Bvh, map_path: Path | None) -> JointMap:
+    if map_path is not None:
+        return load_map(map_path, bvh.names)
+    jmap = detect_dialect(bvh.names)
+    if jmap is None:
+        raise unmapped_error(bvh.source, bvh.names, bvh.parents)
+    return jmap
+
+
+def prepare(src: source.SourceMotion, jmap: JointMap, options: MotionOptions, path: str, raw_fps: float, raw_frames: int) -> Prepared:
+    """Units, axes and world transforms (metres, +Y up, facing +Z) of a source motion."""
+    leg_u, height_u = source.chain_lengths(src, jmap)
+    mpu = options.meters_per_unit or jmap.meters_per_unit
+    if mpu:
+        units, assumed = "given", False
+    else:
+        units, mpu = source.detect_units(height_u)
+        assumed = True
+    world_raw, rest_raw = source.fk(src)
+    basis, up = source.detect_basis(world_raw, jmap, options.up_axis or jmap.up_axis)
+    world = source.to_world(world_raw, basis, mpu)
+    rest = source.to_world(rest_raw, basis, mpu)
+    ends = src.end_sites * mpu
+    info = SourceInfo(
+        path=path,
+        joints=len(src.names),
+        frames=raw_frames,
+        fps=raw_fps,
+        dialect=jmap.dialect,
+        units=units,
+        meters_per_unit=float(mpu),
+        units_assumed=assumed,
+        height_units=float(height_u),
+        up_axis=up,
+        leg_length_m=float(leg_u * mpu),
+    )
+    return Prepared(info, jmap, SourceWorld(src.names, src.parents, world, rest, ends))
+
+
+def load_source(path: str | Path, options: MotionOptions, resample: bool = True) -> Prepared:
+    """Read, map, trim and (optionally) resample a BVH into our world."""
+    bvh = read_bvh(path)
+    jmap = joint_map_for(bvh, options.joint_map)
+    src = source.from_bvh(bvh)
+    src = source.trim(src, options.start, options.end)
+    if resample:
+        src = source.resample(src, options.fps)
+    return prepare(src, jmap, options, str(path), bvh.fps, bvh.frame_count)
+
+
+def source_ground(prep: Prepared) -> float:
+    """Ground level of the source: the 5th percentile of its lowest foot joint's height."""
+    j = prep.jmap.joints
+    ks = [j[n] for n in ("foot_l", "foot_r", "ball_l", "ball_r") if n in j]
+    low = prep.world.world[:, ks, 1, 3].min(axis=1)
+    return float(np.percentile(low, 5))
+
+
+def retarget_prepared(
+    prep: Prepared, skeleton: Skeleton, options: MotionOptions, name: str
+) -> tuple[Clip, np.ndarray]:
+    """Rotations and root placement (root-motion form) → (clip, root path (T, 3))."""
+    world_rot = retarget_rotations(prep.world, prep.jmap, skeleton)
+    j = prep.jmap.joints
+    hips = 0.5 * (
+        prep.world.world[:, j["thigh_l"], :3, 3] + prep.world.world[:, j["thigh_r"], :3, 3]
+    )
+    ratio = bake.leg_length(skeleton) / max(prep.info.leg_length_m, 1e-9)
+    pelvis, path = bake.place_body(
+        world_rot, hips, source_ground(prep), ratio, skeleton, options.fps, "root-motion"
+    )
+    clip = bake.make_clip(name, options.fps, world_rot, pelvis, path, skeleton)
+    return clip, path
+
+
+def finish(clip: Clip, skeleton: Skeleton, options: MotionOptions) -> Clip:
+    """Loop, foot lock, fixed joints and in-place, in that order."""
+    if options.root not in bake.ROOT_MODES:
+        raise UsageError(f"--root {options.root!r}: use one of {', '.join(bake.ROOT_MODES)}")
+    clip = bake.make_loop(clip, skeleton, options.loop)
+    if options.foot_lock:
+        clip = contact.foot_lock(clip, skeleton)
+        if clip.loop:
+            clip = bake.close_loop(clip, skeleton, 0, clip.frame_count - 1)
+    fixed = bake.resolve_fixed(skeleton.names, tuple(options.fix_joints))
+    clip = bake.fix_joints(clip, skeleton, fixed)
+    if options.root == "in-place":
+        clip = to_in_place(clip, skeleton)
+    return clip
+
+
+def to_in_place(clip: Clip, skeleton: Skeleton) -> Clip:
+    """Drop the Root joint's path (Root back at rest); the pelvis keeps its sway."""
+    names = skeleton.names
+    trans = clip.translations.copy()
+    pel = names.index("pelvis")
+    if int(skeleton.parents[pel]) < 0:
+        # No separate root: remove the smoothed path from the pelvis itself.
+        xz = trans[:, pel][:, [0, 2]].astype(np.float64)
+        path = bake.moving_average(xz - xz[:1], round(clip.fps))
+        trans[:, pel, 0] -= path[:, 0]
+        trans[:, pel, 2] -= path[:, 1]
+    else:
+        trans[:, 0] = skeleton.rest_local[0, :3, 3]
+    return Clip(clip.name, clip.fps, clip.rotations, trans, clip.scales, clip.loop)
+
+
+def bvh_clip(path: str | Path, skeleton: Skeleton, options: MotionOptions | None = None) -> Clip:
+    """A BVH file retargeted onto `skeleton` and baked at `options.fps`."""
+    options = options or MotionOptions()
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"BVH file {path} does not exist")
+    prep = load_source(path, options)
+    clip, _ = retarget_prepared(prep, skeleton, options, options.name or path.stem)
+    return finish(clip, skeleton, options)
+
+
+def clips_from_options(
+    skeleton: Skeleton,
+    motion_paths: tuple[str | Path, ...] | list[str | Path] = (),
+    clip_names: str | tuple[str, ...] | list[str] | None = None,
+    options: MotionOptions | None = None,
+) -> tuple[Clip, ...]:
+    """Clips for `--motion PATH ...` and `--clips run,walk`: BVHs first, then built-ins.
+
+    With neither given, the paper's default: the built-in ``run``. Clip names stay unique
+    (a suffix is added on clashes).
+    """
+    from exporter.motion.procedural import BUILTIN_CLIPS, builtin_clip
+
+    options = options or MotionOptions()
+    if isinstance(clip_names, str):
+        clip_names = tuple(n.strip() for n in clip_names.split(",") if n.strip())
+    names = tuple(clip_names or ())
+    for n in names:
+        if n not in BUILTIN_CLIPS:
+            raise UsageError(f"--clips: unknown clip {n!r}; built-in clips are {', '.join(BUILTIN_CLIPS)}")
+    if not motion_paths and not names:
+        names = ("run",)
+    out: list[Clip] = []
+    used: set[str] = set()
+
+    def unique(clip: Clip) -> Clip:
+        base, k, name = clip.name, 2, clip.name
+        while name in used:
+            name, k = f"{base}_{k}", k + 1
+        used.add(name)
+        if name == clip.name:
+            return clip
+        return Clip(name, clip.fps, clip.rotations, clip.translations, clip.scales, clip.loop)
+
+    for p in motion_paths:
+        out.append(unique(bvh_clip(p, skeleton, options)))
+    for n in names:
+        out.append(unique(builtin_clip(n, skeleton, fps=options.fps, options=options)))
+    return tuple(out)

@@ -1,0 +1,234 @@
+"""Retargeting: source world bone directions onto the target rig's bone axes.
+
+Both skeletons are brought, bone by bone, into one canonical rest (a T-pose facing +Z: spine
+up, arms out along ±X, legs down, feet forward) by the smallest rotation of each bone's rest
+direction onto its canonical direction (the pelvis by a two-vector frame: up and left). With
+``Swing_s``/``Swing_t`` those rotations, the target bone's world rotation in a frame is
+
+    W_t(t) = C(t) · D_s(t) · Swing_s⁻¹ · Swing_t · R_t(rest)
+
+where ``D_s(t)`` is the source joint's world rotation relative to its own rest (it carries the
+twist) and ``C(t)`` is the small correction that puts the bone exactly on the source's actual
+bone direction (needed when source joints in between also rotate). So the target's world
+bone directions equal the source's whatever either rest pose is (T-pose, A-pose, the pose in
+a photo), and nothing depends on either side's local axis conventions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from exporter.body.skinning import forward_kinematics
+from exporter.character import Skeleton
+from exporter.motion.dialects import JointMap
+from exporter.motion.rotations import align_frames, min_rotation, unit
+
+SIDES = ("l", "r")
+FINGER_NAMES = ("thumb", "index", "middle", "ring", "pinky")
+
+
+def _tips() -> dict[str, str]:
+    t = {
+        "pelvis": "spine_01",
+        "spine_01": "spine_02",
+        "spine_02": "spine_03",
+        "spine_03": "neck_01",
+        "neck_01": "head",
+    }
+    for s in SIDES:
+        t.update(
+            {
+                f"clavicle_{s}": f"upperarm_{s}",
+                f"upperarm_{s}": f"lowerarm_{s}",
+                f"lowerarm_{s}": f"hand_{s}",
+                f"hand_{s}": f"middle_01_{s}",
+                f"thigh_{s}": f"calf_{s}",
+                f"calf_{s}": f"foot_{s}",
+                f"foot_{s}": f"ball_{s}",
+            }
+        )
+        for f in FINGER_NAMES:
+            t[f"{f}_01_{s}"] = f"{f}_02_{s}"
+            t[f"{f}_02_{s}"] = f"{f}_03_{s}"
+    return t
+
+
+TIPS = _tips()
+_FOOT_DIR = unit(np.array([0.0, -0.45, 1.0]))
+
+
+def canonical_direction(name: str) -> np.ndarray | None:
+    """Direction of a bone in the canonical T-pose (our axes), None for unknown joints."""
+    if name == "pelvis" or name.startswith(("spine", "neck")):
+        return np.array([0.0, 1.0, 0.0])
+    side = name[-2:]
+    sign = 1.0 if side == "_l" else -1.0 if side == "_r" else 0.0
+    if sign and name.startswith(("clavicle", "upperarm", "lowerarm", "hand", *FINGER_NAMES)):
+        return np.array([sign, 0.0, 0.0])
+    if sign and name.startswith(("thigh", "calf")):
+        return np.array([0.0, -1.0, 0.0])
+    if sign and name.startswith("foot"):
+        return _FOOT_DIR.copy()
+    return None
+
+
+@dataclass(frozen=True)
+class SourceWorld:
+    """A source motion in our world: metres, +Y up, facing +Z at the start."""
+
+    names: tuple[str, ...]
+    parents: np.ndarray
+    world: np.ndarray  # (T, J, 4, 4)
+    rest: np.ndarray  # (J, 4, 4) zero-rotation pose
+    end_sites: np.ndarray  # (J, 3) local End Site offsets in metres (NaN: none)
+
+
+@dataclass(frozen=True)
+class _Bone:
+    target: int  # target joint
+    source: int  # source joint driving it
+    tip_target: int  # target joint giving the bone direction (-1: none)
+    tip_source: int  # source joint at the tip (-1: use tip_offset in `source`'s frame)
+    tip_offset: np.ndarray  # (3,) local offset of the tip when tip_source == -1
+    align: np.ndarray  # (3, 3) Swing_s⁻¹ · Swing_t
+    has_tip: bool
+
+
+def _source_tip(src: SourceWorld, k: int, mapped_tip: int | None) -> tuple[int, np.ndarray]:
+    """(tip joint or -1, local offset): the mapped tip, else the first distinct descendant."""
+    if mapped_tip is not None:
+        return mapped_tip, np.zeros(3)
+    rest_pos = src.rest[:, :3, 3]
+    children = {i: [c for c in range(len(src.names)) if src.parents[c] == i] for i in (k,)}
+    j = k
+    while True:
+        kids = children.get(j)
+        if kids is None:
+            kids = [c for c in range(len(src.names)) if src.parents[c] == j]
+        if not kids:
+            end = src.end_sites[j]
+            if j == k and not np.isnan(end[0]) and np.linalg.norm(end) > 1e-6:
+                return -1, end
+            if j != k:
+                return j, np.zeros(3)
+            return -2, np.zeros(3)
+        j = kids[0]
+        if np.linalg.norm(rest_pos[j] - rest_pos[k]) > 1e-4:
+            return j, np.zeros(3)
+
+
+def _tip_positions(src_world: np.ndarray, bone: _Bone) -> np.ndarray:
+    if bone.tip_source >= 0:
+        return src_world[..., bone.tip_source, :3, 3]
+    m = src_world[..., bone.source, :, :]
+    return m[..., :3, :3] @ bone.tip_offset + m[..., :3, 3]
+
+
+def plan_bones(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> list[_Bone]:
+    """Per mapped target joint: its source joint, tips and rest alignment rotation."""
+    names = skeleton.names
+    tindex = {n: i for i, n in enumerate(names)}
+    trest = forward_kinematics(skeleton.parents, skeleton.rest_local)
+    tpos, trot = trest[:, :3, 3], trest[:, :3, :3]
+    spos, srot = src.rest[:, :3, 3], src.rest[:, :3, :3]
+    bones: dict[str, _Bone] = {}
+    for j, name in enumerate(names):
+        if name not in jmap.joints:
+            continue
+        k = jmap.joints[name]
+        # Target tip: the named tip if the rig has it, else its first child.
+        tc = TIPS.get(name)
+        tip_t = tindex.get(tc, -1) if tc else -1
+        if tip_t < 0:
+            kids = [c for c in range(len(names)) if skeleton.parents[c] == j]
+            tip_t = kids[0] if kids and canonical_direction(name) is not None else -1
+        # Source tip: the first mapped joint along the tip chain, else a descendant.
+        mapped = None
+        walk = tc
+        while walk:
+            if walk in jmap.joints:
+                mapped = jmap.joints[walk]
+                break
+            walk = TIPS.get(walk)
+        tip_s, off = _source_tip(src, k, mapped)
+        canon = canonical_direction(name)
+        has_tip = tip_t >= 0 and tip_s != -2 and canon is not None
+        if has_tip:
+            dt = tpos[tip_t] - tpos[j]
+            ds = (spos[tip_s] if tip_s >= 0 else srot[k] @ off + spos[k]) - spos[k]
+            has_tip = np.linalg.norm(dt) > 1e-6 and np.linalg.norm(ds) > 1e-9
+        if has_tip and name == "pelvis":
+            lat_t = tpos[tindex["thigh_l"]] - tpos[tindex["thigh_r"]]
+            lat_s = spos[jmap.joints["thigh_l"]] - spos[jmap.joints["thigh_r"]]
+            x, y = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+            swing_t = align_frames(dt, lat_t, y, x)
+            swing_s = align_frames(ds, lat_s, y, x)
+            align = swing_s.T @ swing_t
+        elif has_tip:
+            align = min_rotation(ds, canon).T @ min_rotation(dt, canon)
+        else:
+            parent = int(skeleton.parents[j])
+            pb = bones.get(names[parent]) if parent >= 0 else None
+            align = pb.align if pb is not None else np.eye(3)
+        bones[name] = _Bone(
+            target=j,
+            source=k,
+            tip_target=tip_t if has_tip else -1,
+            tip_source=tip_s if has_tip else -2,
+            tip_offset=off,
+            align=align,
+            has_tip=bool(has_tip),
+        )
+    return [bones[n] for n in names if n in bones]
+
+
+def retarget_rotations(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> np.ndarray:
+    """(T, J, 3, 3) target world joint rotations for every source frame."""
+    bones = plan_bones(src, jmap, skeleton)
+    trest = forward_kinematics(skeleton.parents, skeleton.rest_local)
+    trot = trest[:, :3, :3]
+    rest_local_rot = skeleton.rest_local[:, :3, :3]
+    t = src.world.shape[0]
+    n = len(skeleton.names)
+    world = np.empty((t, n, 3, 3))
+    by_target = {b.target: b for b in bones}
+    tindex = {nm: i for i, nm in enumerate(skeleton.names)}
+    srest = src.rest[:, :3, :3]
+    spos_rest = src.rest[:, :3, 3]
+    for j in range(n):
+        b = by_target.get(j)
+        p = int(skeleton.parents[j])
+        if b is None:
+            world[:, j] = rest_local_rot[j] if p < 0 else world[:, p] @ rest_local_rot[j]
+            continue
+        d = src.world[:, b.source, :3, :3] @ srest[b.source].T  # (T, 3, 3)
+        rot = d @ (b.align @ trot[j])
+        if b.has_tip:
+            rest_dir = (
+                spos_rest[b.tip_source]
+                if b.tip_source >= 0
+                else srest[b.source] @ b.tip_offset + spos_rest[b.source]
+            ) - spos_rest[b.source]
+            u = d @ rest_dir
+            v = _tip_positions(src.world, b) - src.world[:, b.source, :3, 3]
+            if skeleton.names[j] == "pelvis":
+                ls = src.world[:, jmap.joints["thigh_l"], :3, 3] - src.world[:, jmap.joints["thigh_r"], :3, 3]
+                lr = spos_rest[jmap.joints["thigh_l"]] - spos_rest[jmap.joints["thigh_r"]]
+                corr = align_frames(u, d @ lr, v, ls)
+            else:
+                corr = min_rotation(u, v)
+            rot = corr @ rot
+        world[:, j] = rot
+    del tindex
+    return world
+
+
+def local_rotations(world_rot: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """(T, J, 3, 3) parent-relative rotations from world rotations."""
+    local = world_rot.copy()
+    for j, p in enumerate(np.asarray(parents).tolist()):
+        if p >= 0:
+            local[:, j] = np.swapaxes(world_rot[:, p], -1, -2) @ world_rot[:, j]
+    return local
