@@ -1,0 +1,277 @@
+"""`build_surface`: warped front/back maps -> one closed, smoothed, decimated, skinned mesh.
+
+Steps (paper Sec. 4.1): per side, integrate the warped normals to depth with the warped
+template depth fixed on the silhouette rim (`integrate.py`); back-project both depth maps,
+two triangles per 2x2 pixel block, glued along the rim (`grid.py`); Taubin-smooth the
+stair-cased rim (`smooth.py`); decimate to the triangle budget (`decimate.py`); carry skin
+weights, part labels and sides to the final vertices (`skin.py`).
+
+Frames: the *front frame* is the front view's working image. The back view is either
+rendered through the same camera (farthest surface, `mirrored=False`) or through a camera
+behind the person whose image is the front frame flipped left-right (`mirrored=True`, the
+paper's mirrored mask): back pixel (x, y) is front pixel (W - x, y). Each side maps its own
+pixels to the world with its own `PhotoCamera`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage as ndi
+from scipy.spatial import cKDTree
+
+from exporter.character import PhotoCamera, Skin
+from exporter.errors import OperatingRangeError
+from exporter.surface.decimate import decimate
+from exporter.surface.grid import GridDomain, meshable_cells, stitch_grid
+from exporter.surface.integrate import integrate_depth
+from exporter.surface.skin import SkinLookup, merged_skin
+from exporter.surface.smooth import smooth_rim
+
+#: Holes in the silhouette smaller than this (working pixels) are filled as mask noise.
+MIN_HOLE_PX = 16
+
+
+@dataclass(frozen=True)
+class SideInput:
+    """What the warp hands over for one side (front or back), in that side's working image.
+
+    normals: (H, W, 3) unit normals N(x) in this side's camera frame (OpenGL axes), either
+    facing the camera or away from it. template_depth: (H, W) camera depth of the warped
+    template Z_template(f(x)); only its values on the silhouette rim are used when
+    integrating (Z_dS), NaN elsewhere is fine then. skin: per-pixel skin lookup.
+    labels: (H, W) int part label per pixel (optional). camera: this side's camera
+    (None: the camera given to `build_surface`). mirrored: this side's image is the front
+    image flipped left-right.
+    """
+
+    mask: np.ndarray
+    normals: np.ndarray
+    template_depth: np.ndarray
+    skin: SkinLookup
+    labels: np.ndarray | None = None
+    camera: PhotoCamera | None = None
+    mirrored: bool = False
+
+
+@dataclass(frozen=True)
+class SkinnedMesh:
+    """The reconstructed, skinned surface in world space (bind pose = the photo's pose)."""
+
+    points: np.ndarray  # (V, 3) float32 world
+    faces: np.ndarray  # (F, 3) int32, counter-clockwise seen from outside
+    normals: np.ndarray  # (V, 3) float32 unit
+    skin: Skin
+    part_labels: np.ndarray  # (V,) int16, -1 when no labels were given
+    face_side: np.ndarray  # (F,) int8, 0 front, 1 back
+    vertex_side: np.ndarray  # (V,) int8, 0 front, 1 back, 2 silhouette rim
+    pixel: np.ndarray  # (V, 2) float32 working-image coordinate in the vertex's side view
+    front_depth: np.ndarray  # (H, W) float32 integrated camera depth, front image, NaN outside
+    back_depth: np.ndarray  # (H, W) float32 integrated camera depth, back image, NaN outside
+    domain: np.ndarray  # (H, W) bool meshed pixels, front frame
+
+    def side_pixels(self, side: int, front_camera: PhotoCamera, back_camera: PhotoCamera):
+        """(V, 2) coordinates of every vertex projected into the front (0) or back (1) view."""
+        cam = front_camera if side == 0 else back_camera
+        return cam.project(self.points.astype(np.float64)).astype(np.float32)
+
+
+def _to_front(a: np.ndarray, mirrored: bool) -> np.ndarray:
+    return a[:, ::-1] if mirrored else a
+
+
+def _nearest_fill(values: np.ndarray, valid: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """Copy `values` into the `where` pixels lacking `valid` data from the nearest valid one."""
+    need = where & ~valid
+    if not need.any():
+        return values
+    if not valid.any():
+        raise OperatingRangeError("a warped map has no valid pixel inside the silhouette")
+    _, (ri, ci) = ndi.distance_transform_edt(~valid, return_indices=True)
+    out = values.copy()
+    out[need] = values[ri[need], ci[need]]
+    return out
+
+
+def _side_depth(
+    side: SideInput, camera: PhotoCamera, dom: GridDomain, integrate: bool
+) -> np.ndarray:
+    """Camera depth of one side over the domain, in that side's own image."""
+    pixels = _to_front(dom.pixels, side.mirrored)
+    rim = _to_front(dom.rim, side.mirrored)
+    n = np.asarray(side.normals, np.float64)
+    length = np.linalg.norm(n, axis=-1)
+    good = np.isfinite(length) & (length > 0.5)
+    n = _nearest_fill(
+        np.where(good[..., None], n / np.where(good, length, 1)[..., None], 0), good, pixels
+    )
+    zt = np.asarray(side.template_depth, np.float64)
+    zgood = np.isfinite(zt) & (zt > 0)
+    if not integrate:
+        return np.where(pixels, _nearest_fill(zt, zgood, pixels), np.nan)
+    zb = _nearest_fill(zt, zgood, rim)
+    return integrate_depth(pixels, rim, n, zb, camera.focal_px, camera.principal)
+
+
+def build_surface(
+    front: SideInput,
+    back: SideInput,
+    camera: PhotoCamera,
+    triangles: int = 20_000,
+    max_influences: int = 4,
+    integrate: bool = True,
+    rim_iterations: int = 10,
+    band_rings: int = 3,
+) -> SkinnedMesh:
+    """The closed skinned mesh from the warped front and back maps (see module docstring).
+
+    `camera` is the front working camera. `integrate=False` uses the warped template depth
+    directly (the paper's flatter baseline, for comparison only).
+    """
+    if triangles < 100:
+        raise ValueError("triangles must be at least 100")
+    cam_f = front.camera or camera
+    cam_b = back.camera or camera
+    mask = np.asarray(front.mask, bool) & _to_front(np.asarray(back.mask, bool), back.mirrored)
+    if not mask.any():
+        raise OperatingRangeError("the front and back silhouettes do not overlap")
+    holes = ndi.binary_fill_holes(mask) & ~mask
+    lab, n_holes = ndi.label(holes)
+    if n_holes:
+        small = np.bincount(lab.ravel())[1:] < MIN_HOLE_PX
+        mask = mask | np.isin(lab, np.flatnonzero(small) + 1)
+    dom = meshable_cells(mask)
+
+    z_front = _side_depth(front, cam_f, dom, integrate)
+    z_back = _side_depth(back, cam_b, dom, integrate)
+
+    g = stitch_grid(dom)
+    w = mask.shape[1]
+    rows, cols = g.rows, g.cols
+    xy_front = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
+    xy_back = xy_front.copy()
+    bcols = (w - 1 - cols) if back.mirrored else cols
+    xy_back[:, 0] = bcols + 0.5
+    zf_front_frame = z_front[rows, cols]
+    zb = z_back[rows, bcols]
+    pf = cam_f.unproject(xy_front, zf_front_frame)
+    pb = cam_b.unproject(xy_back, zb)
+    side = g.vertex_side
+    points = np.where((side == 1)[:, None], pb, pf)
+    rim_v = side == 2
+    points[rim_v] = 0.5 * (pf[rim_v] + pb[rim_v])
+    # Where the integrated front passes behind the back, meet in the middle.
+    fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
+    inner = fid != bid
+    fi, bi = fid[inner], bid[inner]
+    cross = cam_f.depth(points[fi]) > cam_f.depth(points[bi])
+    if cross.any():
+        mid = 0.5 * (points[fi[cross]] + points[bi[cross]])
+        points[fi[cross]] = mid
+        points[bi[cross]] = mid
+
+    front_faces = g.faces[g.face_side == 0]
+    points = smooth_rim(points, g.faces, front_faces, rim_v, rim_iterations, band_rings)
+
+    faces = g.faces
+    # Orientation: outward normals give positive volume.
+    if _signed_volume(points, faces) < 0:
+        faces = faces[:, ::-1]
+
+    # Per dense-vertex attributes.
+    is_back = side == 1
+    si_f, sw_f = front.skin(xy_front[~is_back])
+    si_b, sw_b = back.skin(xy_back[is_back])
+    kin = max(si_f.shape[1], si_b.shape[1])
+    s_idx = np.zeros((len(points), kin), np.int64)
+    s_w = np.zeros((len(points), kin), np.float64)
+    s_idx[~is_back, : si_f.shape[1]] = si_f
+    s_w[~is_back, : sw_f.shape[1]] = sw_f
+    s_idx[is_back, : si_b.shape[1]] = si_b
+    s_w[is_back, : sw_b.shape[1]] = sw_b
+    labels = np.full(len(points), -1, np.int16)
+    if front.labels is not None:
+        labels[~is_back] = np.asarray(front.labels)[rows[~is_back], cols[~is_back]]
+    if back.labels is not None:
+        labels[is_back] = np.asarray(back.labels)[rows[is_back], bcols[is_back]]
+
+    p_out, f_out, vmap = decimate(points, faces, triangles)
+    f_out, p_out, vmap = _drop_unused(f_out, p_out, vmap)
+    n_out = len(p_out)
+    skin = merged_skin(s_idx, s_w, vmap, n_out, max_influences)
+
+    # Representative input vertex per output vertex: the nearest one.
+    dist = np.linalg.norm(points - p_out[vmap], axis=1)
+    order = np.lexsort((dist, vmap))
+    first = np.ones(len(order), bool)
+    first[1:] = vmap[order][1:] != vmap[order][:-1]
+    rep = np.empty(n_out, np.int64)
+    rep[vmap[order][first]] = order[first]
+    out_labels = labels[rep]
+
+    has_rim = np.bincount(vmap, weights=rim_v.astype(float), minlength=n_out) > 0
+    back_frac = np.bincount(vmap, weights=is_back.astype(float), minlength=n_out)
+    back_frac /= np.maximum(np.bincount(vmap, minlength=n_out), 1)
+    v_side = np.where(has_rim, 2, np.where(back_frac > 0.5, 1, 0)).astype(np.int8)
+    score = np.select([v_side == 0, v_side == 1], [-1, 1], 0)[f_out].sum(1)
+    fn = _face_normals(p_out, f_out)
+    view = _face_centers(p_out, f_out) - cam_f.world_from_camera[:3, 3]
+    faces_cam = np.einsum("ij,ij->i", fn, view) < 0
+    face_side = np.where(score > 0, 1, np.where(score < 0, 0, np.where(faces_cam, 0, 1)))
+
+    pix = cam_f.project(p_out)
+    pix_b = cam_b.project(p_out)
+    pix[v_side == 1] = pix_b[v_side == 1]
+
+    return SkinnedMesh(
+        points=p_out.astype(np.float32),
+        faces=f_out.astype(np.int32),
+        normals=vertex_normals(p_out, f_out).astype(np.float32),
+        skin=skin,
+        part_labels=out_labels,
+        face_side=face_side.astype(np.int8),
+        vertex_side=v_side,
+        pixel=pix.astype(np.float32),
+        front_depth=z_front.astype(np.float32),
+        back_depth=z_back.astype(np.float32),
+        domain=dom.pixels,
+    )
+
+
+def _signed_volume(points: np.ndarray, faces: np.ndarray) -> float:
+    a, b, c = (points[faces[:, k]] for k in range(3))
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def _face_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Area-weighted (unnormalised) face normals."""
+    a, b, c = (points[faces[:, k]] for k in range(3))
+    return np.cross(b - a, c - a)
+
+
+def _face_centers(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    return points[faces].mean(1)
+
+
+def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Unit vertex normals: area-weighted mean of the incident face normals."""
+    fn = _face_normals(points, faces)
+    vn = np.zeros_like(points, dtype=np.float64)
+    for k in range(3):
+        np.add.at(vn, faces[:, k], fn)
+    length = np.linalg.norm(vn, axis=1, keepdims=True)
+    return vn / np.where(length > 0, length, 1.0)
+
+
+def _drop_unused(faces: np.ndarray, points: np.ndarray, vmap: np.ndarray):
+    """Drop vertices no face uses; their input vertices move to the nearest used vertex."""
+    used = np.zeros(len(points), bool)
+    used[faces.ravel()] = True
+    if used.all():
+        return faces, points, vmap
+    remap = np.empty(len(points), np.int64)
+    remap[used] = np.arange(int(used.sum()))
+    _, nn = cKDTree(points[used]).query(points[~used])
+    remap[~used] = nn
+    return remap[faces].astype(np.int32), points[used], remap[vmap]

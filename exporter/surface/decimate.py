@@ -1,0 +1,80 @@
+"""Quadric decimation to a triangle budget (fast-simplification) with a vertex map.
+
+fast-simplification reports its edge collapses; following them gives, for every input
+vertex, the output vertex it was merged into, which is what carries per-vertex attributes
+(skin weights, labels, sides) across the decimation.
+
+Two details matter for our stitched grids. The decimator sweeps the triangles in array
+order and stops when the budget is met, so a front-then-back face array comes out with a
+coarse front and a fine back; a fixed seeded permutation of the faces removes that bias
+(deterministic). And it can, rarely, leave a pair of coincident opposite triangles (a fin);
+such pairs are removed, and if the result is still not a closed 2-manifold in its edges the
+decimation is retried less aggressively.
+"""
+
+from __future__ import annotations
+
+import fast_simplification
+import numpy as np
+
+#: Decimation aggressiveness tried in order (fast-simplification's `agg`).
+AGGRESSIVENESS = (5.0, 3.0, 1.0)
+
+
+def collapse_map(n_vertices: int, collapses: np.ndarray) -> np.ndarray:
+    """Root vertex (V,) of each input vertex after the collapses ``[keep, removed]``."""
+    root = np.arange(n_vertices, dtype=np.int64)
+    if len(collapses):
+        root[collapses[:, 1]] = collapses[:, 0]
+    for _ in range(64):  # pointer jumping: chains halve each round
+        nxt = root[root]
+        if np.array_equal(nxt, root):
+            break
+        root = nxt
+    return root
+
+
+def edge_use_counts(faces: np.ndarray) -> np.ndarray:
+    """How many faces use each distinct undirected edge."""
+    f = np.asarray(faces, np.int64)
+    a = f[:, [0, 1, 2]].ravel()
+    b = f[:, [1, 2, 0]].ravel()
+    n = int(f.max()) + 1
+    _, count = np.unique(np.minimum(a, b) * n + np.maximum(a, b), return_counts=True)
+    return count
+
+
+def remove_fins(faces: np.ndarray) -> np.ndarray:
+    """Drop faces with repeated vertices and every pair of faces on the same vertex triple."""
+    f = np.asarray(faces)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
+    key = np.sort(f, axis=1)
+    _, inv, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return f[count[inv.ravel()] == 1]
+
+
+def decimate(
+    points: np.ndarray, faces: np.ndarray, triangles: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Decimate to at most `triangles` faces; returns (points, faces int32, vertex_map (V_in,)).
+
+    `vertex_map[i]` is the output vertex input vertex i was merged into. Meshes already
+    within the budget come back unchanged with the identity map.
+    """
+    if len(faces) <= triangles:
+        return points.copy(), faces.astype(np.int32), np.arange(len(points))
+    perm = np.random.default_rng(0).permutation(len(faces))
+    f_in = np.ascontiguousarray(np.asarray(faces, np.int32)[perm])
+    p_in = np.asarray(points, np.float64)
+    for agg in AGGRESSIVENESS:
+        p_out, f_out, coll = fast_simplification.simplify(
+            p_in, f_in, target_count=int(triangles), agg=agg, return_collapses=True
+        )
+        root = collapse_map(len(points), np.asarray(coll, np.int64).reshape(-1, 2))
+        alive = np.unique(root)
+        if len(alive) != len(p_out):
+            raise RuntimeError("fast-simplification vertex bookkeeping changed; cannot map")
+        f_out = remove_fins(f_out)
+        if len(f_out) and np.all(edge_use_counts(f_out) == 2):
+            return p_out, f_out.astype(np.int32), np.searchsorted(alive, root)
+    raise RuntimeError("decimation did not give a closed mesh at any aggressiveness")

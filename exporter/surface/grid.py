@@ -1,0 +1,143 @@
+"""Pixel grid -> closed triangle mesh: meshable domain, front/back grids, stitching.
+
+A 2x2 block of domain pixels (a *cell*) gives two triangles. The front grid uses every pixel
+of the kept cells; the back grid uses the same cells with reversed winding; the two share the
+pixels on the domain's rim (pixels with fewer than four incident cells), which closes the
+surface along the silhouette. For that union to be a closed 2-manifold the cell set must be:
+one edge-connected component, free of "bow-tie" pixels (two cells touching only at a corner),
+and with no interior edge whose two ends are both rim pixels (a strip one cell wide would be
+glued front-to-back). `meshable_cells` removes the few cells that break these rules.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage as ndi
+
+from exporter.errors import OperatingRangeError
+
+
+@dataclass(frozen=True)
+class GridDomain:
+    """The meshable part of a silhouette: cells, their pixels and the rim pixels."""
+
+    cells: np.ndarray  # (H-1, W-1) bool, cell (i, j) has corners (i..i+1, j..j+1)
+    pixels: np.ndarray  # (H, W) bool, corners of kept cells
+    rim: np.ndarray  # (H, W) bool, pixels with 1..3 incident cells
+
+
+def _incident(cells: np.ndarray) -> np.ndarray:
+    """(H, W, 4) incident cells of each pixel: up-left, up-right, down-left, down-right."""
+    p = np.pad(cells, 1)
+    return np.stack([p[:-1, :-1], p[:-1, 1:], p[1:, :-1], p[1:, 1:]], axis=-1)
+
+
+def _largest_component(cells: np.ndarray) -> np.ndarray:
+    lab, n = ndi.label(cells)  # 4-connectivity: cells sharing an edge
+    if n <= 1:
+        return cells
+    sizes = np.bincount(lab.ravel())
+    sizes[0] = 0
+    return lab == int(np.argmax(sizes))
+
+
+def meshable_cells(mask: np.ndarray, max_rounds: int = 50) -> GridDomain:
+    """The largest closed-manifold-meshable cell set inside `mask` (H, W) bool."""
+    m = np.asarray(mask, bool)
+    cells = m[:-1, :-1] & m[:-1, 1:] & m[1:, :-1] & m[1:, 1:]
+    for _ in range(max_rounds):
+        cells = _largest_component(cells)
+        if not cells.any():
+            break
+        inc = _incident(cells)
+        ul, ur, dl, dr = (inc[..., k] for k in range(4))
+        drop = np.zeros((cells.shape[0] + 1, cells.shape[1] + 1, 4), bool)
+        # Bow-ties: drop the down-right (or down-left) cell of the diagonal pair.
+        drop[..., 3] |= ul & dr & ~ur & ~dl
+        drop[..., 2] |= ur & dl & ~ul & ~dr
+        count = inc.sum(-1)
+        rim = (count > 0) & (count < 4)
+        # Interior horizontal edge (i, j)-(i, j+1) with both ends on the rim: cells above
+        # (i-1, j) and below (i, j) both exist. Drop the one below.
+        h_bad = rim[:, :-1] & rim[:, 1:] & ur[:, :-1] & dr[:, :-1]
+        # Interior vertical edge (i, j)-(i+1, j): cells left (i, j-1), right (i, j).
+        v_bad = rim[:-1, :] & rim[1:, :] & dl[:-1, :] & dr[:-1, :]
+        drop[:, :-1, 3] |= h_bad
+        drop[:-1, :, 3] |= v_bad
+        # Cells with all four corners on the rim.
+        all_rim = rim[:-1, :-1] & rim[:-1, 1:] & rim[1:, :-1] & rim[1:, 1:] & cells
+        kill = all_rim.copy()
+        kill |= drop[1:, 1:, 0] | drop[1:, :-1, 1] | drop[:-1, 1:, 2] | drop[:-1, :-1, 3]
+        kill &= cells
+        if not kill.any():
+            break
+        cells = cells & ~kill
+    if cells.sum() < 4:
+        raise OperatingRangeError(
+            "the silhouette is too small or too thin to mesh at the working resolution; "
+            "check the mask or raise the working resolution"
+        )
+    count = _incident(cells).sum(-1)
+    return GridDomain(cells=cells, pixels=count > 0, rim=(count > 0) & (count < 4))
+
+
+def grid_faces(domain: GridDomain, vid: np.ndarray) -> np.ndarray:
+    """Two triangles per kept cell, vertex ids from `vid` (H, W); one winding for all.
+
+    The diagonal of each cell is chosen so that it has at least one non-rim end (required
+    for the stitched front/back union to stay manifold).
+    """
+    i, j = np.nonzero(domain.cells)
+    tl, tr = vid[i, j], vid[i, j + 1]
+    bl, br = vid[i + 1, j], vid[i + 1, j + 1]
+    rim = domain.rim
+    flip = rim[i, j] & rim[i + 1, j + 1]
+    a = np.stack([tl, bl, br], 1)
+    b = np.stack([tl, br, tr], 1)
+    a[flip] = np.stack([tl, bl, tr], 1)[flip]
+    b[flip] = np.stack([tr, bl, br], 1)[flip]
+    return np.concatenate([a, b]).astype(np.int64)
+
+
+@dataclass(frozen=True)
+class StitchedGrid:
+    """Topology of the closed front+back grid mesh over a `GridDomain`."""
+
+    faces: np.ndarray  # (F, 3) int64, front faces then back faces
+    face_side: np.ndarray  # (F,) int8, 0 front, 1 back
+    front_id: np.ndarray  # (H, W) int64 vertex id of each pixel's front vertex, -1 outside
+    back_id: np.ndarray  # (H, W) int64 vertex id of the back vertex (= front id on the rim)
+    vertex_side: np.ndarray  # (V,) int8: 0 front, 1 back, 2 rim (shared)
+    rows: np.ndarray  # (V,) int64 pixel row of each vertex (front frame)
+    cols: np.ndarray  # (V,) int64 pixel column of each vertex (front frame)
+
+
+def stitch_grid(domain: GridDomain) -> StitchedGrid:
+    """Closed mesh topology: front grid + reversed back grid sharing the rim vertices."""
+    h, w = domain.pixels.shape
+    front_id = np.full((h, w), -1, np.int64)
+    n_front = int(domain.pixels.sum())
+    front_id[domain.pixels] = np.arange(n_front)
+    back_only = domain.pixels & ~domain.rim
+    back_id = front_id.copy()
+    back_id[back_only] = n_front + np.arange(int(back_only.sum()))
+    f_front = grid_faces(domain, front_id)
+    f_back = grid_faces(domain, back_id)[:, ::-1]
+    faces = np.concatenate([f_front, f_back])
+    side = np.concatenate([np.zeros(len(f_front), np.int8), np.ones(len(f_back), np.int8)])
+    fr, fc = np.nonzero(domain.pixels)
+    br, bc = np.nonzero(back_only)
+    vside = np.zeros(n_front + len(br), np.int8)
+    vside[n_front:] = 1
+    vside[front_id[domain.rim]] = 2
+    return StitchedGrid(
+        faces=np.ascontiguousarray(faces),
+        face_side=side,
+        front_id=front_id,
+        back_id=back_id,
+        vertex_side=vside,
+        rows=np.concatenate([fr, br]),
+        cols=np.concatenate([fc, bc]),
+    )

@@ -1,0 +1,162 @@
+"""Normal integration: warped normals + boundary depth -> depth map (paper Sec. 4.1, Basri et al.).
+
+The camera is a perspective pinhole, so we integrate the logarithm of the camera depth, for
+which the perspective normal equations are exactly linear. A camera point seen at pixel
+(x, y) with depth d is ``P = d * (u, v, -1)`` with ``u = (x - cx) / f`` and
+``v = -(y - cy) / f`` (OpenGL camera axes). Tangency of ``dP/dx`` and ``dP/dy`` to the normal
+``n = (n1, n2, n3)`` gives, with ``D = n1 u + n2 v - n3``::
+
+    d(log d)/dx = -n1 / (f D)        d(log d)/dy = n2 / (f D)
+
+These hold for either orientation of ``n`` (the sign cancels), so front views (normals towards
+the camera) and back views rendered with the same camera (normals away) both work. ``D`` goes
+to zero at grazing normals on the silhouette; it is clamped, which bounds the slope.
+
+The depth is the least-squares solution of ``g[j] - g[i] = q_ij`` over every 4-neighbour
+pixel pair of the domain (``q_ij`` from the pair's mean normal, see `edge_log_depth_steps`),
+with ``g = log Z_dS`` fixed (Dirichlet) on the domain's boundary pixels: a sparse SPD (graph
+Laplacian) system in the interior pixels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from exporter.errors import OperatingRangeError
+
+#: Smallest |D| (roughly cos of the largest angle between normal and view ray) used in the
+#: slope; 0.05 is 87 degrees. Grazing normals on the silhouette are steeper than that.
+GRAZING_EPS = 0.05
+
+
+def _facing_sign(normals: np.ndarray, u: np.ndarray, v: np.ndarray, domain: np.ndarray) -> float:
+    d = normals[..., 0] * u[None, :] + normals[..., 1] * v[:, None] - normals[..., 2]
+    return -1.0 if np.nanmedian(d[domain]) < 0 else 1.0  # normals towards the camera: D < 0
+
+
+def _slope(n: np.ndarray, u: np.ndarray, v: np.ndarray, f: float, s: float, eps: float):
+    """(d log d/dx, d log d/dy) for normals n (..., 3) on view rays (u, v)."""
+    d = n[..., 0] * u + n[..., 1] * v - n[..., 2]
+    dc = s * np.maximum(s * d, eps)
+    return -n[..., 0] / (f * dc), n[..., 1] / (f * dc)
+
+
+def _rays(h: int, w: int, focal_px: float, principal: tuple[float, float]):
+    u = ((np.arange(w, dtype=np.float64) + 0.5) - principal[0]) / focal_px
+    v = -((np.arange(h, dtype=np.float64) + 0.5) - principal[1]) / focal_px
+    return u, v
+
+
+def log_depth_gradients(
+    normals: np.ndarray,
+    focal_px: float,
+    principal: tuple[float, float],
+    domain: np.ndarray | None = None,
+    eps: float = GRAZING_EPS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel (d log d/dx, d log d/dy) in 1/pixel from camera-space normals (H, W, 3).
+
+    The facing of the normals (towards or away from the camera) is the majority sign of D
+    over `domain` (default: pixels with a non-zero normal).
+    """
+    h, w = normals.shape[:2]
+    n = normals.astype(np.float64)
+    u, v = _rays(h, w, focal_px, principal)
+    if domain is None:
+        domain = np.any(n != 0, axis=-1)
+    s = _facing_sign(n, u, v, domain)
+    return _slope(n, u[None, :], v[:, None], focal_px, s, eps)
+
+
+def edge_log_depth_steps(
+    normals: np.ndarray,
+    focal_px: float,
+    principal: tuple[float, float],
+    domain: np.ndarray,
+    eps: float = GRAZING_EPS,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Log-depth differences across horizontal (H, W-1) and vertical (H-1, W) pixel edges.
+
+    Each edge uses the normalised mean of its two pixel normals on the ray through the edge
+    midpoint. For a circular arc between the pixels this is exact (the chord's slope is the
+    tangent of the mean angle), which matters at the silhouette where the slope of single
+    pixels diverges while the mean normal of a pixel pair stays well away from grazing.
+    """
+    h, w = normals.shape[:2]
+    n = normals.astype(np.float64)
+    u, v = _rays(h, w, focal_px, principal)
+    s = _facing_sign(n, u, v, domain)
+    nh = n[:, :-1] + n[:, 1:]
+    nh /= np.maximum(np.linalg.norm(nh, axis=-1, keepdims=True), 1e-12)
+    uh = 0.5 * (u[:-1] + u[1:])
+    qx, _ = _slope(nh, uh[None, :], v[:, None], focal_px, s, eps)
+    nv = n[:-1, :] + n[1:, :]
+    nv /= np.maximum(np.linalg.norm(nv, axis=-1, keepdims=True), 1e-12)
+    vv = 0.5 * (v[:-1] + v[1:])
+    _, qy = _slope(nv, u[None, :], vv[:, None], focal_px, s, eps)
+    return qx, qy
+
+
+def integrate_depth(
+    domain: np.ndarray,
+    boundary: np.ndarray,
+    normals: np.ndarray,
+    boundary_depth: np.ndarray,
+    focal_px: float,
+    principal: tuple[float, float],
+    eps: float = GRAZING_EPS,
+) -> np.ndarray:
+    """Camera depth (H, W) float64 over `domain` (NaN outside) from normals and boundary depth.
+
+    `domain` (H, W) bool: the pixels to solve; `boundary` (H, W) bool, a subset of `domain`:
+    pixels whose depth is fixed to `boundary_depth` (camera depth, > 0). `normals` (H, W, 3)
+    are unit camera-space normals of this view (OpenGL axes).
+    """
+    if not np.any(boundary & domain):
+        raise OperatingRangeError("the silhouette has no boundary pixels to anchor the depth")
+    bd = boundary_depth[boundary & domain]
+    if not np.all(np.isfinite(bd)) or np.any(bd <= 0):
+        raise ValueError("boundary_depth must be finite and positive on every boundary pixel")
+    qx, qy = edge_log_depth_steps(normals, focal_px, principal, domain, eps)
+    h, w = domain.shape
+    idx = np.full((h, w), -1, dtype=np.int64)
+    n_all = int(domain.sum())
+    idx[domain] = np.arange(n_all)
+
+    # Edges between 4-neighbours inside the domain, with their target differences.
+    hz = domain[:, :-1] & domain[:, 1:]
+    vt = domain[:-1, :] & domain[1:, :]
+    i0 = np.concatenate([idx[:, :-1][hz], idx[:-1, :][vt]])
+    i1 = np.concatenate([idx[:, 1:][hz], idx[1:, :][vt]])
+    q = np.concatenate([qx[hz], qy[vt]])
+    if not np.all(np.isfinite(q)):
+        raise ValueError("normals must be finite inside the domain (fill holes first)")
+
+    fixed = boundary[domain]
+    g = np.empty(n_all)
+    g[fixed] = np.log(bd.astype(np.float64))
+    free = ~fixed
+    n_free = int(free.sum())
+    if n_free:
+        col = np.full(n_all, -1, dtype=np.int64)
+        col[free] = np.arange(n_free)
+        e = np.arange(q.size)
+        # A g = q with rows +1 at i1 and -1 at i0; split free / fixed columns.
+        a = sp.csr_matrix(
+            (
+                np.concatenate([np.ones(q.size), -np.ones(q.size)]),
+                (np.concatenate([e, e]), np.concatenate([i1, i0])),
+            ),
+            shape=(q.size, n_all),
+        )
+        a_free = a[:, np.flatnonzero(free)]
+        a_fix = a[:, np.flatnonzero(fixed)]
+        rhs_edges = q - a_fix @ g[fixed]
+        lap = (a_free.T @ a_free).tocsc()
+        rhs = a_free.T @ rhs_edges
+        g[free] = spla.spsolve(lap, rhs, permc_spec="MMD_AT_PLUS_A")
+    out = np.full((h, w), np.nan)
+    out[domain] = np.exp(g)
+    return out

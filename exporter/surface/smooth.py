@@ -1,0 +1,103 @@
+"""Taubin (lambda/mu) smoothing of the jagged silhouette rim and a band around it.
+
+A binary silhouette gives a stair-cased rim. We smooth it in 3D (paper, end of Sec. 4.2):
+first the rim loops on their own (each rim vertex averaged with its two rim neighbours, so
+the rim stays a curve and does not sink into the front or back), then the vertices of a few
+rings next to the rim with the whole mesh's neighbours while the rim is held. Taubin's
+alternating positive/negative steps remove the stairs without shrinking the silhouette.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+
+TAUBIN_LAMBDA = 0.5
+TAUBIN_MU = -0.53
+
+
+def adjacency(edges: np.ndarray, n: int) -> sp.csr_matrix:
+    """Symmetric 0/1 vertex adjacency (n, n) from edges (E, 2)."""
+    i = np.concatenate([edges[:, 0], edges[:, 1]])
+    j = np.concatenate([edges[:, 1], edges[:, 0]])
+    a = sp.csr_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    a.sum_duplicates()
+    a.data[:] = 1.0
+    return a
+
+
+def _umbrella(edges: np.ndarray, n: int) -> sp.csr_matrix:
+    """Row-normalised adjacency (mean of neighbours) from undirected edges (E, 2)."""
+    a = adjacency(edges, n)
+    deg = np.asarray(a.sum(1)).ravel()
+    deg[deg == 0] = 1.0
+    return sp.diags(1.0 / deg) @ a
+
+
+def taubin(
+    points: np.ndarray,
+    edges: np.ndarray,
+    movable: np.ndarray,
+    iterations: int,
+    lam: float = TAUBIN_LAMBDA,
+    mu: float = TAUBIN_MU,
+) -> np.ndarray:
+    """Taubin-smooth the `movable` (V,) bool vertices over `edges`; others stay put."""
+    p = points.astype(np.float64, copy=True)
+    if iterations <= 0 or not movable.any():
+        return p
+    avg = _umbrella(edges, len(p))
+    sel = np.flatnonzero(movable)
+    avg_sel = avg[sel]
+    for _ in range(iterations):
+        for f in (lam, mu):
+            p[sel] += f * (avg_sel @ p - p[sel])
+    return p
+
+
+def _edge_keys(faces: np.ndarray) -> tuple[np.ndarray, int]:
+    f = np.asarray(faces, np.int64)
+    a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    b = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    n = int(f.max()) + 1
+    return np.minimum(a, b) * n + np.maximum(a, b), n
+
+
+def mesh_edges(faces: np.ndarray) -> np.ndarray:
+    """Unique undirected edges (E, 2) of a triangle mesh."""
+    keys, n = _edge_keys(faces)
+    u = np.unique(keys)
+    return np.stack([u // n, u % n], 1)
+
+
+def boundary_edges(faces: np.ndarray) -> np.ndarray:
+    """Edges (E, 2) used by exactly one face of an open mesh."""
+    keys, n = _edge_keys(faces)
+    u, count = np.unique(keys, return_counts=True)
+    u = u[count == 1]
+    return np.stack([u // n, u % n], 1)
+
+
+def smooth_rim(
+    points: np.ndarray,
+    faces: np.ndarray,
+    front_faces: np.ndarray,
+    rim: np.ndarray,
+    rim_iterations: int = 10,
+    band_rings: int = 3,
+    band_iterations: int = 5,
+) -> np.ndarray:
+    """Smooth the rim curve, then a `band_rings`-ring band next to it, of a stitched mesh.
+
+    `front_faces` are the faces of the open front grid, whose boundary edges are the rim
+    loops; `rim` (V,) bool marks the rim vertices.
+    """
+    p = taubin(points, boundary_edges(front_faces), rim, rim_iterations)
+    if band_rings <= 0:
+        return p
+    edges = mesh_edges(faces)
+    adj = adjacency(edges, len(p))
+    band = rim.copy()
+    for _ in range(band_rings):
+        band = band | (adj @ band.astype(np.float64) > 0)
+    return taubin(p, edges, band & ~rim, band_iterations)
