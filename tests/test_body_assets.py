@@ -54,6 +54,10 @@ def test_stale_or_broken_cache_is_ignored(parsed, tmp_path, monkeypatch):
     path.write_bytes(b"not an npz")
     assert assets._load(path) is None
     assets._save(parsed, path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])  # truncated (e.g. disk full)
+    assert assets._load(path) is None
+    assets._save(parsed, path)
     monkeypatch.setattr(assets, "FORMAT_VERSION", assets.FORMAT_VERSION + 1)
     assert assets._load(path) is None  # another format version: re-parse
 
@@ -62,3 +66,22 @@ def test_cache_dir_default(monkeypatch, tmp_path):
     monkeypatch.delenv("WAKEUP_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert assets.cache_dir() == tmp_path / "wakeup"
+
+
+def test_unwritable_cache_is_not_an_error(parsed, tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where the cache folder should be")
+    monkeypatch.setenv("WAKEUP_CACHE_DIR", str(blocker / "sub"))
+    monkeypatch.setattr(assets, "parse_assets", lambda: parsed)
+    assert assets.load_assets() is parsed
+    assert blocker.read_text().startswith("a file")
+
+
+def test_second_load_uses_cache(parsed, tmp_path, monkeypatch):
+    monkeypatch.setenv("WAKEUP_CACHE_DIR", str(tmp_path))
+    calls = []
+    monkeypatch.setattr(assets, "parse_assets", lambda: calls.append(1) or parsed)
+    assets.load_assets()
+    assert assets.cache_path().is_file() and calls == [1]
+    again = assets.load_assets()
+    assert calls == [1] and again.bone_names == parsed.bone_names

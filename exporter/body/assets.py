@@ -23,6 +23,7 @@ import importlib.util
 import json
 import os
 import tempfile
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -314,7 +315,7 @@ def _load(path: Path) -> TemplateAssets | None:
             fields = {k: z[k] for k in _ARRAY_FIELDS}
             names = tuple(str(s) for s in z["bone_names"])
             targets = tuple(str(s) for s in z["target_names"])
-    except (OSError, KeyError, ValueError, EOFError):
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
         return None
     return TemplateAssets(anny_version=meta[0], bone_names=names, target_names=targets, **fields)
 
