@@ -114,6 +114,9 @@ def build_stage(
 
     if character.camera is not None:
         define_camera(stage, CAMERA, character.camera, conv)
+    # variant opinions (over "Body") would otherwise put Body first in the composed order
+    spec = stage.GetRootLayer().GetPrimAtPath(ROOT)
+    spec.nameChildrenOrder = [c.name for c in spec.nameChildren]
     return stage
 
 
