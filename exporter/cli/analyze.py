@@ -1,16 +1,67 @@
-"""`wakeup analyze`: not built yet."""
+"""`wakeup analyze PHOTO --out DIR`: person mask and 2D pose of a photo.
+
+Writes `subject.json` (keypoints, schema `schemas/subject.schema.json`), `mask.png` (white =
+person) and `overlay.png` (mask outline and skeleton on the photo) into DIR, all at once: DIR
+appears complete or not at all. Edit `subject.json` / `mask.png` and pass them back with
+`--annotations` / `--mask` to correct the automatic result.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
-from exporter.errors import NotImplementedYet
+from exporter.errors import UsageError
+from exporter.fileio import atomic_path, check_output
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("analyze", help="(not built yet)")
+    p = sub.add_parser(
+        "analyze",
+        help="person mask and 2D pose of a photo",
+        description=__doc__.splitlines()[0],
+    )
+    p.add_argument("photo", type=Path, help="photo or drawing (PNG, JPEG, TIFF, EXR)")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument(
+        "--annotations",
+        type=Path,
+        help="keypoints to use instead of detection: subject.json, COCO, OpenPose BODY_25, "
+        "MediaPipe-33, MPII or keypoints.json / char_cfg.yaml",
+    )
+    p.add_argument("--mask", type=Path, help="person mask image to use (white = person)")
+    p.add_argument(
+        "--person", type=int, help="which person to analyse when there are several (1 = leftmost)"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out folder")
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise NotImplementedYet("`wakeup analyze` is not built yet")
+    from exporter.photo.analyze import analyze
+    from exporter.photo.annotations import relative_path, subject_json
+    from exporter.photo.image import encode_png
+    from exporter.photo.overlay import draw_overlay
+
+    if args.person is not None and args.person < 1:
+        raise UsageError(f"--person must be 1 or more (1 = leftmost), got {args.person}")
+    check_output(args.out, args.overwrite)
+    result = analyze(args.photo, args.annotations, args.mask, args.person)
+    subject = result.subject
+    with atomic_path(args.out, args.overwrite) as tmp:
+        tmp.mkdir()
+        photo_ref = relative_path(args.photo, args.out)
+        (tmp / "subject.json").write_text(subject_json(subject, photo_ref, "mask.png"))
+        (tmp / "mask.png").write_bytes(encode_png(subject.mask))
+        overlay = draw_overlay(subject.image, subject.mask, subject.keypoints)
+        (tmp / "overlay.png").write_bytes(encode_png(overlay))
+    for w in subject.warnings:
+        print(f"wakeup: warning: {w}", file=sys.stderr)
+    found = int((subject.keypoints[:, 2] > 0).sum())
+    print(
+        f"{args.out}: {subject.size[0]}x{subject.size[1]}, {found}/{len(subject.keypoints)} "
+        f"keypoints ({result.keypoint_source}), mask {int(subject.mask.sum())} px "
+        f"({result.mask_source}); {len(subject.warnings)} warning(s)"
+    )
+    return 0

@@ -18,6 +18,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -245,16 +246,24 @@ def subject_to_dict(
 def subject_json(
     subject: Subject, image_path: str | None = None, mask_file: str | None = "mask.png"
 ) -> str:
-    """Deterministic JSON text of `subject_to_dict`."""
-    return json.dumps(subject_to_dict(subject, image_path, mask_file), indent=2) + "\n"
+    """Deterministic JSON text of `subject_to_dict`, one keypoint per line (easy to edit)."""
+    doc = subject_to_dict(subject, image_path, mask_file)
+    text = json.dumps(doc, indent=2)
+    # collapse each [x, y, confidence] triple onto its keypoint's line
+    return (
+        re.sub(r"\[\s+([^\[\]]*?)\s+\]", lambda m: "[" + " ".join(m.group(1).split()) + "]", text)
+        + "\n"
+    )
 
 
 def relative_path(target: str | Path, folder: str | Path) -> str:
     """`target` relative to `folder` when possible (portable output), else absolute."""
+    target = Path(target).resolve()
     try:
-        return os.path.relpath(Path(target).resolve(), Path(folder).resolve())
+        rel = os.path.relpath(target, Path(folder).resolve())
     except ValueError:  # other drive on Windows
-        return str(Path(target).resolve())
+        return str(target)
+    return str(target) if rel.startswith(os.path.join("..", "..", "..")) else rel
 
 
 def load_subject(path: str | Path, image_path: str | Path | None = None) -> Subject:

@@ -10,8 +10,10 @@ sharper person mask.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
+import sys
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -54,19 +56,40 @@ class PoseBackend(Protocol):
         ...
 
 
+@contextlib.contextmanager
+def _quiet_native_stderr():
+    """Silence MediaPipe's C++ log lines (TFLite/absl write to fd 2 directly).
+
+    Set WAKEUP_MEDIAPIPE_LOG=1 to see them.
+    """
+    if os.environ.get("WAKEUP_MEDIAPIPE_LOG"):
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+        os.close(devnull)
+
+
 @functools.cache
 def _mediapipe_models():
     os.environ.setdefault("GLOG_minloglevel", "2")
-    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
-    import mediapipe as mp
+    with _quiet_native_stderr():
+        import mediapipe as mp
 
-    pose = mp.solutions.pose.Pose(
-        static_image_mode=True,
-        model_complexity=1,  # the FULL model, the only one inside the wheel
-        enable_segmentation=True,
-        min_detection_confidence=0.5,
-    )
-    selfie = mp.solutions.selfie_segmentation.SelfieSegmentation(model_selection=0)
+        pose = mp.solutions.pose.Pose(
+            static_image_mode=True,
+            model_complexity=1,  # the FULL model, the only one inside the wheel
+            enable_segmentation=True,
+            min_detection_confidence=0.5,
+        )
+        selfie = mp.solutions.selfie_segmentation.SelfieSegmentation(model_selection=0)
     return pose, selfie
 
 
@@ -87,7 +110,8 @@ class MediaPipeBackend:
 
     def _pose(self, rgb: np.ndarray, x0: int, y0: int, shape: tuple[int, int]):
         pose, _ = _mediapipe_models()
-        result = pose.process(np.ascontiguousarray(rgb))
+        with _quiet_native_stderr():
+            result = pose.process(np.ascontiguousarray(rgb))
         if result.pose_landmarks is None:
             return None
         ch, cw = rgb.shape[:2]
@@ -95,6 +119,7 @@ class MediaPipeBackend:
             [(p.x * cw + x0, p.y * ch + y0, p.visibility) for p in result.pose_landmarks.landmark],
             np.float64,
         )
+        raw_xy = lm[:, :2].copy()
         h, w = shape
         outside = (lm[:, 0] < 0) | (lm[:, 0] >= w) | (lm[:, 1] < 0) | (lm[:, 1] >= h)
         lm[outside, 2] = 0.0  # predicted beyond the frame: not seen
@@ -104,48 +129,103 @@ class MediaPipeBackend:
         if result.segmentation_mask is not None:
             prob[y0 : y0 + ch, x0 : x0 + cw] = result.segmentation_mask
         score = float(np.mean(lm[[11, 12, 23, 24], 2]))
-        return keypoints, prob, score
+        return keypoints, prob, score, raw_xy
+
+    def _pose_in_box(self, image, labels, keep, box):
+        """Pose in a square crop around `box`, re-cropped once around the landmarks found.
+
+        The selfie mask often misses the lower legs, so the first crop can cut the feet off;
+        BlazePose still predicts them (low visibility), and a crop around all 33 landmarks
+        then shows the whole body.
+        """
+        h, w = image.shape[:2]
+        found = None
+        for _ in range(2):
+            x0, y0, x1, y1 = _square(box, (h, w))
+            crop = image[y0:y1, x0:x1]
+            if labels is not None:
+                crop = _hide_others(crop, labels[y0:y1, x0:x1], keep)
+            again = self._pose(crop, x0, y0, (h, w))
+            if again is None:
+                break
+            found = again
+            xy = again[3]
+            new_box = (xy[:, 0].min(), xy[:, 1].min(), xy[:, 0].max(), xy[:, 1].max())
+            if _covers(box, new_box):
+                break
+            box = new_box
+        return found
 
     def detect(self, image: np.ndarray) -> list[PersonCandidate]:
         _, selfie = _mediapipe_models()
         h, w = image.shape[:2]
-        seg = selfie.process(np.ascontiguousarray(image)).segmentation_mask
+        with _quiet_native_stderr():
+            seg = selfie.process(np.ascontiguousarray(image)).segmentation_mask
         regions = (seg > 0.5).astype(np.uint8) if seg is not None else np.zeros((h, w), np.uint8)
-        n, _, stats, _ = cv2.connectedComponentsWithStats(regions, connectivity=8)
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(regions, connectivity=8)
         order = sorted(range(1, n), key=lambda i: -stats[i, cv2.CC_STAT_AREA])
         order = [i for i in order if stats[i, cv2.CC_STAT_AREA] >= MIN_REGION_FRACTION * h * w]
-        crops: list[tuple[int, int, int, int]] = []
-        for i in order[:MAX_PEOPLE]:
-            x, y, bw, bh = stats[i, :4]
-            side = max(bw, bh)  # pose detection works best on a roughly square crop
-            mx, my = CROP_MARGIN * side + (side - bw) / 2, CROP_MARGIN * side + (side - bh) / 2
-            crops.append(
-                (
-                    max(0, int(x - mx)),
-                    max(0, int(y - my)),
-                    min(w, int(np.ceil(x + bw + mx))),
-                    min(h, int(np.ceil(y + bh + my))),
-                )
-            )
-        if not crops:
-            crops.append((0, 0, w, h))
+        order = order[:MAX_PEOPLE]
+        boxes = [
+            (stats[i, 0], stats[i, 1], stats[i, 0] + stats[i, 2], stats[i, 1] + stats[i, 3])
+            for i in order
+        ]
         people: list[PersonCandidate] = []
-        for x0, y0, x1, y1 in crops:
-            found = self._pose(image[y0:y1, x0:x1], x0, y0, (h, w))
+        for keep, box in zip(order, boxes, strict=True):
+            found = self._pose_in_box(image, labels if len(order) > 1 else None, keep, box)
             if found is None:
                 continue
-            keypoints, prob, score = found
+            keypoints, prob, score, _ = found
             cand = PersonCandidate(keypoints, prob, _bbox(prob > 0.5), score)
             if cand.area == 0 or any(_same_person(cand, p) for p in people):
                 continue
             people.append(cand)
-        if not people and crops[0] != (0, 0, w, h):  # regions misled us: try the whole frame
+        if not people:  # no region held a person: try the whole frame
             found = self._pose(image, 0, 0, (h, w))
             if found is not None:
-                keypoints, prob, score = found
+                keypoints, prob, score, _ = found
                 if (prob > 0.5).any():
                     people.append(PersonCandidate(keypoints, prob, _bbox(prob > 0.5), score))
         return people
+
+
+def _square(box, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """A square crop (clipped to the image) around `box` with `CROP_MARGIN` on each side."""
+    h, w = shape
+    x0, y0, x1, y1 = (float(v) for v in box)
+    side = max(x1 - x0, y1 - y0, 16.0) * (1 + 2 * CROP_MARGIN)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    return (
+        max(0, int(cx - side / 2)),
+        max(0, int(cy - side / 2)),
+        min(w, int(np.ceil(cx + side / 2))),
+        min(h, int(np.ceil(cy + side / 2))),
+    )
+
+
+def _covers(box, inner) -> bool:
+    """Whether `inner` lies inside `box` grown by half the crop margin."""
+    x0, y0, x1, y1 = box
+    m = 0.5 * CROP_MARGIN * max(x1 - x0, y1 - y0)
+    return inner[0] >= x0 - m and inner[1] >= y0 - m and inner[2] <= x1 + m and inner[3] <= y1 + m
+
+
+def _hide_others(crop: np.ndarray, labels: np.ndarray, keep: int) -> np.ndarray:
+    """The crop with other people's regions painted in the background colour.
+
+    A crop around one person often catches part of a neighbour, which misleads the pose
+    model; hiding the neighbour keeps its landmarks on the person the crop is for.
+    """
+    others = ((labels > 0) & (labels != keep)).astype(np.uint8)
+    if not others.any():
+        return crop
+    pad = max(3, round(0.02 * max(crop.shape[:2])))
+    others = cv2.dilate(others, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)) > 0
+    background = (labels == 0) & ~others
+    fill = np.median(crop[background], axis=0) if background.any() else np.full(3, 128)
+    out = crop.copy()
+    out[others & (labels != keep)] = fill.astype(np.uint8)
+    return out
 
 
 def _same_person(a: PersonCandidate, b: PersonCandidate) -> bool:

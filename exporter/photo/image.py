@@ -150,7 +150,10 @@ def read_mask(path: str | Path, size: tuple[int, int]) -> np.ndarray:
                 f"mask {path} is {mask.shape[1]}x{mask.shape[0]} but the photo is {w}x{h}; "
                 "give a mask of the photo's size"
             )
-        mask = cv2.resize(mask.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+        # nearest pixel centre (cv2's INTER_NEAREST is off by half a pixel)
+        rows = ((np.arange(h) + 0.5) * mask.shape[0] / h).astype(int)
+        cols = ((np.arange(w) + 0.5) * mask.shape[1] / w).astype(int)
+        mask = mask[rows[:, None], cols[None, :]]
     return mask
 
 
