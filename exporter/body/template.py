@@ -204,7 +204,7 @@ class Template:
             params=params,
             names=self.names,
             parents=self.parents,
-            points=pts[: self.vertex_count],
+            points=np.ascontiguousarray(pts[: self.vertex_count]),
             faces=self.faces,
             part_labels=self.part_labels,
             heads=heads,
@@ -215,9 +215,11 @@ class Template:
         )
 
     def default_joint_positions(self, floor: float) -> tuple[np.ndarray, np.ndarray]:
-        """The rig file's recorded head/tail positions (J, 3) in world, OBJ origin at -floor.
+        """The rig file's recorded head/tail positions (J, 3), in world axes and metres.
 
-        Only for sanity checks: they were recorded on one particular body shape.
+        `floor` is `floor_offset()` of the shape to compare with (the recordings are relative
+        to the OBJ origin, ours to the floor). Only for sanity checks: MPFB recorded them on
+        the default body (the default `ShapeParams` reproduces them to 0.1 mm).
         """
         heads = self._a.default_heads @ BLENDER_TO_WORLD.T
         tails = self._a.default_tails @ BLENDER_TO_WORLD.T
@@ -226,7 +228,7 @@ class Template:
         return heads, tails
 
     def floor_offset(self, params: ShapeParams = DEFAULT_SHAPE) -> float:
-        """Height (m) of the lowest body vertex above the OBJ origin for `params`."""
+        """y (m) of the lowest body vertex relative to the OBJ origin (near the hips; < 0)."""
         return float(self.shaped_points(params)[: self.vertex_count, 1].min() * OBJ_TO_METRES)
 
 
