@@ -1,0 +1,112 @@
+"""`validate/`: engine import rules for any USD or glTF asset, as profiles, with reports.
+
+Python API (the CLI `wakeup validate` is a thin layer over it)::
+
+    from exporter.validate import validate
+    report = validate(["char.usdz", "char.glb"], profiles=["core", "arkit"])
+    report.passed, report.exit_code, report.to_dict()
+
+Rules live in the registry (`all_rules()`), profiles are JSON data in `schemas/profiles/`,
+report formats in `exporter.validate.formats`.
+"""
+
+from __future__ import annotations
+
+import glob
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+from exporter import __version__
+from exporter.errors import UsageError
+from exporter.validate.model import AssetReport, Issue, Report, Severity
+from exporter.validate.profiles import DEFAULT_PROFILES, Profile, load_profiles, plan
+from exporter.validate.registry import Rule, all_rules, get_rule
+from exporter.validate.runner import Options, PlannedCheck, run_assets
+
+__all__ = [
+    "DEFAULT_PROFILES",
+    "AssetReport",
+    "Issue",
+    "Profile",
+    "Report",
+    "Rule",
+    "Severity",
+    "all_rules",
+    "expand_paths",
+    "get_rule",
+    "load_profiles",
+    "validate",
+]
+
+ASSET_SUFFIXES = (".usd", ".usda", ".usdc", ".usdz", ".glb", ".gltf")
+
+
+def expand_paths(paths: Iterable[str | os.PathLike]) -> list[str]:
+    """Files, folders (searched recursively for assets) and glob patterns -> asset paths.
+
+    A path that does not exist and matches no glob is kept, so it is reported as an I/O error.
+    """
+    out: list[str] = []
+    for raw in paths:
+        s = os.fspath(raw)
+        if any(c in s for c in "*?[") and not os.path.exists(s):
+            matches = sorted(glob.glob(s, recursive=True))
+            out += [m for m in matches if os.path.isfile(m)] or [s]
+        elif os.path.isdir(s):
+            found = sorted(str(p) for p in Path(s).rglob("*")
+                           if p.is_file() and p.suffix.lower() in ASSET_SUFFIXES
+                           and not any(part.startswith(".") for part in p.parts))
+            out += found
+        else:
+            out.append(s)
+    return list(dict.fromkeys(out))
+
+
+def validate(
+    paths: str | os.PathLike | Iterable[str | os.PathLike],
+    profiles: str | Iterable[str] | None = None,
+    *,
+    jobs: int = 1,
+    timeout: float = 60.0,
+    allow_external: bool = False,
+    strict: bool = False,
+    max_issues: int | None = None,
+    fix: bool = False,
+    in_place: bool = False,
+    fix_dir: str | os.PathLike | None = None,
+    isolate: bool = True,
+) -> Report:
+    """Validate assets against profiles (default: core, arkit, unreal, unity, blender, gltf).
+
+    Each asset runs in a worker process with a `timeout` (seconds); `jobs` workers run in
+    parallel. `fix=True` writes a corrected copy (``name.fixed.ext`` beside it, or into
+    `fix_dir`; the original only with `in_place=True`) and reports that copy's path.
+    Raises UsageError for bad options or profiles; file problems are in the report.
+    """
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    files = expand_paths(paths)
+    if not files:
+        raise UsageError("no assets given (pass files, folders or glob patterns)")
+    if jobs < 1:
+        raise UsageError("--jobs must be at least 1")
+    if timeout <= 0:
+        raise UsageError("--timeout must be positive")
+    if max_issues is not None and max_issues < 0:
+        raise UsageError("--max-issues must be 0 or more")
+    profs = load_profiles(list(profiles) if profiles and not isinstance(profiles, str)
+                          else profiles)
+    checks = [PlannedCheck(c.rule.id, c.params, None if c.severity is None else int(c.severity),
+                           c.profiles) for c in plan(profs)]
+    options = Options(allow_external=allow_external, timeout=float(timeout), strict=strict,
+                      max_issues=max_issues)
+    reports = run_assets(files, checks, options, jobs=jobs, isolate=isolate)
+    if fix or in_place:
+        from exporter.validate.fix import fix_asset
+
+        reports = [fix_asset(r, checks, in_place=in_place, fix_dir=fix_dir) for r in reports]
+    return Report(tuple(reports), tuple(p.name for p in profs), strict=strict,
+                  tool_version=__version__,
+                  options={"allow_external": allow_external, "timeout": timeout, "jobs": jobs,
+                           "max_issues": max_issues, "fix": bool(fix or in_place)})

@@ -1,0 +1,171 @@
+"""glTF/GLB rules: the Khronos glTF-Validator (npm, driven through node) and our skin limits."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+
+from exporter.validate.model import Finding, Severity
+from exporter.validate.registry import GLTF_FORMATS, Rule, register
+
+SCRIPT = Path(__file__).with_name("gltf_validator.mjs")
+KHRONOS_SEVERITY = {0: Severity.ERROR, 1: Severity.WARNING, 2: Severity.INFO, 3: Severity.INFO}
+
+
+def node_modules() -> Path | None:
+    """Where `gltf-validator` is installed: $WAKEUP_NODE_MODULES, else beside the repo root."""
+    env = os.environ.get("WAKEUP_NODE_MODULES")
+    candidates = [Path(env)] if env else []
+    here = Path(__file__).resolve()
+    candidates += [p / "node_modules" for p in here.parents]
+    for c in candidates:
+        if (c / "gltf-validator" / "package.json").is_file():
+            return c
+    return None
+
+
+def khronos_report(ctx, timeout: float | None = None) -> dict:
+    cached = getattr(ctx, "_khronos", None)
+    if cached is not None:
+        return cached
+    node = shutil.which("node")
+    mods = node_modules()
+    if node is None or mods is None:
+        report = {"fatal": "node or the gltf-validator npm package is not installed "
+                  "(set WAKEUP_NODE_MODULES, or run `npm install` in the repo)", "missing": True}
+    else:
+        try:
+            run = subprocess.run(
+                [node, str(SCRIPT), str(mods), str(ctx.path), "0",
+                 "1" if ctx.allow_external else "0"],
+                capture_output=True, timeout=timeout or ctx.timeout or 60, check=False)
+            report = json.loads(run.stdout.decode("utf-8") or "{}")
+            if not report:
+                report = {"fatal": run.stderr.decode("utf-8", "replace")[-400:]}
+        except subprocess.TimeoutExpired:
+            report = {"fatal": "the Khronos validator ran out of time"}
+        except json.JSONDecodeError:
+            report = {"fatal": "the Khronos validator printed no JSON"}
+    ctx._khronos = report
+    return report
+
+
+@register
+class Khronos(Rule):
+    id = "gltf.khronos"
+    summary = "The Khronos glTF-Validator reports no errors."
+    doc = """
+    The official glTF 2.0 validator (npm `gltf-validator`, run through node) checks the
+    whole file against the spec: accessors, skins (weights normalised within 2e-7 per
+    weight, joint indices in range, inverse bind matrices), animations, buffers, images.
+    Each message keeps its Khronos code (e.g. ACCESSOR_WEIGHTS_NON_NORMALIZED) and severity.
+    External resources are read only from the asset's folder unless --allow-external.
+    Source: engine-rules.md §1.6, P7 (KhronosGroup/glTF-Validator ISSUES.md).
+    """
+    hint = "See the Khronos code's description in glTF-Validator ISSUES.md."
+    formats = GLTF_FORMATS
+    phase = "gltf"
+
+    def check(self, ctx, params):
+        report = khronos_report(ctx)
+        if "fatal" in report:
+            yield Finding(f"glTF-Validator could not run: {report['fatal']}", code="FATAL",
+                          severity=Severity.ERROR)
+            return
+        for m in report.get("issues", {}).get("messages", []):
+            yield Finding(m.get("message", ""), prim=m.get("pointer"), code=m.get("code"),
+                          severity=KHRONOS_SEVERITY.get(int(m.get("severity", 0)),
+                                                        Severity.ERROR),
+                          hint=f"Khronos {m.get('code')}")
+
+
+def _accessor(gltf, index: int) -> np.ndarray | None:
+    """Read an accessor with pygltflib's binary blob (GLB) as a (count, n) array."""
+    try:
+        acc = gltf.accessors[index]
+        view = gltf.bufferViews[acc.bufferView]
+        blob = gltf.binary_blob()
+        if blob is None:
+            return None
+        dtype = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}[
+            acc.componentType]
+        width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc.type]
+        item = np.dtype(dtype).itemsize * width
+        stride = view.byteStride or item
+        start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+        raw = np.frombuffer(blob, np.uint8, count=stride * (acc.count - 1) + item, offset=start)
+        rows = np.lib.stride_tricks.as_strided(raw, (acc.count, item), (stride, 1))
+        out = np.ascontiguousarray(rows).view(dtype).reshape(acc.count, width)
+        if acc.normalized and dtype != np.float32:
+            out = out / np.iinfo(dtype).max
+        return out.astype(np.float64)
+    except Exception:
+        return None
+
+
+@register
+class GltfInfluences(Rule):
+    id = "gltf.skin.max_influences"
+    summary = "Skinned primitives use at most the profile's influences (three.js / Scene Viewer: 4)."
+    doc = """
+    three.js uses only JOINTS_0/WEIGHTS_0 (4 influences) and Google Scene Viewer allows at most
+    4 weights per vertex; a second set (JOINTS_1) is dropped (Godot 3.4 dropped the mesh).
+    Counts the non-zero weights per vertex over all sets.
+    Source: engine-rules.md P7 three.influences (GLTFLoader.js), sceneviewer.limits,
+    godot.influences, cross.max_influences.
+    """
+    hint = "Export with at most 4 influences per vertex, renormalised."
+    formats = GLTF_FORMATS
+    phase = "gltf"
+    params = {"max": 4}
+
+    def check(self, ctx, params):
+        g = ctx.gltf
+        if g is None:
+            return
+        limit = int(params["max"])
+        for mi, mesh in enumerate(g.meshes or []):
+            for pi, prim in enumerate(mesh.primitives or []):
+                attrs = prim.attributes
+                sets = [getattr(attrs, f"WEIGHTS_{k}", None) for k in range(4)]
+                sets = [s for s in sets if s is not None]
+                if not sets:
+                    continue
+                weights = [_accessor(g, s) for s in sets]
+                if any(w is None for w in weights):
+                    n = 4 * len(sets)
+                else:
+                    n = int((np.concatenate(weights, 1) > 0).sum(1).max())
+                if n > limit:
+                    yield Finding(f"{n} influences per vertex ({len(sets)} WEIGHTS_n sets) > "
+                                  f"{limit}", prim=f"/meshes/{mi}/primitives/{pi}",
+                                  hint=self.hint)
+
+
+@register
+class GltfJoints(Rule):
+    id = "gltf.skin.max_joints"
+    summary = "Each skin has at most the profile's joints (Scene Viewer: 254, incl. unweighted)."
+    doc = """
+    Google Scene Viewer (Android AR) refuses skins with more than 254 joints, counting joints
+    that weight no vertex. Source: engine-rules.md P7 sceneviewer.limits (Google I/O 2019).
+    """
+    hint = "Remove helper joints from the skin."
+    formats = GLTF_FORMATS
+    phase = "gltf"
+    params = {"max": 254}
+
+    def check(self, ctx, params):
+        g = ctx.gltf
+        if g is None:
+            return
+        limit = int(params["max"])
+        for si, skin in enumerate(g.skins or []):
+            if len(skin.joints or []) > limit:
+                yield Finding(f"{len(skin.joints)} joints > {limit}", prim=f"/skins/{si}",
+                              hint=self.hint)

@@ -1,0 +1,242 @@
+"""Run the planned checks on assets: one asset per worker process, with a time limit.
+
+`check_asset` does the work for one file (raw checks, safe stage open, stage checks, glTF
+checks) and never raises for anything the file can cause. `run_assets` spreads assets over
+`jobs` worker processes (forkserver, so each worker starts from a clean, pre-imported
+interpreter); a worker that exceeds the time limit or dies is killed and replaced, and its
+asset fails ``validator.time_limit`` / ``validator.internal_error``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+from pathlib import Path
+
+from exporter.validate.context import AssetContext, asset_format
+from exporter.validate.model import AssetReport, CheckRun, Issue, Severity
+from exporter.validate.registry import all_rules
+
+
+@dataclass(frozen=True)
+class PlannedCheck:
+    """A picklable check: rule id, params, severity override, profiles."""
+
+    rule: str
+    params: dict
+    severity: int | None
+    profiles: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Options:
+    allow_external: bool = False
+    timeout: float = 60.0
+    strict: bool = False
+    max_issues: int | None = None
+
+
+def _issue(rule: str, sev: Severity, msg: str, profiles, prim=None, hint=None, code=None):
+    return Issue(rule, sev, msg, prim, hint, code, tuple(profiles))
+
+
+def _profile_verdicts(fmt: str, checks: list[PlannedCheck], issues, strict: bool) -> dict:
+    rules = all_rules()
+    worst = Severity.WARNING if strict else Severity.ERROR
+    names = []
+    for c in checks:
+        for p in c.profiles:
+            if p not in names:
+                names.append(p)
+    out = {}
+    for name in names:
+        applicable = any(name in c.profiles and fmt in rules[c.rule].formats for c in checks)
+        failed = any(name in i.profiles and i.severity >= worst for i in issues)
+        out[name] = "fail" if failed else ("pass" if applicable else "n/a")
+    return out
+
+
+def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> AssetReport:
+    """Validate one asset in this process. Never raises for problems of the file."""
+    t0 = time.perf_counter()
+    p = Path(path)
+    fmt = asset_format(p)
+    all_profiles = tuple(dict.fromkeys(n for c in checks for n in c.profiles))
+    if not p.is_file() or not os.access(p, os.R_OK):
+        why = "no such file" if not p.exists() else "not a readable file"
+        return AssetReport(str(path), fmt, (), (), {}, time.perf_counter() - t0, io_error=why)
+    if fmt == "unknown":
+        return AssetReport(str(path), fmt, (), (), {}, time.perf_counter() - t0,
+                           io_error="not a USD (.usd/.usda/.usdc/.usdz) or glTF (.gltf/.glb) file")
+    rules = all_rules()
+    ctx = AssetContext(p, allow_external=options.allow_external, timeout=options.timeout)
+    ctx.pixar_selected = {c.rule for c in checks if rules[c.rule].source == "pxr.UsdValidation"}
+    applicable = [c for c in checks if fmt in rules[c.rule].formats]
+    runs: list[CheckRun] = []
+    issues: list[Issue] = []
+
+    def run_phase(phase: str, skip: str | None = None) -> None:
+        for c in applicable:
+            rule = rules[c.rule]
+            if rule.phase != phase:
+                continue
+            if skip:
+                runs.append(CheckRun(c.rule, c.params, c.profiles, "skip", 0, 0.0, skip))
+                continue
+            t = time.perf_counter()
+            ctx.skip_reason = None
+            found: list[Issue] = []
+            try:
+                for f in rule.check(ctx, c.params):
+                    sev = Severity(c.severity) if c.severity is not None else (
+                        f.severity if f.severity is not None else rule.severity)
+                    found.append(_issue(c.rule, sev, f.message, c.profiles, f.prim,
+                                        f.hint or rule.hint, f.code))
+            except Exception as exc:  # a validator bug: reported, never raised
+                found.append(_issue("validator.internal_error", Severity.ERROR,
+                                    f"rule {c.rule} crashed: {type(exc).__name__}: {exc}",
+                                    c.profiles))
+            dt = time.perf_counter() - t
+            status = "fail" if found else ("skip" if ctx.skip_reason else "pass")
+            runs.append(CheckRun(c.rule, c.params, c.profiles, status, len(found), dt,
+                                 ctx.skip_reason))
+            issues.extend(found)
+
+    run_phase("raw")
+    if fmt in ("glb", "gltf"):
+        run_phase("gltf", ctx.skip_stage)
+    else:
+        if ctx.skip_stage is None:
+            ctx.open_stage()
+            run_phase("open")
+            run_phase("stage", None if ctx.stage is not None else "the stage did not open")
+        else:
+            run_phase("open", ctx.skip_stage)
+            run_phase("stage", ctx.skip_stage)
+    for c in applicable:  # meta rules: findings come from the runner (time limit, crashes)
+        if rules[c.rule].phase == "meta":
+            n = sum(i.rule == c.rule for i in issues)
+            runs.append(CheckRun(c.rule, c.params, c.profiles, "fail" if n else "pass", n, 0.0))
+
+    # one problem, one report: drop findings of rules superseded by a rule that fired
+    fired = {i.rule for i in issues}
+    dropped = {s for r in fired for s in rules[r].supersedes}
+    issues = [i for i in issues if i.rule not in dropped]
+    issues.sort(key=lambda i: (-int(i.severity), i.prim or "", i.rule))
+    truncated = 0
+    if options.max_issues is not None and len(issues) > options.max_issues:
+        truncated = len(issues) - options.max_issues
+        issues = issues[: options.max_issues]
+    del all_profiles
+    verdicts = _profile_verdicts(fmt, checks, issues, options.strict)
+    return AssetReport(str(path), fmt, tuple(issues), tuple(runs), verdicts,
+                       time.perf_counter() - t0, truncated=truncated)
+
+
+def _failure(path: str, rule: str, message: str, checks, options, seconds: float) -> AssetReport:
+    profiles = tuple(dict.fromkeys(n for c in checks for n in c.profiles))
+    issue = _issue(rule, Severity.ERROR, message, profiles,
+                   hint=all_rules()[rule].hint)
+    fmt = asset_format(Path(path))
+    verdicts = _profile_verdicts(fmt, checks, [issue], options.strict)
+    return AssetReport(str(path), fmt, (issue,), (), verdicts, seconds)
+
+
+# ------------------------------------------------------------------------------ workers
+
+
+def _worker(conn) -> None:
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 2)  # USD's diagnostics would flood CI logs; findings carry the facts
+    while True:
+        try:
+            task = conn.recv()
+        except EOFError:
+            return
+        if task is None:
+            return
+        index, path, checks, options = task
+        conn.send((index, check_asset(path, checks, options)))
+
+
+class _Worker:
+    def __init__(self, ctx):
+        self.conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_worker, args=(child,), daemon=True)
+        self.proc.start()
+        child.close()
+        self.task = None
+        self.started = 0.0
+
+    def stop(self, kill: bool = False) -> None:
+        try:
+            if kill:
+                self.proc.kill()
+            else:
+                self.conn.send(None)
+        except (OSError, BrokenPipeError):
+            pass
+        self.proc.join(timeout=2)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self.conn.close()
+
+
+def _mp_context():
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(["exporter.validate.runner"])
+    return ctx
+
+
+def run_assets(paths: list[str], checks: list[PlannedCheck], options: Options,
+               jobs: int = 1, isolate: bool = True) -> list[AssetReport]:
+    """Check every path; results in input order. `isolate=False` runs in this process."""
+    if not isolate:
+        return [check_asset(p, checks, options) for p in paths]
+    ctx = _mp_context()
+    results: list[AssetReport | None] = [None] * len(paths)
+    pending = list(range(len(paths)))[::-1]
+    workers = [_Worker(ctx) for _ in range(max(1, min(jobs, len(paths))))]
+    try:
+        while pending or any(w.task is not None for w in workers):
+            for w in workers:
+                if w.task is None and pending:
+                    i = pending.pop()
+                    w.task, w.started = i, time.monotonic()
+                    w.conn.send((i, paths[i], checks, options))
+            busy = [w for w in workers if w.task is not None]
+            now = time.monotonic()
+            wait_for = max(0.0, min(w.started + options.timeout for w in busy) - now)
+            ready = wait([w.conn for w in busy], timeout=wait_for)
+            for w in list(workers):
+                if w.task is None:
+                    continue
+                i = w.task
+                if w.conn in ready:
+                    try:
+                        idx, report = w.conn.recv()
+                        results[idx] = report
+                        w.task = None
+                        continue
+                    except (EOFError, OSError):
+                        msg = "the worker process died while checking this asset " \
+                              f"(exit code {w.proc.exitcode})"
+                        results[i] = _failure(paths[i], "validator.internal_error", msg, checks,
+                                              options, time.monotonic() - w.started)
+                elif time.monotonic() - w.started >= options.timeout:
+                    results[i] = _failure(
+                        paths[i], "validator.time_limit",
+                        f"checking took longer than the {options.timeout:g} s time limit",
+                        checks, options, time.monotonic() - w.started)
+                else:
+                    continue
+                w.stop(kill=True)
+                workers[workers.index(w)] = _Worker(ctx)
+    finally:
+        for w in workers:
+            w.stop()
+    return [r for r in results if r is not None]
