@@ -37,7 +37,7 @@ def blender_bone_rotation(direction: np.ndarray, roll: np.ndarray) -> np.ndarray
     x, y, z = n[..., 0], n[..., 1], n[..., 2]
     theta_alt = x * x + z * z
     theta = np.where(y < 0.0, theta_alt / np.maximum(1.0 - y, 1.0), 1.0 + y)
-    exact_neg_y = theta_alt <= 2.5e-4**2
+    exact_neg_y = (theta_alt <= 2.5e-4**2) & (y < 0.0)
     safe = np.where(exact_neg_y, 1.0, theta)
     b = np.empty((*n.shape[:-1], 3, 3))
     b[..., 0, 0] = 1.0 - x * x / safe
@@ -49,7 +49,7 @@ def blender_bone_rotation(direction: np.ndarray, roll: np.ndarray) -> np.ndarray
     b[..., 2, 0] = -x * z / safe
     b[..., 2, 1] = z
     b[..., 2, 2] = 1.0 - z * z / safe
-    b[exact_neg_y & (y < 0.0)] = np.diag([-1.0, -1.0, 1.0])  # exactly -Y: half turn about Z
+    b[exact_neg_y] = np.diag([-1.0, -1.0, 1.0])  # exactly -Y: Blender's half turn about Z
     return axis_angle_matrix(n, np.asarray(roll, dtype=np.float64)) @ b
 
 
