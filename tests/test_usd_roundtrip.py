@@ -96,3 +96,10 @@ def test_overwrite_replaces_in_place(stick, tmp_path):
     assert path.read_bytes() != first
     assert [c.name for c in read_character(path).clips] == ["swing"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.usda", "textures"]
+
+
+def test_per_clip_layer_reads_its_clip_first(stick, tmp_path):
+    main = write_character(stick, tmp_path / "c.usdz", ExportOptions(split_clips=True))
+    back = read_character(main.with_name("c_Fast_Swing_.usda"))
+    assert [c.name for c in back.clips] == ["Fast Swing!", "swing"]
+    np.testing.assert_allclose(back.mesh.points, stick.mesh.points, atol=1e-6)

@@ -5,7 +5,7 @@
                     [--overwrite] [--debug-dir D]
 
 The format follows the extension of PATH (.usda, .usdc, .usdz). Without --clip and --motion
-every built-in clip is baked. --debug-dir writes `bind.png` and `clip.png` renders of the
+the built-in run cycle is baked. --debug-dir writes `bind.png` and `clip.png` renders of the
 written asset as USD itself skins it.
 """
 
@@ -36,7 +36,7 @@ def add(sub: argparse._SubParsersAction) -> None:
         action="append",
         default=[],
         metavar="NAME",
-        help="built-in clip to bake (repeatable; default: all built-in clips)",
+        help="built-in clip to bake (repeatable; default: run, unless --motion is given)",
     )
     p.add_argument(
         "--motion", action="append", default=[], type=Path, metavar="BVH", help="BVH to bake"
@@ -68,11 +68,6 @@ def run(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
     )
     check_output(out, args.overwrite)  # fail before any work
-    for bvh in args.motion:
-        if not Path(bvh).is_file():
-            from exporter.errors import InputError
-
-            raise InputError(f"--motion {bvh}: no such file")
     character = template_character(args.clip, args.motion, args.influences)
     path = write_character(character, out, options)
     print(f"wrote {path}")
@@ -82,29 +77,18 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _motion():
+def template_clips(skeleton: Skeleton, names: list[str], motions: list[Path]) -> tuple[Clip, ...]:
+    """Built-in clips `names` and BVH files `motions` baked onto `skeleton` by the motion
+    room (its default, the built-in run, when neither is given). Unknown names raise
+    `UsageError` listing the built-in clips."""
     try:
-        from exporter.motion import BUILTIN_CLIPS, builtin_clip, bvh_clip
+        from exporter.motion import clips_from_options
     except ImportError as exc:
         raise NotImplementedYet(
             "clips for `wakeup template` come from exporter.motion (the motion room: "
-            "builtin_clip, bvh_clip), which is not built yet"
+            f"builtin_clip, bvh_clip), which is not importable yet ({exc})"
         ) from exc
-    return BUILTIN_CLIPS, builtin_clip, bvh_clip
-
-
-def template_clips(skeleton: Skeleton, names: list[str], motions: list[Path]) -> tuple[Clip, ...]:
-    """Built-in clips `names` (all of them when neither names nor motions are given) and
-    the BVH files `motions`, baked onto `skeleton`. Unknown names raise `UsageError`."""
-    available, builtin_clip, bvh_clip = _motion()
-    if not names and not motions:
-        names = list(available)
-    unknown = [n for n in names if n not in available]
-    if unknown:
-        raise UsageError(f"unknown clip {unknown[0]!r}; available clips: {', '.join(available)}")
-    clips = [builtin_clip(n, skeleton) for n in dict.fromkeys(names)]
-    clips += [bvh_clip(Path(m), skeleton) for m in motions]
-    return tuple(clips)
+    return clips_from_options(skeleton, list(motions), list(names))
 
 
 def template_character(

@@ -66,11 +66,12 @@ def character_from_stage(stage: Usd.Stage, source: str = "<stage>") -> Character
     mesh = _mesh(mesh_prim, skinning, back, source)
     skin = _skin(skinning, skel, skeleton, len(mesh.points), source)
     material = _material(mesh_prim)
-    clips = tuple(
-        _clip(UsdSkel.Animation(p), skeleton, back, stage.GetTimeCodesPerSecond(), source)
-        for p in Usd.PrimRange(root.GetPrim())
-        if p.IsA(UsdSkel.Animation)
-    )
+    anims = [p for p in Usd.PrimRange(root.GetPrim()) if p.IsA(UsdSkel.Animation)]
+    bound = cache.GetSkelQuery(skel).GetAnimQuery()
+    if bound:  # the bound clip first: a per-clip layer converts to that clip by default
+        anims.sort(key=lambda p: p.GetPath() != bound.GetPrim().GetPath())
+    tcps = stage.GetTimeCodesPerSecond()
+    clips = tuple(_clip(UsdSkel.Animation(p), skeleton, back, tcps, source) for p in anims)
     cameras = [p for p in Usd.PrimRange(root.GetPrim()) if p.IsA(UsdGeom.Camera)]
     camera = read_camera(cameras[0], back) if cameras else None
     info = Usd.ModelAPI(root.GetPrim()).GetAssetInfo()
