@@ -29,7 +29,7 @@ RACES = ("african", "asian", "caucasian")
 class ShapeParams:
     """MakeHuman macro sliders, each in [0, 1]; 0.5 everywhere is the average young adult.
 
-    gender: 0 female … 1 male; age: 0 baby, 0.1875 child, 0.5 young adult (25), 1 old;
+    gender: 0 female … 1 male; age: 0 baby (1 year), 0.1875 child (11), 0.5 adult (25), 1 old (90);
     muscle, weight: min … max; height: min … max; proportions: 0 uncommon … 1 ideal.
     The data's ranges are wide: at 0.5 elsewhere, height 0 → 1.29 m and 1 → 2.38 m tall
     (default 1.66 m); gender 0 → 1.59 m, 1 → 1.73 m; age 0.1875 (child) → 1.31 m.
@@ -64,7 +64,7 @@ def _breakpoint(highest: float, lowest: float) -> float:
     """The value between two slider parts.
 
     macro.json pads the parts by a hair (``0.49998`` / ``0.49999``, ``0.49`` / ``0.51``);
-    MakeHuman's breakpoints are sixteenths (3/16 = one year old, 1/2 = 25 years / average),
+    MakeHuman's breakpoints are sixteenths (age 3/16 = 11 years, 1/2 = 25 years / average),
     so a midpoint within 0.01 of a sixteenth snaps to it and the default of 0.5 selects
     exactly the average targets.
     """
