@@ -98,8 +98,8 @@ def test_overwrite_replaces_in_place(stick, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.usda", "textures"]
 
 
-def test_per_clip_layer_reads_its_clip_first(stick, tmp_path):
+def test_per_clip_layer_holds_only_its_clip(stick, tmp_path):
     main = write_character(stick, tmp_path / "c.usdz", ExportOptions(split_clips=True))
     back = read_character(main.with_name("c_Fast_Swing_.usda"))
-    assert [c.name for c in back.clips] == ["Fast Swing!", "swing"]
+    assert [c.name for c in back.clips] == ["Fast Swing!"]
     np.testing.assert_allclose(back.mesh.points, stick.mesh.points, atol=1e-6)

@@ -187,3 +187,21 @@ def test_textureless_character_is_valid(tmp_path):
     stage = Usd.Stage.Open(str(path))
     assert not stage.GetPrimAtPath("/Character/PhotoCamera")
     assert not stage.GetDefaultPrim().GetVariantSets().HasVariantSet("clip")
+
+
+@pytest.mark.parametrize(
+    ("key", "profiles"),
+    [
+        ("y.usdz", ["core", "arkit", "unity", "blender", "unreal"]),
+        ("z.usdz", ["core", "unity", "blender", "unreal"]),  # Z-up is not for ARKit
+        ("z.usda", ["core", "unity", "blender", "unreal"]),
+    ],
+)
+def test_project_validator_profiles_pass(assets, key, profiles):
+    """The project's own engine-rule validator (validate room) finds no errors."""
+    validate = pytest.importorskip("exporter.validate").validate
+    report = validate([assets[key]], profiles, isolate=False)
+    (asset,) = report.assets
+    errors = [f"{i.rule}: {i.message}" for i in asset.issues if i.severity.label == "error"]
+    assert asset.io_error is None and errors == []
+    assert set(asset.profiles.values()) == {"pass"}

@@ -21,6 +21,7 @@ from exporter.fileio import atomic_path, check_output
 from exporter.usd.material import TEXTURE_DIR, TextureFile, texture_files
 from exporter.usd.options import ExportOptions
 from exporter.usd.stage import (
+    ANIMATIONS,
     CLIP_VARIANT_SET,
     ROOT,
     asset_version,
@@ -107,7 +108,8 @@ def _write_clip_layer(
     own_name: str,
     target: Path,
 ) -> None:
-    """A small layer referencing the character with just the clip `variant` bound.
+    """A small layer referencing the character with just the clip `variant` bound and the
+    other clips deactivated.
 
     Authored with Sdf (no composition), because the referenced file is renamed into place
     only after every output was written.
@@ -127,6 +129,13 @@ def _write_clip_layer(
     spec = Sdf.PrimSpec(layer, ROOT.name, Sdf.SpecifierDef)
     spec.referenceList.Prepend(Sdf.Reference(f"./{main_name}"))
     spec.variantSelections[CLIP_VARIANT_SET] = variant
+    # deactivate the other clips, so the layer holds exactly one animation (ARKit plays only
+    # the bound one, Blender and Unreal import only the bound one)
+    others = [n for n in clip_prim_names(character) if n != variant]
+    if others:
+        anims = Sdf.PrimSpec(spec, ANIMATIONS.name, Sdf.SpecifierOver)
+        for name in others:
+            Sdf.PrimSpec(anims, name, Sdf.SpecifierOver).active = False
     spec.assetInfo = {
         "name": f"{character.name}_{variant}",
         "identifier": Sdf.AssetPath(own_name),
