@@ -178,7 +178,7 @@ def test_cropped_body_is_refused(tmp_path):
 def test_tiny_person_is_refused(tmp_path):
     ryota = read_photo(_image(DATA / "photos" / "pifu_ryota")).image
     tiny = cv2.resize(ryota, (200, 200), interpolation=cv2.INTER_AREA)  # person ~170 px tall
-    with pytest.raises(OperatingRangeError, match="px tall|no person"):
+    with pytest.raises(OperatingRangeError, match="px tall"):
         analyze(_save(tmp_path / "tiny.png", tiny))
 
 

@@ -345,10 +345,10 @@ def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
     start = None
     conf = 0.0
     from_neck = False
-    for cand in (eyes, kp[INDEX["nose"]], kp[INDEX["neck"]]):
+    for which, cand in (("eyes", eyes), ("nose", kp[INDEX["nose"]]), ("neck", kp[INDEX["neck"]])):
         if cand is not None and cand[2] > 0:
             start, conf = cand[:2].astype(np.float64), float(cand[2])
-            from_neck = cand is kp[INDEX["neck"]]
+            from_neck = which == "neck"
             break
     if start is None:
         return kp
