@@ -17,6 +17,8 @@ from __future__ import annotations
 import fast_simplification
 import numpy as np
 
+from exporter.surface.smooth import unique_counts
+
 #: Decimation aggressiveness tried in order (fast-simplification's `agg`).
 AGGRESSIVENESS = (5.0, 3.0, 1.0)
 
@@ -40,8 +42,7 @@ def edge_use_counts(faces: np.ndarray) -> np.ndarray:
     a = f[:, [0, 1, 2]].ravel()
     b = f[:, [1, 2, 0]].ravel()
     n = int(f.max()) + 1
-    _, count = np.unique(np.minimum(a, b) * n + np.maximum(a, b), return_counts=True)
-    return count
+    return unique_counts(np.minimum(a, b) * n + np.maximum(a, b))[1]
 
 
 def remove_fins(faces: np.ndarray) -> np.ndarray:
@@ -71,7 +72,7 @@ def decimate(
             p_in, f_in, target_count=int(triangles), agg=agg, return_collapses=True
         )
         root = collapse_map(len(points), np.asarray(coll, np.int64).reshape(-1, 2))
-        alive = np.unique(root)
+        alive, _ = unique_counts(root)
         if len(alive) != len(p_out):
             raise RuntimeError("fast-simplification vertex bookkeeping changed; cannot map")
         f_out = remove_fins(f_out)

@@ -55,6 +55,15 @@ def taubin(
     return p
 
 
+def unique_counts(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted unique values of an int array and their counts (sort-based: fast for 1e5+)."""
+    s = np.sort(keys)
+    first = np.empty(len(s), bool)
+    first[:1] = True
+    first[1:] = s[1:] != s[:-1]
+    return s[first], np.diff(np.append(np.flatnonzero(first), len(s)))
+
+
 def _edge_keys(faces: np.ndarray) -> tuple[np.ndarray, int]:
     f = np.asarray(faces, np.int64)
     a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
@@ -66,14 +75,14 @@ def _edge_keys(faces: np.ndarray) -> tuple[np.ndarray, int]:
 def mesh_edges(faces: np.ndarray) -> np.ndarray:
     """Unique undirected edges (E, 2) of a triangle mesh."""
     keys, n = _edge_keys(faces)
-    u = np.unique(keys)
+    u, _ = unique_counts(keys)
     return np.stack([u // n, u % n], 1)
 
 
 def boundary_edges(faces: np.ndarray) -> np.ndarray:
     """Edges (E, 2) used by exactly one face of an open mesh."""
     keys, n = _edge_keys(faces)
-    u, count = np.unique(keys, return_counts=True)
+    u, count = unique_counts(keys)
     u = u[count == 1]
     return np.stack([u // n, u % n], 1)
 

@@ -1,0 +1,203 @@
+"""Meshing: closed manifold stitching, decimation budget + silhouette, skin and side transfer."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import trimesh
+from scipy.sparse.csgraph import connected_components
+
+from exporter.errors import OperatingRangeError
+from exporter.surface import PixelSkin, SideInput, build_surface
+from exporter.surface.grid import meshable_cells, stitch_grid
+from exporter.surface.synthetic import (
+    Ellipsoid,
+    look_camera,
+    person_ellipsoids,
+    render_ellipsoids,
+)
+
+
+def vertex_manifold(faces: np.ndarray) -> bool:
+    """True when the faces around every vertex form one fan (no bow-tie vertices)."""
+    tm = trimesh.Trimesh(np.zeros((faces.max() + 1, 3)), faces, process=False)
+    adj, edges = tm.face_adjacency, tm.face_adjacency_edges
+    n_corners = 3 * len(faces)
+    rows, cols = [], []
+    for end in (0, 1):
+        v = edges[:, end]
+        k1 = np.argmax(faces[adj[:, 0]] == v[:, None], axis=1)
+        k2 = np.argmax(faces[adj[:, 1]] == v[:, None], axis=1)
+        rows.append(adj[:, 0] * 3 + k1)
+        cols.append(adj[:, 1] * 3 + k2)
+    g = sp.coo_matrix(
+        (np.ones(len(np.concatenate(rows))), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(n_corners, n_corners),
+    )
+    _, comp = connected_components(g, directed=False)
+    pairs = np.unique(np.stack([faces.ravel(), comp], 1), axis=0)
+    return len(pairs) == len(np.unique(faces))
+
+
+def check_closed(points: np.ndarray, faces: np.ndarray) -> trimesh.Trimesh:
+    tm = trimesh.Trimesh(points, faces, process=False)
+    assert tm.is_watertight
+    assert tm.is_winding_consistent
+    assert tm.volume > 0
+    assert vertex_manifold(faces)
+    area = tm.area_faces
+    assert area.min() > 1e-3 * np.median(area), "degenerate (needle or zero-area) faces"
+    assert len(np.unique(np.sort(faces, 1), axis=0)) == len(faces)
+    return tm
+
+
+def _skin(h: int, w: int, k: int = 1) -> PixelSkin:
+    return PixelSkin(np.zeros((h, w, k), np.int32), np.ones((h, w, k), np.float32))
+
+
+def _sides(ells, cam, skin=None, back_cam=None):
+    fv = render_ellipsoids(ells, cam, "front")
+    bv = render_ellipsoids(ells, back_cam or cam, "back" if back_cam is None else "front")
+    skin = skin or _skin(cam.height, cam.width)
+    front = SideInput(fv.mask, fv.normals, fv.depth, skin, fv.labels)
+    back = SideInput(
+        bv.mask,
+        bv.normals,
+        bv.depth,
+        skin,
+        bv.labels,
+        camera=back_cam,
+        mirrored=back_cam is not None,
+    )
+    return front, back, fv, bv
+
+
+def silhouette_iou(points, faces, camera, mask) -> float:
+    uv = camera.project(points.astype(np.float64)) - 0.5  # OpenCV: pixel centres at integers
+    img = np.zeros(mask.shape, np.uint8)
+    tri = np.round(uv[faces] * 16).astype(np.int32)
+    for t in tri:  # one by one: fillPoly on a list would fill overlaps by parity
+        cv2.fillConvexPoly(img, t, 1, lineType=cv2.LINE_8, shift=4)
+    got = img > 0
+    return float((got & mask).sum() / (got | mask).sum())
+
+
+def test_sphere_stitched_mesh_is_closed_manifold():
+    cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 200, 200, 400.0)
+    front, back, fv, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
+    m = build_surface(front, back, cam, triangles=4000)
+    tm = check_closed(m.points, m.faces)
+    assert tm.euler_number == 2
+    assert len(m.faces) <= 4000
+    assert tm.volume == pytest.approx(4 / 3 * np.pi * 0.5**3, rel=0.03)
+    r = np.linalg.norm(m.points, axis=1)
+    assert np.abs(r - 0.5).max() < 0.02
+    # Normals point outwards.
+    assert np.einsum("ij,ij->i", m.normals, m.points).min() > 0
+
+
+def test_undecimated_grid_is_closed_on_awkward_masks():
+    rng = np.random.default_rng(3)
+    yy, xx = np.mgrid[:120, :120]
+    noisy = ((xx - 60) ** 2 / 3 + (yy - 60) ** 2 < 45**2) ^ (rng.random((120, 120)) < 0.04)
+    thin = (np.abs(xx - 60) < 1.5) | ((xx - 40) ** 2 + (yy - 40) ** 2 < 20**2) | (np.abs(xx - yy) < 2)
+    for mask in (noisy, thin):
+        dom = meshable_cells(mask)
+        g = stitch_grid(dom)
+        z = np.select([g.vertex_side == 0, g.vertex_side == 1], [1.0, -1.0], 0.0)
+        pts = np.stack([g.cols, -g.rows, z], 1).astype(float)
+        tm = trimesh.Trimesh(pts, g.faces, process=False)
+        assert tm.is_watertight and tm.is_winding_consistent
+        assert vertex_manifold(g.faces)
+        assert dom.pixels.sum() > 0.8 * mask.sum() or mask is thin
+
+
+@pytest.fixture(scope="module")
+def person():
+    cam = look_camera((0.0, 0.9, 4.2), (0.0, 0.9, 0.0), 280, 520, 1150.0)
+    h, w = cam.height, cam.width
+    # Two-joint skin blending with height, 6 influences per pixel over 53 joints.
+    rng = np.random.default_rng(0)
+    idx = np.broadcast_to(rng.permutation(53)[:6], (h, w, 6)).astype(np.int32).copy()
+    t = (np.arange(h, dtype=np.float32) / h)[:, None]
+    wts = np.zeros((h, w, 6), np.float32)
+    wts[..., 0] = t
+    wts[..., 1] = 1 - t
+    wts[..., 2:] = 0.01 * rng.random((h, w, 4))
+    skin = PixelSkin(idx, wts)
+    front, back, fv, bv = _sides(person_ellipsoids(), cam, skin)
+    mesh = build_surface(front, back, cam, triangles=12000)
+    return cam, fv, bv, idx, mesh
+
+
+def test_person_mesh_closed_budget_and_silhouette(person, record_property):
+    cam, fv, _, _, m = person
+    check_closed(m.points, m.faces)
+    assert 0.9 * 12000 <= len(m.faces) <= 12000
+    iou = silhouette_iou(m.points, m.faces, cam, fv.mask)
+    record_property("silhouette_iou", iou)
+    assert iou >= 0.97
+
+
+def test_person_skin_is_top4_normalised_and_follows_pixels(person):
+    cam, _, _, idx, m = person
+    s = m.skin
+    assert s.indices.shape == (len(m.points), 4) and s.indices.dtype == np.int32
+    assert s.weights.dtype == np.float32
+    assert np.allclose(s.weights.sum(1), 1.0, atol=1e-6)
+    assert np.all(np.diff(s.weights, axis=1) <= 1e-7) and s.weights.min() >= 0
+    assert set(np.unique(s.indices)) <= set(idx[0, 0].tolist())
+    # Main joint: joint 0 (weight t) dominates in the lower half of the image.
+    v = cam.project(m.points.astype(np.float64))[:, 1] / cam.height
+    main_is_0 = s.indices[:, 0] == idx[0, 0, 0]
+    far = np.abs(v - 0.5) > 0.1
+    assert np.mean(main_is_0[far] == (v[far] > 0.5)) > 0.98
+
+
+def test_person_sides_labels_and_pixels(person):
+    cam, fv, bv, _, m = person
+    tm = trimesh.Trimesh(m.points, m.faces, process=False)
+    view = tm.triangles_center - cam.world_from_camera[:3, 3]
+    facing = np.einsum("ij,ij->i", tm.face_normals, view) < 0
+    assert np.mean(facing == (m.face_side == 0)) > 0.97
+    assert 0.4 < np.mean(m.face_side == 0) < 0.6
+    # Pixel coordinates land on the vertex's part label (both sides through one camera).
+    px = np.floor(m.pixel).astype(int)
+    inside = (px[:, 0] >= 0) & (px[:, 0] < cam.width) & (px[:, 1] >= 0) & (px[:, 1] < cam.height)
+    lab_f = fv.labels[px[inside, 1], px[inside, 0]]
+    lab_b = bv.labels[px[inside, 1], px[inside, 0]]
+    ok = (m.part_labels[inside] == lab_f) | (m.part_labels[inside] == lab_b)
+    assert np.mean(ok) > 0.95
+    assert m.front_depth.shape == fv.mask.shape and np.isfinite(m.front_depth[m.domain]).all()
+
+
+def test_mirrored_back_camera_asymmetric_scene():
+    """Back view through a camera behind the person, image flipped: the paper's convention."""
+    ells = [*person_ellipsoids(), Ellipsoid((-0.08, 1.25, -0.12), (0.12, 0.16, 0.08), 1)]
+    cam = look_camera((0.0, 0.9, 4.2), (0.0, 0.9, 0.0), 280, 520, 1150.0)
+    back_cam = look_camera((0.0, 0.9, -4.2), (0.0, 0.9, 0.0), 280, 520, 1150.0)
+    front, back, fv, bv = _sides(ells, cam, back_cam=back_cam)
+    m = build_surface(front, back, cam, triangles=8000)
+    check_closed(m.points, m.faces)
+    err = np.abs(m.back_depth - bv.depth)[m.domain[:, ::-1]]
+    assert np.nanmedian(err) < 0.001
+    # The backpack (the only thing behind z = -0.14; the torso ends at -0.12) sits at the
+    # person's right (x < 0). Its height is underestimated: integrating normals cannot make
+    # the depth step at its occluding contour (the paper's self-occlusion case).
+    behind = m.points[:, 2] < -0.14
+    assert behind.sum() > 20 and np.all(m.points[behind, 0] < 0.05)
+    assert silhouette_iou(m.points, m.faces, cam, fv.mask) >= 0.97
+    # Back vertices carry back-image (mirrored) coordinates: they see the back camera.
+    b = m.vertex_side == 1
+    assert np.allclose(m.pixel[b], back_cam.project(m.points[b].astype(np.float64)), atol=1e-3)
+
+
+def test_empty_or_tiny_silhouette_is_an_operating_range_error():
+    cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 40, 40, 100.0)
+    m = np.zeros((40, 40), bool)
+    m[10:12, 10:30] = True  # one cell thick: cannot be a closed surface
+    s = SideInput(m, np.zeros((40, 40, 3)), np.ones((40, 40)), _skin(40, 40))
+    with pytest.raises(OperatingRangeError):
+        build_surface(s, s, cam)
