@@ -92,23 +92,41 @@ def normal_map(view: View, *, smooth: bool = True, frame: str = "camera") -> np.
     normals). ``frame`` is ``"camera"`` (the front camera's frame for both sides) or
     ``"view"`` (for the back: z flipped, i.e. as the mirrored back viewer sees it).
     """
-    if frame not in ("camera", "view"):
-        raise ValueError(f"frame must be 'camera' or 'view', not {frame!r}")
     h, w = view.shape
     out = np.zeros((h, w, 3), dtype=np.float32)
     m = view.mask
-    t = view.tri[m]
+    out[m] = normals_at(view, view.tri[m], view.bary[m], smooth=smooth, frame=frame)
+    return out
+
+
+def normals_at(
+    view: View, tri: np.ndarray, bary: np.ndarray, *, smooth: bool = True, frame: str = "camera"
+) -> np.ndarray:
+    """(N, 3) float32 unit normals at (tri, bary) queries, as in `normal_map`; 0 where tri < 0."""
+    if frame not in ("camera", "view"):
+        raise ValueError(f"frame must be 'camera' or 'view', not {frame!r}")
+    tri = np.asarray(tri)
+    out = np.zeros((len(tri), 3), dtype=np.float32)
+    ok = tri >= 0
+    t = tri[ok]
     if smooth:
         vn = vertex_normals(view.points, view.faces).astype(np.float64)
-        n = np.einsum("nk,nkc->nc", view.bary[m].astype(np.float64), vn[view.faces[t]])
+        n = np.einsum("nk,nkc->nc", np.asarray(bary)[ok].astype(np.float64), vn[view.faces[t]])
     else:
         n = face_normals(view.points, view.faces)[t]
     n = n @ _camera_rotation(view).T
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     if frame == "view" and view.side == "back":
         n[:, 2] = -n[:, 2]
-    out[m] = n
+    out[ok] = n
     return out
+
+
+def depth_at(view: View, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """(N,) float64 camera depth of the surface point at (tri, bary) queries; NaN where tri < 0."""
+    z = view.camera.depth(view.points)
+    d = interpolate(view, z, tri, bary)
+    return np.where(np.asarray(tri) >= 0, d, np.nan)
 
 
 def label_map(view: View, vertex_labels: np.ndarray) -> np.ndarray:
