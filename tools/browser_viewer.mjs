@@ -1,8 +1,9 @@
 // Drive the wakeup viewer in headless Chromium (playwright-core + Debian chromium) and save
 // screenshots. Usage: node tools/browser_viewer.mjs URL OUTDIR [CHROMIUM]
 // Prints one JSON line: {status, viewer: window.wakeupViewer, console: [...], shots: {...}}.
-// Shots: photo.png (photo view with the background plate, after load), a.png and b.png
-// (plate hidden, 1.0 s and 1.5 s after load: the test compares them), skeleton.png,
+// Shots: photo.png (photo view with the background plate) and a.png (plate hidden), both
+// paused at exactly 1.0 s of animation, b.png paused at 1.3 s; `times` has the animation
+// time, clip time, clip and frames drawn of every shot), skeleton.png,
 // orbit.png (after a mouse drag: the character stepping out of the picture).
 import { chromium } from "playwright-core";
 import { mkdirSync, mkdtempSync, rmSync } from "node:fs";
@@ -27,24 +28,41 @@ try {
   const page = await context.newPage();
   page.on("console", (m) => result.console.push(`${m.type()}: ${m.text()}`));
   page.on("pageerror", (e) => result.console.push(`pageerror: ${e.message}`));
-  await page.goto(url, { waitUntil: "load", timeout: 60000 });
+  await page.goto(`${url}?pause=1.0`, { waitUntil: "load", timeout: 60000 });
   await page.waitForFunction(
     () => ["loaded", "error"].includes(document.body.dataset.status), null, { timeout: 60000 });
   result.status = await page.evaluate(() => document.body.dataset.status);
   const shot = async (name) => {
     const file = path.join(outDir, name);
     await page.screenshot({ path: file });
-    result.shots[name.replace(".png", "")] = file;
+    const key = name.replace(".png", "");
+    result.shots[key] = file;
+    result.times = result.times || {};
+    result.times[key] = await page.evaluate(() => {
+      const v = window.wakeupViewer;
+      return { time: v.time, clipTime: v.clipTime, clip: v.clip, frames: v.frames };
+    });
   };
   if (result.status === "loaded") {
-    const t0 = Date.now();
-    await page.waitForTimeout(300);
-    await shot("photo.png");
+    // The page pauses itself at exactly 1.0 s of animation (?pause=1.0); later shots pause
+    // at known times too, so the caller can check the pose it sees.
+    const pausedShot = async (name, t) => {
+      const frames = await page.evaluate((t) => {
+        const v = window.wakeupViewer;
+        if (t !== null) Object.assign(v, { pauseAt: t, paused: false });
+        return v.frames;
+      }, t);
+      await page.waitForFunction(
+        (n) => window.wakeupViewer.paused && window.wakeupViewer.frames > n + 2, frames,
+        { timeout: 60000 });
+      await shot(name);
+    };
+    await pausedShot("photo.png", null);
     if (await page.isEnabled("#plate")) await page.uncheck("#plate");
-    await page.waitForTimeout(Math.max(0, 1000 - (Date.now() - t0)));
-    await shot("a.png");
-    await page.waitForTimeout(500);
-    await shot("b.png");
+    await pausedShot("a.png", null);
+    await pausedShot("b.png", 1.3);
+    await page.evaluate(() => { window.wakeupViewer.paused = false; });
+    await page.check("#playing");
     await page.check("#skeleton");
     await page.waitForTimeout(100);
     await shot("skeleton.png");

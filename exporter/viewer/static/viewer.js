@@ -8,7 +8,9 @@ import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 
 const PHOTO_KEY = "wakeup:photoCamera";
 const $ = (id) => document.getElementById(id);
-const report = (window.wakeupViewer = { status: "loading" });
+const report = (window.wakeupViewer = { status: "loading", frames: 0 });
+Object.defineProperty(report, "time", { enumerable: true, get: () => (mixer ? mixer.time : 0) });
+Object.defineProperty(report, "clipTime", { enumerable: true, get: () => (current ? current.time : 0) });
 
 function setStatus(status, text) {
   report.status = status;
@@ -119,6 +121,7 @@ function play(name) {
   if (!next) return false;
   if (current && current !== next) current.stop();
   next.reset().play();
+  mixer.setTime(0); // `time` counts seconds since this clip started
   current = next;
   report.clip = name;
   $("clip").value = name;
@@ -187,7 +190,9 @@ async function main() {
   if (photo) enterPhotoView();
   resize();
 
-  const wanted = new URLSearchParams(location.search).get("clip");
+  const query = new URLSearchParams(location.search);
+  const wanted = query.get("clip");
+  if (query.has("pause")) report.pauseAt = Number(query.get("pause"));
   if (gltf.animations.length) play(wanted && actions.has(wanted) ? wanted : gltf.animations[0].name);
 
   Object.assign(report, {
@@ -208,13 +213,24 @@ async function main() {
 function frame(time) {
   timer.update(time);
   const dt = timer.getDelta();
-  if (mixer && !report.paused) mixer.update(dt);
+  if (mixer && !report.paused) {
+    // `pauseAt` (set by tests and scripts) stops the animation exactly at that mixer time
+    let step = dt;
+    if (report.pauseAt != null && mixer.time + step >= report.pauseAt) {
+      step = Math.max(0, report.pauseAt - mixer.time);
+      report.pauseAt = null;
+      report.paused = true;
+      $("playing").checked = false;
+    }
+    mixer.update(step);
+  }
   if (!photoMode) controls.update(); // in photo view the camera keeps the photo's exact pose
   else {
     camera.projectionMatrix.copy(photoProjection(container.clientWidth, container.clientHeight));
     camera.projectionMatrixInverse.copy(camera.projectionMatrix).invert();
   }
   renderer.render(scene, camera);
+  report.frames += 1;
   requestAnimationFrame(frame);
 }
 
