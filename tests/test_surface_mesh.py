@@ -86,7 +86,7 @@ def silhouette_iou(points, faces, camera, mask) -> float:
 
 def test_sphere_stitched_mesh_is_closed_manifold():
     cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 200, 200, 400.0)
-    front, back, fv, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
+    front, back, _, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
     m = build_surface(front, back, cam, triangles=4000)
     tm = check_closed(m.points, m.faces)
     assert tm.euler_number == 2
@@ -102,7 +102,8 @@ def test_undecimated_grid_is_closed_on_awkward_masks():
     rng = np.random.default_rng(3)
     yy, xx = np.mgrid[:120, :120]
     noisy = ((xx - 60) ** 2 / 3 + (yy - 60) ** 2 < 45**2) ^ (rng.random((120, 120)) < 0.04)
-    thin = (np.abs(xx - 60) < 1.5) | ((xx - 40) ** 2 + (yy - 40) ** 2 < 20**2) | (np.abs(xx - yy) < 2)
+    disk = (xx - 40) ** 2 + (yy - 40) ** 2 < 20**2
+    thin = (np.abs(xx - 60) < 1.5) | disk | (np.abs(xx - yy) < 2)
     for mask in (noisy, thin):
         dom = meshable_cells(mask)
         g = stitch_grid(dom)
