@@ -13,9 +13,9 @@ import pytest
 from exporter.cli import main
 from exporter.errors import InputError, OperatingRangeError, UsageError
 from exporter.photo import keypoints as kpt
-from exporter.photo.analyze import analyze
+from exporter.photo.analyze import analyze, analyze_photo
 from exporter.photo.annotations import read_annotations
-from exporter.photo.image import read_mask, read_photo
+from exporter.photo.image import Photo, read_mask, read_photo
 from exporter.photo.mask import iou
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -61,6 +61,18 @@ def test_automatic_mask_on_photos_matches_shipped_mask(d):
     result = _analysis(d, False)
     score = iou(result.subject.mask, read_mask(d / "mask.png", result.subject.size))
     print(f"\n{d.name}: automatic mask IoU {score:.3f} ({result.mask_source})")
+    assert score >= 0.9
+
+
+def test_detector_mask_on_a_cut_out_render_without_its_alpha():
+    """The woman render ships an alpha channel; hiding it exercises the detector + GrabCut."""
+    d = DATA / "photos" / "pixabay_woman_standing_render"
+    photo = read_photo(_image(d))
+    opaque = Photo(photo.image, None, photo.path)
+    result = analyze_photo(opaque)
+    score = iou(result.subject.mask, read_mask(d / "mask.png", photo.size))
+    print(f"\n{d.name} (alpha ignored): mask IoU {score:.3f} ({result.mask_source})")
+    assert result.mask_source.endswith("GrabCut")
     assert score >= 0.9
 
 
@@ -257,3 +269,26 @@ def test_cli_shows_warnings(tmp_path, capsys):
         == 0
     )
     assert "wakeup: warning: the person touches the bottom edge" in capsys.readouterr().err
+
+
+class _BlindBackend:
+    """A detector that never sees anyone (another backend behind the same interface)."""
+
+    name = "blind"
+
+    def detect(self, image):
+        return []
+
+
+def test_annotations_without_detector_use_the_skeleton():
+    d = DATA / "photos" / "pixabay_woman_standing_render"
+    photo = read_photo(_image(d))
+    ann = read_annotations(d / "keypoints.json", photo.size)
+    result = analyze_photo(Photo(photo.image, None, photo.path), ann, backend=_BlindBackend())
+    score = iou(result.subject.mask, read_mask(d / "mask.png", photo.size))
+    print(f"\n{d.name} (no detector, skeleton GrabCut): mask IoU {score:.3f}")
+    assert result.mask_source == "GrabCut from the annotated skeleton"
+    assert any("no person matching" in w for w in result.subject.warnings)
+    assert score >= 0.9
+    with pytest.raises(OperatingRangeError, match="no person"):
+        analyze_photo(photo, backend=_BlindBackend())

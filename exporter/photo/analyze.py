@@ -157,12 +157,19 @@ def analyze_photo(
             refined = mk.grabcut_refine(work, cand.probability, kp_work)
             refined = mk.clean(refined, kp_work, cand.probability)
             mask_source = f"{getattr(backend, 'name', 'detector')} + GrabCut"
-        else:
+        elif mk.looks_like_paper(work):
             refined = mk.segment_drawing(work, kp_work)
             mask_source = "drawing strokes"
             warnings.append(
                 "the detector found no person matching the annotations; the mask was "
                 "segmented as a drawing on plain paper (pass --mask if it is wrong)"
+            )
+        else:
+            refined = mk.clean(mk.grabcut_from_skeleton(work, kp_work), kp_work)
+            mask_source = "GrabCut from the annotated skeleton"
+            warnings.append(
+                "the detector found no person matching the annotations; the mask was "
+                "cut from the annotated skeleton alone (pass --mask if it is wrong)"
             )
         final = mk.upsample(refined, (w, h))
 

@@ -17,7 +17,7 @@ from exporter.photo import keypoints as kpt
 
 GRABCUT_ITERATIONS = 4
 GRABCUT_MAX_SIDE = 640  # GrabCut runs on at most this many pixels along the person crop
-SEED_BAND = 0.025  # half-width of the undecided band, as a share of the person's height
+SEED_BAND = 0.015  # half-width of the undecided band, as a share of the person's height
 SMOOTH_SIGMA = 0.004  # contour smoothing, as a share of the person's height
 SMALL_HOLE = 0.003  # holes below this share of the person's area are filled
 
@@ -69,25 +69,34 @@ def skeleton_image(
 
 
 def grabcut_refine(
-    image: np.ndarray, probability: np.ndarray, keypoints: np.ndarray | None = None
+    image: np.ndarray,
+    probability: np.ndarray,
+    keypoints: np.ndarray | None = None,
+    labels: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Refine a soft person mask on `image` (RGB uint8) with seeded GrabCut; (H, W) bool."""
+    """Refine a soft person mask on `image` (RGB uint8) with seeded GrabCut; (H, W) bool.
+
+    `labels` (cv2.GC_* per pixel) replaces the seeds derived from `probability`.
+    """
     fg = probability > 0.5
     if not fg.any():
         return fg
     h, w = fg.shape
     height = _mask_height(fg)
     band = max(2, round(SEED_BAND * height))
-    sure_fg = cv2.erode(fg.astype(np.uint8), _disk(band)) > 0
-    sure_fg |= probability > 0.98
-    sure_fg &= cv2.erode(fg.astype(np.uint8), _disk(max(1, band // 3))) > 0
-    if keypoints is not None:
-        sure_fg |= skeleton_image(fg.shape, keypoints)
     near = cv2.dilate(fg.astype(np.uint8), _disk(2 * band)) > 0
-    labels = np.full(fg.shape, cv2.GC_PR_BGD, np.uint8)
-    labels[fg] = cv2.GC_PR_FGD
-    labels[~near] = cv2.GC_BGD
-    labels[sure_fg] = cv2.GC_FGD
+    if labels is None:
+        sure_fg = cv2.erode(fg.astype(np.uint8), _disk(band)) > 0
+        sure_fg |= probability > 0.98
+        sure_fg &= cv2.erode(fg.astype(np.uint8), _disk(max(1, band // 3))) > 0
+        if keypoints is not None:
+            sure_fg |= skeleton_image(fg.shape, keypoints)
+        labels = np.full(fg.shape, cv2.GC_PR_BGD, np.uint8)
+        labels[fg] = cv2.GC_PR_FGD
+        labels[~near] = cv2.GC_BGD
+        labels[sure_fg] = cv2.GC_FGD
+    else:
+        near = labels != cv2.GC_BGD
     # work on the region around the person only (speed), with a margin of fixed background
     x0, y0, x1, y1 = _bbox(near, pad=2 * band, shape=(h, w))
     roi = np.ascontiguousarray(cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_RGB2BGR))
@@ -111,6 +120,32 @@ def grabcut_refine(
     out[y0:y1, x0:x1] = (cut >= 0.5) | (lab == cv2.GC_FGD)
     out[y0:y1, x0:x1] &= lab != cv2.GC_BGD
     return out
+
+
+def grabcut_from_skeleton(image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
+    """Person mask from keypoints alone (no detector mask): GrabCut seeded by the skeleton.
+
+    The bones are fixed foreground, a wide tube around them probable foreground, the rest of
+    the keypoints' box (grown by a fifth of the person's height) probable background and
+    everything beyond it fixed background.
+    """
+    h, w = image.shape[:2]
+    height = max(kpt.person_height(keypoints), 20.0)
+    edges = tuple((a, b) for a, b in kpt.SKELETON_EDGES if "head_top" not in (a, b))
+    bones = skeleton_image((h, w), keypoints, 0.0, max(2, round(0.015 * height)), edges)
+    tube = cv2.dilate(bones.astype(np.uint8), _disk(round(0.07 * height))) > 0
+    pts = keypoints[keypoints[:, 2] > 0, :2]
+    pad = 0.2 * height
+    x0, y0 = np.maximum(np.floor(pts.min(axis=0) - pad), 0).astype(int)
+    x1, y1 = np.minimum(np.ceil(pts.max(axis=0) + pad), (w, h)).astype(int)
+    labels = np.full((h, w), cv2.GC_BGD, np.uint8)
+    labels[y0:y1, x0:x1] = cv2.GC_PR_BGD
+    labels[tube & (labels == cv2.GC_PR_BGD)] = cv2.GC_PR_FGD
+    labels[bones] = cv2.GC_FGD
+    prob = np.zeros((h, w), np.float32)
+    prob[labels == cv2.GC_PR_FGD] = 0.6
+    prob[bones] = 1.0
+    return grabcut_refine(image, prob, keypoints, labels=labels)
 
 
 def _bbox(mask: np.ndarray, pad: int, shape: tuple[int, int]) -> tuple[int, int, int, int]:
@@ -194,6 +229,27 @@ def upsample(mask: np.ndarray, size: tuple[int, int], smooth: bool = True) -> np
     if (soft.shape[1], soft.shape[0]) != tuple(size):
         soft = cv2.resize(soft, size, interpolation=cv2.INTER_LINEAR)
     return soft >= 0.5
+
+
+def looks_like_paper(image: np.ndarray) -> bool:
+    """Whether the frame's border is plain paper: bright, unsaturated and nearly flat.
+
+    Decides, when no detector saw the annotated person, between reading the picture as a
+    drawing (strokes enclose the figure) and as a photo (GrabCut from the skeleton).
+    """
+    h, w = image.shape[:2]
+    b = max(2, round(0.03 * min(h, w)))
+    band = np.zeros((h, w), bool)
+    band[:b] = band[-b:] = True
+    band[:, :b] = band[:, -b:] = True
+    hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
+    gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    grad = np.hypot(cv2.Sobel(gray, cv2.CV_32F, 1, 0), cv2.Sobel(gray, cv2.CV_32F, 0, 1))
+    return bool(
+        np.median(hsv[..., 1][band]) < 50
+        and np.median(hsv[..., 2][band]) > 120
+        and (grad[band] > 60).mean() < 0.1
+    )
 
 
 def segment_drawing(image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
