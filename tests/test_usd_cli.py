@@ -99,3 +99,27 @@ def test_debug_renders_show_the_clip(tmp_path):
     assert (np.abs(bind.astype(int) - clip.astype(int)).sum(2) > 30).mean() > 0.02
     # the stage itself is untouched by rendering
     assert Usd.Stage.Open(str(asset)).GetDefaultPrim().GetName() == "Character"
+
+
+def test_template_command_plumbing(tmp_path, monkeypatch):
+    """Every option reaches the writer (clips stubbed with the computed test arm swing, so
+    this runs before the motion room lands)."""
+    import exporter.cli.template as cmd
+
+    monkeypatch.setattr(cmd, "template_clips", lambda skel, names, motions: (arm_swing(skel),))
+    out = tmp_path / "t.usda"
+    argv = ["template", "--out", str(out), "--up-axis", "Z", "--meters-per-unit", "0.01"]
+    argv += ["--influences", "8", "--split-clips", "--debug-dir", str(tmp_path / "dbg")]
+    assert main(argv) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["dbg", "t.usda", "t_arm_swing.usda"]
+    assert sorted(p.name for p in (tmp_path / "dbg").iterdir()) == ["bind.png", "clip.png"]
+    assert validation_errors(out) == []
+    stage = Usd.Stage.Open(str(out))
+    from pxr import UsdGeom, UsdSkel
+
+    assert UsdGeom.GetStageUpAxis(stage) == "Z"
+    assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.01)
+    body = UsdSkel.BindingAPI(stage.GetPrimAtPath("/Character/Body"))
+    assert body.GetJointIndicesPrimvar().GetElementSize() == 8
+    assert main(argv) == 4  # everything exists now
+    assert main([*argv, "--overwrite"]) == 0

@@ -41,16 +41,34 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--motion", action="append", default=[], type=Path, metavar="BVH", help="BVH to bake"
     )
-    p.add_argument("--up-axis", choices=("Y", "Z"), default="Y")
-    p.add_argument("--meters-per-unit", type=float, choices=(1.0, 0.01), default=1.0)
-    p.add_argument("--influences", type=int, choices=(4, 8), default=4)
+    p.add_argument(
+        "--up-axis", choices=("Y", "Z"), default="Y", help="Y (default; Apple, Unity) or Z"
+    )
+    p.add_argument(
+        "--meters-per-unit",
+        type=float,
+        choices=(1.0, 0.01),
+        default=1.0,
+        metavar="1|0.01",
+        help="scene unit: metres (default) or centimetres (Unreal)",
+    )
+    p.add_argument(
+        "--influences",
+        type=int,
+        choices=(4, 8),
+        default=4,
+        metavar="4|8",
+        help="joint influences per vertex (default 4)",
+    )
     p.add_argument(
         "--split-clips",
         action="store_true",
         help="also write one .usda per clip, binding only that clip (Blender, Unreal)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
-    p.add_argument("--debug-dir", type=Path, help="write bind-pose and clip-frame renders here")
+    p.add_argument(
+        "--debug-dir", type=Path, metavar="D", help="write bind-pose and clip-frame renders here"
+    )
     p.set_defaults(run=run)
 
 
@@ -82,12 +100,18 @@ def template_clips(skeleton: Skeleton, names: list[str], motions: list[Path]) ->
     room (its default, the built-in run, when neither is given). Unknown names raise
     `UsageError` listing the built-in clips."""
     try:
-        from exporter.motion import clips_from_options
+        from exporter.motion import BUILTIN_CLIPS, clips_from_options
     except ImportError as exc:
         raise NotImplementedYet(
             "clips for `wakeup template` come from exporter.motion (the motion room: "
             f"builtin_clip, bvh_clip), which is not importable yet ({exc})"
         ) from exc
+    unknown = [n for n in names if n not in BUILTIN_CLIPS]
+    if unknown:
+        raise UsageError(
+            f"--clip {unknown[0]}: unknown clip; available clips: {', '.join(BUILTIN_CLIPS)}"
+            " (or bake your own with --motion FILE.bvh)"
+        )
     return clips_from_options(skeleton, list(motions), list(names))
 
 
