@@ -3,7 +3,7 @@
 Runs inside the bpy environment made by tools/setup_consumers.sh, not the project's:
 
     ~/.cache/wakeup/consumers/bpy/bin/python tools/blender_import.py ASSET --out report.json
-        [--frames 0,5,10] [--points points.npz] [--render render.png]
+        [--frames 0,5,10] [--points points.npz] [--render render.png] [--fps 30]
 
 ASSET is .usd/.usda/.usdc/.usdz (bpy.ops.wm.usd_import) or .glb/.gltf
 (bpy.ops.import_scene.gltf). The JSON report lists armatures and their bones, meshes with
@@ -27,8 +27,11 @@ import numpy as np
 from mathutils import Vector
 
 
-def _import(path: Path) -> None:
+def _import(path: Path, fps: float | None) -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
+    if fps:  # the glTF importer keys frames at seconds x scene fps
+        bpy.context.scene.render.fps = round(fps)
+        bpy.context.scene.render.fps_base = round(fps) / fps
     ext = path.suffix.lower()
     if ext in (".usd", ".usda", ".usdc", ".usdz"):
         result = bpy.ops.wm.usd_import(filepath=str(path))
@@ -152,9 +155,10 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--frames", default="")
     parser.add_argument("--points", type=Path)
     parser.add_argument("--render", type=Path)
+    parser.add_argument("--fps", type=float, help="scene frame rate to import at")
     args = parser.parse_args(argv)
 
-    _import(args.asset.resolve())
+    _import(args.asset.resolve(), args.fps)
     scene = bpy.context.scene
     armatures = [o for o in scene.objects if o.type == "ARMATURE"]
     # meshes used only to draw bones (the glTF importer's bone shapes) are not content
