@@ -74,7 +74,9 @@ def place_body(
     pel = i["pelvis"]
     hc_rest = 0.5 * (rest[i["thigh_l"], :3, 3] + rest[i["thigh_r"], :3, 3])
     hc_local = rest[pel, :3, :3].T @ (hc_rest - rest[pel, :3, 3])
-    foot_level = min(rest[i[f"{b}_{s}"], 1, 3] for b in ("foot", "ball") for s in "lr" if f"{b}_{s}" in i)
+    foot_level = min(
+        rest[i[f"{b}_{s}"], 1, 3] for b in ("foot", "ball") for s in "lr" if f"{b}_{s}" in i
+    )
     hc = np.empty_like(hips_src)
     hc[:, 1] = foot_level + ratio * (hips_src[:, 1] - ground_src)
     hc[:, [0, 2]] = hc_rest[[0, 2]] + ratio * (hips_src[:, [0, 2]] - hips_src[:1, [0, 2]])
@@ -117,9 +119,9 @@ def make_clip(
     if chain:
         top = chain[-1]
         trans[:, top] = trans[:, top] + root_path  # the root joint carries the path
-        above = forward_kinematics(
-            parents[: pel], to_matrix4(local[:, :pel], trans[:, :pel])
-        )[:, chain[0]]
+        above = forward_kinematics(parents[:pel], to_matrix4(local[:, :pel], trans[:, :pel]))[
+            :, chain[0]
+        ]
         inv_r = np.swapaxes(above[:, :3, :3], -1, -2)
         trans[:, pel] = np.einsum("tij,tj->ti", inv_r, pelvis_world - above[:, :3, 3])
     else:

@@ -72,7 +72,14 @@ def joint_map_for(bvh: Bvh, map_path: Path | None) -> JointMap:
     return jmap
 
 
-def prepare(src: source.SourceMotion, jmap: JointMap, options: MotionOptions, path: str, raw_fps: float, raw_frames: int) -> Prepared:
+def prepare(
+    src: source.SourceMotion,
+    jmap: JointMap,
+    options: MotionOptions,
+    path: str,
+    raw_fps: float,
+    raw_frames: int,
+) -> Prepared:
     """Units, axes and world transforms (metres, +Y up, facing +Z) of a source motion."""
     leg_u, height_u = source.chain_lengths(src, jmap)
     mpu = options.meters_per_unit or jmap.meters_per_unit
@@ -200,7 +207,9 @@ def clips_from_options(
     names = tuple(clip_names or ())
     for n in names:
         if n not in BUILTIN_CLIPS:
-            raise UsageError(f"--clips: unknown clip {n!r}; built-in clips are {', '.join(BUILTIN_CLIPS)}")
+            raise UsageError(
+                f"--clips: unknown clip {n!r}; built-in clips are {', '.join(BUILTIN_CLIPS)}"
+            )
     if not motion_paths and not names:
         names = ("run",)
     out: list[Clip] = []

@@ -138,7 +138,9 @@ def two_bone_ik(
     return thigh_delta, calf_delta
 
 
-def foot_lock(clip: Clip, skeleton: Skeleton, contacts: dict[str, np.ndarray] | None = None) -> Clip:
+def foot_lock(
+    clip: Clip, skeleton: Skeleton, contacts: dict[str, np.ndarray] | None = None
+) -> Clip:
     """Pin feet during contact (horizontal lock, 3-frame blends) and clamp soles above ground,
     by two-bone IK on thigh and calf (foot world orientation kept), then lift the pelvis by
     any penetration left. `contacts` (side -> (T,) bool) overrides detection.
@@ -160,7 +162,9 @@ def foot_lock(clip: Clip, skeleton: Skeleton, contacts: dict[str, np.ndarray] | 
         c = (
             contacts[side]
             if contacts is not None
-            else detect_contacts(pos, ft if ball is None else ball, levels[ft if ball is None else ball], clip.fps)
+            else detect_contacts(
+                pos, ft if ball is None else ball, levels[ft if ball is None else ball], clip.fps
+            )
         )
         weight = np.zeros(t_count)
         locked = goal.copy()
@@ -178,7 +182,9 @@ def foot_lock(clip: Clip, skeleton: Skeleton, contacts: dict[str, np.ndarray] | 
                 if b - 1 + r < t_count and weight[b - 1 + r] < wv:
                     weight[b - 1 + r] = wv
                     locked[b - 1 + r, [0, 2]] = anchor
-        goal[:, [0, 2]] = (1 - weight[:, None]) * goal[:, [0, 2]] + weight[:, None] * locked[:, [0, 2]]
+        goal[:, [0, 2]] = (1 - weight[:, None]) * goal[:, [0, 2]] + weight[:, None] * locked[
+            :, [0, 2]
+        ]
         # Ground clamp: ankle not below its level, and raise it by any toe penetration.
         lift = np.maximum(0.0, levels[ft] - goal[:, 1])
         if ball is not None:

@@ -59,7 +59,13 @@ def _fingers(pattern: str, names: dict[str, str], left: str, right: str) -> dict
 
 
 _MB_FINGERS = {f: f.capitalize() for f in FINGERS}
-_CC_FINGERS = {"thumb": "Thumb", "index": "Index", "middle": "Mid", "ring": "Ring", "pinky": "Pinky"}
+_CC_FINGERS = {
+    "thumb": "Thumb",
+    "index": "Index",
+    "middle": "Mid",
+    "ring": "Ring",
+    "pinky": "Pinky",
+}
 
 DIALECTS: dict[str, dict[str, str]] = {
     # CMU via cgspeed's MotionBuilder-friendly release (and the ASF-derived names).
@@ -180,10 +186,7 @@ DIALECTS: dict[str, dict[str, str]] = {
             "r",
         ),
         **{
-            f"{f}_0{k}_{s}": f"{f}_0{k}_{s}"
-            for f in FINGERS
-            for k in (1, 2, 3)
-            for s in ("l", "r")
+            f"{f}_0{k}_{s}": f"{f}_0{k}_{s}" for f in FINGERS for k in (1, 2, 3) for s in ("l", "r")
         },
     },
     # Reallusion Character Creator / iClone (CC_Base_*).

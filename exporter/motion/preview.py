@@ -10,9 +10,17 @@ TARGET_COLOR = (40, 120, 230)  # BGR orange
 LEFT_TINT = 0.55  # left-side bones drawn lighter, so mirroring shows
 
 
-def _draw(img, pos2d, parents, color, left_mask, thickness=2):
+def _skip_root(pos: np.ndarray, parents: np.ndarray) -> int:
+    """Index of a ground-level root joint (Root, RL_BoneRoot) whose bone is not drawn, or -1."""
+    kids = np.flatnonzero(np.asarray(parents) == 0)
+    if len(kids) == 1 and np.linalg.norm(pos[kids[0]] - pos[0]) > 0.2 * np.ptp(pos[:, 1]):
+        return 0
+    return -1
+
+
+def _draw(img, pos2d, parents, color, left_mask, skip=-1, thickness=2):
     for j, p in enumerate(parents):
-        if p < 0:
+        if p < 0 or p == skip:
             continue
         c = color
         if left_mask[j]:
@@ -34,12 +42,14 @@ def render_strip(
     frames: np.ndarray,
     cell: int = 220,
     labels: tuple[str, ...] | None = None,
+    centres: tuple[int, int] | None = None,
 ) -> np.ndarray:
     """(H, W, 3) uint8 BGR strip. Positions are world (+Y up, metres), already scaled alike.
 
     Row 1 is the front view (camera in front of the character: its left on the image right),
     row 2 the side view (the character's forward to the right). Each cell shows the source
-    (blue) left of the retargeted rig (orange); left-side bones are paler.
+    (blue) left of the retargeted rig (orange); left-side bones are paler. `centres` are the
+    (source, target) joints kept at the middle of each half cell (default: the mean joint).
     """
     n = len(frames)
     h = 2 * cell + 24
@@ -57,11 +67,11 @@ def render_strip(
                 )
             ):
                 cx = c * cell + half + 2 * half * k
-                centre = np.nanmean(pos[:, axis])
+                centre = np.nanmean(pos[:, axis]) if centres is None else pos[centres[k], axis]
                 uv = np.stack(
                     [cx + (pos[:, axis] - centre) * scale, y0 - pos[:, 1] * scale], axis=1
                 )
-                _draw(img, uv, parents, color, left)
+                _draw(img, uv, parents, color, left, _skip_root(pos, parents))
             yg = int(round(y0))
             cv2.line(img, (c * cell + 6, yg), ((c + 1) * cell - 6, yg), (180, 180, 180), 1)
         text = labels[c] if labels else f"frame {int(f)}"

@@ -214,7 +214,10 @@ def retarget_rotations(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> 
             u = d @ rest_dir
             v = _tip_positions(src.world, b) - src.world[:, b.source, :3, 3]
             if skeleton.names[j] == "pelvis":
-                ls = src.world[:, jmap.joints["thigh_l"], :3, 3] - src.world[:, jmap.joints["thigh_r"], :3, 3]
+                ls = (
+                    src.world[:, jmap.joints["thigh_l"], :3, 3]
+                    - src.world[:, jmap.joints["thigh_r"], :3, 3]
+                )
                 lr = spos_rest[jmap.joints["thigh_l"]] - spos_rest[jmap.joints["thigh_r"]]
                 corr = align_frames(u, d @ lr, v, ls)
             else:

@@ -110,7 +110,9 @@ def fk(src: SourceMotion) -> tuple[np.ndarray, np.ndarray]:
     """
     local = to_matrix4(quat_to_matrix(src.rotations), src.translations)
     world = forward_kinematics(src.parents, local)
-    rest = forward_kinematics(src.parents, to_matrix4(np.broadcast_to(np.eye(3), (len(src.names), 3, 3)), src.offsets))
+    rest = forward_kinematics(
+        src.parents, to_matrix4(np.broadcast_to(np.eye(3), (len(src.names), 3, 3)), src.offsets)
+    )
     return world, rest
 
 
@@ -142,7 +144,10 @@ def chain_lengths(src: SourceMotion, jmap: JointMap) -> tuple[float, float]:
 
 def detect_units(height_units: float) -> tuple[str, float]:
     """The unit that makes the skeleton closest to a typical adult height (log distance)."""
-    best = min(UNITS.items(), key=lambda kv: abs(np.log(max(height_units, 1e-9) * kv[1] / TYPICAL_HEIGHT_M)))
+    best = min(
+        UNITS.items(),
+        key=lambda kv: abs(np.log(max(height_units, 1e-9) * kv[1] / TYPICAL_HEIGHT_M)),
+    )
     return best
 
 
