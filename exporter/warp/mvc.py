@@ -2,7 +2,8 @@
 
 Weights use the numerically stable form of Hormann & Floater (2006): with d_i = p_i − x,
 r_i = |d_i|, A_i = det(d_i, d_{i+1}) / 2 and D_i = d_i · d_{i+1},
-tan(α_i / 2) = (r_i r_{i+1} − D_i) / (2 A_i) and w_i = (tan(α_{i−1}/2) + tan(α_i/2)) / r_i,
+tan(α_i / 2) = (r_i r_{i+1} − D_i) / (2 A_i) = 2 A_i / (r_i r_{i+1} + D_i) (each used where
+it has no cancellation) and w_i = (tan(α_{i−1}/2) + tan(α_i/2)) / r_i,
 λ = w / Σ w. Points on a vertex take that vertex's value and points on an edge the linear
 interpolation along it (the limit of MVC there), so the warp is continuous up to and on the
 boundary. Both polygon orientations work (the signs cancel in λ).
@@ -54,7 +55,8 @@ def _block(x: np.ndarray, poly: np.ndarray, vals: np.ndarray) -> np.ndarray:
     on_vertex = r <= 1e-12 * (1.0 + np.abs(poly).max())
     on_edge = (np.abs(det) <= _ON_EDGE * np.maximum(rr, 1e-300)) & (dot < 0)
     with np.errstate(divide="ignore", invalid="ignore"):
-        tan_half = (rr - dot) / det
+        # tan(α/2) = det / (rr + dot) = (rr − dot) / det: use the form without cancellation.
+        tan_half = np.where(dot >= 0, det / (rr + dot), (rr - dot) / det)
         tan_half = np.where(on_edge | on_vertex | np.roll(on_vertex, -1, axis=1), 0.0, tan_half)
         w = (np.roll(tan_half, 1, axis=1) + tan_half) / r
     w = np.where(np.isfinite(w), w, 0.0)
