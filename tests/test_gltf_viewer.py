@@ -1,0 +1,119 @@
+"""The viewer's server (routes, MIME types, path safety) and asset preparation."""
+
+from __future__ import annotations
+
+import json
+import urllib.error
+import urllib.request
+
+import cv2
+import pytest
+from characters import synthetic_character
+
+from exporter.cli import main
+from exporter.errors import InputError
+from exporter.gltf import glb_bytes, read_glb, write_glb
+from exporter.usd import write_character
+from exporter.viewer import ViewerServer, find_three, prepare
+
+MODULES = (
+    "build/three.module.js",
+    "build/three.core.js",
+    "examples/jsm/loaders/GLTFLoader.js",
+    "examples/jsm/controls/OrbitControls.js",
+)
+
+
+def get(url: str) -> tuple[int, str, bytes]:
+    try:
+        with urllib.request.urlopen(url, timeout=10) as r:
+            return r.status, r.headers.get("Content-Type", ""), r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, "", b""
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("served")
+    c = synthetic_character()
+    asset = write_glb(c, folder / "hero.glb")
+    cv2.imwrite(str(folder / "background.png"), c.background[..., ::-1])
+    server = ViewerServer(prepare(asset))
+    server.start_background()
+    yield server, asset
+    server.shutdown()
+    server.server_close()
+
+
+def test_routes(served):
+    server, asset = served
+    url = server.url
+    assert url.startswith("http://127.0.0.1:")
+    status, kind, body = get(url)
+    assert status == 200 and kind.startswith("text/html") and b"importmap" in body
+    status, kind, _ = get(url + "viewer.js")
+    assert status == 200 and kind.startswith("text/javascript")
+    status, kind, body = get(url + "asset.glb")
+    assert status == 200 and kind == "model/gltf-binary" and body == asset.read_bytes()
+    status, _, body = get(url + "info.json")
+    assert json.loads(body) == {"name": "hero", "background": True}
+    status, kind, body = get(url + "background.png")
+    assert status == 200 and kind == "image/png" and body[:4] == b"\x89PNG"
+    for module in MODULES:
+        status, kind, _ = get(url + "three/" + module)
+        assert status == 200 and kind.startswith("text/javascript"), module
+
+
+def test_no_files_outside_the_served_set(served):
+    server, _ = served
+    for path in ("three/package.json", "three/build/../../../../etc/passwd", "three/%2e%2e/x",
+                 "../pyproject.toml", "etc/passwd", "three/src/Three.js"):  # fmt: skip
+        assert get(server.url + path)[0] == 404, path
+
+
+def test_no_background_without_plate(tmp_path):
+    asset = write_glb(synthetic_character(), tmp_path / "a.glb")
+    assert prepare(asset).background is None
+
+
+def test_usd_is_shown_through_its_glb_sibling(tmp_path):
+    c = synthetic_character()
+    usdz = write_character(c, tmp_path / "hero.usdz")
+    sibling = write_glb(c, tmp_path / "hero.glb")
+    assert prepare(usdz).glb == sibling.read_bytes()
+    sibling.unlink()
+    converted = prepare(usdz)  # no sibling: converted in memory from the USD
+    assert converted.name == "hero" and converted.glb[:4] == b"glTF"
+    (tmp_path / "conv.glb").write_bytes(converted.glb)
+    assert read_glb(tmp_path / "conv.glb").skeleton.names == c.skeleton.names
+
+
+def test_bad_assets(tmp_path):
+    with pytest.raises(InputError, match="does not exist"):
+        prepare(tmp_path / "missing.glb")
+    (tmp_path / "a.obj").write_text("o x\n")
+    with pytest.raises(InputError, match=r"shows \.glb and USD"):
+        prepare(tmp_path / "a.obj")
+
+
+def test_three_is_found():
+    assert (find_three() / "build" / "three.module.js").is_file()
+
+
+def test_three_missing_is_a_clear_error(monkeypatch, tmp_path):
+    import exporter.viewer.server as server
+
+    monkeypatch.setattr(server, "VENDORED_THREE", tmp_path / "none")
+    monkeypatch.setattr(server, "__file__", str(tmp_path / "pkg" / "server.py"))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("WAKEUP_THREE_DIR", raising=False)
+    with pytest.raises(InputError, match="npm ci"):
+        server.find_three()
+
+
+def test_cli_view_errors(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "nothing.glb"), "--no-open"]) == InputError.exit_code
+    assert "does not exist" in capsys.readouterr().err
+    asset = tmp_path / "a.glb"
+    asset.write_bytes(glb_bytes(synthetic_character()))
+    assert main(["view", str(asset), "--no-open", "--port", "70000"]) == 2
