@@ -60,7 +60,6 @@ def test_unknown_clip(tmp_path, capsys):
 
 
 @needs_motion
-@pytest.mark.slow
 def test_template_command_end_to_end(tmp_path):
     out = tmp_path / "t.usdz"
     debug = tmp_path / "debug"

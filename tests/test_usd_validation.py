@@ -205,3 +205,22 @@ def test_project_validator_profiles_pass(assets, key, profiles):
     errors = [f"{i.rule}: {i.message}" for i in asset.issues if i.severity.label == "error"]
     assert asset.io_error is None and errors == []
     assert set(asset.profiles.values()) == {"pass"}
+
+
+def test_skel_root_extent_bounds_every_clip(assets):
+    from test_usd_support import usd_skinned_points
+
+    stage = Usd.Stage.Open(str(assets["z.usda"]))
+    root = stage.GetDefaultPrim()
+    lo, hi = np.array(UsdGeom.Boundable(root).GetExtentAttr().Get())
+    bind = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/Character/Body")).GetPointsAttr().Get())
+    assert np.all(lo <= bind.min(0)) and np.all(hi >= bind.max(0))
+    reached = bind.min(0), bind.max(0)
+    for name, frames in (("swing", range(0, 61, 5)), ("fast_swing", range(0, 31, 5))):
+        root.GetVariantSet("clip").SetVariantSelection(name)
+        for f in frames:
+            p = usd_skinned_points(stage, f)
+            assert np.all(p >= lo - 1e-3) and np.all(p <= hi + 1e-3), (name, f)
+            reached = np.minimum(reached[0], p.min(0)), np.maximum(reached[1], p.max(0))
+    # tight: the clips reach (almost) every face of the box, within 2 cm (in cm units)
+    assert np.abs(reached[0] - lo).max() < 2 and np.abs(reached[1] - hi).max() < 2

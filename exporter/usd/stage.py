@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import json
 
-from pxr import Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel
+import numpy as np
+from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from exporter import __version__
 from exporter.character import Character
@@ -110,7 +111,10 @@ def build_stage(
             with vset.GetVariantEditContext():
                 root_binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
                 body_binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+        _author_root_extent(stage, root, vset, names)
         vset.SetVariantSelection(names[0])
+    else:
+        root.CreateExtentAttr(body.GetExtentAttr().Get())
 
     if character.camera is not None:
         define_camera(stage, CAMERA, character.camera, conv)
@@ -167,3 +171,29 @@ def _check(character: Character) -> None:
         raise ValueError("skeleton joint names must be unique")
     if len({c.name for c in character.clips}) != len(character.clips):
         raise ValueError("clip names must be unique")
+
+
+def _author_root_extent(
+    stage: Usd.Stage, root: UsdSkel.Root, vset: Usd.VariantSet, names: list[str]
+) -> None:
+    """A static extent on the SkelRoot bounding the mesh in its bind pose and over every
+    frame of every clip as UsdSkel skins it, so consumers can cull and frame the character
+    without skinning."""
+    lo, hi = np.array(UsdGeom.Mesh.Get(stage, BODY.pathString).GetExtentAttr().Get(), float)
+    for name in names:
+        vset.SetVariantSelection(name)
+        cache = UsdSkel.Cache()
+        cache.Populate(root, Usd.TraverseInstanceProxies())
+        for binding in cache.ComputeSkelBindings(root, Usd.TraverseInstanceProxies()):
+            query = cache.GetSkelQuery(binding.GetSkeleton())
+            anim = query.GetAnimQuery()
+            times = anim.GetJointTransformTimeSamples() if anim else []
+            for skinning in binding.GetSkinningTargets():
+                rest = UsdGeom.Mesh(skinning.GetPrim()).GetPointsAttr().Get()
+                for t in times or [Usd.TimeCode.Default()]:
+                    points = Vt.Vec3fArray(rest)
+                    skinning.ComputeSkinnedPoints(query.ComputeSkinningTransforms(t), points, t)
+                    p = np.asarray(points)
+                    lo = np.minimum(lo, p.min(axis=0))
+                    hi = np.maximum(hi, p.max(axis=0))
+    root.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
