@@ -357,3 +357,37 @@ def _diagnose(body, first, frames, width, channels, names, source) -> None:
             "(truncated BVH, or a wrong Frames count)",
         )
     raise _fail(source, last, "malformed MOTION data")
+
+
+def format_bvh(bvh: Bvh, decimals: int = 6) -> str:
+    """BVH text for `bvh` (the inverse of `parse_bvh`, for tests, tools and round trips)."""
+    children: dict[int, list[int]] = {}
+    for j, p in enumerate(bvh.parents.tolist()):
+        children.setdefault(p, []).append(j)
+    out = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        pad = "\t" * depth
+        kind = "ROOT" if bvh.parents[j] < 0 else "JOINT"
+        out.append(f"{pad}{kind} {bvh.names[j]}")
+        out.append(f"{pad}{{")
+        out.append(f"{pad}\tOFFSET " + " ".join(f"{v:.{decimals}f}" for v in bvh.offsets[j]))
+        if bvh.channels[j]:
+            out.append(f"{pad}\tCHANNELS {len(bvh.channels[j])} " + " ".join(bvh.channels[j]))
+        for c in children.get(j, []):
+            emit(c, depth + 1)
+        if not np.isnan(bvh.end_sites[j][0]):
+            out.append(f"{pad}\tEnd Site")
+            out.append(f"{pad}\t{{")
+            out.append(
+                f"{pad}\t\tOFFSET " + " ".join(f"{v:.{decimals}f}" for v in bvh.end_sites[j])
+            )
+            out.append(f"{pad}\t}}")
+        out.append(f"{pad}}}")
+
+    emit(0, 0)
+    out += ["MOTION", f"Frames: {bvh.frame_count}", f"Frame Time: {bvh.frame_time:.7f}"]
+    fmt = f"%.{decimals}f"
+    rows = np.char.mod(fmt, bvh.motion)
+    out += [" ".join(r) for r in rows]
+    return "\n".join(out) + "\n"
