@@ -103,3 +103,24 @@ def test_per_clip_layer_holds_only_its_clip(stick, tmp_path):
     back = read_character(main.with_name("c_Fast_Swing_.usda"))
     assert [c.name for c in back.clips] == ["Fast Swing!"]
     np.testing.assert_allclose(back.mesh.points, stick.mesh.points, atol=1e-6)
+
+
+@pytest.mark.parametrize("ext", [".usda", ".usdz"])
+def test_shared_test_character(ext, tmp_path):
+    """The project-wide test character (tests/characters.py) survives the trip too, and
+    USD skins it like the shared reference skinning does."""
+    characters = pytest.importorskip("characters")
+    from pxr import Usd
+    from test_usd_support import usd_skinned_points, validation_errors
+
+    ch = characters.synthetic_character()
+    path = write_character(ch, tmp_path / f"shared{ext}", ExportOptions(split_clips=True))
+    assert validation_errors(path) == []
+    back = read_character(path)
+    assert [c.name for c in back.clips] == [c.name for c in ch.clips]
+    np.testing.assert_array_equal(back.mesh.uvs, ch.mesh.uvs)
+    stage = Usd.Stage.Open(str(path))
+    clip = ch.clips[0]
+    for f in range(0, clip.frame_count, max(1, clip.frame_count // 4)):
+        ref = characters.posed_points(ch, clip, f)
+        assert np.abs(usd_skinned_points(stage, f) - ref).max() < 1e-4
