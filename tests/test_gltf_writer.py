@@ -131,3 +131,35 @@ def test_not_a_glb_is_an_input_error(tmp_path):
     path.write_bytes(b"hello world, not gltf at all")
     with pytest.raises(InputError, match="not a glTF character"):
         read_glb(path)
+
+
+def test_scale_channels_and_large_meshes(tmp_path):
+    from dataclasses import replace
+
+    c = synthetic_character()
+    clip = c.clips[0]
+    scales = np.ones(clip.translations.shape, np.float32)
+    scales[:, 5] = np.linspace(1.0, 1.5, clip.frame_count)[:, None]
+    scaled = replace(clip, scales=scales)
+    doc, binary = unpack_glb(glb_bytes(replace(c, clips=(scaled,))))
+    paths = [ch["target"]["path"] for ch in doc["animations"][0]["channels"]]
+    assert paths.count("scale") == len(c.skeleton.names)
+    path = tmp_path / "s.glb"
+    path.write_bytes(glb_bytes(replace(c, clips=(scaled,))))
+    back = read_glb(path).clips[0]
+    np.testing.assert_allclose(back.scales, scales, atol=1e-6)
+    # more than 65534 points: 32-bit indices (0xFFFF is primitive restart)
+    n = 70000
+    m = c.mesh
+    reps = -(-n // len(m.points))
+    big_mesh = replace(
+        m,
+        points=np.tile(m.points, (reps, 1)),
+        normals=np.tile(m.normals, (reps, 1)),
+        uvs=np.tile(m.uvs, (reps, 1)),
+        faces=np.vstack([m.faces + k * len(m.points) for k in range(reps)]),
+    )
+    big_skin = Skin(np.tile(c.skin.indices, (reps, 1)), np.tile(c.skin.weights, (reps, 1)))
+    doc, _ = unpack_glb(glb_bytes(replace(c, mesh=big_mesh, skin=big_skin, clips=())))
+    prim = doc["meshes"][0]["primitives"][0]
+    assert doc["accessors"][prim["indices"]]["componentType"] == 5125

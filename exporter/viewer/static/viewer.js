@@ -184,6 +184,7 @@ async function main() {
     plate = makePlate(texture, Math.max(...corners) + 0.25 * size);
     $("plate").addEventListener("change", (e) => (plate.visible = e.target.checked));
   } else {
+    $("plate").checked = false;
     $("plate").disabled = true;
   }
   $("photo-view").disabled = !photo;
