@@ -141,7 +141,7 @@ def test_scale_channels_and_large_meshes(tmp_path):
     scales = np.ones(clip.translations.shape, np.float32)
     scales[:, 5] = np.linspace(1.0, 1.5, clip.frame_count)[:, None]
     scaled = replace(clip, scales=scales)
-    doc, binary = unpack_glb(glb_bytes(replace(c, clips=(scaled,))))
+    doc, _ = unpack_glb(glb_bytes(replace(c, clips=(scaled,))))
     paths = [ch["target"]["path"] for ch in doc["animations"][0]["channels"]]
     assert paths.count("scale") == len(c.skeleton.names)
     path = tmp_path / "s.glb"
