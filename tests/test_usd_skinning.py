@@ -16,7 +16,7 @@ from test_usd_support import (
     usd_skinned_points,
 )
 
-from exporter.character import Character, Material
+from exporter.character import Character, Material, Skin
 from exporter.usd import ExportOptions, write_character
 from exporter.usd.options import WorldConversion
 
@@ -138,3 +138,24 @@ def test_photo_camera_reproduces_the_photo(stick, options, tmp_path):
     ndc = h[:, :2] / h[:, 3:4]
     pixels = np.stack([(ndc[:, 0] + 1) / 2 * cam.width, (1 - ndc[:, 1]) / 2 * cam.height], axis=1)
     np.testing.assert_allclose(pixels, cam.project(pts), atol=1e-3)
+
+
+@pytest.mark.parametrize("options", SETTINGS[:2], ids=_ids)
+def test_usd_skinning_matches_ours_builtin_clips(template, options, tmp_path):
+    """The motion room's built-in clips (every joint moving, root translation) too."""
+    motion = pytest.importorskip("exporter.motion")
+    skeleton = template.skeleton
+    clips = tuple(motion.builtin_clip(n, skeleton) for n in ("walk", "jump"))
+    from exporter.usd.skel import limit_influences
+
+    idx, w = limit_influences(template.skin, 4)
+    ch = dataclasses.replace(template, skin=Skin(idx, w), clips=clips)
+    path = write_character(ch, tmp_path / "t.usdc", options)
+    stage = Usd.Stage.Open(str(path))
+    vset = stage.GetDefaultPrim().GetVariantSet("clip")
+    for clip in clips:
+        vset.SetVariantSelection(clip.name)
+        for f in range(0, clip.frame_count, max(1, clip.frame_count // 3)):
+            usd = usd_skinned_points(stage, f * 30.0 / clip.fps) * options.meters_per_unit
+            ours = our_skinned_points(ch, clip, f, options) * options.meters_per_unit
+            assert np.abs(usd - ours).max() < 1e-4, (clip.name, f)
