@@ -163,3 +163,13 @@ def test_scale_channels_and_large_meshes(tmp_path):
     doc, _ = unpack_glb(glb_bytes(replace(c, mesh=big_mesh, skin=big_skin, clips=())))
     prim = doc["meshes"][0]["primitives"][0]
     assert doc["accessors"][prim["indices"]]["componentType"] == 5125
+
+
+def test_mirrored_joint_is_rejected(tmp_path):
+    from dataclasses import replace
+
+    c = synthetic_character()
+    rest = c.skeleton.rest_local.copy()
+    rest[3, :3, 0] *= -1
+    with pytest.raises(InputError, match="mirrored"):
+        glb_bytes(replace(c, skeleton=replace(c.skeleton, rest_local=rest)))

@@ -137,6 +137,11 @@ def _check(character: Character) -> None:
         problems.append(f"skin joint indices outside [0, {n_j})")
     if mesh.faces.size and (mesh.faces.min() < 0 or mesh.faces.max() >= n_v):
         problems.append("face indices outside the point range")
+    for label, mats in (("bind_world", skel.bind_world), ("rest_local", skel.rest_local)):
+        dets = np.linalg.det(np.asarray(mats, dtype=np.float64)[:, :3, :3])
+        if np.any(dets <= 0):
+            bad = skel.names[int(np.flatnonzero(dets <= 0)[0])]
+            problems.append(f"joint {bad!r} has a mirrored or singular {label} matrix")
     if int((skel.parents < 0).sum()) != 1:
         problems.append("the skeleton must have exactly one root joint")
     for clip in character.clips:
