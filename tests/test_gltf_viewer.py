@@ -117,3 +117,12 @@ def test_cli_view_errors(tmp_path, capsys):
     asset = tmp_path / "a.glb"
     asset.write_bytes(glb_bytes(synthetic_character()))
     assert main(["view", str(asset), "--no-open", "--port", "70000"]) == 2
+
+
+def test_build_folder(tmp_path):
+    write_glb(synthetic_character(), tmp_path / "character.glb")
+    assert prepare(tmp_path).name == "character"
+    (tmp_path / "character.glb").rename(tmp_path / "a.glb")
+    write_glb(synthetic_character(), tmp_path / "b.glb")
+    with pytest.raises(InputError, match=r"name the \.glb"):
+        prepare(tmp_path)

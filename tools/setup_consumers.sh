@@ -50,4 +50,4 @@ else
   apt-get update -qq
   apt-get install -y -qq chromium >/dev/null
 fi
-/usr/bin/chromium --version
+/usr/bin/chromium --version 2>/dev/null

@@ -68,12 +68,20 @@ def find_three() -> Path:
 
 
 def prepare(asset: str | Path) -> ViewerAsset:
-    """Load `asset` (.glb, or a USD file shown through its .glb sibling) for the page."""
+    """Load `asset` for the page: a .glb, a USD file (shown through its .glb sibling, else
+    converted in memory), or a build folder holding character.glb."""
     from exporter.gltf import glb_bytes
 
     path = Path(asset)
     if not path.exists():
         raise InputError(f"{path} does not exist")
+    if path.is_dir():  # a build folder: its character.glb, or its only .glb
+        glbs = sorted(path.glob("*.glb"))
+        named = [g for g in glbs if g.name == "character.glb"]
+        if not (named or len(glbs) == 1):
+            found = ", ".join(g.name for g in glbs) or "none"
+            raise InputError(f"{path} is a folder; name the .glb to show (found: {found})")
+        path = (named or glbs)[0]
     background = path.parent / "background.png"
     background = background if background.is_file() else None
     suffix = path.suffix.lower()
