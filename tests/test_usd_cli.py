@@ -119,6 +119,11 @@ def test_template_command_plumbing(tmp_path, monkeypatch):
     assert UsdGeom.GetStageUpAxis(stage) == "Z"
     assert UsdGeom.GetStageMetersPerUnit(stage) == pytest.approx(0.01)
     body = UsdSkel.BindingAPI(stage.GetPrimAtPath("/Character/Body"))
-    assert body.GetJointIndicesPrimvar().GetElementSize() == 8
+    # 8 allowed; as many are written as the template's 8-influence skin really uses
+    from exporter.body.template import load_template
+
+    used = (load_template().shape(max_influences=8).skin.weights > 0).sum(axis=1).max()
+    assert 4 < used <= 8
+    assert body.GetJointIndicesPrimvar().GetElementSize() == used
     assert main(argv) == 4  # everything exists now
     assert main([*argv, "--overwrite"]) == 0

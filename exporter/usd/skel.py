@@ -51,13 +51,15 @@ def define_skeleton(
 
 def limit_influences(skin: Skin, k: int) -> tuple[np.ndarray, np.ndarray]:
     """At most `k` influences per vertex: sorted by weight (descending), renormalised so rows
-    sum to 1 in float32, zero-weight slots pointing at joint 0."""
+    sum to 1 in float32, zero-weight slots pointing at joint 0. Columns that are zero for
+    every vertex are dropped (a skin padded to 8 with at most 6 used keeps 6)."""
     idx = np.asarray(skin.indices, np.int64)
-    w = np.asarray(skin.weights, np.float64)
+    w = np.clip(np.asarray(skin.weights, np.float64), 0.0, None)
     order = np.argsort(-w, axis=1, kind="stable")
+    used = max(1, int((w > 0).sum(axis=1).max(initial=0)))
+    k = min(k, used)
     idx = np.take_along_axis(idx, order, axis=1)[:, :k]
     w = np.take_along_axis(w, order, axis=1)[:, :k]
-    w = np.clip(w, 0.0, None)
     total = w.sum(axis=1, keepdims=True)
     if np.any(total <= 0):
         raise ValueError("skin has vertices without any positive weight")
