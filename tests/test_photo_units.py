@@ -12,6 +12,7 @@ from exporter.errors import OperatingRangeError
 from exporter.photo import keypoints as kpt
 from exporter.photo import mask as mk
 from exporter.photo.analyze import analyze
+from exporter.photo.annotations import read_annotations
 from exporter.photo.background import background_plate
 from exporter.photo.checks import check_operating_range
 from exporter.photo.image import read_photo
@@ -210,3 +211,24 @@ def test_overlay_draws_outline_and_skeleton():
     assert green.sum() > 500  # the contour
     yellow = (out[..., 0] > 240) & (out[..., 1] > 190) & (out[..., 2] < 40)
     assert yellow[100:250, 195:205].any()  # the spine
+
+
+def test_head_top_ignores_a_mask_leaking_upwards():
+    kp = _standing(y0=150.0)
+    mask = _body_mask(kp, shape=(600, 400))
+    mask[0:200, 185:215] = True  # background stuck to the head, up to the frame's top
+    top = kpt.estimate_head_top(kp, mask)[kpt.INDEX["head_top"]]
+    eyes_y = kp[kpt.INDEX["left_eye"], 1]
+    shoulder_w = 90.0
+    assert eyes_y - top[1] <= 0.6 * shoulder_w + 1
+    assert top[1] > 5
+
+
+def test_head_top_against_the_mpii_annotation():
+    d = DATA / "photos" / "mpii_060754485_man_by_truck"
+    s = analyze(d / "image.jpg").subject
+    ref = read_annotations(d / "keypoints.json", s.size).keypoints
+    i = kpt.INDEX["head_top"]
+    err = float(np.hypot(*(s.keypoints[i, :2] - ref[i, :2]))) / kpt.person_height(ref)
+    print(f"\nmpii head_top estimate off by {100 * err:.2f} % of the person's height")
+    assert err < 0.05

@@ -329,6 +329,19 @@ def up_vector(kp: np.ndarray) -> np.ndarray:
     return np.array([0.0, -1.0])
 
 
+def _head_scale(kp: np.ndarray) -> float:
+    """A head-size reference in pixels: the shoulder width, or 1.6 ear widths if larger
+    (a turned body narrows the shoulders in the image more than the head)."""
+    sh = [kp[INDEX[n]] for n in ("left_shoulder", "right_shoulder")]
+    ears = [kp[INDEX[n]] for n in ("left_ear", "right_ear")]
+    scale = 0.0
+    if sh[0][2] > 0 and sh[1][2] > 0:
+        scale = float(np.hypot(*(sh[0][:2] - sh[1][:2])))
+    if ears[0][2] > 0 and ears[1][2] > 0:
+        scale = max(scale, 1.6 * float(np.hypot(*(ears[0][:2] - ears[1][:2]))))
+    return scale
+
+
 def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """Keypoints with `head_top` filled in when missing.
 
@@ -356,7 +369,14 @@ def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
     if mask is not None and mask.any():
         h, w = mask.shape
         height = max(person_height(kp), 20.0)
-        steps = np.arange(0, int(0.6 * height) + 1)
+        reach = 0.6 * height
+        if not from_neck:
+            # a head reaches about half a shoulder width above the eyes: a mask that goes on
+            # much farther has leaked into the background (dark hair on a dark backdrop)
+            scale = _head_scale(kp)
+            if scale > 0:
+                reach = min(reach, (0.6 if which == "eyes" else 0.7) * scale)
+        steps = np.arange(0, int(reach) + 1)
         pts = start[None] + steps[:, None] * up[None]
         inframe = (pts[:, 0] >= 0) & (pts[:, 0] < w) & (pts[:, 1] >= 0) & (pts[:, 1] < h)
         xi = np.clip(np.floor(pts[:, 0]).astype(int), 0, w - 1)
