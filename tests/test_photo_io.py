@@ -241,3 +241,23 @@ def test_coco_visibility_and_unknown_layouts(tmp_path):
     path.write_text(json.dumps({"format": "coco17", "joints": {"tail": [1, 2]}}))
     with pytest.raises(InputError, match="not part of the coco17"):
         read_annotations(path)
+
+
+def test_multi_person_files_pick_the_largest_or_the_asked_one(tmp_path):
+    a = np.zeros((17, 3))
+    a[:, :2] = 10
+    a[:, 2] = 2
+    b = a.copy()
+    b[:, :2] = 200
+    doc = {
+        "annotations": [
+            {"keypoints": a.ravel().tolist(), "area": 100.0, "num_keypoints": 17},
+            {"keypoints": b.ravel().tolist(), "area": 900.0, "num_keypoints": 17},
+        ]
+    }
+    path = tmp_path / "coco.json"
+    path.write_text(json.dumps(doc))
+    assert read_annotations(path).keypoints[0, 0] == 200  # largest
+    assert read_annotations(path, person=1).keypoints[0, 0] == 10
+    with pytest.raises(InputError, match="--person 3"):
+        read_annotations(path, person=3)
