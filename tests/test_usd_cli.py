@@ -127,3 +127,11 @@ def test_template_command_plumbing(tmp_path, monkeypatch):
     assert body.GetJointIndicesPrimvar().GetElementSize() == used
     assert main(argv) == 4  # everything exists now
     assert main([*argv, "--overwrite"]) == 0
+
+
+def test_existing_debug_render_blocks_before_writing(tmp_path):
+    (tmp_path / "dbg").mkdir()
+    (tmp_path / "dbg" / "clip.png").write_bytes(b"old")
+    out = tmp_path / "t.usda"
+    assert main(["template", "--out", str(out), "--debug-dir", str(tmp_path / "dbg")]) == 4
+    assert not out.exists()

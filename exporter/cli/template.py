@@ -22,6 +22,7 @@ from exporter.errors import NotImplementedYet, OutputError, UsageError
 from exporter.fileio import check_output
 
 FORMATS = (".usda", ".usdc", ".usdz")
+DEBUG_RENDERS = ("bind", "clip")  # see exporter.usd.preview.skinned_points_project_world
 
 
 def add(sub: argparse._SubParsersAction) -> None:
@@ -86,6 +87,9 @@ def run(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
     )
     check_output(out, args.overwrite)  # fail before any work
+    if args.debug_dir:
+        for name in DEBUG_RENDERS:
+            check_output(Path(args.debug_dir) / f"{name}.png", args.overwrite)
     character = template_character(args.clip, args.motion, args.influences)
     path = write_character(character, out, options)
     print(f"wrote {path}")
