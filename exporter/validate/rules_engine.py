@@ -267,7 +267,7 @@ class RestMatchesBind(Rule):
         for s in ctx.skeletons:
             joints = ctx.skeleton_joints(s)
             rest, bind = s.GetRestTransformsAttr().Get(), s.GetBindTransformsAttr().Get()
-            if not joints or rest is None or bind is None or not (
+            if not joints or rest is None or bind is None or len(set(joints)) != len(joints) or not (
                 len(rest) == len(bind) == len(joints)
             ):
                 continue

@@ -115,7 +115,7 @@ class GltfInfluences(Rule):
     doc = """
     three.js uses only JOINTS_0/WEIGHTS_0 (4 influences) and Google Scene Viewer allows at most
     4 weights per vertex; a second set (JOINTS_1) is dropped (Godot 3.4 dropped the mesh).
-    Counts the non-zero weights per vertex over all sets.
+    Counts influence slots (4 per set), as those loaders do, and reports the non-zero ones.
     Source: engine-rules.md P7 three.influences (GLTFLoader.js), sceneviewer.limits,
     godot.influences, cross.max_influences.
     """
@@ -136,15 +136,14 @@ class GltfInfluences(Rule):
                 sets = [s for s in sets if s is not None]
                 if not sets:
                     continue
+                slots = 4 * len(sets)
                 weights = [_accessor(g, s) for s in sets]
-                if any(w is None for w in weights):
-                    n = 4 * len(sets)
-                else:
-                    n = int((np.concatenate(weights, 1) > 0).sum(1).max())
-                if n > limit:
-                    yield Finding(f"{n} influences per vertex ({len(sets)} WEIGHTS_n sets) > "
-                                  f"{limit}", prim=f"/meshes/{mi}/primitives/{pi}",
-                                  hint=self.hint)
+                used = (int((np.concatenate(weights, 1) > 0).sum(1).max())
+                        if all(w is not None for w in weights) else slots)
+                if slots > limit:
+                    yield Finding(f"{slots} influence slots per vertex ({len(sets)} "
+                                  f"JOINTS_n/WEIGHTS_n sets, up to {used} non-zero) > {limit}",
+                                  prim=f"/meshes/{mi}/primitives/{pi}", hint=self.hint)
 
 
 @register

@@ -123,22 +123,34 @@ class ZipValid(_UsdzRule):
                           hint=self.hint)
 
 
-def _repack(src: Path, dst: Path) -> int:
-    """Rewrite a usdz with stored (uncompressed) entries whose data start at 64-byte offsets."""
+def read_entries(src: Path) -> list[tuple[str, bytes]]:
+    """(name, data) of every usdz entry in file order."""
     with zipfile.ZipFile(src) as zin:
         infos = sorted(zin.infolist(), key=lambda i: i.header_offset)
-        blobs = [(i.filename, zin.read(i)) for i in infos]
+        return [(i.filename, zin.read(i)) for i in infos]
+
+
+def write_usdz(blobs: list[tuple[str, bytes]], dst: Path, deflate: frozenset[str] = frozenset(),
+               align: int = 64) -> int:
+    """Write entries as a usdz: stored, each entry's data at a 64-byte offset (zip extra field
+    padding, as usdzip does), fixed timestamps so the bytes are deterministic."""
     tmp = dst.with_name(dst.name + ".part")
     with open(tmp, "wb") as fh, zipfile.ZipFile(fh, "w", zipfile.ZIP_STORED) as zout:
         for name, data in blobs:
             info = zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = zipfile.ZIP_STORED
-            start = fh.tell() + 30 + len(name.encode("utf-8"))
-            pad = (-(start + 4)) % 64
-            info.extra = b"\x86\x19" + pad.to_bytes(2, "little") + b"\x00" * pad  # padding field
+            info.compress_type = zipfile.ZIP_DEFLATED if name in deflate else zipfile.ZIP_STORED
+            if align > 1:
+                start = fh.tell() + 30 + len(name.encode("utf-8"))
+                pad = (-(start + 4)) % align
+                info.extra = b"\x86\x19" + pad.to_bytes(2, "little") + b"\x00" * pad
             zout.writestr(info, data)
     os.replace(tmp, dst)
     return len(blobs)
+
+
+def _repack(src: Path, dst: Path) -> int:
+    """Rewrite a usdz with stored (uncompressed) entries whose data start at 64-byte offsets."""
+    return write_usdz(read_entries(src), dst)
 
 
 @register
@@ -159,6 +171,8 @@ class ZipStored(_UsdzRule):
         for info in ctx.zip_infos or []:
             if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1:
                 ctx.open_failure_explained = True
+                ctx.compressed_entries = {*getattr(ctx, "compressed_entries", set()),
+                                          info.filename}
                 how = "encrypted" if info.flag_bits & 0x1 else f"compressed (method {info.compress_type})"
                 yield Finding(f"entry {info.filename!r} is {how}", prim=info.filename,
                               hint=self.hint)
@@ -186,6 +200,7 @@ class ZipAlignment(_UsdzRule):
         for info in ctx.zip_infos or []:
             off = ctx.zip_data_offset(info)
             if off < 0 or off % align:
+                ctx.open_failure_explained = True
                 yield Finding(f"entry {info.filename!r} data starts at offset {off}, not a "
                               f"multiple of {align}", prim=info.filename, hint=self.hint)
 
@@ -212,6 +227,7 @@ class ZipFirstLayer(_UsdzRule):
             return
         first = infos[0].filename
         if posixpath.splitext(first)[1].lower() not in LAYER_EXT:
+            ctx.open_failure_explained = True
             yield Finding(f"first entry is {first!r}, not a USD layer", prim=first,
                           hint=self.hint)
 

@@ -93,14 +93,17 @@ class TextureReadable(Rule):
 
     def check(self, ctx, params):
         names = {"png": "png", "jpg": "jpeg", "jpeg": "jpeg", "exr": "exr"}
+        compressed = getattr(ctx, "compressed_entries", set())
         for t in textures(ctx):
-            if not t.resolved or not ctx.inside(t.resolved):
-                continue
             want = names.get(t.ext)
-            if t.magic in (None, "unknown") or (want is not None and t.magic != want):
+            if want is None or not t.resolved or not ctx.inside(t.resolved):
+                continue  # other formats: shade.texture.format; missing: MissingReference
+            if t.resolved.endswith("]") and t.resolved.rsplit("[", 1)[1][:-1] in compressed:
+                continue  # usdz.zip.stored reports it
+            if t.magic in (None, "unknown") or t.magic != want:
                 yield Finding(f"{t.authored}: bytes are "
                               f"{'not a known image' if t.magic in (None, 'unknown') else t.magic}"
-                              + (f", extension says {want}" if want else ""),
+                              + f", extension says {want}",
                               prim=t.shader, hint=self.hint)
 
 
