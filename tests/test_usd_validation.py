@@ -224,3 +224,20 @@ def test_skel_root_extent_bounds_every_clip(assets):
             reached = np.minimum(reached[0], p.min(0)), np.maximum(reached[1], p.max(0))
     # tight: the clips reach (almost) every face of the box, within 2 cm (in cm units)
     assert np.abs(reached[0] - lo).max() < 2 and np.abs(reached[1] - hi).max() < 2
+
+
+def test_split_layer_runs_at_its_clip_rate(assets, stick):
+    """The 24 fps clip's layer has 24 time codes per second and integer frames, and USD
+    skins frame f of it as frame f of the clip."""
+    from test_usd_support import our_skinned_points, usd_skinned_points
+
+    layer = assets["z.usda"].with_name("stick_fast_swing.usda")
+    stage = Usd.Stage.Open(str(layer))
+    assert stage.GetTimeCodesPerSecond() == 24 and stage.GetEndTimeCode() == 24
+    anim = UsdSkel.Animation(stage.GetPrimAtPath("/Character/Animations/fast_swing"))
+    assert anim.GetRotationsAttr().GetTimeSamples() == [float(f) for f in range(25)]
+    opts = ExportOptions(up_axis="Z", meters_per_unit=0.01)
+    for f in (0, 5, 13, 24):
+        usd = usd_skinned_points(stage, f) * 0.01
+        ours = our_skinned_points(stick, stick.clips[1], f, opts) * 0.01
+        assert np.abs(usd - ours).max() < 1e-4

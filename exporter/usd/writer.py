@@ -27,7 +27,6 @@ from exporter.usd.stage import (
     asset_version,
     build_stage,
     clip_prim_names,
-    time_codes_per_second,
 )
 
 FORMATS = (".usda", ".usdc", ".usdz")
@@ -115,7 +114,9 @@ def _write_clip_layer(
     only after every output was written.
     """
     clip = character.clips[clip_prim_names(character).index(variant)]
-    tcps = time_codes_per_second(character)
+    # the layer runs at the clip's own rate; USD rescales the referenced layer's time codes
+    # (its rate is the first clip's), so this clip's frames land on integer time codes
+    tcps = float(clip.fps)
     layer = Sdf.Layer.CreateAnonymous(".usda")
     layer.pseudoRoot.SetInfo(
         UsdGeom.Tokens.upAxis, UsdGeom.Tokens.z if options.up_axis == "Z" else UsdGeom.Tokens.y
@@ -124,7 +125,7 @@ def _write_clip_layer(
     layer.timeCodesPerSecond = tcps
     layer.framesPerSecond = tcps
     layer.startTimeCode = 0.0
-    layer.endTimeCode = (clip.frame_count - 1) * tcps / clip.fps
+    layer.endTimeCode = float(clip.frame_count - 1)
     layer.defaultPrim = ROOT.name
     spec = Sdf.PrimSpec(layer, ROOT.name, Sdf.SpecifierDef)
     spec.referenceList.Prepend(Sdf.Reference(f"./{main_name}"))
