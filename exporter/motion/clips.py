@@ -151,14 +151,36 @@ def finish(clip: Clip, skeleton: Skeleton, options: MotionOptions) -> Clip:
         raise UsageError(f"--root {options.root!r}: use one of {', '.join(bake.ROOT_MODES)}")
     clip = bake.make_loop(clip, skeleton, options.loop)
     if options.foot_lock:
-        clip = contact.foot_lock(clip, skeleton)
-        if clip.loop:
-            clip = bake.close_loop(clip, skeleton, 0, clip.frame_count - 1)
+        clip = cyclic_foot_lock(clip, skeleton) if clip.loop else contact.foot_lock(clip, skeleton)
     fixed = bake.resolve_fixed(skeleton.names, tuple(options.fix_joints))
     clip = bake.fix_joints(clip, skeleton, fixed)
     if options.root == "in-place":
         clip = to_in_place(clip, skeleton)
     return clip
+
+
+def cyclic_foot_lock(clip: Clip, skeleton: Skeleton) -> Clip:
+    """Foot lock of a loop: lock three copies in a row (so contacts across the seam are one
+    contact), keep the middle copy, then close the small remaining seam."""
+    n = clip.frame_count - 1  # the last frame repeats the first
+    rot = np.concatenate([clip.rotations[:n]] * 3 + [clip.rotations[:1]])
+    tr = clip.translations.astype(np.float64)
+    step = np.zeros(tr.shape[1:])
+    if skeleton.names[0] != "pelvis":
+        step[0, [0, 2]] = tr[-1, 0, [0, 2]] - tr[0, 0, [0, 2]]  # Root travel per cycle
+    tiled = np.concatenate([tr[:n] + k * step for k in range(3)] + [tr[:1] + 3 * step])
+    long = Clip(clip.name, clip.fps, rot, tiled.astype(np.float32), None, True)
+    locked = contact.foot_lock(long, skeleton)
+    mid = slice(n, 2 * n + 1)
+    out = Clip(
+        clip.name,
+        clip.fps,
+        locked.rotations[mid],
+        (locked.translations[mid] - step).astype(np.float32),
+        clip.scales,
+        True,
+    )
+    return bake.close_loop(out, skeleton, 0, out.frame_count - 1)
 
 
 def to_in_place(clip: Clip, skeleton: Skeleton) -> Clip:

@@ -138,6 +138,51 @@ def two_bone_ik(
     return thigh_delta, calf_delta
 
 
+def _pinned_ankle(pos, ft, ball, levels, fps, contact=None, ramp=3):
+    """Where the ankle must be (horizontally) to keep the pinned sole point still.
+
+    In each contact run the lower sole point of each frame is pinned: the ankle itself while
+    the foot is flat, the ball once the heel lifts (the ankle then rolls over the ball).
+    Returns (weight (T,), ankle xz (T, 2)); weights ramp over `ramp` frames at run ends.
+    """
+    t_count = len(pos)
+    points = [ft] if ball is None else [ft, ball]
+    h = np.stack([pos[:, k, 1] - levels[k] for k in points], axis=1)
+    low = np.argmin(h, axis=1)
+    low_joint = np.array(points)[low]
+    speed = np.zeros(t_count)
+    step = np.linalg.norm(np.diff(pos[np.arange(t_count), low_joint][:, [0, 2]], axis=0), axis=1)
+    speed[1:] = step * fps
+    speed[0] = speed[1] if t_count > 1 else 0.0
+    if contact is None:
+        # The metric's contact test (low sole point within CONTACT_HEIGHT of the ground), so
+        # a foot skimming the floor counts as planted; lone frames are dropped.
+        contact = h.min(axis=1) < CONTACT_HEIGHT
+        for a, b in _runs(contact):
+            if b - a < 2:
+                contact[a:b] = False
+    weight = np.zeros(t_count)
+    target = pos[:, ft][:, [0, 2]].copy()
+    offset = (pos[:, ft] - pos[np.arange(t_count), low_joint])[:, [0, 2]]  # ankle - pinned
+    for a, b in _runs(contact):
+        frames = np.arange(a, b)
+        anchors = {}
+        for k in set(low_joint[frames].tolist()):
+            sel = frames[low_joint[frames] == k]
+            anchors[k] = pos[sel[np.argmin(speed[sel])], k][[0, 2]]  # where it is stillest
+        for i in frames:
+            target[i] = anchors[int(low_joint[i])] + offset[i]
+            weight[i] = 1.0
+        for r in range(1, ramp + 1):
+            wv = 1.0 - r / (ramp + 1)
+            for i, edge in ((a - r, a), (b - 1 + r, b - 1)):
+                if 0 <= i < t_count and weight[i] < wv:
+                    k = int(low_joint[edge])
+                    weight[i] = wv
+                    target[i] = anchors[k] + (pos[i, ft] - pos[i, k])[[0, 2]]
+    return weight, target
+
+
 def foot_lock(
     clip: Clip, skeleton: Skeleton, contacts: dict[str, np.ndarray] | None = None
 ) -> Clip:
@@ -159,32 +204,11 @@ def foot_lock(
         th, ca, ft = idx[f"thigh_{side}"], idx[f"calf_{side}"], idx[f"foot_{side}"]
         ball = idx.get(f"ball_{side}")
         goal = pos[:, ft].copy()
-        c = (
-            contacts[side]
-            if contacts is not None
-            else detect_contacts(
-                pos, ft if ball is None else ball, levels[ft if ball is None else ball], clip.fps
-            )
+        pinned = _pinned_ankle(
+            pos, ft, ball, levels, clip.fps, None if contacts is None else contacts[side]
         )
-        weight = np.zeros(t_count)
-        locked = goal.copy()
-        for a, b in _runs(c):
-            anchor = pos[a:b, ft][:, [0, 2]].mean(axis=0)
-            locked[a:b, 0], locked[a:b, 2] = anchor[0], anchor[1]
-            ramp = 3
-            for i in range(a, b):
-                weight[i] = 1.0
-            for r in range(1, ramp + 1):
-                wv = 1.0 - r / (ramp + 1)
-                if a - r >= 0 and weight[a - r] < wv:
-                    weight[a - r] = wv
-                    locked[a - r, [0, 2]] = anchor
-                if b - 1 + r < t_count and weight[b - 1 + r] < wv:
-                    weight[b - 1 + r] = wv
-                    locked[b - 1 + r, [0, 2]] = anchor
-        goal[:, [0, 2]] = (1 - weight[:, None]) * goal[:, [0, 2]] + weight[:, None] * locked[
-            :, [0, 2]
-        ]
+        weight, target = pinned
+        goal[:, [0, 2]] = (1 - weight[:, None]) * goal[:, [0, 2]] + weight[:, None] * target
         # Ground clamp: ankle not below its level, and raise it by any toe penetration.
         lift = np.maximum(0.0, levels[ft] - goal[:, 1])
         if ball is not None:

@@ -250,7 +250,7 @@ def _gait(name: str, g: Gait, skeleton: Skeleton, fps: float) -> tuple[Clip, np.
             @ rot[:, canon.index[f"thigh_{s}"]]
             @ rot[:, canon.index[f"calf_{s}"]]
         )
-        want = _rx(pitch[s]) @ _ry(0.5 * yaw)
+        want = _rx(pitch[s])  # feet keep their heading: a planted foot does not turn
         _set(rot, canon, f"foot_{s}", np.swapaxes(chain, -1, -2) @ want)
     src = canon.world(rot, np.zeros((tc, 3)))
     world_rot = retarget_rotations(src, canon.jmap, skeleton)
@@ -508,6 +508,10 @@ def builtin_clip(name: str, skeleton: Skeleton, fps: float = 30, options=None) -
         clip, _ = _jump(skeleton, fps)
     else:
         clip, _ = _idle(skeleton, fps)
+    if name in ("walk", "run"):
+        from exporter.motion.clips import cyclic_foot_lock
+
+        clip = cyclic_foot_lock(clip, skeleton)  # also pins the toe roll and touch-down
     root = "in-place" if options is None else options.root
     fixed = () if options is None else tuple(options.fix_joints)
     clip = bake.fix_joints(clip, skeleton, bake.resolve_fixed(skeleton.names, fixed))
