@@ -71,13 +71,15 @@ def test_blender_imports_the_clip_a_split_layer_binds(bpy_python, tmp_path):
     stick = synthetic_character()
     clips = (
         arm_swing(stick.skeleton, name="slow"),
-        arm_swing(stick.skeleton, name="fast", seconds=1),
+        arm_swing(stick.skeleton, name="fast", seconds=1, fps=24),
     )
     stick = dataclasses.replace(stick, clips=clips)
     main = write_character(stick, tmp_path / "stick.usda", ExportOptions(split_clips=True))
     report, points = blender_import(bpy_python, main.with_name("stick_fast.usda"), tmp_path)
     (arm,) = report["armatures"]
     assert arm["action"] == "fast"
+    # the layer runs at the clip's 24 fps: Blender's frames are the clip's frames
+    assert (report["frame_start"], report["frame_end"]) == (0, 24)
     (mesh,) = report["meshes"]
     assert mesh["uv_layers"] and mesh["images"]  # UVs and the base colour texture came along
     for f in (0, 15):
