@@ -1,16 +1,187 @@
-"""`wakeup build`: not built yet."""
+"""`wakeup build PHOTO --out DIR`: the whole job, photo to animated, validated character.
+
+    wakeup build PHOTO --out DIR [--annotations F] [--mask M] [--person N]
+                 [--motion BVH]... [--clips run,walk,...] [--triangles N]
+                 [--texture-size N] [--back mirror|inpaint] [--format usdz,usda,glb]
+                 [--profile core,arkit,...] [--up-axis Y|Z] [--meters-per-unit 1|0.01]
+                 [--influences 4|8] [--split-clips] [--debug-dir D] [--overwrite]
+                 [--quiet | --progress text|json]
+
+Writes DIR/character.usdz, character.usda (+ textures/), character.glb, report.json,
+preview.png and background.png. DIR appears complete or not at all.
+"""
 
 from __future__ import annotations
 
 import argparse
+import sys
+from pathlib import Path
 
-from exporter.errors import NotImplementedYet
+from exporter.errors import UsageError
+
+
+def add_build_arguments(p: argparse.ArgumentParser) -> None:
+    """The options `build` and `demo` share."""
+    p.add_argument("--out", type=Path, help="output folder")
+    p.add_argument(
+        "--motion",
+        action="append",
+        default=[],
+        type=Path,
+        metavar="BVH",
+        help="BVH mocap file to retarget and bake (repeatable)",
+    )
+    p.add_argument(
+        "--clips",
+        default="",
+        metavar="NAMES",
+        help="built-in clips to bake, comma separated: run, walk, jump, idle "
+        "(default: run, unless --motion is given)",
+    )
+    p.add_argument(
+        "--root-motion",
+        action="store_true",
+        help="keep the root's travel in BVH clips (default: in place)",
+    )
+    p.add_argument(
+        "--fix-joints",
+        default="",
+        metavar="PARTS",
+        help="body parts or joints to keep still in BVH clips, comma separated",
+    )
+    p.add_argument("--foot-lock", action="store_true", help="lock feet in contact with the ground")
+    p.add_argument("--triangles", type=int, default=20_000, help="triangle budget (default 20000)")
+    p.add_argument(
+        "--texture-size",
+        type=int,
+        default=2048,
+        help="atlas size in pixels, a power of two up to 8192 (default 2048)",
+    )
+    p.add_argument(
+        "--back",
+        choices=("mirror", "inpaint"),
+        default="mirror",
+        help="back texture: mirrored front (default) or inpainted per body part",
+    )
+    p.add_argument(
+        "--format",
+        default="usdz,usda,glb",
+        metavar="LIST",
+        help="assets to write, from usdz, usda, glb (default: all three)",
+    )
+    p.add_argument(
+        "--profile",
+        default=None,
+        metavar="LIST",
+        help="validation profiles the asset must pass "
+        "(default core,arkit,unreal,unity,blender,gltf)",
+    )
+    p.add_argument("--no-validate", action="store_true", help="skip validating the output")
+    p.add_argument("--up-axis", choices=("Y", "Z"), default="Y", help="USD up axis (default Y)")
+    p.add_argument(
+        "--meters-per-unit",
+        type=float,
+        choices=(1.0, 0.01),
+        default=1.0,
+        metavar="1|0.01",
+        help="USD scene unit (default 1 = metres)",
+    )
+    p.add_argument(
+        "--influences",
+        type=int,
+        choices=(4, 8),
+        default=4,
+        metavar="4|8",
+        help="joint influences per vertex (default 4)",
+    )
+    p.add_argument(
+        "--split-clips",
+        action="store_true",
+        help="also write one .usda per clip (Blender and Unreal import only one)",
+    )
+    p.add_argument("--debug-dir", type=Path, metavar="D", help="write every stage's pictures here")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out folder")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument(
+        "--progress",
+        choices=("text", "json"),
+        default="text",
+        help="progress on stderr: a line per stage, or JSON events",
+    )
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("build", help="(not built yet)")
+    p = sub.add_parser(
+        "build",
+        help="photo to rigged, textured, animated character",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument("photo", type=Path, help="photo or drawing of one whole, fairly frontal person")
+    p.add_argument("--annotations", type=Path, help="corrected keypoints (subject.json, COCO, ...)")
+    p.add_argument("--mask", type=Path, help="corrected person mask (white = person)")
+    p.add_argument("--person", type=int, help="which person when there are several (1 = leftmost)")
+    add_build_arguments(p)
     p.set_defaults(run=run)
 
 
+def _csv(text: str | None) -> tuple[str, ...]:
+    return tuple(s.strip() for s in (text or "").split(",") if s.strip())
+
+
+def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
+    from exporter.motion import MotionOptions
+    from exporter.output import SaveOptions, save_build
+    from exporter.pipeline import BuildOptions, build
+    from exporter.progress import Progress
+
+    if args.out is None:
+        raise UsageError("--out DIR is required")
+    if args.triangles < 500:
+        raise UsageError(f"--triangles must be at least 500, got {args.triangles}")
+    size = args.texture_size
+    if size < 64 or size > 8192 or size & (size - 1):
+        raise UsageError(f"--texture-size must be a power of two from 64 to 8192, got {size}")
+    save = SaveOptions(
+        formats=_csv(args.format),
+        profiles=_csv(args.profile) or None,
+        up_axis=args.up_axis,
+        meters_per_unit=args.meters_per_unit,
+        split_clips=args.split_clips,
+        overwrite=args.overwrite,
+        debug_dir=args.debug_dir,
+        validate=not args.no_validate,
+    )
+    from exporter.fileio import check_output
+
+    check_output(args.out, args.overwrite)
+    options = BuildOptions(
+        annotations=annotations,
+        mask=mask,
+        person=getattr(args, "person", None),
+        motion_paths=tuple(args.motion),
+        clip_names=_csv(args.clips),
+        motion=MotionOptions(
+            root="root-motion" if args.root_motion else "in-place",
+            fix_joints=_csv(args.fix_joints),
+            foot_lock=args.foot_lock,
+        ),
+        triangles=args.triangles,
+        max_influences=args.influences,
+        texture_size=size,
+        back=args.back,
+    )
+    progress = Progress(mode="quiet" if args.quiet else args.progress)
+    result = build(photo, options, progress)
+    report = save_build(result, args.out, save, progress)
+    if not args.quiet:
+        m = report["metrics"]
+        print(
+            f"wrote {args.out}/ ({', '.join(report['assets'])}): {m['vertices']} vertices, "
+            f"{len(result.character.clips)} clip(s), silhouette IoU {m['silhouette_iou']:.3f}",
+            file=sys.stderr if args.progress == "json" else sys.stdout,
+        )
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
-    raise NotImplementedYet("`wakeup build` is not built yet")
+    return run_build(args, args.photo, args.annotations, args.mask)

@@ -1,16 +1,34 @@
-"""`wakeup demo`: not built yet."""
+"""`wakeup demo`: `build` on the shipped sample (a person made from the template itself).
+
+Writes ./wakeup-demo/ unless --out says otherwise; replaces an earlier demo output.
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from exporter.errors import NotImplementedYet
+from exporter.cli.build import add_build_arguments, run_build
+
+SAMPLE = Path(__file__).resolve().parents[2] / "samples" / "person"
 
 
 def add(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("demo", help="(not built yet)")
+    p = sub.add_parser(
+        "demo",
+        help="build the shipped sample into ./wakeup-demo/",
+        description=__doc__.splitlines()[0],
+    )
+    add_build_arguments(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    raise NotImplementedYet("`wakeup demo` is not built yet")
+    from exporter.errors import InputError
+
+    if not (SAMPLE / "image.png").is_file():
+        raise InputError(f"the shipped sample is missing from {SAMPLE} (a broken install?)")
+    if args.out is None:
+        args.out = Path("wakeup-demo")
+        args.overwrite = True
+    return run_build(args, SAMPLE / "image.png", SAMPLE / "keypoints.json", SAMPLE / "mask.png")

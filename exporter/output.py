@@ -1,0 +1,274 @@
+"""Writing a build: the assets, `report.json`, `preview.png`, `background.png`, debug pictures.
+
+The output folder is written as a whole beside its final place and renamed at the end, so a
+failed build (a stage error, or the asset failing its own validation) leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from exporter.errors import UsageError, ValidationFailed
+from exporter.fileio import atomic_path, check_output
+from exporter.pipeline import BuildResult
+from exporter.progress import Progress
+
+FORMATS = ("usdz", "usda", "glb")
+
+
+@dataclass(frozen=True)
+class SaveOptions:
+    """Where and how to write a build."""
+
+    formats: tuple[str, ...] = FORMATS
+    profiles: tuple[str, ...] | None = None  # None: the validator's defaults
+    up_axis: str = "Y"
+    meters_per_unit: float = 1.0
+    split_clips: bool = False
+    overwrite: bool = False
+    debug_dir: Path | None = None
+    validate: bool = True
+
+    def __post_init__(self) -> None:
+        bad = [f for f in self.formats if f not in FORMATS]
+        if bad or not self.formats:
+            raise UsageError(f"--format takes a comma list of {', '.join(FORMATS)}, not {bad}")
+
+
+def save_build(
+    result: BuildResult, out_dir: Path, options: SaveOptions, progress: Progress
+) -> dict:
+    """Write the build into `out_dir`; returns the report that went into `report.json`.
+
+    Raises `ValidationFailed` (nothing written) when the asset fails a requested profile.
+    """
+    from exporter.gltf import write_glb
+    from exporter.usd import ExportOptions, write_character
+
+    out_dir = Path(out_dir)
+    check_output(out_dir, options.overwrite)
+    if options.debug_dir is not None:
+        check_output(Path(options.debug_dir), True)
+    report: dict = {}
+    with atomic_path(out_dir, overwrite=options.overwrite) as tmp:
+        tmp.mkdir()
+        with progress.stage("export"):
+            usd_opts = ExportOptions(
+                up_axis=options.up_axis,
+                meters_per_unit=options.meters_per_unit,
+                max_influences=result.character.skin.max_influences,
+                split_clips=options.split_clips,
+            )
+            written = []
+            for fmt in options.formats:
+                path = tmp / f"character.{fmt}"
+                if fmt == "glb":
+                    write_glb(result.character, path)
+                else:
+                    write_character(result.character, path, usd_opts)
+                written.append(path.name)
+            if result.character.background is not None:
+                _write_rgb(tmp / "background.png", result.character.background)
+        validation = None
+        if options.validate:
+            with progress.stage("validate"):
+                validation = _validate(tmp, written, options.profiles)
+        with progress.stage("preview"):
+            _write_rgb(tmp / "preview.png", preview_sheet(result))
+            if options.debug_dir is not None:
+                write_debug(result, Path(options.debug_dir))
+        report = {
+            "assets": written,
+            "timings_s": dict(progress.timings),
+            "metrics": result.metrics,
+            "notes": list(result.notes),
+            "validation": validation,
+        }
+        (tmp / "report.json").write_text(json.dumps(report, indent=2, default=_jsonable) + "\n")
+        if validation is not None and not validation["passed"]:
+            failing = ", ".join(sorted({i["rule"] for i in validation["failures"]}))
+            raise ValidationFailed(
+                f"the built asset fails its own validation ({failing}); nothing was written. "
+                "Run `wakeup validate` on a --debug-dir build for details."
+            )
+    return report
+
+
+def _validate(folder: Path, written: list[str], profiles) -> dict:
+    from exporter.validate import validate
+
+    rep = validate([folder / w for w in written], profiles=profiles)
+    data = rep.to_dict()
+    failures = []
+    for asset in data.get("assets", []):
+        for issue in asset.get("issues", []):
+            if issue.get("severity") in ("error", "fatal"):
+                failures.append({"asset": Path(asset.get("path", "")).name, **issue})
+    return {
+        "passed": bool(rep.passed),
+        "profiles": data.get("profiles"),
+        "failures": failures,
+        "summary": data.get("summary"),
+    }
+
+
+def _jsonable(v):
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, Path):
+        return str(v)
+    raise TypeError(f"not JSON: {type(v).__name__}")
+
+
+def _write_rgb(path: Path, rgb: np.ndarray) -> None:
+    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., :3][..., ::-1])):
+        raise OSError(f"could not write {path}")
+
+
+def _fit_height(img: np.ndarray, height: int) -> np.ndarray:
+    s = height / img.shape[0]
+    return cv2.resize(img, (max(1, round(img.shape[1] * s)), height), interpolation=cv2.INTER_AREA)
+
+
+def _label(img: np.ndarray, text: str) -> np.ndarray:
+    out = img.copy()
+    cv2.putText(out, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 3, cv2.LINE_AA)
+    cv2.putText(out, text, (6, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (255, 255, 255), 1, cv2.LINE_AA)
+    return out
+
+
+def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
+    """Named RGB pictures of each stage, for the preview sheet and `--debug-dir`."""
+    from exporter.maps import depth_map, normal_image, normal_map
+    from exporter.photo import draw_overlay
+    from exporter.render import shaded
+
+    ch, subj, rec = result.character, result.subject, result.recon
+    pics: dict[str, np.ndarray] = {"photo": subj.image}
+    pics["mask_skeleton"] = draw_overlay(subj.image, subj.mask, subj.keypoints)
+    pics["fit"] = _fit_overlay(result)
+    pics["template_normals_front"] = normal_image(normal_map(rec.front))
+    pics["template_normals_back"] = normal_image(normal_map(rec.back))
+    pics["warped_normals_front"] = normal_image(rec.warps[0].normals)
+    pics["warped_normals_back"] = normal_image(rec.warps[1].normals)
+    pics["warp_grid"] = _warp_grid(rec)
+    pics["depth_front"] = _depth_image(rec.surface.front_depth)
+    pics["depth_template"] = _depth_image(depth_map(rec.front))
+    m = ch.mesh
+    tex = ch.material.base_color_texture
+    for view in ("front", "side", "back"):
+        pics[f"mesh_{view}"] = shaded(m.points, m.faces, view=view, size=512)
+        if tex is not None and m.uvs is not None:
+            pics[f"textured_{view}"] = shaded(
+                m.points, m.faces, view=view, size=512, uvs=m.uvs, texture=tex
+            )
+    if ch.camera is not None and tex is not None and m.uvs is not None:
+        pics["textured_photo_view"] = shaded(
+            m.points, m.faces, camera=ch.camera, uvs=m.uvs, texture=tex
+        )
+    if tex is not None:
+        pics["atlas"] = np.asarray(tex)[..., :3]
+    if ch.clips:
+        pics["animated"] = _animated_frame(ch)
+    return pics
+
+
+def preview_sheet(result: BuildResult) -> np.ndarray:
+    """The contact sheet: photo, mask + skeleton, maps, normals, depth, mesh views, a clip frame."""
+    pics = stage_pictures(result)
+    order = [
+        "photo",
+        "mask_skeleton",
+        "fit",
+        "template_normals_front",
+        "warped_normals_front",
+        "depth_front",
+        "mesh_front",
+        "mesh_side",
+        "mesh_back",
+        "textured_front",
+        "textured_side",
+        "textured_back",
+        "animated",
+    ]
+    from exporter.render import grid
+
+    cells = [_label(_fit_height(pics[k], 360), k.replace("_", " ")) for k in order if k in pics]
+    return grid(cells, columns=5)
+
+
+def write_debug(result: BuildResult, folder: Path) -> None:
+    """Every stage picture as its own PNG in `folder` (created or refreshed)."""
+    if folder.exists() and not folder.is_dir():
+        raise UsageError(f"--debug-dir {folder} is a file, not a folder")
+    folder.mkdir(parents=True, exist_ok=True)
+    for i, (name, img) in enumerate(stage_pictures(result).items()):
+        _write_rgb(folder / f"{i:02d}_{name}.png", img)
+
+
+def _depth_image(depth: np.ndarray) -> np.ndarray:
+    d = np.asarray(depth, dtype=np.float64)
+    ok = np.isfinite(d)
+    out = np.zeros((*d.shape, 3), np.uint8)
+    if ok.any():
+        lo, hi = np.percentile(d[ok], [1, 99])
+        v = np.clip((hi - d) / max(hi - lo, 1e-9), 0, 1)
+        gray = (40 + 215 * v).astype(np.uint8)
+        cm = cv2.applyColorMap(gray, cv2.COLORMAP_VIRIDIS)[..., ::-1]
+        out[ok] = cm[ok]
+    return out
+
+
+def _warp_grid(rec) -> np.ndarray:
+    """The inverse warp f drawn as a grid: person-mask lines mapped into the template view."""
+    warp = rec.warps[0]
+    h, w = warp.mask.shape
+    img = np.full((h, w, 3), 255, np.uint8)
+    img[rec.front.mask] = (200, 220, 255)
+    img[warp.mask & ~rec.front.mask] = (255, 220, 200)
+    step = max(8, h // 40)
+    for axis in (0, 1):
+        for k in range(step // 2, (h if axis == 0 else w), step):
+            if axis == 0:
+                sel = warp.mask[k, :]
+                pts = warp.f[k, sel]
+            else:
+                sel = warp.mask[:, k]
+                pts = warp.f[sel, k]
+            if len(pts) > 1:
+                cv2.polylines(
+                    img, [np.round(pts).astype(np.int32)[:, None]], False, (30, 30, 160), 1
+                )
+    return img
+
+
+def _fit_overlay(result: BuildResult) -> np.ndarray:
+    from exporter.render import shaded
+
+    cam = result.fit.camera
+    tpl = shaded(result.fit.points, result.fit.body.faces, camera=cam, background=(0, 0, 0))
+    covered = tpl.any(axis=2)
+    out = result.subject.image.copy()
+    out[covered] = (0.5 * out[covered] + 0.5 * tpl[covered]).astype(np.uint8)
+    return out
+
+
+def _animated_frame(character) -> np.ndarray:
+    from exporter.body.skinning import forward_kinematics, skin_points
+    from exporter.pipeline import _clip_locals
+    from exporter.render import shaded
+
+    clip = character.clips[0]
+    t = clip.frame_count // 3
+    world = forward_kinematics(character.skeleton.parents, _clip_locals(clip)[t])
+    pts = skin_points(character.mesh.points, character.skin, character.skeleton.bind_world, world)
+    m = character.mesh
+    tex = character.material.base_color_texture
+    return shaded(pts, m.faces, view=30.0, size=512, uvs=m.uvs, texture=tex)

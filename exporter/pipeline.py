@@ -1,0 +1,303 @@
+"""The whole job, in the order of DESIGN.md: photo → Subject → BodyFit → maps → warp →
+surface → texture → clips → Character, with progress, timings and quality metrics.
+
+`build(photo, options)` returns a `BuildResult` (the `Character` plus every intermediate
+result the debug pictures and the report need); `exporter.output.save_build` writes it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from exporter import __version__
+from exporter.body.fit import BodyFit, fit_body
+from exporter.body.skinning import forward_kinematics
+from exporter.body.template import Template, load_template
+from exporter.character import Character, PhotoCamera, Provenance, Skeleton
+from exporter.maps import View, label_map, render
+from exporter.motion import MotionOptions, clips_from_options
+from exporter.photo import Subject, analyze
+from exporter.progress import Progress
+from exporter.surface import SideInput, SkinnedMesh, build_surface
+from exporter.surface.working import WorkingFrame, to_working, working_frame
+from exporter.warp import PartWarp, warp_part, warp_skin
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """Everything `wakeup build` can be told, apart from where to write."""
+
+    annotations: Path | None = None  # a user-corrected subject / keypoint file
+    mask: Path | None = None  # a user-corrected person mask
+    person: int | None = None  # which detected person, when several
+    motion_paths: tuple[Path, ...] = ()
+    clip_names: tuple[str, ...] = ()
+    motion: MotionOptions = field(default_factory=MotionOptions)
+    triangles: int = 20_000
+    max_influences: int = 4
+    texture_size: int = 2048
+    back: str = "mirror"  # back texture: "mirror" or "inpaint"
+    person_px: int = 512  # person height at the working resolution
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """The geometry stages' results at the working resolution (for debug and metrics)."""
+
+    frame: WorkingFrame
+    mask: np.ndarray  # (h, w) bool person mask in the working frame
+    front: View
+    back: View
+    warps: tuple[PartWarp, PartWarp]  # front, back
+    surface: SkinnedMesh
+
+
+@dataclass(frozen=True)
+class BuildResult:
+    """A built character and how it was made."""
+
+    character: Character
+    subject: Subject
+    fit: BodyFit
+    recon: Reconstruction
+    metrics: dict
+    notes: tuple[str, ...]
+    timings: dict[str, float]
+
+
+def skeleton_from_fit(fit: BodyFit, template: Template) -> Skeleton:
+    """The character's skeleton: the fitted joints, bound in the photo's pose."""
+    world = np.asarray(fit.posed_world, dtype=np.float64)
+    parents = np.asarray(template.parents, dtype=np.int32)
+    local = world.copy()
+    child = parents >= 0
+    local[child] = np.linalg.inv(world[parents[child]]) @ world[child]
+    return Skeleton(
+        names=tuple(template.names), parents=parents, bind_world=world, rest_local=local
+    )
+
+
+def reconstruct(
+    mask: np.ndarray, fit: BodyFit, template: Template, options: BuildOptions, progress: Progress
+) -> Reconstruction:
+    """Maps, warp and surface for the whole body as one part (arm occlusion comes later)."""
+    with progress.stage("maps"):
+        frame = working_frame(mask, fit.camera, person_px=options.person_px)
+        work_mask = to_working(mask, frame)
+        cam = frame.camera
+        front = render(fit.points, template.faces, cam, side="front")
+        back = render(fit.points, template.faces, cam, side="back")
+    with progress.stage("warp"):
+        warp_f = warp_part(front, work_mask)
+        warp_b = warp_part(back, work_mask, reuse=warp_f)
+    with progress.stage("surface"):
+        sides = []
+        for view, warp in ((front, warp_f), (back, warp_b)):
+            labels = label_map(view, template.part_labels)
+            sides.append(
+                SideInput(
+                    mask=warp.mask,
+                    normals=warp.normals,
+                    template_depth=warp.depth,
+                    skin=_skin_lookup(warp, view, fit, options.max_influences),
+                    labels=_warped_labels(warp, labels),
+                )
+            )
+        surface = build_surface(
+            sides[0],
+            sides[1],
+            cam,
+            triangles=options.triangles,
+            max_influences=options.max_influences,
+        )
+    return Reconstruction(frame, work_mask, front, back, (warp_f, warp_b), surface)
+
+
+def _skin_lookup(warp: PartWarp, view: View, fit: BodyFit, k: int):
+    """Skin weights W(x) = W_template(f(x)) at continuous working-image points."""
+    h, w = warp.mask.shape
+
+    def lookup(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cols = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, w - 1)
+        rows = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, h - 1)
+        inside = warp.mask[rows, cols]
+        if not inside.all():  # rim vertices can sit half a pixel outside S
+            rr, cc = np.nonzero(warp.mask)
+            tree_idx = _nearest_pixels(np.stack([rr, cc], 1), np.stack([rows, cols], 1)[~inside])
+            rows[~inside], cols[~inside] = rr[tree_idx], cc[tree_idx]
+        skin = warp_skin(warp, view, fit.body.skin, rows, cols, k)
+        return skin.indices, skin.weights
+
+    return lookup
+
+
+def _nearest_pixels(pixels: np.ndarray, queries: np.ndarray) -> np.ndarray:
+    from scipy.spatial import cKDTree
+
+    return cKDTree(pixels).query(queries)[1]
+
+
+def _warped_labels(warp: PartWarp, template_labels: np.ndarray) -> np.ndarray:
+    """Per-pixel part label L(x) = L_template(f(x)) (nearest template pixel; -1 outside)."""
+    h, w = warp.mask.shape
+    out = np.full((h, w), -1, dtype=np.int16)
+    rows, cols = np.nonzero(warp.mask)
+    fx = warp.f[rows, cols]
+    fc = np.clip(np.round(fx[:, 0] - 0.5).astype(np.int64), 0, w - 1)
+    fr = np.clip(np.round(fx[:, 1] - 0.5).astype(np.int64), 0, h - 1)
+    lab = template_labels[fr, fc]
+    missing = lab < 0
+    if missing.any():
+        tr, tc = np.nonzero(template_labels >= 0)
+        idx = _nearest_pixels(np.stack([tr, tc], 1), np.stack([fr, fc], 1)[missing])
+        lab[missing] = template_labels[tr[idx], tc[idx]]
+    out[rows, cols] = lab
+    return out
+
+
+def silhouette_iou(
+    points: np.ndarray, faces: np.ndarray, camera: PhotoCamera, mask: np.ndarray
+) -> float:
+    """IoU of the mesh seen through `camera` and the person mask (same image size)."""
+    from exporter.maps import rasterize
+
+    seen = rasterize(points, faces, camera).mask
+    union = np.count_nonzero(seen | mask)
+    return float(np.count_nonzero(seen & mask) / union) if union else 0.0
+
+
+def clip_stretch(character: Character) -> dict[str, float]:
+    """Skinning sanity over every clip: the largest distance (m) of a vertex from where its
+    main bone would carry it rigidly. A skinned vertex far from its rigid position means an
+    exploding or stretched part."""
+    from exporter.body.skinning import skin_points
+
+    sk = character.skeleton
+    pts = np.asarray(character.mesh.points, dtype=np.float64)
+    main = character.skin.indices[:, 0]
+    rel = np.einsum("vij,vj->vi", np.linalg.inv(sk.bind_world)[main], np.c_[pts, np.ones(len(pts))])
+    out = {}
+    for clip in character.clips:
+        local = _clip_locals(clip)
+        world = forward_kinematics(sk.parents, local)
+        worst = 0.0
+        for t in range(0, clip.frame_count, max(1, clip.frame_count // 24)):
+            skinned = skin_points(pts, character.skin, sk.bind_world, world[t])
+            rigid = np.einsum("vij,vj->vi", world[t][main], rel)[:, :3]
+            worst = max(worst, float(np.linalg.norm(skinned - rigid, axis=1).max()))
+        out[clip.name] = round(worst, 4)
+    return out
+
+
+def _clip_locals(clip) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    t, j = clip.rotations.shape[:2]
+    m = np.tile(np.eye(4), (t, j, 1, 1))
+    rot = Rotation.from_quat(clip.rotations.reshape(-1, 4).astype(np.float64), scalar_first=True)
+    m[..., :3, :3] = rot.as_matrix().reshape(t, j, 3, 3)
+    if clip.scales is not None:
+        m[..., :3, :3] *= clip.scales[..., None, :]
+    m[..., :3, 3] = clip.translations
+    return m
+
+
+def build(
+    photo: str | Path, options: BuildOptions | None = None, progress: Progress | None = None
+) -> BuildResult:
+    """Photo → rigged, skinned, textured, animated `Character` (Photo Wake-Up)."""
+    from exporter.texture import texture_mesh
+
+    options = options or BuildOptions()
+    progress = progress or Progress(mode="quiet")
+    notes: list[str] = []
+    template = load_template()
+    with progress.stage("analyze"):
+        analysis = analyze(
+            photo, annotations=options.annotations, mask=options.mask, person=options.person
+        )
+        subject = analysis.subject
+        for w in getattr(analysis, "warnings", ()):
+            notes.append(str(w))
+            progress.info(str(w))
+    with progress.stage("fit"):
+        fit = fit_body(subject, template)
+    recon = reconstruct(subject.mask, fit, template, options, progress)
+    with progress.stage("texture"):
+        textured = texture_mesh(
+            recon.surface,
+            subject.image,
+            subject.mask,
+            fit.camera,
+            recon.frame.camera,
+            size=options.texture_size,
+            back=options.back,
+        )
+    skeleton = skeleton_from_fit(fit, template)
+    with progress.stage("motion"):
+        clips = clips_from_options(
+            skeleton, options.motion_paths, options.clip_names, options.motion
+        )
+    character = Character(
+        name=_asset_name(photo),
+        mesh=textured.mesh,
+        skin=textured.skin,
+        skeleton=skeleton,
+        material=textured.material,
+        clips=clips,
+        camera=fit.camera,
+        background=textured.background,
+        provenance=Provenance(
+            tool_version=__version__,
+            input_sha256=_sha256(photo),
+            options=_options_dict(options),
+        ),
+    )
+    with progress.stage("metrics"):
+        metrics = {
+            "silhouette_iou": round(
+                silhouette_iou(
+                    character.mesh.points, character.mesh.faces, fit.camera, subject.mask
+                ),
+                4,
+            ),
+            "fit": {k: v for k, v in fit.residuals.items() if np.isscalar(v)},
+            "texture": dict(textured.metrics),
+            "clip_max_deviation_m": clip_stretch(character),
+            "triangles": len(character.mesh.faces),
+            "vertices": len(character.mesh.points),
+        }
+    return BuildResult(
+        character, subject, fit, recon, metrics, tuple(notes), dict(progress.timings)
+    )
+
+
+def _asset_name(photo: str | Path) -> str:
+    import re
+
+    stem = re.sub(r"[^A-Za-z0-9_]", "_", Path(photo).stem) or "character"
+    return stem if not stem[0].isdigit() else f"c_{stem}"
+
+
+def _sha256(path: str | Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _options_dict(options: BuildOptions) -> dict:
+    from dataclasses import asdict
+
+    def plain(v):
+        if isinstance(v, Path):
+            return v.name
+        if isinstance(v, tuple | list):
+            return [plain(x) for x in v]
+        if isinstance(v, dict):
+            return {k: plain(x) for k, x in v.items()}
+        return v
+
+    return {k: plain(v) for k, v in asdict(options).items()}
