@@ -124,3 +124,21 @@ def test_shared_test_character(ext, tmp_path):
     for f in range(0, clip.frame_count, max(1, clip.frame_count // 4)):
         ref = characters.posed_points(ch, clip, f)
         assert np.abs(usd_skinned_points(stage, f) - ref).max() < 1e-4
+
+
+def test_reader_maps_a_mesh_joint_order(stick, tmp_path):
+    """A mesh with its own `skel:joints` order (allowed by UsdSkel) reads back the same."""
+    from pxr import Usd, UsdSkel, Vt
+
+    path = write_character(stick, tmp_path / "c.usda")
+    stage = Usd.Stage.Open(str(path))
+    body = UsdSkel.BindingAPI(stage.GetPrimAtPath("/Character/Body"))
+    joints = list(stick.skeleton.paths)[::-1]
+    body.CreateJointsAttr(Vt.TokenArray(joints))
+    idx = np.array(body.GetJointIndicesPrimvar().Get())
+    mapped = (len(joints) - 1 - idx).astype(np.int32)
+    body.GetJointIndicesPrimvar().Set(Vt.IntArray.FromNumpy(mapped))
+    stage.GetRootLayer().Export(str(tmp_path / "mapped.usda"))
+    back = read_character(tmp_path / "mapped.usda")
+    j = len(joints)
+    np.testing.assert_allclose(_dense(back.skin, j), _dense(stick.skin, j), atol=1e-6)

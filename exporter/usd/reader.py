@@ -21,6 +21,7 @@ from exporter.character import Character, Clip, Material, Mesh, Provenance, Skel
 from exporter.errors import InputError
 from exporter.usd.camera import read_camera
 from exporter.usd.options import WorldConversion
+from exporter.usd.preview import stage_conversion
 from exporter.usd.skel import np_matrices
 
 
@@ -44,10 +45,7 @@ def read_character(path: str | Path) -> Character:
 
 def character_from_stage(stage: Usd.Stage, source: str = "<stage>") -> Character:
     """The character of an open stage; see `read_character`."""
-    up = UsdGeom.GetStageUpAxis(stage)
-    rotation = np.eye(3) if up == UsdGeom.Tokens.y else _z_up_rotation()
-    forward = WorldConversion(rotation, 1.0 / UsdGeom.GetStageMetersPerUnit(stage))
-    back = forward.inverse()
+    back = stage_conversion(stage).inverse()
 
     root = _skel_root(stage, source)
     cache = UsdSkel.Cache()
@@ -85,12 +83,6 @@ def character_from_stage(stage: Usd.Stage, source: str = "<stage>") -> Character
         camera=camera,
         provenance=_provenance(stage),
     )
-
-
-def _z_up_rotation() -> np.ndarray:
-    from exporter.usd.options import ExportOptions
-
-    return ExportOptions(up_axis="Z").rotation
 
 
 def _skel_root(stage: Usd.Stage, source: str) -> UsdSkel.Root:
