@@ -42,7 +42,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="wakeup", description=__doc__.splitlines()[0])
+    parser = _Parser(
+        prog="wakeup",
+        description="One photo of a person in, a game-engine-ready animated 3D character out.",
+        epilog="Exit codes: 0 ok, 1 validation failed, 2 usage error, 3 bad input file, "
+        "4 output not writable, 5 photo outside the operating range, 6 not built yet, "
+        "70 internal error.",
+    )
     parser.add_argument("--version", action="version", version=f"wakeup {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name, module in COMMANDS.items():
