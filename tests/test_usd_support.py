@@ -1,11 +1,11 @@
-"""Shared helpers of the USD tests: a small synthetic character, a computed arm-swing clip,
-USD's own skinning of a written stage, the validators, and a flat orthographic render."""
+"""Shared helpers of the USD tests: a small synthetic character with arms, a computed
+arm-swing clip, our own LBS of a clip frame, USD's own skinning of a written stage (from
+exporter.usd.preview) and every registered UsdValidation validator."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 from pxr import Usd, UsdValidation
 from scipy.spatial.transform import Rotation
@@ -182,36 +182,3 @@ def validation_errors(path: Path) -> list[str]:
         for e in ctx.Validate(stage)
         if e.GetType() == UsdValidation.ValidationErrorType.Error
     ]
-
-
-def flat_render(
-    points: np.ndarray, faces: np.ndarray, size: int = 256, up: int = 1, view: int = 2
-) -> np.ndarray:
-    """Orthographic flat-shaded render along axis `view` with axis `up` vertical (tests only)."""
-    right = 3 - up - view
-    p = np.asarray(points, np.float64)
-    lo, hi = p.min(0), p.max(0)
-    span = (hi - lo)[[right, up]].max() * 1.1
-    centre = (hi + lo) / 2
-    uv = (
-        np.stack(
-            [(p[:, right] - centre[right]) / span + 0.5, 0.5 - (p[:, up] - centre[up]) / span], 1
-        )
-        * size
-    )
-    tri = p[faces]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-12
-    shade = np.clip(np.abs(n[:, view]), 0.15, 1.0)
-    order = np.argsort(tri[:, :, view].mean(1))  # far to near along +view
-    img = np.full((size, size, 3), 255, np.uint8)
-    for f in order:
-        c = int(40 + 200 * shade[f])
-        cv2.fillConvexPoly(
-            img,
-            np.round(uv[faces[f]] * 4).astype(np.int32),
-            (c, c, c),
-            lineType=cv2.LINE_AA,
-            shift=2,
-        )
-    return img
