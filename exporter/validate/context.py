@@ -121,7 +121,7 @@ class AssetContext:
         """
         from pxr import Sdf
 
-        root = Sdf.Layer.FindOrOpen(str(self.path))
+        root = _fresh(Sdf.Layer.FindOrOpen(str(self.path)))
         if root is None:
             raise RuntimeError(f"could not open layer {self.path}")
         self._keep.append(root)
@@ -134,16 +134,25 @@ class AssetContext:
                     continue
                 resolved = Sdf.ComputeAssetPathRelativeToLayer(layer, dep)
                 kind = "sublayer" if dep in subs else "reference/payload"
-                if self._is_external(dep, resolved):
-                    self.externals.append(ExternalRef(layer.identifier, None, dep, resolved, kind))
-                    if not self.allow_external and dep in subs:
+                if dep in subs and self._is_external(dep, resolved):
+                    # the same path may also be referenced: report both uses
+                    self.externals.append(ExternalRef(layer.identifier, None, dep, resolved,
+                                                      "sublayer"))
+                    kind = "reference/payload"
+                    if not self.allow_external:
                         layer.subLayerPaths.remove(dep)
+                    if not _used_as_arc(layer, dep):
+                        continue
+                if self._is_external(dep, resolved):
+                    for prim in _arc_prims(layer, dep) or [None]:
+                        self.externals.append(ExternalRef(layer.identifier, prim, dep, resolved,
+                                                          kind))
                     continue
                 if resolved in seen:
                     continue
                 seen.add(resolved)
                 try:
-                    sub = Sdf.Layer.FindOrOpen(resolved)
+                    sub = _fresh(Sdf.Layer.FindOrOpen(resolved))
                 except Exception:  # reported later by composition / missing-reference rules
                     sub = None
                 if sub is not None:
@@ -196,7 +205,7 @@ class AssetContext:
             else:
                 stage = Usd.Stage.OpenMasked(root, Usd.StagePopulationMask(), Usd.Stage.LoadAll)
                 for ext in self.externals:
-                    if ext.kind == "reference/payload":
+                    if ext.kind != "asset":  # a layer: references, payloads (and sublayers)
                         stage.MuteLayer(ext.resolved)
                         stage.MuteLayer(ext.asset_path)
                 stage.SetPopulationMask(Usd.StagePopulationMask.All())
@@ -310,6 +319,38 @@ class AssetContext:
             return pygltflib.GLTF2.load_json(str(self.path))
         except Exception:
             return None
+
+
+def _fresh(layer):
+    """The layer as on disk: an earlier check in this process may have edited it in memory."""
+    if layer is not None and layer.dirty:
+        layer.Reload(force=True)
+    return layer
+
+
+def _arc_prims(layer, dep: str) -> list[str]:
+    """Prim paths in `layer` whose references or payloads name `dep`."""
+    out = []
+
+    def visit(path):
+        if not path.IsPrimPath():
+            return
+        spec = layer.GetPrimAtPath(path)
+        if spec is None:
+            return
+        items = []
+        for lst in (spec.referenceList, spec.payloadList):
+            for op in ("explicitItems", "addedItems", "prependedItems", "appendedItems"):
+                items += list(getattr(lst, op))
+        if any(getattr(i, "assetPath", "") == dep for i in items):
+            out.append(str(path))
+
+    layer.Traverse(layer.pseudoRoot.path, visit)
+    return out
+
+
+def _used_as_arc(layer, dep: str) -> bool:
+    return bool(_arc_prims(layer, dep))
 
 
 def _short(exc: BaseException) -> str:

@@ -51,8 +51,12 @@ def shipped_profiles() -> list[str]:
 
 
 @lru_cache(maxsize=1)
-def _schema() -> dict:
-    return json.loads((SCHEMAS / "profile.schema.json").read_text())
+def _validator():
+    import jsonschema
+
+    schema = json.loads((SCHEMAS / "profile.schema.json").read_text())
+    jsonschema.Draft202012Validator.check_schema(schema)
+    return jsonschema.Draft202012Validator(schema)
 
 
 def _read(ref: str) -> tuple[dict, Path]:
@@ -66,13 +70,11 @@ def _read(ref: str) -> tuple[dict, Path]:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise UsageError(f"cannot read profile {path}: {exc}") from exc
-    import jsonschema
-
-    try:
-        jsonschema.validate(data, _schema())
-    except jsonschema.ValidationError as exc:
+    errors = sorted(_validator().iter_errors(data), key=lambda e: list(e.absolute_path))
+    if errors:
+        exc = errors[0]
         where = "/".join(str(p) for p in exc.absolute_path) or "(top level)"
-        raise UsageError(f"profile {path} is invalid at {where}: {exc.message}") from exc
+        raise UsageError(f"profile {path} is invalid at {where}: {exc.message}")
     return data, path
 
 

@@ -188,7 +188,7 @@ class _Worker:
 
 def _mp_context():
     ctx = mp.get_context("forkserver")
-    ctx.set_forkserver_preload(["exporter.validate.runner"])
+    ctx.set_forkserver_preload(["exporter.validate.runner", "exporter.validate.warm"])
     return ctx
 
 
