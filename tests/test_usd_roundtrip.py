@@ -142,3 +142,17 @@ def test_reader_maps_a_mesh_joint_order(stick, tmp_path):
     back = read_character(tmp_path / "mapped.usda")
     j = len(joints)
     np.testing.assert_allclose(_dense(back.skin, j), _dense(stick.skin, j), atol=1e-6)
+
+
+@pytest.mark.parametrize("ext", [".usda", ".usdz"])
+def test_overwrite_while_a_stage_is_open(stick, ext, tmp_path):
+    """A stage opened before an overwrite (a notebook, a pipeline server) does not make the
+    next read see the old file: USD's layer registry is refreshed."""
+    from pxr import Usd
+
+    path = write_character(stick, tmp_path / f"c{ext}")
+    held = Usd.Stage.Open(str(path))
+    one = dataclasses.replace(stick, clips=stick.clips[1:])
+    write_character(one, path, ExportOptions(overwrite=True))
+    assert [c.name for c in read_character(path).clips] == ["Fast Swing!"]
+    assert held.GetPrimAtPath("/Character/Animations/swing").IsValid() is False

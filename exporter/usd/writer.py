@@ -73,7 +73,17 @@ def write_character(
             with contextlib.suppress(OSError):
                 tex_dir.rmdir()
         raise
+    _reload_open_layers([path, *split.values()])
     return path
+
+
+def _reload_open_layers(paths: list[Path]) -> None:
+    """Layers of these files that this process still holds open (a stage opened before an
+    overwrite) are reloaded, so the next `Usd.Stage.Open` sees the new file, not the old."""
+    for p in paths:
+        layer = Sdf.Layer.Find(str(p.resolve()))
+        if layer is not None:
+            layer.Reload(force=True)
 
 
 def split_clip_paths(character: Character, path: Path) -> dict[str, Path]:
