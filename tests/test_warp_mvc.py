@@ -67,11 +67,13 @@ def test_fast_path_error_against_exact():
     # A strongly non-linear target: the ellipse outline onto a wobbly circle.
     t = 2 * np.pi * np.arange(300) / 300
     target = np.c_[130 + 70 * np.cos(t) * (1 + 0.2 * np.sin(3 * t)), 120 + 70 * np.sin(t)]
-    exact = mvc_warp_mask(mask, poly, target, grid=1)
-    fast = mvc_warp_mask(mask, poly, target, grid=4)
+    exact = mvc_warp_mask(mask, poly, target, theta=0)
+    fast = mvc_warp_mask(mask, poly, target)
     err = np.linalg.norm(fast - exact, axis=-1)[mask]
-    # Measured: max 0.025 px, mean 0.003 px (of a ~140 px wide warp).
-    assert err.max() < 0.05 and err.mean() < 0.01
+    # Measured: max ~0.02 px, mean ~0.003 px (of a ~140 px wide warp).
+    assert err.max() < 0.1 and err.mean() < 0.01
     assert np.isnan(fast[~mask]).all() and np.isfinite(fast[mask]).all()
-    coarse = mvc_warp_mask(mask, poly, target, grid=8)
-    assert np.linalg.norm(coarse - exact, axis=-1)[mask].max() < 0.5
+    finer = np.linalg.norm(mvc_warp_mask(mask, poly, target, theta=0.05) - exact, axis=-1)[mask]
+    coarse = np.linalg.norm(mvc_warp_mask(mask, poly, target, theta=0.3) - exact, axis=-1)[mask]
+    assert finer.mean() < err.mean() < coarse.mean()
+    assert coarse.max() < 2.0

@@ -39,7 +39,7 @@ def _ellipse(axes, angle=0.0, centre=(100, 100)):
 
 def test_identical_silhouettes_give_the_identity():
     view, _ = _sphere_view()
-    w = warp_part(view, view.mask, grid=1)
+    w = warp_part(view, view.mask, theta=0)
     rows, cols = np.nonzero(view.mask)
     xy = np.stack([cols + 0.5, rows + 0.5], 1)
     assert np.abs(w.f[rows, cols] - xy).max() < 1e-6

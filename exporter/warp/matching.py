@@ -97,6 +97,10 @@ def _solve(
     lo = lo.astype(np.int64).copy()
     hi = hi.astype(np.int64).copy()
     lo[:, 0] = hi[:, 0] = starts
+    # Reachability: at most κ per step from the start, and κ per step to close at s + n.
+    steps = np.arange(m, dtype=np.int64)
+    lo = np.maximum(lo, starts[:, None] + n - kappa * (m - steps[None, :]))
+    hi = np.minimum(hi, starts[:, None] + kappa * steps[None, :])
     lo[:, -1] = np.maximum(lo[:, -1], starts + n - kappa)  # closing step back to s + n
     hi[:, -1] = np.minimum(hi[:, -1], starts + n)
     width = np.maximum(hi - lo + 1, 0)  # (K, m)

@@ -9,19 +9,17 @@ interpolation along it (the limit of MVC there), so the warp is continuous up to
 boundary. Both polygon orientations work (the signs cancel in λ).
 
 `mvc_interpolate` is the exact evaluation (blocked over points, memory bounded).
-`mvc_warp_mask` is the fast path for all pixels of a region: exact within a band along the
-boundary, bilinear interpolation of exact values on a coarse grid inside (MVC interpolants
-are smooth away from the boundary); its error against the exact evaluation is measured in
+`mvc_warp_mask` evaluates all pixels of a region, by default with a far-field thinning of
+the polygon per pixel tile (edges near the tile exact, far ones coarsened with a bounded
+chord-to-distance ratio); its error against the exact evaluation is measured in
 tests/test_warp_mvc.py and tools/bench_warp.py.
 """
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 _BLOCK = 1 << 20  # point × vertex pairs per block
-_ON_EDGE = 1e-10  # |sin α| below this (and cos α < 0) means the point lies on the edge
 
 
 def mvc_weights(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -45,36 +43,61 @@ def mvc_interpolate(x: np.ndarray, poly: np.ndarray, values: np.ndarray) -> np.n
 
 
 def _block(x: np.ndarray, poly: np.ndarray, vals: np.ndarray) -> np.ndarray:
-    d = poly[None, :, :] - x[:, None, :]  # (P, N, 2)
-    r = np.hypot(d[..., 0], d[..., 1])
-    dn = np.roll(d, -1, axis=1)
-    rn = np.roll(r, -1, axis=1)
-    det = d[..., 0] * dn[..., 1] - d[..., 1] * dn[..., 0]  # 2 A_i
-    dot = (d * dn).sum(-1)  # D_i
-    rr = r * rn
-    on_vertex = r <= 1e-12 * (1.0 + np.abs(poly).max())
-    on_edge = (np.abs(det) <= _ON_EDGE * np.maximum(rr, 1e-300)) & (dot < 0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # tan(α/2) = det / (rr + dot) = (rr − dot) / det: use the form without cancellation.
-        tan_half = np.where(dot >= 0, det / (rr + dot), (rr - dot) / det)
-        tan_half = np.where(on_edge | on_vertex | np.roll(on_vertex, -1, axis=1), 0.0, tan_half)
-        w = (np.roll(tan_half, 1, axis=1) + tan_half) / r
-    w = np.where(np.isfinite(w), w, 0.0)
-    res = (w @ vals) / w.sum(1, keepdims=True)
-    # Exact boundary cases: on an edge, interpolate linearly; on a vertex, take its value.
-    special = on_edge.any(1) | on_vertex.any(1)
-    if special.any():
-        rows = np.flatnonzero(special)
-        for p in rows:
-            vtx = np.flatnonzero(on_vertex[p])
-            if len(vtx):
-                res[p] = vals[vtx[0]]
-                continue
-            e = np.flatnonzero(on_edge[p])[0]
-            e1 = (e + 1) % len(poly)
-            t = r[p, e] / (r[p, e] + r[p, e1])
-            res[p] = (1 - t) * vals[e] + t * vals[e1]
+    """MVC interpolation for a block of points, summed edge by edge.
+
+    Σ_i w_i v_i = Σ_i tan(α_i/2) (v_i / r_i + v_{i+1} / r_{i+1}), so per (point, edge) pair only
+    a few elementwise array passes are needed (no BLAS: its threads crawl on a busy machine).
+    Points where this
+    is not finite (on a vertex or exactly on an edge) are redone by `_careful`.
+    """
+    ext = np.vstack([poly, poly[:1]])
+    dx = ext[None, :, 0] - x[:, None, 0]  # (P, N + 1)
+    dy = ext[None, :, 1] - x[:, None, 1]
+    r = np.sqrt(dx * dx + dy * dy)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        det = dx[:, :-1] * dy[:, 1:] - dy[:, :-1] * dx[:, 1:]
+        dot = dx[:, :-1] * dx[:, 1:] + dy[:, :-1] * dy[:, 1:]
+        rr = r[:, :-1] * r[:, 1:]
+        # tan(α/2) = det / (rr + dot) = (rr − dot) / det: the first has no cancellation when
+        # dot >= 0, the second when dot < 0 (the rare pairs of an edge right next to x).
+        t = det / (rr + dot)
+        back = dot < 0
+        if back.any():
+            t[back] = (rr[back] - dot[back]) / det[back]
+        g = 1.0 / r
+        den = (t * (g[:, :-1] + g[:, 1:])).sum(1)
+        res = np.empty((len(x), vals.shape[1]))
+        vext = np.vstack([vals, vals[:1]])
+        for c in range(vals.shape[1]):
+            h = g * vext[None, :, c]
+            res[:, c] = (t * (h[:, :-1] + h[:, 1:])).sum(1)
+        res /= den[:, None]
+    bad = ~np.all(np.isfinite(res), axis=1)
+    if bad.any():
+        res[bad] = _careful(x[bad], poly, vals)
     return res
+
+
+def _careful(x: np.ndarray, poly: np.ndarray, vals: np.ndarray) -> np.ndarray:
+    """Points on (or numerically at) a vertex or an edge: the boundary's own values there."""
+    out = np.empty((len(x), vals.shape[1]))
+    nxt = np.roll(poly, -1, axis=0)
+    vnext = np.roll(vals, -1, axis=0)
+    for k, p in enumerate(x):
+        d, dn = poly - p, nxt - p
+        r, rn = np.hypot(d[:, 0], d[:, 1]), np.hypot(dn[:, 0], dn[:, 1])
+        v = int(np.argmin(r))
+        if r[v] <= 1e-12 * (1.0 + np.abs(poly).max()):
+            out[k] = vals[v]
+            continue
+        # The edge whose segment passes closest to the point: interpolate linearly along it.
+        seg = nxt - poly
+        s = np.clip(((p - poly) * seg).sum(1) / np.maximum((seg * seg).sum(1), 1e-300), 0, 1)
+        gap = np.hypot(*(poly + s[:, None] * seg - p).T)
+        e = int(np.argmin(gap))
+        tt = r[e] / (r[e] + rn[e])
+        out[k] = (1 - tt) * vals[e] + tt * vnext[e]
+    return out
 
 
 def mvc_warp_mask(
@@ -82,16 +105,17 @@ def mvc_warp_mask(
     poly: np.ndarray,
     values: np.ndarray,
     *,
-    grid: int = 4,
-    band: float | None = None,
+    theta: float = 0.1,
+    tile: int = 16,
 ) -> np.ndarray:
     """MVC interpolant at the centre of every pixel of `mask`: (H, W, C) float32, NaN outside.
 
-    Exact for pixels within `band` pixels of the region's edge (default 3 × the larger of
-    `grid` and the polygon's mean edge length, where MVC still ripples at the scale of the
-    boundary samples); elsewhere
-    bilinear interpolation of exact values at the nodes of a `grid`-pixel lattice. ``grid=1``
-    evaluates every pixel exactly.
+    Fast path with error control (``theta > 0``): pixels are taken tile by tile
+    (`tile` × `tile`); for each tile, polygon vertices at distance δ from it are thinned to
+    every 2^ℓ-th one with 2^ℓ · h ≤ θ · δ (h = mean edge length), so edges near the tile
+    are exact and far ones are chords no longer than θ times their distance (a Barnes–Hut
+    style far field). Error against the exact evaluation (``theta=0``) is about 0.1 px max
+    at θ = 0.1 on a body outline (tests/test_warp_mvc.py, tools/bench_warp.py).
     """
     mask = np.asarray(mask, dtype=bool)
     poly = np.asarray(poly, dtype=np.float64)
@@ -102,39 +126,23 @@ def mvc_warp_mask(
     rows, cols = np.nonzero(mask)
     if len(rows) == 0:
         return out
-    if grid <= 1:
+    if theta <= 0:
         out[rows, cols] = mvc_interpolate(np.stack([cols + 0.5, rows + 0.5], 1), poly, vals)
         return out
-    if band is None:
-        spacing = float(np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1).mean())
-        band = 3.0 * max(grid, spacing)
-    dist = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
-    near = mask & (dist <= band)
-    fr, fc = np.nonzero(mask & ~near)
-    if len(fr):
-        # Lattice nodes at pixel centres (g·k + 0.5) covering the far pixels' cells.
-        g = grid
-        r0, c0 = fr.min() // g * g, fc.min() // g * g
-        nr = (fr.max() - r0) // g + 2
-        nc = (fc.max() - c0) // g + 2
-        cell_r, cell_c = (fr - r0) // g, (fc - c0) // g
-        need = np.zeros((nr, nc), dtype=bool)
-        for dr in (0, 1):
-            for dc in (0, 1):
-                need[cell_r + dr, cell_c + dc] = True
-        nodes_r, nodes_c = np.nonzero(need)
-        node_xy = np.stack([c0 + nodes_c * g + 0.5, r0 + nodes_r * g + 0.5], 1)
-        node_val = np.zeros((nr, nc, vals.shape[1]))
-        node_val[nodes_r, nodes_c] = mvc_interpolate(node_xy, poly, vals)
-        tr = ((fr - r0) % g / g)[:, None]
-        tc = ((fc - c0) % g / g)[:, None]
-        v = (
-            node_val[cell_r, cell_c] * (1 - tr) * (1 - tc)
-            + node_val[cell_r, cell_c + 1] * (1 - tr) * tc
-            + node_val[cell_r + 1, cell_c] * tr * (1 - tc)
-            + node_val[cell_r + 1, cell_c + 1] * tr * tc
-        )
-        out[fr, fc] = v
-    nr_, nc_ = np.nonzero(near)
-    out[nr_, nc_] = mvc_interpolate(np.stack([nc_ + 0.5, nr_ + 0.5], 1), poly, vals)
+    spacing = float(np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1).mean())
+    index = np.arange(len(poly))
+    tiles_x = -(-w // tile)
+    key = (rows // tile) * tiles_x + cols // tile
+    order = np.argsort(key, kind="stable")
+    key, rows, cols = key[order], rows[order], cols[order]
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    ends = np.r_[starts[1:], len(key)]
+    half_diag = tile / np.sqrt(2.0)
+    for a, b in zip(starts, ends, strict=True):
+        r, c = rows[a:b], cols[a:b]
+        centre = np.array([(c[0] // tile + 0.5) * tile, (r[0] // tile + 0.5) * tile])
+        delta = np.maximum(np.hypot(*(poly - centre).T) - half_diag, 0.0)
+        level = np.floor(np.log2(np.maximum(theta * delta / spacing, 1.0))).astype(np.int64)
+        keep = (index & ((1 << np.minimum(level, 30)) - 1)) == 0
+        out[r, c] = _block(np.stack([c + 0.5, r + 0.5], 1), poly[keep], vals[keep])
     return out

@@ -75,7 +75,7 @@ def warp_part(
     vertex_labels: np.ndarray | None = None,
     kappa: float = KAPPA,
     max_points: int = MAX_POINTS,
-    grid: int = 4,
+    theta: float = 0.1,
     reuse: PartWarp | None = None,
 ) -> PartWarp:
     """Warp the template `view` (front or back) onto `person_mask` for one part.
@@ -83,9 +83,10 @@ def warp_part(
     ``template_labels`` selects the template part (labels of ``vertex_labels``, e.g.
     ``Template.part_labels``); ``None`` uses the whole template silhouette. ``kappa`` is the
     paper's maximum step in template boundary *pixels*; with boundary samples ``h`` pixels
-    apart it becomes ``max(1, round(kappa / h))`` samples. ``grid`` is the MVC fast path's
-    lattice step (1 = exact everywhere). ``reuse``: a warp of the same part and mask for the
-    other side, whose boundary matching and f are reused (they are identical by construction).
+    apart it becomes ``max(1, round(kappa / h))`` samples. ``theta`` is the MVC fast path's
+    far-field accuracy (0 = exact everywhere, see `mvc_warp_mask`). ``reuse``: a warp of the
+    same part and mask for the other side, whose boundary matching and f are reused (they
+    are identical by construction).
     Raises ValueError for empty or non-overlapping masks.
     """
     mask = np.asarray(person_mask, dtype=bool)
@@ -113,7 +114,7 @@ def warp_part(
         )
     else:
         poly, tpoly, phi, ks = match_parts(mask, tmask, kappa=kappa, max_points=max_points)
-        f = mvc_warp_mask(mask, poly, tpoly[phi], grid=grid)
+        f = mvc_warp_mask(mask, poly, tpoly[phi], theta=theta)
 
     rows, cols = np.nonzero(mask)
     fx = f[rows, cols].astype(np.float64)
