@@ -56,12 +56,13 @@ def skin_points(
     """Linear blend skinning: bind-pose `points` (V, 3) → posed points (V, 3), float64.
 
     Each vertex moves by the weighted sum of its influencing joints' skinning matrices.
+    `posed_world` may carry leading batch dimensions (…, J, 4, 4); the result is then (…, V, 3).
     """
-    m = skinning_matrices(bind_world, posed_world)[:, :3, :]  # (J, 3, 4)
+    m = skinning_matrices(bind_world, posed_world)[..., :3, :]  # (…, J, 3, 4)
     w = np.asarray(skin.weights, dtype=np.float64)
     # float32 weights sum to 1 only within ~1e-7; blending with the exact float64 partition
     # of unity keeps LBS affine, so the bind pose reproduces the mesh to float64 precision.
     w = w / w.sum(axis=1, keepdims=True)
-    blended = np.einsum("vk,vkij->vij", w, m[skin.indices])  # (V, 3, 4)
+    blended = np.einsum("vk,...vkij->...vij", w, m[..., skin.indices, :, :])  # (…, V, 3, 4)
     p = np.asarray(points, dtype=np.float64)
-    return np.einsum("vij,vj->vi", blended[:, :, :3], p) + blended[:, :, 3]
+    return np.einsum("...vij,vj->...vi", blended[..., :3], p) + blended[..., 3]

@@ -189,8 +189,17 @@ class Template:
         """The template shaped by `params`, in its rest pose, in world convention."""
         if not isinstance(params, ShapeParams):
             raise UsageError("shape() expects a ShapeParams")
+        return self.body_from_points(params, self.shaped_points(params), max_influences)
+
+    def body_from_points(
+        self, params: ShapeParams, shaped: np.ndarray, max_influences: int = 4
+    ) -> Body:
+        """The rest `Body` of already shaped points (`shaped_points` layout: OBJ units/axes).
+
+        Lets the fit interpolate shaped points between slider values without re-mixing targets.
+        """
         skin = self.skin(max_influences)
-        pts = self.shaped_points(params) * OBJ_TO_METRES  # OBJ axes already +Y up, +Z front
+        pts = shaped * OBJ_TO_METRES  # OBJ axes already +Y up, +Z front
         floor = pts[: self.vertex_count, 1].min()
         pts[:, 1] -= floor
         heads, tails = bone_ends(pts, self._a.end_vertices, self._a.end_weights)
