@@ -61,7 +61,7 @@ def save_build(
             usd_opts = ExportOptions(
                 up_axis=options.up_axis,
                 meters_per_unit=options.meters_per_unit,
-                max_influences=result.character.skin.max_influences,
+                max_influences=4 if result.character.skin.max_influences <= 4 else 8,
                 split_clips=options.split_clips,
             )
             written = []
