@@ -26,13 +26,22 @@ FRAMES = (0, 5, 10)
 TOLERANCE = 1e-3  # metres
 
 
-def blender_import(bpy_python: Path, asset: Path, work: Path, render: Path | None, fps: float):
+def blender_import(
+    bpy_python: Path,
+    asset: Path,
+    work: Path,
+    render: Path | None,
+    fps: float,
+    export_glb: Path | None = None,
+):
     """Run tools/blender_import.py on `asset`; returns (report, {frame: points})."""
     report, points = work / f"{asset.name}.json", work / f"{asset.name}.npz"
     cmd = [str(bpy_python), str(SCRIPT), str(asset), "--out", str(report), "--points", str(points)]
     cmd += ["--frames", ",".join(map(str, FRAMES)), "--fps", str(fps)]
     if render is not None:
         cmd += ["--render", str(render)]
+    if export_glb is not None:
+        cmd += ["--export-glb", str(export_glb)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240, cwd=work)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     data = np.load(points)
@@ -130,3 +139,27 @@ def test_blender_imports_template(bpy_python, work, debug_dir, template, ext):
     figure = np.abs(img - background).sum(axis=2) > 40
     assert figure.mean() > 0.03, "the render shows almost nothing but background"
     shutil.copy(work / f"{path.name}.json", debug_dir / f"blender_template_{ext[1:]}.json")
+
+
+def test_blender_glb_export_reads_back(bpy_python, work):
+    """USD -> Blender -> Blender's glTF exporter -> our reader: the same animated skin."""
+    from scipy.spatial import cKDTree
+
+    from exporter.gltf import read_glb
+
+    c = synthetic_character()
+    folder = work / "roundtrip"
+    folder.mkdir()
+    usdz = write_character(c, folder / "synthetic.usdz")
+    exported = folder / "from_blender.glb"
+    blender_import(bpy_python, usdz, work, None, c.clips[0].fps, export_glb=exported)
+    back = read_glb(exported)
+    assert back.skeleton.names == c.skeleton.names
+    (clip,) = back.clips  # Blender exports the bound clip only
+    assert clip.name == c.clips[0].name and clip.frame_count == c.clips[0].frame_count
+    assert clip.fps == c.clips[0].fps
+    dist, original = cKDTree(c.mesh.points).query(back.mesh.points)
+    assert dist.max() < 1e-5  # every exported vertex is one of ours
+    for f in FRAMES:
+        err = np.abs(posed_points(back, clip, f) - posed_points(c, c.clips[0], f)[original]).max()
+        assert err < TOLERANCE, f"frame {f}: {err * 1000:.3f} mm"

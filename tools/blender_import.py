@@ -11,7 +11,8 @@ their modifiers, vertex groups, UV layers and image textures, actions with their
 how far the bones move over the action, the scene's frame rate and range. `--points` saves
 the evaluated (armature-deformed) world vertex positions at each `--frames` frame, converted
 back to the asset's +Y-up axes, so the caller can compare them with its own skinning.
-`--render` writes a headless render of the imported character.
+`--render` writes a headless render of the imported character; `--export-glb` exports the
+imported scene again with Blender's own glTF exporter.
 """
 
 from __future__ import annotations
@@ -156,6 +157,7 @@ def main(argv: list[str]) -> None:
     parser.add_argument("--points", type=Path)
     parser.add_argument("--render", type=Path)
     parser.add_argument("--fps", type=float, help="scene frame rate to import at")
+    parser.add_argument("--export-glb", type=Path, help="then export the scene with Blender")
     args = parser.parse_args(argv)
 
     _import(args.asset.resolve(), args.fps)
@@ -238,6 +240,12 @@ def main(argv: list[str]) -> None:
                 arrays[f"mesh{i}_frame{f}"] = _evaluated_points(obj)
         np.savez(args.points, **arrays)
         report["points"] = sorted(arrays)
+    if args.export_glb is not None:
+        # Blender's own glTF exporter, for round trips back into our reader
+        scene.frame_set(scene.frame_start)
+        bpy.ops.export_scene.gltf(
+            filepath=str(args.export_glb), export_format="GLB", export_animations=True
+        )
     if args.render is not None and meshes:
         report["render_engine"] = _render(args.render, meshes, frames[0] if frames else 0)
     args.out.write_text(json.dumps(report, indent=1))

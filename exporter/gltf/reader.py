@@ -83,6 +83,10 @@ def _character(doc: dict, binary: bytes, default_name: str) -> Character:
         remap = np.arange(len(joints))
     names = tuple(nodes[n].get("name") or f"joint_{j}" for j, n in enumerate(joints))
     rest_local = np.stack([_node_matrix(nodes[n]) for n in joints])
+    # Nodes above the root joint (an "Armature" node, say) move the whole skeleton: fold
+    # their transform into the root, so the skeleton is complete in world space.
+    above = _ancestors_world(nodes, parent_of, joints[0])
+    rest_local[0] = above @ rest_local[0]
     if "inverseBindMatrices" in skin_doc:
         ibm = read_accessor(doc, binary, skin_doc["inverseBindMatrices"]).astype(np.float64)
         bind_world = np.linalg.inv(ibm)[np.argsort(remap)]
@@ -122,7 +126,7 @@ def _character(doc: dict, binary: bytes, default_name: str) -> Character:
     skin = Skin(indices=idx.astype(np.int32), weights=w.astype(np.float32))
 
     clips = tuple(
-        _clip(doc, binary, anim, i, joints, rest_local)
+        _clip(doc, binary, anim, i, joints, rest_local, above)
         for i, anim in enumerate(doc.get("animations", []))
     )
     extras = doc.get("asset", {}).get("extras", {})
@@ -140,6 +144,16 @@ def _character(doc: dict, binary: bytes, default_name: str) -> Character:
         camera=_camera(doc, nodes),
         provenance=provenance,
     )
+
+
+def _ancestors_world(nodes: list[dict], parent_of: dict[int, int], node: int) -> np.ndarray:
+    """World transform of the nodes above `node` (identity when it is a scene root)."""
+    m = np.eye(4)
+    p = parent_of.get(node)
+    while p is not None:
+        m = _node_matrix(nodes[p]) @ m
+        p = parent_of.get(p)
+    return m
 
 
 def _parents_first(parents: np.ndarray) -> list[int]:
@@ -192,7 +206,13 @@ def _material(doc: dict, binary: bytes, index: int | None) -> Material:
 
 
 def _clip(
-    doc: dict, binary: bytes, anim: dict, number: int, joints: list[int], rest_local: np.ndarray
+    doc: dict,
+    binary: bytes,
+    anim: dict,
+    number: int,
+    joints: list[int],
+    rest_local: np.ndarray,
+    above: np.ndarray,
 ) -> Clip:
     info = anim.get("extras", {}).get(CLIP_KEY, {})
     channels = []
@@ -212,7 +232,9 @@ def _clip(
         if len(times) > 1:
             spacing.append(float(np.median(np.diff(times))))
     fps = float(info.get("fps", 1.0 / min(spacing) if spacing else 30.0))
-    frames = math.floor(t_max * fps + 1e-6) + 1
+    if "fps" not in info and abs(fps - round(fps)) < 1e-3:
+        fps = float(round(fps))  # float32 key times of an integer rate
+    frames = math.floor(t_max * fps + 1e-3) + 1
     grid = np.arange(frames) / fps
     rest_q = Rotation.from_matrix(
         rest_local[:, :3, :3] / np.linalg.norm(rest_local[:, :3, :3], axis=1, keepdims=True)
@@ -230,6 +252,16 @@ def _clip(
         else:
             scale[:, j] = sampled
             has_scale = True
+    root_animated = any(j == 0 for j, *_ in channels)
+    if root_animated and not np.allclose(above, np.eye(4)):
+        local = np.repeat(np.eye(4)[None], frames, axis=0)
+        local[:, :3, :3] = Rotation.from_quat(rot[:, 0]).as_matrix() * scale[:, 0, None, :]
+        local[:, :3, 3] = trans[:, 0]
+        world = above @ local
+        scale[:, 0] = np.linalg.norm(world[:, :3, :3], axis=1)
+        rot[:, 0] = Rotation.from_matrix(world[:, :3, :3] / scale[:, 0, None, :]).as_quat()
+        trans[:, 0] = world[:, :3, 3]
+        has_scale = has_scale or not np.allclose(scale[:, 0], 1.0, atol=1e-6)
     return Clip(
         name=anim.get("name") or f"clip_{number}",
         fps=fps,
