@@ -108,3 +108,16 @@ def test_labels_parts_and_skin_on_demand():
     assert np.abs(b - view.bary[rows, cols]).max() < 1e-4
     t, _ = locate(view, np.array([[-3.0, 5.0], [1.0, 1.0]]))
     assert (t == -1).all()
+
+
+def test_faces_of_parts_render_a_part_alone():
+    from exporter.maps import faces_of_parts
+
+    p, f = _sphere()
+    labels = (p[:, 2] < 0).astype(np.int16)  # the back half of the sphere is part 1
+    sub = faces_of_parts(f, labels, [1])
+    assert 0.4 < len(sub) / len(f) < 0.6
+    cam = _camera()
+    hidden = render(p, sub, cam)  # the back half alone, seen from the front
+    assert hidden.mask.sum() > 0.9 * render(p, f, cam).mask.sum()
+    assert (normal_map(hidden)[hidden.mask][:, 2] < 0.2).all()  # its inside faces the camera

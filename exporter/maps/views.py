@@ -144,6 +144,17 @@ def part_mask(view: View, vertex_labels: np.ndarray, labels) -> np.ndarray:
     return np.isin(label_map(view, vertex_labels), np.atleast_1d(np.asarray(labels)))
 
 
+def faces_of_parts(faces: np.ndarray, vertex_labels: np.ndarray, labels) -> np.ndarray:
+    """The faces whose vertices' labels are mostly (≥ 2 of 3) in `labels`.
+
+    Render only these for a per-part view (the paper projects the template part by part for
+    occluded parts, so a part hidden behind another still has complete maps).
+    """
+    faces = np.asarray(faces)
+    inside = np.isin(np.asarray(vertex_labels)[faces], np.atleast_1d(np.asarray(labels)))
+    return faces[inside.sum(1) >= 2]
+
+
 def locate(view: View, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Triangle and perspective-correct barycentrics at continuous image points `xy` (N, 2).
 

@@ -81,7 +81,10 @@ def warp_part(
     """Warp the template `view` (front or back) onto `person_mask` for one part.
 
     ``template_labels`` selects the template part (labels of ``vertex_labels``, e.g.
-    ``Template.part_labels``); ``None`` uses the whole template silhouette. ``kappa`` is the
+    ``Template.part_labels``) as the *visible* pixels of those labels in `view`; ``None``
+    uses the whole silhouette of `view`. For a part that other parts hide, render a view of
+    that part alone instead (``render(points, faces_of_parts(faces, labels_v, labels), ...)``)
+    and pass ``template_labels=None``. ``kappa`` is the
     paper's maximum step in template boundary *pixels*; with boundary samples ``h`` pixels
     apart it becomes ``max(1, round(kappa / h))`` samples. ``theta`` is the MVC fast path's
     far-field accuracy (0 = exact everywhere, see `mvc_warp_mask`). ``reuse``: a warp of the
