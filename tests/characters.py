@@ -169,10 +169,10 @@ def _normal_map(size: int = 32) -> np.ndarray:
     return np.round((n * 0.5 + 0.5) * 255).astype(np.uint8)
 
 
-def _camera() -> PhotoCamera:
-    """A 480x640 photo taken from 3 m in front of the figure at chest height."""
+def _camera(distance: float = 3.0) -> PhotoCamera:
+    """A 480x640 photo taken from `distance` in front of the figure at chest height."""
     m = np.eye(4)
-    m[:3, 3] = (0.0, 0.9, 3.0)
+    m[:3, 3] = (0.0, 0.9, distance)
     return PhotoCamera(
         width=480, height=640, focal_px=700.0, principal=(236.0, 330.0), world_from_camera=m
     )
@@ -209,8 +209,9 @@ def synthetic_character() -> Character:
 
 
 def template_character() -> Character:
-    """The real template body (53 joints) with planar front UVs, the synthetic textures and
-    two clips: the motion room's built-in walk when it exists, and a computed arm/leg swing."""
+    """The real template body (53 joints) with planar front UVs, the synthetic textures, a
+    photo camera in front and two clips: the motion room's built-in walk when it exists, and
+    a computed arm/leg swing."""
     from exporter.body.skinning import posed_locals
     from exporter.body.template import load_template
 
@@ -257,5 +258,6 @@ def template_character() -> Character:
         skeleton=skeleton,
         material=synthetic_character().material,
         clips=tuple(clips),
+        camera=_camera(distance=3.6),
         provenance=Provenance(tool_version="test"),
     )

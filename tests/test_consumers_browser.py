@@ -121,6 +121,10 @@ def test_template_character_in_the_browser(node, chromium, tmp_path, debug_dir):
     a = character_pixels(result["shots"]["a"])
     b = character_pixels(result["shots"]["b"])
     assert a.sum() > 3000 and (a ^ b).sum() > 100
+    expected, _ = silhouette(c, result["times"]["a"]["clipTime"], a.shape)
+    expected[:210, :190] = False
+    iou = (a & expected).sum() / (a | expected).sum()
+    assert iou > 0.93, f"IoU {iou:.3f} between three.js's and our skinning"
 
 
 def test_broken_asset_reports_an_error(node, chromium, tmp_path):
