@@ -40,7 +40,8 @@ def run(repeat: int = 1) -> dict:
         out[f"jobs{jobs}_seconds"] = round(best, 3)
         out[f"jobs{jobs}_assets_per_second"] = round(len(files) / best, 2)
         out[f"jobs{jobs}_mean_seconds_per_asset_in_worker"] = round(
-            sum(a.seconds for a in report.assets) / len(files), 4)
+            sum(a.seconds for a in report.assets) / len(files), 4
+        )
     return out
 
 

@@ -15,12 +15,10 @@ Run: ``uv run python tools/make_validate_fixtures.py`` (deterministic: same byte
 
 from __future__ import annotations
 
-import io
 import json
 import shutil
 import struct
 import sys
-import zipfile
 import zlib
 from pathlib import Path
 
@@ -70,8 +68,9 @@ def _tube(rings: int = 5, sides: int = 6, radius: float = 0.2, height: float = 1
     pz = np.tile(np.sin(ang) * radius, rings)
     py = np.repeat(ys, sides)
     points = np.stack([px, py, pz], 1).astype(np.float32)
-    normals = np.stack([np.cos(np.tile(ang, rings)), np.zeros(rings * sides),
-                        np.sin(np.tile(ang, rings))], 1).astype(np.float32)
+    normals = np.stack(
+        [np.cos(np.tile(ang, rings)), np.zeros(rings * sides), np.sin(np.tile(ang, rings))], 1
+    ).astype(np.float32)
     uv = np.stack([np.tile(np.arange(sides) / sides, rings), np.repeat(ys / height, sides)], 1)
     faces = []
     for r in range(rings - 1):
@@ -192,8 +191,9 @@ def good_stage() -> Usd.Stage:
     return stage
 
 
-def write_folder(stage: Usd.Stage, folder: Path, name: str = "asset.usda",
-                 texture: bytes | None = None) -> Path:
+def write_folder(
+    stage: Usd.Stage, folder: Path, name: str = "asset.usda", texture: bytes | None = None
+) -> Path:
     """Write `stage`'s root layer into `folder` with its texture beside it; return the layer."""
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "textures").mkdir(exist_ok=True)
@@ -253,15 +253,16 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
         raw = data.tobytes()
         offset = sum(len(b) for b in blobs)
         blobs.append(raw + b"\x00" * ((-len(raw)) % 4))
-        views.append(g.BufferView(buffer=0, byteOffset=offset, byteLength=len(raw),
-                                  target=target))
-        acc = g.Accessor(bufferView=len(views) - 1, componentType=ctype, count=len(data),
-                         type=atype)
+        views.append(g.BufferView(buffer=0, byteOffset=offset, byteLength=len(raw), target=target))
+        acc = g.Accessor(
+            bufferView=len(views) - 1, componentType=ctype, count=len(data), type=atype
+        )
         if minmax:
             flat = data.reshape(len(data), -1)
             acc.min = [float(x) for x in flat.min(0)]
-            acc.max = [float(x) + (1.0 if bad_bounds and atype == g.VEC3 else 0.0)
-                       for x in flat.max(0)]
+            acc.max = [
+                float(x) + (1.0 if bad_bounds and atype == g.VEC3 else 0.0) for x in flat.max(0)
+            ]
         accessors.append(acc)
         return len(accessors) - 1
 
@@ -270,12 +271,26 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
     tex = add(uv, g.FLOAT, g.VEC2, g.ARRAY_BUFFER)
     attrs = g.Attributes(POSITION=pos, NORMAL=nor, TEXCOORD_0=tex)
     for sset in range(sets):
-        setattr(attrs, f"JOINTS_{sset}",
-                add(np.ascontiguousarray(joints[:, 4 * sset:4 * sset + 4]), g.UNSIGNED_SHORT,
-                    g.VEC4, g.ARRAY_BUFFER))
-        setattr(attrs, f"WEIGHTS_{sset}",
-                add(np.ascontiguousarray(weights[:, 4 * sset:4 * sset + 4]), g.FLOAT, g.VEC4,
-                    g.ARRAY_BUFFER))
+        setattr(
+            attrs,
+            f"JOINTS_{sset}",
+            add(
+                np.ascontiguousarray(joints[:, 4 * sset : 4 * sset + 4]),
+                g.UNSIGNED_SHORT,
+                g.VEC4,
+                g.ARRAY_BUFFER,
+            ),
+        )
+        setattr(
+            attrs,
+            f"WEIGHTS_{sset}",
+            add(
+                np.ascontiguousarray(weights[:, 4 * sset : 4 * sset + 4]),
+                g.FLOAT,
+                g.VEC4,
+                g.ARRAY_BUFFER,
+            ),
+        )
     ind = add(indices.astype(np.uint16), g.UNSIGNED_SHORT, g.SCALAR, g.ELEMENT_ARRAY_BUFFER)
     inv = add(ibm.reshape(n_joints, 16), g.FLOAT, g.MAT4)
     tin = add(times, g.FLOAT, g.SCALAR, minmax=True)
@@ -305,18 +320,33 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
         scene=0,
         scenes=[g.Scene(nodes=[0, joint_nodes[0]])],
         nodes=nodes,
-        meshes=[g.Mesh(name="Body", primitives=[g.Primitive(attributes=attrs, indices=ind,
-                                                            material=0)])],
+        meshes=[
+            g.Mesh(name="Body", primitives=[g.Primitive(attributes=attrs, indices=ind, material=0)])
+        ],
         skins=[g.Skin(joints=joint_nodes, inverseBindMatrices=inv, skeleton=joint_nodes[0])],
-        materials=[g.Material(name="Skin", pbrMetallicRoughness=g.PbrMetallicRoughness(
-            baseColorTexture=g.TextureInfo(index=0), metallicFactor=0.0, roughnessFactor=0.8))],
+        materials=[
+            g.Material(
+                name="Skin",
+                pbrMetallicRoughness=g.PbrMetallicRoughness(
+                    baseColorTexture=g.TextureInfo(index=0), metallicFactor=0.0, roughnessFactor=0.8
+                ),
+            )
+        ],
         textures=[g.Texture(source=0, sampler=0)],
         samplers=[g.Sampler()],
         images=[g.Image(bufferView=img_view, mimeType="image/png")],
-        animations=[g.Animation(name="wave", samplers=[g.AnimationSampler(
-            input=tin, output=tout)], channels=[g.AnimationChannel(
-                sampler=0, target=g.AnimationChannelTarget(node=joint_nodes[2],
-                                                           path="rotation"))])],
+        animations=[
+            g.Animation(
+                name="wave",
+                samplers=[g.AnimationSampler(input=tin, output=tout)],
+                channels=[
+                    g.AnimationChannel(
+                        sampler=0,
+                        target=g.AnimationChannelTarget(node=joint_nodes[2], path="rotation"),
+                    )
+                ],
+            )
+        ],
         accessors=accessors,
         bufferViews=views,
         buffers=[g.Buffer(byteLength=sum(len(b) for b in blobs))],
@@ -425,7 +455,8 @@ def m_bad_normals(s):
 
 def m_bad_primvar(s):
     pv = UsdGeom.PrimvarsAPI(_body(s)).CreatePrimvar(
-        "displayOpacity", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex)
+        "displayOpacity", Sdf.ValueTypeNames.FloatArray, UsdGeom.Tokens.vertex
+    )
     pv.Set(Vt.FloatArray([1.0, 1.0, 1.0]))
 
 
@@ -448,8 +479,9 @@ def m_many_vertices(s):
     m.CreateFaceVertexCountsAttr(Vt.IntArray([3]))
     m.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 256]))
     m.CreateSubdivisionSchemeAttr("none")
-    m.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))),
-                                      Gf.Vec3f(*map(float, pts.max(0)))]))
+    m.CreateExtentAttr(
+        Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))])
+    )
     mat = UsdShade.Material.Define(s, "/Character/Looks/Plain")
     surf = UsdShade.Shader.Define(s, "/Character/Looks/Plain/Surface")
     surf.CreateIdAttr("UsdPreviewSurface")
@@ -472,6 +504,7 @@ def m_texture_path(new: str):
     def f(s):
         tex = s.GetPrimAtPath("/Character/Looks/Skin/Albedo")
         tex.GetAttribute("inputs:file").Set(Sdf.AssetPath(new))
+
     return f
 
 
@@ -485,8 +518,11 @@ def m_stray_shader(s):
 
 def m_curves(s):
     c = UsdGeom.BasisCurves.Define(s, "/Character/Hair")
-    c.CreatePointsAttr(Vt.Vec3fArray([Gf.Vec3f(0, 1.7, 0), Gf.Vec3f(0, 1.8, 0),
-                                      Gf.Vec3f(0, 1.9, 0), Gf.Vec3f(0, 2.0, 0)]))
+    c.CreatePointsAttr(
+        Vt.Vec3fArray(
+            [Gf.Vec3f(0, 1.7, 0), Gf.Vec3f(0, 1.8, 0), Gf.Vec3f(0, 1.9, 0), Gf.Vec3f(0, 2.0, 0)]
+        )
+    )
     c.CreateCurveVertexCountsAttr(Vt.IntArray([4]))
     c.CreateTypeAttr("linear")
     c.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.01, 1.7, -0.01), Gf.Vec3f(0.01, 2.0, 0.01)]))
@@ -500,7 +536,8 @@ def m_skel_outside(s):
     rig.RemoveAPI(UsdSkel.BindingAPI)
     rig.RemoveProperty("skel:animationSource")
     UsdSkel.BindingAPI(s.GetPrimAtPath("/Character")).CreateAnimationSourceRel().SetTargets(
-        ["/Character/Anim"])
+        ["/Character/Anim"]
+    )
     UsdSkel.BindingAPI(_body(s).GetPrim()).GetSkeletonRel().SetTargets(["/Rig"])
 
 
@@ -523,7 +560,9 @@ def m_misordered(s):
 
 
 def m_short_bind(s):
-    _skel(s).GetBindTransformsAttr().Set(Vt.Matrix4dArray(list(_skel(s).GetBindTransformsAttr().Get())[:3]))
+    _skel(s).GetBindTransformsAttr().Set(
+        Vt.Matrix4dArray(list(_skel(s).GetBindTransformsAttr().Get())[:3])
+    )
 
 
 def m_no_rest(s):
@@ -643,10 +682,12 @@ def m_inherited_binding(s):
     body = _body(s).GetPrim()
     body.RemoveProperty("skel:skeleton")
     UsdSkel.BindingAPI(s.GetPrimAtPath("/Character")).CreateSkeletonRel().SetTargets(
-        ["/Character/Skel"])
+        ["/Character/Skel"]
+    )
 
 
 # pxr.UsdValidation validators ----------------------------------------------------------------
+
 
 def m_nested_gprim(s):
     c = UsdGeom.Cube.Define(s, "/Character/Body/Nub")
@@ -679,7 +720,8 @@ def m_subset_bind_name(s):
     sub.CreateElementTypeAttr("face")
     sub.CreateIndicesAttr(Vt.IntArray([0, 1]))  # no familyName
     UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(
-        UsdShade.Material(s.GetPrimAtPath("/Character/Looks/Skin")))
+        UsdShade.Material(s.GetPrimAtPath("/Character/Looks/Skin"))
+    )
 
 
 def m_subset_bind_family(s):
@@ -688,7 +730,8 @@ def m_subset_bind_family(s):
     sub.CreateIndicesAttr(Vt.IntArray([0, 1]))
     sub.CreateFamilyNameAttr("materialBind")
     UsdShade.MaterialBindingAPI.Apply(sub.GetPrim()).Bind(
-        UsdShade.Material(s.GetPrimAtPath("/Character/Looks/Skin")))
+        UsdShade.Material(s.GetPrimAtPath("/Character/Looks/Skin"))
+    )
     UsdGeom.Subset.SetFamilyType(_body(s), "materialBind", UsdGeom.Tokens.unrestricted)
 
 
@@ -709,7 +752,8 @@ def m_binding_without_api(s):
 
 def m_binding_attribute(s):
     _body(s).GetPrim().CreateAttribute("material:binding:preview", Sdf.ValueTypeNames.Token).Set(
-        "x")
+        "x"
+    )
 
 
 def m_bad_collection_binding(s):
@@ -726,11 +770,13 @@ def m_normal_map_srgb(s):
     nm.CreateIdAttr("UsdUVTexture")
     nm.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath("./" + TEXTURE))
     nm.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("sRGB")
-    nm.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(),
-                                                                   "result")
+    nm.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(
+        reader.ConnectableAPI(), "result"
+    )
     nm.CreateOutput("rgb", Sdf.ValueTypeNames.Float3)
     surf.CreateInput("normal", Sdf.ValueTypeNames.Normal3f).ConnectToSource(
-        nm.ConnectableAPI(), "rgb")
+        nm.ConnectableAPI(), "rgb"
+    )
 
 
 def m_sdr_type(s):
@@ -756,8 +802,11 @@ def m_attr_type(s):
 def m_authorship_inputs(s):
     prim = s.GetPrimAtPath("/Character")
     prim.AddAppliedSchema("AuthorshipAPI:export")
-    prim.CreateAttribute("authorship:export:inputs", Sdf.ValueTypeNames.StringArray,
-                         variability=Sdf.VariabilityUniform).Set(["prompt"])
+    prim.CreateAttribute(
+        "authorship:export:inputs",
+        Sdf.ValueTypeNames.StringArray,
+        variability=Sdf.VariabilityUniform,
+    ).Set(["prompt"])
 
 
 def m_physics_joint(s):
@@ -867,8 +916,9 @@ def r_bad_entry_name(folder: Path) -> Path:
 
 
 def r_txt_in_usdz(folder: Path) -> Path:
-    return _zip([*_usdz_entries(), ("notes.txt", b"not allowed in a usdz\n")],
-                folder / "asset.usdz")
+    return _zip(
+        [*_usdz_entries(), ("notes.txt", b"not allowed in a usdz\n")], folder / "asset.usdz"
+    )
 
 
 def r_nested_misaligned(folder: Path) -> Path:
@@ -887,10 +937,12 @@ def r_outside_layer_usdz(folder: Path) -> Path:
     s = good_stage()
     # an absolute path (machine-specific, so this fixture is built by the tests, not committed)
     s.DefinePrim("/Character/Prop").GetReferences().AddReference(
-        str((folder / "outside.usda").resolve()))
+        str((folder / "outside.usda").resolve())
+    )
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "outside.usda").write_text('#usda 1.0\n(\n    defaultPrim = "Prop"\n)\n\n'
-                                         'def Xform "Prop"\n{\n}\n')
+    (folder / "outside.usda").write_text(
+        '#usda 1.0\n(\n    defaultPrim = "Prop"\n)\n\ndef Xform "Prop"\n{\n}\n'
+    )
     return _zip(_usdz_entries(s), folder / "asset.usdz")
 
 
@@ -909,14 +961,17 @@ def r_duplicate_authorship(folder: Path) -> Path:
     path = write_folder(s, folder)
     (folder / "base.usda").write_text(
         '#usda 1.0\n\nover "Character" (\n    prepend apiSchemas = ["AuthorshipAPI:export"]\n)\n'
-        '{\n    uniform string authorship:export:softwarePackage = "org.example.tool"\n}\n')
+        '{\n    uniform string authorship:export:softwarePackage = "org.example.tool"\n}\n'
+    )
     return path
 
 
 # rule id -> (kind, builder, options). kind: usda | usdc | usdz | raw | glb
-ONLY_OMNIVERSE = {"profiles": ["omniverse"],
-                  "note": "physics/lux/media prims are not ARKit prim types; checked with the "
-                  "profile that selects the rule"}
+ONLY_OMNIVERSE = {
+    "profiles": ["omniverse"],
+    "note": "physics/lux/media prims are not ARKit prim types; checked with the "
+    "profile that selects the rule",
+}
 FIXTURES: dict[str, tuple] = {
     "file.signature": ("raw", r_signature, {}),
     "usd.stage.open": ("raw", r_syntax_error, {}),
@@ -984,8 +1039,7 @@ FIXTURES: dict[str, tuple] = {
     "usdShadeValidators:EncapsulationMaterialValidator": ("usda", m_material_in_material, {}),
     "usdShadeValidators:MaterialBindingApiAppliedValidator": ("usda", m_binding_without_api, {}),
     "usdShadeValidators:MaterialBindingRelationships": ("usda", m_binding_attribute, {}),
-    "usdShadeValidators:MaterialBindingCollectionValidator": ("usda", m_bad_collection_binding,
-                                                              {}),
+    "usdShadeValidators:MaterialBindingCollectionValidator": ("usda", m_bad_collection_binding, {}),
     "usdShadeValidators:NormalMapTextureValidator": ("usda", m_normal_map_srgb, {}),
     "usdShadeValidators:ShaderSdrCompliance": ("usda", m_sdr_type, {}),
     "usdShadeValidators:SubsetMaterialBindFamilyName": ("usda", m_subset_bind_name, {}),
@@ -993,19 +1047,27 @@ FIXTURES: dict[str, tuple] = {
     "usdSkelValidators:SkelBindingApiAppliedValidator": ("usda", m_skel_api_missing, {}),
     "usdSkelValidators:SkelBindingApiValidator": ("usda", m_skel_api_outside, {}),
     "usdUtilsValidators:FileExtensionValidator": ("raw", r_txt_in_usdz, {}),
-    "usdUtilsValidators:MissingReferenceValidator": ("usda",
-                                                     m_texture_path("./textures/missing.png"), {}),
+    "usdUtilsValidators:MissingReferenceValidator": (
+        "usda",
+        m_texture_path("./textures/missing.png"),
+        {},
+    ),
     "usdUtilsValidators:UsdzPackageValidator": ("raw", r_nested_misaligned, {}),
     "usdUtilsValidators:RootPackageValidator": ("raw", r_misaligned_usdz, {}),
-    "usdUtilsValidators:PackageEncapsulationValidator": ("raw", r_outside_layer_usdz,
-                                                         {"allow_external": True,
-                                                          "generated": True}),
+    "usdUtilsValidators:PackageEncapsulationValidator": (
+        "raw",
+        r_outside_layer_usdz,
+        {"allow_external": True, "generated": True},
+    ),
     "usdValidation:AttributeTypeMismatch": ("usda", m_attr_type, {}),
     "usdValidation:CompositionErrorTest": ("raw", r_composition_error, {}),
     "usdValidation:StageMetadataChecker": ("usda", m_no_default_prim, {}),
     "usdMediaValidators:AuthorshipInputsPaired": ("usda", m_authorship_inputs, ONLY_OMNIVERSE),
-    "usdMediaValidators:ShadowedOrDuplicateAuthorship": ("raw", r_duplicate_authorship,
-                                                         ONLY_OMNIVERSE),
+    "usdMediaValidators:ShadowedOrDuplicateAuthorship": (
+        "raw",
+        r_duplicate_authorship,
+        ONLY_OMNIVERSE,
+    ),
     "usdPhysicsValidators:PhysicsJointChecker": ("usda", m_physics_joint, ONLY_OMNIVERSE),
     "usdPhysicsValidators:RigidBodyChecker": ("usda", m_rigid_nested, ONLY_OMNIVERSE),
     "usdPhysicsValidators:ColliderChecker": ("usda", m_collider, ONLY_OMNIVERSE),
@@ -1111,10 +1173,10 @@ def build_malformed() -> list[str]:
     made.append("huge_influences/asset.usda")
 
     (folder / "outside_layer.usda").write_text(
-        '#usda 1.0\n\ndef Xform "Evil"\n{\n    def Xform "Payload"\n    {\n    }\n}\n')
+        '#usda 1.0\n\ndef Xform "Evil"\n{\n    def Xform "Payload"\n    {\n    }\n}\n'
+    )
     s = good_stage()
-    s.DefinePrim("/Character/Stolen").GetReferences().AddReference("../outside_layer.usda",
-                                                                   "/Evil")
+    s.DefinePrim("/Character/Stolen").GetReferences().AddReference("../outside_layer.usda", "/Evil")
     s.GetRootLayer().subLayerPaths.append("../outside_layer.usda")
     write_folder(s, folder / "outside_ref", "asset.usda")
     made.append("outside_ref/asset.usda")
@@ -1152,8 +1214,11 @@ def main() -> int:
     write_folder(good_stage(), good, "character.usda")
     _zip(_usdz_entries(), good / "character.usdz")
     write_glb(good_gltf(), good / "character.glb")
-    manifest = {"good": ["good/character.usda", "good/character.usdz", "good/character.glb"],
-                "rules": {}, "special": SPECIAL}
+    manifest = {
+        "good": ["good/character.usda", "good/character.usdz", "good/character.glb"],
+        "rules": {},
+        "special": SPECIAL,
+    }
     shutil.rmtree(OUT / "rules", ignore_errors=True)
     for rule_id in sorted(FIXTURES):
         if FIXTURES[rule_id][2].get("generated"):  # too big to commit: tests build it
@@ -1161,8 +1226,12 @@ def main() -> int:
             ext = "usdz" if FIXTURES[rule_id][0] == "raw" else FIXTURES[rule_id][0]
             manifest["rules"][rule_id] = {
                 "path": f"{fixture_dir(rule_id)}/asset.{ext}",
-                **{k: v for k, v in opts.items()
-                   if k in ("profiles", "note", "allow_external", "generated")}}
+                **{
+                    k: v
+                    for k, v in opts.items()
+                    if k in ("profiles", "note", "allow_external", "generated")
+                },
+            }
             continue
         path = build_rule_fixture(rule_id)
         if FIXTURES[rule_id][2].get("tga"):
@@ -1175,8 +1244,10 @@ def main() -> int:
     manifest["malformed"] = build_malformed()
     (OUT / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     total = sum(p.stat().st_size for p in OUT.rglob("*") if p.is_file())
-    print(f"wrote {len(manifest['rules'])} rule fixtures, {len(manifest['malformed'])} malformed "
-          f"files, 3 good assets into {OUT} ({total / 1024:.0f} KiB)")
+    print(
+        f"wrote {len(manifest['rules'])} rule fixtures, {len(manifest['malformed'])} malformed "
+        f"files, 3 good assets into {OUT} ({total / 1024:.0f} KiB)"
+    )
     return 0
 
 

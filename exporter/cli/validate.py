@@ -20,26 +20,50 @@ def add(sub: argparse._SubParsersAction) -> None:
         description=__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("assets", nargs="*", metavar="ASSET",
-                   help="files, folders (searched recursively) or glob patterns")
-    p.add_argument("--profile", "-p", action="append", metavar="P",
-                   help="profile name or .json file; repeat or comma-separate "
-                   "(default: core,arkit,unreal,unity,blender,gltf)")
+    p.add_argument(
+        "assets",
+        nargs="*",
+        metavar="ASSET",
+        help="files, folders (searched recursively) or glob patterns",
+    )
+    p.add_argument(
+        "--profile",
+        "-p",
+        action="append",
+        metavar="P",
+        help="profile name or .json file; repeat or comma-separate "
+        "(default: core,arkit,unreal,unity,blender,gltf)",
+    )
     p.add_argument("--format", "-f", choices=("text", "json", "junit", "sarif"), default="text")
-    p.add_argument("--output", "-o", metavar="FILE",
-                   help="write the report here (default: stdout); the summary still prints")
+    p.add_argument(
+        "--output",
+        "-o",
+        metavar="FILE",
+        help="write the report here (default: stdout); the summary still prints",
+    )
     p.add_argument("--json", metavar="FILE", help="also write a JSON report")
     p.add_argument("--junit", metavar="FILE", help="also write a JUnit XML report")
     p.add_argument("--sarif", metavar="FILE", help="also write a SARIF 2.1.0 report")
     p.add_argument("--strict", action="store_true", help="warnings fail too")
     p.add_argument("--max-issues", type=int, metavar="N", help="report at most N issues per asset")
     p.add_argument("--jobs", "-j", type=int, default=1, metavar="N", help="parallel workers")
-    p.add_argument("--timeout", type=float, default=60.0, metavar="S",
-                   help="time limit per asset in seconds (default 60)")
-    p.add_argument("--allow-external", action="store_true",
-                   help="follow references that leave the asset's folder or package")
-    p.add_argument("--fix", action="store_true",
-                   help="write a corrected copy NAME.fixed.EXT with the fixable rules' fixers")
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="time limit per asset in seconds (default 60)",
+    )
+    p.add_argument(
+        "--allow-external",
+        action="store_true",
+        help="follow references that leave the asset's folder or package",
+    )
+    p.add_argument(
+        "--fix",
+        action="store_true",
+        help="write a corrected copy NAME.fixed.EXT with the fixable rules' fixers",
+    )
     p.add_argument("--in-place", action="store_true", help="with --fix: overwrite the input")
     p.add_argument("--fix-dir", metavar="DIR", help="with --fix: write corrected copies here")
     p.add_argument("--list-rules", action="store_true", help="list the rules (of --profile)")
@@ -54,8 +78,16 @@ def _list_rules(profiles) -> str:
 
     if profiles:
         checks = plan(load_profiles(profiles))
-        rows = [(c.rule.id, (c.severity or c.rule.severity).label,
-                 ",".join(c.profiles), c.params, c.rule.summary) for c in checks]
+        rows = [
+            (
+                c.rule.id,
+                (c.severity or c.rule.severity).label,
+                ",".join(c.profiles),
+                c.params,
+                c.rule.summary,
+            )
+            for c in checks
+        ]
     else:
         rows = [(r.id, r.severity.label, "", r.params, r.summary) for r in all_rules().values()]
     width = max(len(r[0]) for r in rows)
@@ -75,13 +107,19 @@ def _explain(rule_id: str) -> str:
     d = r.describe()
     profs = [p.name for p in load_profiles(shipped_profiles()) if rule_id in p.rules]
     lines = [f"{d['id']}  ({d['severity']}, {d['source']})", "", d["summary"], ""]
-    lines += [textwrap.fill(par, 96) for par in textwrap.dedent(r.doc).strip().split("\n\n")
-              for par in [" ".join(par.split())]]
-    lines += ["", f"fix hint:   {d['hint'] or '-'}",
-              f"fixer:      {'yes (--fix)' if d['fixable'] or hasattr(r, 'fix_file') else 'no'}",
-              f"formats:    {', '.join(d['formats'])}",
-              f"parameters: {d['params'] or '-'}",
-              f"profiles:   {', '.join(profs) or '(none shipped; add it in a profile file)'}"]
+    lines += [
+        textwrap.fill(par, 96)
+        for par in textwrap.dedent(r.doc).strip().split("\n\n")
+        for par in [" ".join(par.split())]
+    ]
+    lines += [
+        "",
+        f"fix hint:   {d['hint'] or '-'}",
+        f"fixer:      {'yes (--fix)' if d['fixable'] or hasattr(r, 'fix_file') else 'no'}",
+        f"formats:    {', '.join(d['formats'])}",
+        f"parameters: {d['params'] or '-'}",
+        f"profiles:   {', '.join(profs) or '(none shipped; add it in a profile file)'}",
+    ]
     return "\n".join(lines) + "\n"
 
 
@@ -114,9 +152,16 @@ def run(args: argparse.Namespace) -> int:
     if args.in_place and not args.fix:
         raise UsageError("--in-place only makes sense with --fix")
     report = validate(
-        args.assets, args.profile, jobs=args.jobs, timeout=args.timeout,
-        allow_external=args.allow_external, strict=args.strict, max_issues=args.max_issues,
-        fix=args.fix, in_place=args.in_place, fix_dir=args.fix_dir,
+        args.assets,
+        args.profile,
+        jobs=args.jobs,
+        timeout=args.timeout,
+        allow_external=args.allow_external,
+        strict=args.strict,
+        max_issues=args.max_issues,
+        fix=args.fix,
+        in_place=args.in_place,
+        fix_dir=args.fix_dir,
     )
     text = render(report, args.format)
     if args.output:

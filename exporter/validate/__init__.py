@@ -54,9 +54,13 @@ def expand_paths(paths: Iterable[str | os.PathLike]) -> list[str]:
             matches = sorted(glob.glob(s, recursive=True))
             out += [m for m in matches if os.path.isfile(m)] or [s]
         elif os.path.isdir(s):
-            found = sorted(str(p) for p in Path(s).rglob("*")
-                           if p.is_file() and p.suffix.lower() in ASSET_SUFFIXES
-                           and not any(part.startswith(".") for part in p.parts))
+            found = sorted(
+                str(p)
+                for p in Path(s).rglob("*")
+                if p.is_file()
+                and p.suffix.lower() in ASSET_SUFFIXES
+                and not any(part.startswith(".") for part in p.parts)
+            )
             out += found
         else:
             out.append(s)
@@ -95,18 +99,33 @@ def validate(
         raise UsageError("--timeout must be positive")
     if max_issues is not None and max_issues < 0:
         raise UsageError("--max-issues must be 0 or more")
-    profs = load_profiles(list(profiles) if profiles and not isinstance(profiles, str)
-                          else profiles)
-    checks = [PlannedCheck(c.rule.id, c.params, None if c.severity is None else int(c.severity),
-                           c.profiles) for c in plan(profs)]
-    options = Options(allow_external=allow_external, timeout=float(timeout), strict=strict,
-                      max_issues=max_issues)
+    profs = load_profiles(
+        list(profiles) if profiles and not isinstance(profiles, str) else profiles
+    )
+    checks = [
+        PlannedCheck(
+            c.rule.id, c.params, None if c.severity is None else int(c.severity), c.profiles
+        )
+        for c in plan(profs)
+    ]
+    options = Options(
+        allow_external=allow_external, timeout=float(timeout), strict=strict, max_issues=max_issues
+    )
     reports = run_assets(files, checks, options, jobs=jobs, isolate=isolate)
     if fix or in_place:
         from exporter.validate.fix import fix_asset
 
         reports = [fix_asset(r, checks, in_place=in_place, fix_dir=fix_dir) for r in reports]
-    return Report(tuple(reports), tuple(p.name for p in profs), strict=strict,
-                  tool_version=__version__,
-                  options={"allow_external": allow_external, "timeout": timeout, "jobs": jobs,
-                           "max_issues": max_issues, "fix": bool(fix or in_place)})
+    return Report(
+        tuple(reports),
+        tuple(p.name for p in profs),
+        strict=strict,
+        tool_version=__version__,
+        options={
+            "allow_external": allow_external,
+            "timeout": timeout,
+            "jobs": jobs,
+            "max_issues": max_issues,
+            "fix": bool(fix or in_place),
+        },
+    )

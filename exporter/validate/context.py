@@ -19,8 +19,14 @@ from pathlib import Path
 
 from exporter.validate.registry import GLTF_FORMATS, USD_FORMATS
 
-FORMATS = {".usda": "usda", ".usdc": "usdc", ".usd": "usd", ".usdz": "usdz",
-           ".glb": "glb", ".gltf": "gltf"}
+FORMATS = {
+    ".usda": "usda",
+    ".usdc": "usdc",
+    ".usd": "usd",
+    ".usdz": "usdz",
+    ".glb": "glb",
+    ".gltf": "gltf",
+}
 _URL = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*:(?!\\|/(?!/))")  # scheme: (not a Windows drive)
 
 
@@ -136,8 +142,9 @@ class AssetContext:
                 kind = "sublayer" if dep in subs else "reference/payload"
                 if dep in subs and self._is_external(dep, resolved):
                     # the same path may also be referenced: report both uses
-                    self.externals.append(ExternalRef(layer.identifier, None, dep, resolved,
-                                                      "sublayer"))
+                    self.externals.append(
+                        ExternalRef(layer.identifier, None, dep, resolved, "sublayer")
+                    )
                     kind = "reference/payload"
                     if not self.allow_external:
                         layer.subLayerPaths.remove(dep)
@@ -145,8 +152,9 @@ class AssetContext:
                         continue
                 if self._is_external(dep, resolved):
                     for prim in _arc_prims(layer, dep) or [None]:
-                        self.externals.append(ExternalRef(layer.identifier, prim, dep, resolved,
-                                                          kind))
+                        self.externals.append(
+                            ExternalRef(layer.identifier, prim, dep, resolved, kind)
+                        )
                     continue
                 if resolved in seen:
                     continue
@@ -188,8 +196,9 @@ class AssetContext:
                     resolved = Sdf.ComputeAssetPathRelativeToLayer(layer, p)
                     if self._is_external(p, resolved):
                         self.externals.append(
-                            ExternalRef(layer.identifier, str(path.GetPrimPath()), p, resolved,
-                                        "asset")
+                            ExternalRef(
+                                layer.identifier, str(path.GetPrimPath()), p, resolved, "asset"
+                            )
                         )
 
         layer.Traverse(Sdf.Path.absoluteRootPath, visit)
@@ -279,8 +288,9 @@ class AssetContext:
         out = []
         for p in self.prims:
             if p.IsA(UsdSkel.Root):
-                out += self.skel_cache.ComputeSkelBindings(UsdSkel.Root(p),
-                                                           Usd.PrimDefaultPredicate)
+                out += self.skel_cache.ComputeSkelBindings(
+                    UsdSkel.Root(p), Usd.PrimDefaultPredicate
+                )
         return out
 
     def skeleton_joints(self, skel) -> list[str]:

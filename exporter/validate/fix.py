@@ -27,8 +27,6 @@ def fixed_path(path: Path, fix_dir=None) -> Path:
     return folder / f"{path.stem}.fixed{path.suffix}"
 
 
-
-
 def _apply(stage, fixers) -> int:
     stage.SetEditTarget(stage.GetRootLayer())
     return sum(int(r.fix(stage, params) or 0) for r, params in fixers)
@@ -40,8 +38,9 @@ def fix_asset(report: AssetReport, checks, in_place: bool = False, fix_dir=None)
         return report
     rules = all_rules()
     fired = {i.rule for i in report.issues}
-    stage_fixers = [(rules[c.rule], c.params) for c in checks
-                    if c.rule in fired and rules[c.rule].fixable]
+    stage_fixers = [
+        (rules[c.rule], c.params) for c in checks if c.rule in fired and rules[c.rule].fixable
+    ]
     raw_fix = any(hasattr(rules[r], "fix_file") for r in fired)
     if not stage_fixers and not raw_fix:
         return report
@@ -63,8 +62,11 @@ def fix_asset(report: AssetReport, checks, in_place: bool = False, fix_dir=None)
 
 def _fix_usdz(src: Path, dst: Path, stage_fixers) -> None:
     entries = read_entries(src)
-    safe = [(n, d) for n, d in entries
-            if not n.startswith("/") and not posixpath.normpath(n).startswith("..")]
+    safe = [
+        (n, d)
+        for n, d in entries
+        if not n.startswith("/") and not posixpath.normpath(n).startswith("..")
+    ]
     if stage_fixers and safe:
         tmpdir = Path(tempfile.mkdtemp(prefix="wakeup-fix-"))
         try:

@@ -64,22 +64,26 @@ def summary_table(report: Report) -> list[str]:
         errs = sum(i.severity == Severity.ERROR for i in a.issues)
         warns = sum(i.severity == Severity.WARNING for i in a.issues)
         verdicts = ["error" if a.io_error else a.profiles.get(p, "n/a") for p in profs]
-        rows.append([_short_path(a.path), a.format, *verdicts, str(errs), str(warns),
-                     f"{a.seconds:.2f}"])
+        rows.append(
+            [_short_path(a.path), a.format, *verdicts, str(errs), str(warns), f"{a.seconds:.2f}"]
+        )
     widths = [max(len(r[c]) for r in rows) for c in range(len(rows[0]))]
-    out = ["  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip()
-           for r in rows]
+    out = [
+        "  ".join(cell.ljust(w) for cell, w in zip(r, widths, strict=True)).rstrip() for r in rows
+    ]
     out.insert(1, "  ".join("-" * w for w in widths))
     c = report.counts()
     out.append("")
-    out.append(f"{c['assets']} asset(s): {c['passed']} passed, {c['failed']} failed, "
-               f"{c['io_errors']} unreadable; {c['error']} error(s), {c['warning']} warning(s)"
-               + (" (strict: warnings fail)" if report.strict else ""))
+    out.append(
+        f"{c['assets']} asset(s): {c['passed']} passed, {c['failed']} failed, "
+        f"{c['io_errors']} unreadable; {c['error']} error(s), {c['warning']} warning(s)"
+        + (" (strict: warnings fail)" if report.strict else "")
+    )
     return out
 
 
 def _short_path(p: str, width: int = 60) -> str:
-    return p if len(p) <= width else "…" + p[-(width - 1):]
+    return p if len(p) <= width else "…" + p[-(width - 1) :]
 
 
 # ------------------------------------------------------------------------------ JSON
@@ -112,8 +116,9 @@ def to_junit(report: Report) -> str:
         for c in a.checks:
             n += 1
             label = c.rule if not c.params else f"{c.rule} {json.dumps(c.params, sort_keys=True)}"
-            case = ET.SubElement(suite, "testcase", classname=a.path, name=label,
-                                 time=f"{c.seconds:.6f}")
+            case = ET.SubElement(
+                suite, "testcase", classname=a.path, name=label, time=f"{c.seconds:.6f}"
+            )
             ET.SubElement(case, "properties")
             props = case.find("properties")
             ET.SubElement(props, "property", name="profiles", value=",".join(c.profiles))
@@ -122,13 +127,18 @@ def to_junit(report: Report) -> str:
             failing = [i for i in issues if i.severity >= worst]
             if failing:
                 nf += 1
-                fail = ET.SubElement(case, "failure", message=failing[0].message[:500],
-                                     type=failing[0].severity.label)
+                fail = ET.SubElement(
+                    case,
+                    "failure",
+                    message=failing[0].message[:500],
+                    type=failing[0].severity.label,
+                )
                 fail.text = "\n".join(f"{i.prim or '(asset)'}: {i.message}" for i in issues)
             elif issues:
                 out = ET.SubElement(case, "system-out")
-                out.text = "\n".join(f"{i.severity.label} {i.prim or '(asset)'}: {i.message}"
-                                     for i in issues)
+                out.text = "\n".join(
+                    f"{i.severity.label} {i.prim or '(asset)'}: {i.message}" for i in issues
+                )
             elif c.status == "skip":
                 ns += 1
                 ET.SubElement(case, "skipped", message=c.skip_reason or "not applicable")
@@ -138,9 +148,9 @@ def to_junit(report: Report) -> str:
             n += 1
             nf += 1
             case = ET.SubElement(suite, "testcase", classname=a.path, name=rule)
-            ET.SubElement(case, "failure", message=issues[0].message[:500],
-                          type=issues[0].severity.label).text = "\n".join(
-                i.message for i in issues)
+            ET.SubElement(
+                case, "failure", message=issues[0].message[:500], type=issues[0].severity.label
+            ).text = "\n".join(i.message for i in issues)
         suite.set("tests", str(n))
         suite.set("failures", str(nf))
         suite.set("errors", str(ne))
@@ -176,15 +186,17 @@ def to_sarif(report: Report) -> str:
     driver_rules = []
     for rid in used:
         r = rules[rid]
-        driver_rules.append({
-            "id": rid,
-            "name": rid,
-            "shortDescription": {"text": r.summary},
-            "fullDescription": {"text": " ".join(r.doc.split()) or r.summary},
-            "help": {"text": r.hint or r.summary},
-            "defaultConfiguration": {"level": SARIF_LEVEL[r.severity]},
-            "properties": {"source": r.source},
-        })
+        driver_rules.append(
+            {
+                "id": rid,
+                "name": rid,
+                "shortDescription": {"text": r.summary},
+                "fullDescription": {"text": " ".join(r.doc.split()) or r.summary},
+                "help": {"text": r.hint or r.summary},
+                "defaultConfiguration": {"level": SARIF_LEVEL[r.severity]},
+                "properties": {"source": r.source},
+            }
+        )
     results, artifacts = [], []
     for k, a in enumerate(report.assets):
         uri = _uri(a.path)
@@ -194,30 +206,45 @@ def to_sarif(report: Report) -> str:
             if i.prim:
                 loc["logicalLocations"] = [{"fullyQualifiedName": i.prim, "kind": "object"}]
             text = i.message + (f" Fix: {i.hint}" if i.hint else "")
-            res = {"ruleId": i.rule, "ruleIndex": index[i.rule],
-                   "level": SARIF_LEVEL[i.severity], "message": {"text": text},
-                   "locations": [loc], "properties": {"profiles": list(i.profiles)}}
+            res = {
+                "ruleId": i.rule,
+                "ruleIndex": index[i.rule],
+                "level": SARIF_LEVEL[i.severity],
+                "message": {"text": text},
+                "locations": [loc],
+                "properties": {"profiles": list(i.profiles)},
+            }
             if i.code:
                 res["properties"]["code"] = i.code
             results.append(res)
-    invocations = [{
-        "executionSuccessful": not any(a.io_error for a in report.assets),
-        "exitCode": report.exit_code,
-        "toolExecutionNotifications": [
-            {"level": "error", "message": {"text": f"{a.path}: {a.io_error}"}}
-            for a in report.assets if a.io_error
-        ],
-    }]
+    invocations = [
+        {
+            "executionSuccessful": not any(a.io_error for a in report.assets),
+            "exitCode": report.exit_code,
+            "toolExecutionNotifications": [
+                {"level": "error", "message": {"text": f"{a.path}: {a.io_error}"}}
+                for a in report.assets
+                if a.io_error
+            ],
+        }
+    ]
     doc = {
         "$schema": "https://json.schemastore.org/sarif-2.1.0.json",
         "version": "2.1.0",
-        "runs": [{
-            "tool": {"driver": {"name": "wakeup validate", "version": report.tool_version,
-                                "informationUri": "https://github.com/wakeup/wakeup",
-                                "rules": driver_rules}},
-            "artifacts": artifacts,
-            "invocations": invocations,
-            "results": results,
-        }],
+        "runs": [
+            {
+                "tool": {
+                    "driver": {
+                        "name": "wakeup validate",
+                        "version": report.tool_version,
+                        "informationUri": "https://github.com/wakeup/wakeup",
+                        "rules": driver_rules,
+                    }
+                },
+                "artifacts": artifacts,
+                "invocations": invocations,
+                "results": results,
+            }
+        ],
     }
     return json.dumps(doc, indent=2) + "\n"

@@ -15,8 +15,9 @@ class Severity(enum.IntEnum):
 
     @classmethod
     def parse(cls, text: str) -> Severity:
-        return {"info": cls.INFO, "warning": cls.WARNING, "warn": cls.WARNING,
-                "error": cls.ERROR}[text.lower()]
+        return {"info": cls.INFO, "warning": cls.WARNING, "warn": cls.WARNING, "error": cls.ERROR}[
+            text.lower()
+        ]
 
     @property
     def label(self) -> str:
@@ -71,8 +72,14 @@ class CheckRun:
     skip_reason: str | None = None
 
     def to_dict(self) -> dict:
-        d = {"rule": self.rule, "params": self.params, "profiles": list(self.profiles),
-             "status": self.status, "issues": self.issues, "seconds": round(self.seconds, 6)}
+        d = {
+            "rule": self.rule,
+            "params": self.params,
+            "profiles": list(self.profiles),
+            "status": self.status,
+            "issues": self.issues,
+            "seconds": round(self.seconds, 6),
+        }
         if self.skip_reason:
             d["skip_reason"] = self.skip_reason
         return d

@@ -64,8 +64,10 @@ def _read(ref: str) -> tuple[dict, Path]:
     if not (ref.endswith(".json") or path.is_file()):
         path = PROFILE_DIR / f"{ref}.json"
         if not path.is_file():
-            raise UsageError(f"unknown profile {ref!r}; shipped profiles: "
-                             f"{', '.join(shipped_profiles())} (or pass a profile .json file)")
+            raise UsageError(
+                f"unknown profile {ref!r}; shipped profiles: "
+                f"{', '.join(shipped_profiles())} (or pass a profile .json file)"
+            )
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -87,12 +89,18 @@ def load_profile(ref: str, _seen: tuple[str, ...] = ()) -> Profile:
     rules_all = all_rules()
     merged: dict[str, dict] = {}
     for parent in data.get("extends", []):
-        parent_ref = str(path.parent / f"{parent}.json") if (
-            path.parent / f"{parent}.json").is_file() else parent
+        parent_ref = (
+            str(path.parent / f"{parent}.json")
+            if (path.parent / f"{parent}.json").is_file()
+            else parent
+        )
         merged.update(load_profile(parent_ref, (*_seen, name)).rules)
     for key, cfg in data.get("rules", {}).items():
-        ids = [r for r in rules_all if fnmatch.fnmatchcase(r, key)] if any(
-            c in key for c in "*?[") else [key]
+        ids = (
+            [r for r in rules_all if fnmatch.fnmatchcase(r, key)]
+            if any(c in key for c in "*?[")
+            else [key]
+        )
         if not ids or any(i not in rules_all for i in ids):
             raise UsageError(f"profile {path}: unknown rule {key!r}; see --list-rules")
         for rid in ids:
@@ -100,8 +108,10 @@ def load_profile(ref: str, _seen: tuple[str, ...] = ()) -> Profile:
             params = dict(rule.params)
             unknown = set(cfg.get("params", {})) - set(rule.params)
             if unknown:
-                raise UsageError(f"profile {path}: rule {rid} has no parameter(s) "
-                                 f"{sorted(unknown)}; it takes {sorted(rule.params)}")
+                raise UsageError(
+                    f"profile {path}: rule {rid} has no parameter(s) "
+                    f"{sorted(unknown)}; it takes {sorted(rule.params)}"
+                )
             params.update(cfg.get("params", {}))
             sev = Severity.parse(cfg["severity"]) if "severity" in cfg else None
             merged[rid] = {"severity": sev, "params": params}
@@ -134,8 +144,9 @@ def plan(profiles: list[Profile]) -> list[Check]:
             old = by_key.get(chk.key)
             if old is not None:
                 if prof.name not in old.profiles:
-                    by_key[chk.key] = Check(rule, old.params, old.severity,
-                                            (*old.profiles, prof.name))
+                    by_key[chk.key] = Check(
+                        rule, old.params, old.severity, (*old.profiles, prof.name)
+                    )
             else:
                 by_key[chk.key] = chk
     return sorted(by_key.values(), key=lambda c: (c.rule.id, c.key))

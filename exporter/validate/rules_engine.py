@@ -2,23 +2,52 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from exporter.validate.model import Finding, Severity
 from exporter.validate.registry import Rule, register
-from exporter.validate.rules_shade import bound_material, material_shaders
+from exporter.validate.rules_shade import bound_material
 from exporter.validate.rules_stage import arr
 
 ARKIT_PRIM_TYPES = {
-    "", "Scope", "Xform", "Camera", "Shader", "Material", "Mesh", "Sphere", "Cube", "Cylinder",
-    "Cone", "Capsule", "GeomSubset", "Points", "SkelRoot", "Skeleton", "SkelAnimation",
-    "BlendShape", "SpatialAudio", "PhysicsScene", "NodeGraph",
+    "",
+    "Scope",
+    "Xform",
+    "Camera",
+    "Shader",
+    "Material",
+    "Mesh",
+    "Sphere",
+    "Cube",
+    "Cylinder",
+    "Cone",
+    "Capsule",
+    "GeomSubset",
+    "Points",
+    "SkelRoot",
+    "Skeleton",
+    "SkelAnimation",
+    "BlendShape",
+    "SpatialAudio",
+    "PhysicsScene",
+    "NodeGraph",
 }
 ARKIT_SHADER_IDS = {
-    "UsdPreviewSurface", "UsdUVTexture", "UsdTransform2d", "UsdPrimvarReader_float",
-    "UsdPrimvarReader_float2", "UsdPrimvarReader_float3", "UsdPrimvarReader_float4",
-    "UsdPrimvarReader_int", "UsdPrimvarReader_string", "UsdPrimvarReader_normal",
-    "UsdPrimvarReader_point", "UsdPrimvarReader_vector", "UsdPrimvarReader_matrix",
+    "UsdPreviewSurface",
+    "UsdUVTexture",
+    "UsdTransform2d",
+    "UsdPrimvarReader_float",
+    "UsdPrimvarReader_float2",
+    "UsdPrimvarReader_float3",
+    "UsdPrimvarReader_float4",
+    "UsdPrimvarReader_int",
+    "UsdPrimvarReader_string",
+    "UsdPrimvarReader_normal",
+    "UsdPrimvarReader_point",
+    "UsdPrimvarReader_vector",
+    "UsdPrimvarReader_matrix",
 }
 
 
@@ -33,7 +62,7 @@ class UpAxisY(Rule):
     Source: engine-rules.md P2 arkit.up_axis_y (complianceChecker.py StageMetadataChecker;
     Preflight troubleshooting), §0.3.
     """
-    hint = "Export with upAxis = \"Y\" (rotate the content, don't just change the metadata)."
+    hint = 'Export with upAxis = "Y" (rotate the content, don\'t just change the metadata).'
 
     def check(self, ctx, params):
         from pxr import UsdGeom
@@ -57,7 +86,7 @@ class Units(Rule):
     MetersPerUnit default 0.01), §4 pain point 8.
     """
     hint = "Export in metres (1.0) or centimetres (0.01)."
-    params = {"allowed": [0.01, 1.0]}
+    params: ClassVar[dict] = {"allowed": [0.01, 1.0]}
 
     def check(self, ctx, params):
         from pxr import UsdGeom
@@ -87,8 +116,11 @@ class PrimTypes(Rule):
             t = str(p.GetTypeName())
             if t in ARKIT_PRIM_TYPES or t.startswith(("Preliminary_", "RealityKit")):
                 continue
-            yield Finding(f"prim type {t!r} is not supported by RealityKit", prim=str(p.GetPath()),
-                          hint=self.hint)
+            yield Finding(
+                f"prim type {t!r} is not supported by RealityKit",
+                prim=str(p.GetPath()),
+                hint=self.hint,
+            )
 
 
 @register
@@ -112,11 +144,17 @@ class ShaderIds(Rule):
             src = sh.GetImplementationSource()
             sid = sh.GetIdAttr().Get()
             if src != "id":
-                yield Finding(f"info:implementationSource is {src!r}, expected 'id'",
-                              prim=str(p.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"info:implementationSource is {src!r}, expected 'id'",
+                    prim=str(p.GetPath()),
+                    hint=self.hint,
+                )
             elif sid not in ARKIT_SHADER_IDS and not str(sid or "").startswith("ND_"):
-                yield Finding(f"shader id {sid!r} is not a UsdPreviewSurface node",
-                              prim=str(p.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"shader id {sid!r} is not a UsdPreviewSurface node",
+                    prim=str(p.GetPath()),
+                    hint=self.hint,
+                )
 
 
 @register
@@ -126,8 +164,9 @@ class PreviewSurface(Rule):
     doc = """
     A material whose `outputs:surface` is not connected to a UsdPreviewSurface (unconnected,
     or only a renderer-specific output such as `outputs:mdl:surface`) renders as the default
-    grey in AR Quick Look, Unity and Unreal. Apple's usdARKitChecker error ERR_NOT_USDPREVIEWSURFACE.
-    Source: engine-rules.md P2 arkit.preview_surface_only (usdzconvert/validateMaterial.py), P3 ue.material.
+    grey in AR Quick Look, Unity and Unreal (Apple's usdARKitChecker: ERR_NOT_USDPREVIEWSURFACE).
+    Source: engine-rules.md P2 arkit.preview_surface_only (usdzconvert/validateMaterial.py),
+    P3 ue.material.
     """
     hint = "Connect outputs:surface to a UsdPreviewSurface shader's outputs:surface."
 
@@ -142,9 +181,15 @@ class PreviewSurface(Rule):
             seen.add(mat.GetPath())
             src = mat.ComputeSurfaceSource()  # (shader, output name, type) for universal ctx
             shader = src[0] if src else None
-            if not shader or UsdShade.Shader(shader.GetPrim()).GetIdAttr().Get() != "UsdPreviewSurface":
-                yield Finding("outputs:surface is not connected to a UsdPreviewSurface",
-                              prim=str(mat.GetPath()), hint=self.hint)
+            if (
+                not shader
+                or UsdShade.Shader(shader.GetPrim()).GetIdAttr().Get() != "UsdPreviewSurface"
+            ):
+                yield Finding(
+                    "outputs:surface is not connected to a UsdPreviewSurface",
+                    prim=str(mat.GetPath()),
+                    hint=self.hint,
+                )
 
 
 @register
@@ -163,8 +208,11 @@ class BindEachMesh(Rule):
         for prim, _api in ctx.skinned:
             rel = prim.GetRelationship("skel:skeleton")
             if not rel or not rel.GetTargets():
-                yield Finding("skel:skeleton is not authored on the mesh", prim=str(prim.GetPath()),
-                              hint=self.hint)
+                yield Finding(
+                    "skel:skeleton is not authored on the mesh",
+                    prim=str(prim.GetPath()),
+                    hint=self.hint,
+                )
 
 
 @register
@@ -179,9 +227,12 @@ class SingleSkeleton(Rule):
 
     def check(self, ctx, params):
         if len(ctx.skeletons) > 1:
-            yield Finding(f"{len(ctx.skeletons)} Skeleton prims: "
-                          f"{[str(s.GetPath()) for s in ctx.skeletons][:4]}",
-                          prim=str(ctx.skeletons[1].GetPath()), hint=self.hint)
+            yield Finding(
+                f"{len(ctx.skeletons)} Skeleton prims: "
+                f"{[str(s.GetPath()) for s in ctx.skeletons][:4]}",
+                prim=str(ctx.skeletons[1].GetPath()),
+                hint=self.hint,
+            )
 
 
 @register
@@ -198,8 +249,11 @@ class SingleAnimation(Rule):
 
     def check(self, ctx, params):
         if len(ctx.animations) > 1:
-            yield Finding(f"{len(ctx.animations)} SkelAnimation prims; only the bound one plays",
-                          prim=str(ctx.animations[1].GetPath()), hint=self.hint)
+            yield Finding(
+                f"{len(ctx.animations)} SkelAnimation prims; only the bound one plays",
+                prim=str(ctx.animations[1].GetPath()),
+                hint=self.hint,
+            )
 
 
 @register
@@ -216,8 +270,9 @@ class BlendShapes(Rule):
 
     def check(self, ctx, params):
         for p in ctx.of_type("BlendShape"):
-            yield Finding("BlendShape will be ignored by RealityKit", prim=str(p.GetPath()),
-                          hint=self.hint)
+            yield Finding(
+                "BlendShape will be ignored by RealityKit", prim=str(p.GetPath()), hint=self.hint
+            )
 
 
 def _roots(joints: list[str]) -> list[str]:
@@ -242,8 +297,9 @@ class SingleRoot(Rule):
             joints = ctx.skeleton_joints(s)
             roots = _roots(joints)
             if joints and len(roots) != 1:
-                yield Finding(f"{len(roots)} root joints: {roots[:5]}", prim=str(s.GetPath()),
-                              hint=self.hint)
+                yield Finding(
+                    f"{len(roots)} root joints: {roots[:5]}", prim=str(s.GetPath()), hint=self.hint
+                )
 
 
 @register
@@ -258,7 +314,7 @@ class RestMatchesBind(Rule):
     makes every engine agree. Source: engine-rules.md P3 ue.skel.ref_pose; maya-usd PR #3820.
     """
     hint = "Author restTransforms as the local (parent-relative) form of bindTransforms."
-    params = {"tolerance": 1e-4}
+    params: ClassVar[dict] = {"tolerance": 1e-4}
 
     def check(self, ctx, params):
         from pxr import UsdSkel
@@ -267,8 +323,12 @@ class RestMatchesBind(Rule):
         for s in ctx.skeletons:
             joints = ctx.skeleton_joints(s)
             rest, bind = s.GetRestTransformsAttr().Get(), s.GetBindTransformsAttr().Get()
-            if not joints or rest is None or bind is None or len(set(joints)) != len(joints) or not (
-                len(rest) == len(bind) == len(joints)
+            if (
+                not joints
+                or rest is None
+                or bind is None
+                or len(set(joints)) != len(joints)
+                or not (len(rest) == len(bind) == len(joints))
             ):
                 continue
             topo = UsdSkel.Topology(joints)
@@ -280,9 +340,12 @@ class RestMatchesBind(Rule):
             diff = np.abs(arr(world).reshape(-1, 4, 4) - arr(bind).reshape(-1, 4, 4))
             bad = np.flatnonzero(diff.max(axis=(1, 2)) > tol)
             if len(bad):
-                yield Finding(f"{len(bad)} joints' rest pose differs from the bind pose "
-                              f"(first {joints[bad[0]]!r}, max {diff.max():.3g})",
-                              prim=str(s.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"{len(bad)} joints' rest pose differs from the bind pose "
+                    f"(first {joints[bad[0]]!r}, max {diff.max():.3g})",
+                    prim=str(s.GetPath()),
+                    hint=self.hint,
+                )
 
 
 @register
@@ -302,5 +365,8 @@ class LeafNamesUnique(Rule):
             leaves = [j.rpartition("/")[2] for j in ctx.skeleton_joints(s)]
             dup = sorted({n for n in leaves if leaves.count(n) > 1})
             if dup and len(set(ctx.skeleton_joints(s))) == len(leaves):
-                yield Finding(f"leaf names used by several joints: {dup[:5]}",
-                              prim=str(s.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"leaf names used by several joints: {dup[:5]}",
+                    prim=str(s.GetPath()),
+                    hint=self.hint,
+                )

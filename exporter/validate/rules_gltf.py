@@ -7,6 +7,7 @@ import os
 import shutil
 import subprocess
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -36,14 +37,26 @@ def khronos_report(ctx, timeout: float | None = None) -> dict:
     node = shutil.which("node")
     mods = node_modules()
     if node is None or mods is None:
-        report = {"fatal": "node or the gltf-validator npm package is not installed "
-                  "(set WAKEUP_NODE_MODULES, or run `npm install` in the repo)", "missing": True}
+        report = {
+            "fatal": "node or the gltf-validator npm package is not installed "
+            "(set WAKEUP_NODE_MODULES, or run `npm install` in the repo)",
+            "missing": True,
+        }
     else:
         try:
             run = subprocess.run(
-                [node, str(SCRIPT), str(mods), str(ctx.path), "0",
-                 "1" if ctx.allow_external else "0"],
-                capture_output=True, timeout=timeout or ctx.timeout or 60, check=False)
+                [
+                    node,
+                    str(SCRIPT),
+                    str(mods),
+                    str(ctx.path),
+                    "0",
+                    "1" if ctx.allow_external else "0",
+                ],
+                capture_output=True,
+                timeout=timeout or ctx.timeout or 60,
+                check=False,
+            )
             report = json.loads(run.stdout.decode("utf-8") or "{}")
             if not report:
                 report = {"fatal": run.stderr.decode("utf-8", "replace")[-400:]}
@@ -74,14 +87,20 @@ class Khronos(Rule):
     def check(self, ctx, params):
         report = khronos_report(ctx)
         if "fatal" in report:
-            yield Finding(f"glTF-Validator could not run: {report['fatal']}", code="FATAL",
-                          severity=Severity.ERROR)
+            yield Finding(
+                f"glTF-Validator could not run: {report['fatal']}",
+                code="FATAL",
+                severity=Severity.ERROR,
+            )
             return
         for m in report.get("issues", {}).get("messages", []):
-            yield Finding(m.get("message", ""), prim=m.get("pointer"), code=m.get("code"),
-                          severity=KHRONOS_SEVERITY.get(int(m.get("severity", 0)),
-                                                        Severity.ERROR),
-                          hint=f"Khronos {m.get('code')}")
+            yield Finding(
+                m.get("message", ""),
+                prim=m.get("pointer"),
+                code=m.get("code"),
+                severity=KHRONOS_SEVERITY.get(int(m.get("severity", 0)), Severity.ERROR),
+                hint=f"Khronos {m.get('code')}",
+            )
 
 
 def _accessor(gltf, index: int) -> np.ndarray | None:
@@ -93,7 +112,8 @@ def _accessor(gltf, index: int) -> np.ndarray | None:
         if blob is None:
             return None
         dtype = {5121: np.uint8, 5123: np.uint16, 5125: np.uint32, 5126: np.float32}[
-            acc.componentType]
+            acc.componentType
+        ]
         width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT4": 16}[acc.type]
         item = np.dtype(dtype).itemsize * width
         stride = view.byteStride or item
@@ -111,7 +131,9 @@ def _accessor(gltf, index: int) -> np.ndarray | None:
 @register
 class GltfInfluences(Rule):
     id = "gltf.skin.max_influences"
-    summary = "Skinned primitives use at most the profile's influences (three.js / Scene Viewer: 4)."
+    summary = (
+        "Skinned primitives use at most the profile's influences (three.js / Scene Viewer: 4)."
+    )
     doc = """
     three.js uses only JOINTS_0/WEIGHTS_0 (4 influences) and Google Scene Viewer allows at most
     4 weights per vertex; a second set (JOINTS_1) is dropped (Godot 3.4 dropped the mesh).
@@ -122,7 +144,7 @@ class GltfInfluences(Rule):
     hint = "Export with at most 4 influences per vertex, renormalised."
     formats = GLTF_FORMATS
     phase = "gltf"
-    params = {"max": 4}
+    params: ClassVar[dict] = {"max": 4}
 
     def check(self, ctx, params):
         g = ctx.gltf
@@ -138,12 +160,18 @@ class GltfInfluences(Rule):
                     continue
                 slots = 4 * len(sets)
                 weights = [_accessor(g, s) for s in sets]
-                used = (int((np.concatenate(weights, 1) > 0).sum(1).max())
-                        if all(w is not None for w in weights) else slots)
+                used = (
+                    int((np.concatenate(weights, 1) > 0).sum(1).max())
+                    if all(w is not None for w in weights)
+                    else slots
+                )
                 if slots > limit:
-                    yield Finding(f"{slots} influence slots per vertex ({len(sets)} "
-                                  f"JOINTS_n/WEIGHTS_n sets, up to {used} non-zero) > {limit}",
-                                  prim=f"/meshes/{mi}/primitives/{pi}", hint=self.hint)
+                    yield Finding(
+                        f"{slots} influence slots per vertex ({len(sets)} "
+                        f"JOINTS_n/WEIGHTS_n sets, up to {used} non-zero) > {limit}",
+                        prim=f"/meshes/{mi}/primitives/{pi}",
+                        hint=self.hint,
+                    )
 
 
 @register
@@ -157,7 +185,7 @@ class GltfJoints(Rule):
     hint = "Remove helper joints from the skin."
     formats = GLTF_FORMATS
     phase = "gltf"
-    params = {"max": 254}
+    params: ClassVar[dict] = {"max": 254}
 
     def check(self, ctx, params):
         g = ctx.gltf
@@ -166,5 +194,6 @@ class GltfJoints(Rule):
         limit = int(params["max"])
         for si, skin in enumerate(g.skins or []):
             if len(skin.joints or []) > limit:
-                yield Finding(f"{len(skin.joints)} joints > {limit}", prim=f"/skins/{si}",
-                              hint=self.hint)
+                yield Finding(
+                    f"{len(skin.joints)} joints > {limit}", prim=f"/skins/{si}", hint=self.hint
+                )

@@ -9,7 +9,7 @@ through one `ValidationContext` per asset.
 from __future__ import annotations
 
 from exporter.validate.model import Finding, Severity
-from exporter.validate.registry import USD_FORMATS, Rule, _RULES, register
+from exporter.validate.registry import _RULES, USD_FORMATS, Rule, register
 
 PREFIX = ""  # rule id == validator name, e.g. "usdSkelValidators:SkelBindingApiValidator"
 # validators that read referenced files themselves: not run while external refs are blocked
@@ -35,8 +35,7 @@ class PixarRule(Rule):
         if self.validator_name in READS_DEPENDENCIES and ctx.blocked_externals:
             ctx.skip_reason = "external references are blocked (see package.external_refs)"
             return
-        for err in pixar_errors(ctx).get(self.validator_name, []):
-            yield err
+        yield from pixar_errors(ctx).get(self.validator_name, [])
 
 
 def _severity(err) -> Severity:
@@ -81,10 +80,14 @@ def pixar_errors(ctx) -> dict[str, list[Finding]]:
             msg = " ".join(err.GetMessage().split())
             if name == "usdValidation:CompositionErrorTest" and "was muted" in msg:
                 continue  # we muted it: package.external_refs reports the cause
-            out.setdefault(name, []).append(Finding(
-                msg, prim=_site_path(err), code=str(err.GetName()) or None,
-                severity=_severity(err),
-            ))
+            out.setdefault(name, []).append(
+                Finding(
+                    msg,
+                    prim=_site_path(err),
+                    code=str(err.GetName()) or None,
+                    severity=_severity(err),
+                )
+            )
     ctx._pixar = out
     return out
 

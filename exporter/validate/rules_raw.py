@@ -11,6 +11,7 @@ import os
 import posixpath
 import zipfile
 from pathlib import Path
+from typing import ClassVar
 
 from exporter.validate.model import Finding, Severity
 from exporter.validate.registry import USD_FORMATS, USDZ, Rule, register
@@ -52,8 +53,10 @@ class FileSignature(Rule):
         if not any(head.startswith(s) for s in sigs):
             ctx.skip_stage = "file signature does not match its extension"
             want = " or ".join(repr(s.decode("latin-1")) for s in sigs)
-            yield Finding(f"a .{ctx.format} file must start with {want}; it starts with "
-                          f"{head[:8]!r}", hint=self.hint)
+            yield Finding(
+                f"a .{ctx.format} file must start with {want}; it starts with {head[:8]!r}",
+                hint=self.hint,
+            )
 
 
 @register
@@ -98,7 +101,9 @@ class ExternalRefs(Rule):
             yield Finding(
                 f"{ext.kind} path @{ext.asset_path}@ (in {where}) resolves outside the asset: "
                 f"{ext.resolved}" + ("" if ctx.allow_external else " (not opened)"),
-                prim=ext.prim, hint=self.hint)
+                prim=ext.prim,
+                hint=self.hint,
+            )
 
 
 class _UsdzRule(Rule):
@@ -119,8 +124,9 @@ class ZipValid(_UsdzRule):
     def check(self, ctx, params):
         if ctx.head.startswith(b"PK\x03\x04") and ctx.zip_infos is None:
             ctx.skip_stage = "not a readable zip archive"
-            yield Finding("the package is not a readable zip archive (truncated or corrupt)",
-                          hint=self.hint)
+            yield Finding(
+                "the package is not a readable zip archive (truncated or corrupt)", hint=self.hint
+            )
 
 
 def read_entries(src: Path) -> list[tuple[str, bytes]]:
@@ -130,8 +136,12 @@ def read_entries(src: Path) -> list[tuple[str, bytes]]:
         return [(i.filename, zin.read(i)) for i in infos]
 
 
-def write_usdz(blobs: list[tuple[str, bytes]], dst: Path, deflate: frozenset[str] = frozenset(),
-               align: int = 64) -> int:
+def write_usdz(
+    blobs: list[tuple[str, bytes]],
+    dst: Path,
+    deflate: frozenset[str] = frozenset(),
+    align: int = 64,
+) -> int:
     """Write entries as a usdz: stored, each entry's data at a 64-byte offset (zip extra field
     padding, as usdzip does), fixed timestamps so the bytes are deterministic."""
     tmp = dst.with_name(dst.name + ".part")
@@ -164,18 +174,27 @@ class ZipStored(_UsdzRule):
     Source: engine-rules.md P1a usd.zip.no_compression (CompressionChecker), §0.6;
     usdUtilsValidators:UsdzPackageValidator; OpenUSD docs/spec_usdz.rst.
     """
-    hint = "Re-package with `usdzip` / UsdUtils.CreateNewARKitUsdzPackage (or wakeup validate --fix)."
-    supersedes = ("usdUtilsValidators:UsdzPackageValidator", "usdUtilsValidators:RootPackageValidator")
+    hint = (
+        "Re-package with `usdzip` / UsdUtils.CreateNewARKitUsdzPackage (or wakeup validate --fix)."
+    )
+    supersedes = (
+        "usdUtilsValidators:UsdzPackageValidator",
+        "usdUtilsValidators:RootPackageValidator",
+    )
 
     def check(self, ctx, params):
         for info in ctx.zip_infos or []:
             if info.compress_type != zipfile.ZIP_STORED or info.flag_bits & 0x1:
                 ctx.open_failure_explained = True
-                ctx.compressed_entries = {*getattr(ctx, "compressed_entries", set()),
-                                          info.filename}
-                how = "encrypted" if info.flag_bits & 0x1 else f"compressed (method {info.compress_type})"
-                yield Finding(f"entry {info.filename!r} is {how}", prim=info.filename,
-                              hint=self.hint)
+                ctx.compressed_entries = {*getattr(ctx, "compressed_entries", set()), info.filename}
+                how = (
+                    "encrypted"
+                    if info.flag_bits & 0x1
+                    else f"compressed (method {info.compress_type})"
+                )
+                yield Finding(
+                    f"entry {info.filename!r} is {how}", prim=info.filename, hint=self.hint
+                )
 
     def fix_file(self, src: Path, dst: Path, params) -> int:
         return _repack(src, dst)
@@ -191,9 +210,14 @@ class ZipAlignment(_UsdzRule):
     Source: engine-rules.md P1a usd.zip.byte_alignment (ByteAlignmentChecker);
     usdUtilsValidators:UsdzPackageValidator (ByteMisalignment); OpenUSD docs/spec_usdz.rst.
     """
-    hint = "Re-package with `usdzip` / UsdUtils.CreateNewARKitUsdzPackage (or wakeup validate --fix)."
-    params = {"alignment": 64}
-    supersedes = ("usdUtilsValidators:UsdzPackageValidator", "usdUtilsValidators:RootPackageValidator")
+    hint = (
+        "Re-package with `usdzip` / UsdUtils.CreateNewARKitUsdzPackage (or wakeup validate --fix)."
+    )
+    params: ClassVar[dict] = {"alignment": 64}
+    supersedes = (
+        "usdUtilsValidators:UsdzPackageValidator",
+        "usdUtilsValidators:RootPackageValidator",
+    )
 
     def check(self, ctx, params):
         align = int(params["alignment"])
@@ -201,8 +225,12 @@ class ZipAlignment(_UsdzRule):
             off = ctx.zip_data_offset(info)
             if off < 0 or off % align:
                 ctx.open_failure_explained = True
-                yield Finding(f"entry {info.filename!r} data starts at offset {off}, not a "
-                              f"multiple of {align}", prim=info.filename, hint=self.hint)
+                yield Finding(
+                    f"entry {info.filename!r} data starts at offset {off}, not a "
+                    f"multiple of {align}",
+                    prim=info.filename,
+                    hint=self.hint,
+                )
 
     def fix_file(self, src: Path, dst: Path, params) -> int:
         return _repack(src, dst)
@@ -228,8 +256,7 @@ class ZipFirstLayer(_UsdzRule):
         first = infos[0].filename
         if posixpath.splitext(first)[1].lower() not in LAYER_EXT:
             ctx.open_failure_explained = True
-            yield Finding(f"first entry is {first!r}, not a USD layer", prim=first,
-                          hint=self.hint)
+            yield Finding(f"first entry is {first!r}, not a USD layer", prim=first, hint=self.hint)
 
 
 @register

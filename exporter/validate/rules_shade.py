@@ -5,6 +5,7 @@ from __future__ import annotations
 import posixpath
 import struct
 from dataclasses import dataclass
+from typing import ClassVar
 
 from exporter.validate.model import Finding, Severity
 from exporter.validate.registry import Rule, register
@@ -32,10 +33,23 @@ def _image_info(head: bytes) -> tuple[str | None, tuple[int, int] | None]:
                 i += 1
                 continue
             marker = head[i + 1]
-            seg = struct.unpack(">H", head[i + 2:i + 4])[0]
-            if marker in (0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD,
-                          0xCE, 0xCF):
-                h, w = struct.unpack(">HH", head[i + 5:i + 9])
+            seg = struct.unpack(">H", head[i + 2 : i + 4])[0]
+            if marker in (
+                0xC0,
+                0xC1,
+                0xC2,
+                0xC3,
+                0xC5,
+                0xC6,
+                0xC7,
+                0xC9,
+                0xCA,
+                0xCB,
+                0xCD,
+                0xCE,
+                0xCF,
+            ):
+                h, w = struct.unpack(">HH", head[i + 5 : i + 9])
                 return "jpeg", (w, h)
             i += 2 + seg
         return "jpeg", None
@@ -101,10 +115,13 @@ class TextureReadable(Rule):
             if t.resolved.endswith("]") and t.resolved.rsplit("[", 1)[1][:-1] in compressed:
                 continue  # usdz.zip.stored reports it
             if t.magic in (None, "unknown") or t.magic != want:
-                yield Finding(f"{t.authored}: bytes are "
-                              f"{'not a known image' if t.magic in (None, 'unknown') else t.magic}"
-                              + f", extension says {want}",
-                              prim=t.shader, hint=self.hint)
+                yield Finding(
+                    f"{t.authored}: bytes are "
+                    f"{'not a known image' if t.magic in (None, 'unknown') else t.magic}"
+                    + f", extension says {want}",
+                    prim=t.shader,
+                    hint=self.hint,
+                )
 
 
 @register
@@ -117,14 +134,17 @@ class TextureFormat(Rule):
     only PNG/JPEG. Source: engine-rules.md P1a usd.texture.format (TextureChecker), P2 arkit.zip.*.
     """
     hint = "Convert the texture to PNG (or JPEG) and update the asset path."
-    params = {"formats": ["png", "jpg", "jpeg"]}
+    params: ClassVar[dict] = {"formats": ["png", "jpg", "jpeg"]}
 
     def check(self, ctx, params):
         allowed = {f.lower() for f in params["formats"]}
         for t in textures(ctx):
             if t.ext not in allowed:
-                yield Finding(f"{t.authored}: .{t.ext} is not one of {sorted(allowed)}",
-                              prim=t.shader, hint=self.hint)
+                yield Finding(
+                    f"{t.authored}: .{t.ext} is not one of {sorted(allowed)}",
+                    prim=t.shader,
+                    hint=self.hint,
+                )
 
 
 @register
@@ -139,14 +159,17 @@ class TextureSize(Rule):
     P7 sceneviewer.limits.
     """
     hint = "Downscale the texture."
-    params = {"max": 2048}
+    params: ClassVar[dict] = {"max": 2048}
 
     def check(self, ctx, params):
         limit = int(params["max"])
         for t in textures(ctx):
             if t.size and max(t.size) > limit:
-                yield Finding(f"{t.authored}: {t.size[0]}×{t.size[1]} > {limit}", prim=t.shader,
-                              hint=self.hint)
+                yield Finding(
+                    f"{t.authored}: {t.size[0]}×{t.size[1]} > {limit}",
+                    prim=t.shader,
+                    hint=self.hint,
+                )
 
 
 def bound_material(prim):
@@ -177,8 +200,7 @@ class MeshBound(Rule):
 def material_shaders(material) -> list:
     from pxr import Usd, UsdShade
 
-    return [UsdShade.Shader(p) for p in Usd.PrimRange(material.GetPrim())
-            if p.IsA(UsdShade.Shader)]
+    return [UsdShade.Shader(p) for p in Usd.PrimRange(material.GetPrim()) if p.IsA(UsdShade.Shader)]
 
 
 @register
@@ -211,11 +233,20 @@ class UvPrimvar(Rule):
                     continue
                 pv = UsdGeom.PrimvarsAPI(m).GetPrimvar(name)
                 if not pv or not pv.HasAuthoredValue():
-                    yield Finding(f"primvar {name!r} read by {sh.GetPath()} is missing",
-                                  prim=str(m.GetPath()), hint=self.hint)
+                    yield Finding(
+                        f"primvar {name!r} read by {sh.GetPath()} is missing",
+                        prim=str(m.GetPath()),
+                        hint=self.hint,
+                    )
                 elif pv.GetTypeName() not in ok_types or pv.GetInterpolation() not in (
-                    "vertex", "faceVarying", "varying"
+                    "vertex",
+                    "faceVarying",
+                    "varying",
                 ):
-                    yield Finding(f"primvar {name!r} is {pv.GetTypeName()} "
-                                  f"{pv.GetInterpolation()}, expected texCoord2f[] vertex or "
-                                  "faceVarying", prim=str(m.GetPath()), hint=self.hint)
+                    yield Finding(
+                        f"primvar {name!r} is {pv.GetTypeName()} "
+                        f"{pv.GetInterpolation()}, expected texCoord2f[] vertex or "
+                        "faceVarying",
+                        prim=str(m.GetPath()),
+                        hint=self.hint,
+                    )

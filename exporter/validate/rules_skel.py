@@ -3,6 +3,8 @@ validators, none on weights, joints or animation; engine-rules.md §0.4, §1.3, 
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from exporter.validate.model import Finding, Severity
@@ -51,8 +53,9 @@ class SkelUnderRoot(Rule):
             while p and not p.IsPseudoRoot() and not p.IsA(UsdSkel.Root):
                 p = p.GetParent()
             if not p or p.IsPseudoRoot():
-                yield Finding("Skeleton is not under a SkelRoot", prim=str(s.GetPath()),
-                              hint=self.hint)
+                yield Finding(
+                    "Skeleton is not under a SkelRoot", prim=str(s.GetPath()), hint=self.hint
+                )
 
 
 @register
@@ -80,11 +83,17 @@ class JointsUnique(Rule):
                 if not j or j.startswith("/") or "//" in j:
                     bad.append(j)
             if dup:
-                yield Finding(f"duplicate joint paths: {sorted(set(dup))[:5]}",
-                              prim=str(s.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"duplicate joint paths: {sorted(set(dup))[:5]}",
+                    prim=str(s.GetPath()),
+                    hint=self.hint,
+                )
             if bad:
-                yield Finding(f"joint paths must be relative and non-empty: {bad[:5]}",
-                              prim=str(s.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"joint paths must be relative and non-empty: {bad[:5]}",
+                    prim=str(s.GetPath()),
+                    hint=self.hint,
+                )
 
 
 @register
@@ -119,11 +128,13 @@ class _MatrixCount(Rule):
             a = s.GetPrim().GetAttribute(self.attr)
             value = a.Get() if a else None
             if value is None:
-                yield Finding(f"{self.attr} is not authored", prim=str(s.GetPath()),
-                              hint=self.hint)
+                yield Finding(f"{self.attr} is not authored", prim=str(s.GetPath()), hint=self.hint)
             elif len(value) != n:
-                yield Finding(f"{self.attr} has {len(value)} matrices for {n} joints",
-                              prim=str(s.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"{self.attr} has {len(value)} matrices for {n} joints",
+                    prim=str(s.GetPath()),
+                    hint=self.hint,
+                )
 
 
 @register
@@ -164,7 +175,7 @@ class BindNoMirror(Rule):
     (blender usd_skel_convert.cc; Blender issue 82930), §4 pain point 11.
     """
     hint = "Bake scale/mirroring into the mesh; keep joint matrices rotation + translation."
-    params = {"tolerance": 1e-3}
+    params: ClassVar[dict] = {"tolerance": 1e-3}
 
     def check(self, ctx, params):
         tol = float(params["tolerance"])
@@ -179,14 +190,17 @@ class BindNoMirror(Rule):
             for i in np.flatnonzero((det <= 0) | (ortho > tol))[:10]:
                 name = joints[i] if i < len(joints) else f"#{i}"
                 why = "negative determinant (mirrored)" if det[i] <= 0 else "not orthonormal"
-                yield Finding(f"bind matrix of joint {name!r} is {why}", prim=str(s.GetPath()),
-                              hint=self.hint)
+                yield Finding(
+                    f"bind matrix of joint {name!r} is {why}", prim=str(s.GetPath()), hint=self.hint
+                )
 
 
 @register
 class BindingResolves(Rule):
     id = "skel.binding_resolves"
-    summary = "Every skinned prim binds to a Skeleton, and its skel:joints name that skeleton's joints."
+    summary = (
+        "Every skinned prim binds to a Skeleton, and its skel:joints name that skeleton's joints."
+    )
     doc = """
     A mesh with joint influences whose `skel:skeleton` is missing or targets something that
     is not a Skeleton imports as a static mesh; a `skel:joints` entry that the skeleton lacks
@@ -199,22 +213,30 @@ class BindingResolves(Rule):
         for prim, _api in ctx.skinned:
             skel = ctx.bound_skeleton(prim)
             if skel is None:
-                yield Finding("skinned prim does not resolve a Skeleton (skel:skeleton)",
-                              prim=str(prim.GetPath()), hint=self.hint)
+                yield Finding(
+                    "skinned prim does not resolve a Skeleton (skel:skeleton)",
+                    prim=str(prim.GetPath()),
+                    hint=self.hint,
+                )
                 continue
             attr = prim.GetAttribute("skel:joints")
             if attr and attr.HasAuthoredValue():
                 have = set(ctx.skeleton_joints(skel))
                 missing = [str(j) for j in attr.Get() or [] if str(j) not in have]
                 if missing:
-                    yield Finding(f"skel:joints names joints the skeleton lacks: {missing[:5]}",
-                                  prim=str(prim.GetPath()), hint=self.hint)
+                    yield Finding(
+                        f"skel:joints names joints the skeleton lacks: {missing[:5]}",
+                        prim=str(prim.GetPath()),
+                        hint=self.hint,
+                    )
 
 
 @register
 class InfluenceShape(Rule):
     id = "skel.influence.primvar_shape"
-    summary = "jointIndices/jointWeights share elementSize and vertex interpolation, one tuple per point."
+    summary = (
+        "jointIndices/jointWeights share elementSize and vertex interpolation, one tuple per point."
+    )
     doc = """
     Both influence primvars must have the same elementSize and interpolation (`vertex`, or
     `constant` for rigid binding) and exactly points × elementSize values. Blender rejects
@@ -235,27 +257,41 @@ class InfluenceShape(Rule):
         ip, wp = api.GetJointIndicesPrimvar(), api.GetJointWeightsPrimvar()
         path = str(prim.GetPath())
         if not (ip and ip.HasAuthoredValue()) or not (wp and wp.HasAuthoredValue()):
-            yield Finding("jointIndices and jointWeights must both be authored", prim=path,
-                          hint=self.hint)
+            yield Finding(
+                "jointIndices and jointWeights must both be authored", prim=path, hint=self.hint
+            )
             return
         ki, kw = ip.GetElementSize(), wp.GetElementSize()
         ii, iw = ip.GetInterpolation(), wp.GetInterpolation()
         if ki != kw or ki < 1:
-            yield Finding(f"elementSize differs or is < 1: indices {ki}, weights {kw}", prim=path,
-                          hint=self.hint)
+            yield Finding(
+                f"elementSize differs or is < 1: indices {ki}, weights {kw}",
+                prim=path,
+                hint=self.hint,
+            )
             return
         if ii != iw or ii not in ("vertex", "constant"):
-            yield Finding(f"interpolation must be vertex (or constant), same on both: indices "
-                          f"{ii}, weights {iw}", prim=path, hint=self.hint)
+            yield Finding(
+                f"interpolation must be vertex (or constant), same on both: indices "
+                f"{ii}, weights {iw}",
+                prim=path,
+                hint=self.hint,
+            )
             return
         ni, nw = len(ip.Get()), len(wp.Get())
-        npts = len(UsdGeom.PointBased(prim).GetPointsAttr().Get() or []) if prim.IsA(
-            UsdGeom.PointBased) else None
+        npts = (
+            len(UsdGeom.PointBased(prim).GetPointsAttr().Get() or [])
+            if prim.IsA(UsdGeom.PointBased)
+            else None
+        )
         want = ki if ii == "constant" else (npts * ki if npts is not None else ni)
         if ni != want or nw != want:
-            yield Finding(f"{ni} indices / {nw} weights, expected {want} "
-                          f"({'1' if ii == 'constant' else npts} × elementSize {ki})", prim=path,
-                          hint=self.hint)
+            yield Finding(
+                f"{ni} indices / {nw} weights, expected {want} "
+                f"({'1' if ii == 'constant' else npts} × elementSize {ki})",
+                prim=path,
+                hint=self.hint,
+            )
 
 
 @register
@@ -306,7 +342,7 @@ class Normalized(_WeightRule):
     Source: engine-rules.md P1c skel.influence.normalized, P4 unity.skel.weights_sorted_normalized.
     """
     hint = "Normalise the weights (wakeup validate --fix uses UsdSkel.NormalizeWeights)."
-    params = {"tolerance": 1e-5}
+    params: ClassVar[dict] = {"tolerance": 1e-5}
 
     def check(self, ctx, params):
         tol = float(params["tolerance"])
@@ -314,8 +350,11 @@ class Normalized(_WeightRule):
             err = np.abs(w.sum(1) - 1.0)
             bad = int((err > tol).sum())
             if bad:
-                yield Finding(f"{bad} of {len(w)} vertices' weights do not sum to 1 "
-                              f"(worst {err.max():.3g})", prim=str(prim.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"{bad} of {len(w)} vertices' weights do not sum to 1 (worst {err.max():.3g})",
+                    prim=str(prim.GetPath()),
+                    hint=self.hint,
+                )
 
     def fix(self, stage, params):
         from pxr import UsdSkel, Vt
@@ -350,8 +389,11 @@ class Sorted(_WeightRule):
                 continue
             bad = int((np.diff(w, axis=1) > 1e-7).any(1).sum())
             if bad:
-                yield Finding(f"{bad} vertices have influences not sorted by descending weight",
-                              prim=str(prim.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"{bad} vertices have influences not sorted by descending weight",
+                    prim=str(prim.GetPath()),
+                    hint=self.hint,
+                )
 
     def fix(self, stage, params):
         from pxr import UsdSkel, Vt
@@ -384,8 +426,11 @@ class NonNegative(_WeightRule):
         for prim, _idx, w, _k in self.each(ctx):
             bad = int((w < 0).any(1).sum())
             if bad:
-                yield Finding(f"{bad} vertices have negative weights (min {w.min():.3g})",
-                              prim=str(prim.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"{bad} vertices have negative weights (min {w.min():.3g})",
+                    prim=str(prim.GetPath()),
+                    hint=self.hint,
+                )
 
 
 @register
@@ -399,16 +444,19 @@ class MaxInfluences(_WeightRule):
     Source: engine-rules.md P7 cross.max_influences, three.influences, sceneviewer.limits,
     P3 ue.skel.influences, P4 unity.skel.max_bones_per_vertex.
     """
-    hint = "Keep the strongest N and renormalise (wakeup validate --fix uses UsdSkel.ResizeInfluences)."
-    params = {"max": 4}
+    hint = "Keep the strongest N, renormalised (--fix uses UsdSkel.ResizeInfluences)."
+    params: ClassVar[dict] = {"max": 4}
 
     def check(self, ctx, params):
         limit = int(params["max"])
         for prim, _idx, w, k in self.each(ctx):
             if k > limit:
                 used = int((w > 0).sum(1).max()) if len(w) else 0
-                yield Finding(f"{k} influences per vertex (up to {used} non-zero) > {limit}",
-                              prim=str(prim.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"{k} influences per vertex (up to {used} non-zero) > {limit}",
+                    prim=str(prim.GetPath()),
+                    hint=self.hint,
+                )
 
     def fix(self, stage, params):
         from pxr import UsdSkel, Vt
@@ -447,8 +495,9 @@ class GeomBind(Rule):
     def check(self, ctx, params):
         for prim, api in ctx.skinned:
             if not api.GetGeomBindTransformAttr().HasAuthoredValue():
-                yield Finding("geomBindTransform is not authored", prim=str(prim.GetPath()),
-                              hint=self.hint)
+                yield Finding(
+                    "geomBindTransform is not authored", prim=str(prim.GetPath()), hint=self.hint
+                )
 
     def fix(self, stage, params):
         from pxr import Gf, UsdSkel
@@ -474,7 +523,7 @@ class MaxJoints(Rule):
     ones. Source: engine-rules.md P3 ue.skel.bones_per_section, P7 sceneviewer.limits.
     """
     hint = "Remove helper/unweighted joints or split the mesh into sections."
-    params = {"max": 256}
+    params: ClassVar[dict] = {"max": 256}
 
     def check(self, ctx, params):
         limit = int(params["max"])
@@ -509,8 +558,12 @@ class AnimJointsMatch(Rule):
                 joints = [str(j) for j in UsdSkel.Animation(prim).GetJointsAttr().Get() or []]
                 missing = [j for j in joints if j not in have]
                 if missing or not joints:
-                    yield Finding(f"{len(missing)} of {len(joints)} animation joints are not in "
-                                  f"{s.GetPath()}: {missing[:3]}", prim=str(target), hint=self.hint)
+                    yield Finding(
+                        f"{len(missing)} of {len(joints)} animation joints are not in "
+                        f"{s.GetPath()}: {missing[:3]}",
+                        prim=str(target),
+                        hint=self.hint,
+                    )
 
 
 @register
@@ -527,13 +580,19 @@ class AnimComponents(Rule):
 
     def check(self, ctx, params):
         for a in ctx.animations:
-            missing = [n for n, attr in (("translations", a.GetTranslationsAttr()),
-                                         ("rotations", a.GetRotationsAttr()),
-                                         ("scales", a.GetScalesAttr()))
-                       if not attr.HasAuthoredValue()]
+            missing = [
+                n
+                for n, attr in (
+                    ("translations", a.GetTranslationsAttr()),
+                    ("rotations", a.GetRotationsAttr()),
+                    ("scales", a.GetScalesAttr()),
+                )
+                if not attr.HasAuthoredValue()
+            ]
             if missing:
-                yield Finding(f"missing {', '.join(missing)}", prim=str(a.GetPath()),
-                              hint=self.hint)
+                yield Finding(
+                    f"missing {', '.join(missing)}", prim=str(a.GetPath()), hint=self.hint
+                )
 
 
 @register
@@ -551,27 +610,41 @@ class AnimValues(Rule):
     def check(self, ctx, params):
         for a in ctx.animations:
             n = len(a.GetJointsAttr().Get() or [])
-            for name, attr, width in (("translations", a.GetTranslationsAttr(), 3),
-                                      ("rotations", a.GetRotationsAttr(), 4),
-                                      ("scales", a.GetScalesAttr(), 3)):
+            for name, attr, width in (
+                ("translations", a.GetTranslationsAttr(), 3),
+                ("rotations", a.GetRotationsAttr(), 4),
+                ("scales", a.GetScalesAttr(), 3),
+            ):
                 times = attr.GetTimeSamples() or ([None] if attr.HasAuthoredValue() else [])
                 for t in times:
                     v = attr.Get(t) if t is not None else attr.Get()
                     if v is None:
                         continue
                     if len(v) != n:
-                        yield Finding(f"{name} at time {t}: {len(v)} values for {n} joints",
-                                      prim=str(a.GetPath()), hint=self.hint)
+                        yield Finding(
+                            f"{name} at time {t}: {len(v)} values for {n} joints",
+                            prim=str(a.GetPath()),
+                            hint=self.hint,
+                        )
                         break
-                    x = (np.array([[q.GetReal(), *q.GetImaginary()] for q in v], np.float64)
-                         if width == 4 else arr(v).reshape(-1, 3))
+                    x = (
+                        np.array([[q.GetReal(), *q.GetImaginary()] for q in v], np.float64)
+                        if width == 4
+                        else arr(v).reshape(-1, 3)
+                    )
                     if not np.isfinite(x).all():
-                        yield Finding(f"{name} at time {t}: non-finite values",
-                                      prim=str(a.GetPath()), hint=self.hint)
+                        yield Finding(
+                            f"{name} at time {t}: non-finite values",
+                            prim=str(a.GetPath()),
+                            hint=self.hint,
+                        )
                         break
                     if width == 4 and len(x) and np.abs(np.linalg.norm(x, axis=1) - 1).max() > 1e-3:
-                        yield Finding(f"rotations at time {t}: not unit quaternions",
-                                      prim=str(a.GetPath()), hint=self.hint)
+                        yield Finding(
+                            f"rotations at time {t}: not unit quaternions",
+                            prim=str(a.GetPath()),
+                            hint=self.hint,
+                        )
                         break
 
 
@@ -585,7 +658,9 @@ class AnimBinding(Rule):
     pose, and a source that is not a SkelAnimation is an error. Source: engine-rules.md P1c
     skel.anim.binding (OpenUSD #2621, #3532), P5 blender.anim.single_source, §4 pain point 3.
     """
-    hint = "Bind the clip: UsdSkel.BindingAPI(skeleton).CreateAnimationSourceRel().SetTargets([anim])."
+    hint = (
+        "Bind the clip: UsdSkel.BindingAPI(skeleton).CreateAnimationSourceRel().SetTargets([anim])."
+    )
 
     def check(self, ctx, params):
         from pxr import UsdSkel
@@ -598,10 +673,16 @@ class AnimBinding(Rule):
             for t in rel.GetTargets():
                 target = ctx.stage.GetPrimAtPath(t)
                 if not target or not target.IsA(UsdSkel.Animation):
-                    yield Finding(f"skel:animationSource targets {t}, which is not a "
-                                  "SkelAnimation", prim=str(p.GetPath()), hint=self.hint)
+                    yield Finding(
+                        f"skel:animationSource targets {t}, which is not a SkelAnimation",
+                        prim=str(p.GetPath()),
+                        hint=self.hint,
+                    )
                 else:
                     bound = True
         if ctx.animations and not bound and ctx.skeletons:
-            yield Finding(f"{len(ctx.animations)} SkelAnimation(s) but none is bound",
-                          prim=str(ctx.animations[0].GetPath()), hint=self.hint)
+            yield Finding(
+                f"{len(ctx.animations)} SkelAnimation(s) but none is bound",
+                prim=str(ctx.animations[0].GetPath()),
+                hint=self.hint,
+            )

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from exporter.validate.model import Finding, Severity
@@ -31,8 +33,13 @@ def expected_count(mesh, interpolation: str) -> int | None:
     points = mesh.GetPointsAttr().Get() or []
     counts = mesh.GetFaceVertexCountsAttr().Get() or []
     indices = mesh.GetFaceVertexIndicesAttr().Get() or []
-    return {"constant": 1, "uniform": len(counts), "vertex": len(points),
-            "varying": len(points), "faceVarying": len(indices)}.get(interpolation)
+    return {
+        "constant": 1,
+        "uniform": len(counts),
+        "vertex": len(points),
+        "varying": len(points),
+        "faceVarying": len(indices),
+    }.get(interpolation)
 
 
 @register
@@ -45,7 +52,7 @@ class KindComponent(Rule):
     `kind = "component"` (NVIDIA KindChecker; DESIGN.md "USD pipeline manners").
     Source: engine-rules.md P6 ov.kind.
     """
-    hint = "Set kind = \"component\" on the default prim (Usd.ModelAPI(prim).SetKind)."
+    hint = 'Set kind = "component" on the default prim (Usd.ModelAPI(prim).SetKind).'
 
     def check(self, ctx, params):
         from pxr import Usd
@@ -55,8 +62,11 @@ class KindComponent(Rule):
             return  # usdValidation:StageMetadataChecker reports the missing defaultPrim
         kind = Usd.ModelAPI(prim).GetKind()
         if kind != "component":
-            yield Finding(f"default prim kind is {kind or 'not set'!r}, expected 'component'",
-                          prim=str(prim.GetPath()), hint=self.hint)
+            yield Finding(
+                f"default prim kind is {kind or 'not set'!r}, expected 'component'",
+                prim=str(prim.GetPath()),
+                hint=self.hint,
+            )
 
     def fix(self, stage, params):
         from pxr import Usd
@@ -87,11 +97,15 @@ class AssetInfo(Rule):
         if not prim:
             return
         model = Usd.ModelAPI(prim)
-        missing = [k for k, v in (("name", model.GetAssetName()),
-                                  ("identifier", model.GetAssetIdentifier())) if not v]
+        missing = [
+            k
+            for k, v in (("name", model.GetAssetName()), ("identifier", model.GetAssetIdentifier()))
+            if not v
+        ]
         if missing:
-            yield Finding(f"assetInfo lacks {', '.join(missing)}", prim=str(prim.GetPath()),
-                          hint=self.hint)
+            yield Finding(
+                f"assetInfo lacks {', '.join(missing)}", prim=str(prim.GetPath()), hint=self.hint
+            )
 
 
 @register
@@ -112,8 +126,11 @@ class TimeCodes(Rule):
         for p in ctx.prims:
             for a in p.GetAttributes():
                 if a.GetNumTimeSamples() > 1:
-                    yield Finding("time samples are authored but timeCodesPerSecond is not",
-                                  prim=str(p.GetPath()), hint=self.hint)
+                    yield Finding(
+                        "time samples are authored but timeCodesPerSecond is not",
+                        prim=str(p.GetPath()),
+                        hint=self.hint,
+                    )
                     return
 
 
@@ -133,8 +150,9 @@ class PointsFinite(Rule):
             p = arr(m.GetPointsAttr().Get()).reshape(-1, 3) if m.GetPointsAttr().Get() else None
             if p is not None and not np.isfinite(p).all():
                 bad = int((~np.isfinite(p).all(1)).sum())
-                yield Finding(f"{bad} point(s) are NaN or infinite", prim=str(m.GetPath()),
-                              hint=self.hint)
+                yield Finding(
+                    f"{bad} point(s) are NaN or infinite", prim=str(m.GetPath()), hint=self.hint
+                )
 
 
 @register
@@ -148,7 +166,7 @@ class Extent(Rule):
     Source: engine-rules.md P1c geom.extent, P6 ov.extents.
     """
     hint = "Compute it with UsdGeom.Boundable.ComputeExtentFromPlugins and author it."
-    params = {"tolerance": 1e-4}
+    params: ClassVar[dict] = {"tolerance": 1e-4}
 
     def check(self, ctx, params):
         tol = float(params["tolerance"])
@@ -164,9 +182,12 @@ class Extent(Rule):
                 continue
             lo, hi = arr(ext).reshape(2, 3)
             if len(p) and ((p.min(0) < lo - tol).any() or (p.max(0) > hi + tol).any()):
-                yield Finding(f"extent {lo.tolist()}..{hi.tolist()} does not contain the points "
-                              f"({p.min(0).round(4).tolist()}..{p.max(0).round(4).tolist()})",
-                              prim=str(m.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"extent {lo.tolist()}..{hi.tolist()} does not contain the points "
+                    f"({p.min(0).round(4).tolist()}..{p.max(0).round(4).tolist()})",
+                    prim=str(m.GetPath()),
+                    hint=self.hint,
+                )
 
     def fix(self, stage, params):
         from pxr import Usd, UsdGeom
@@ -201,15 +222,19 @@ class Topology(Rule):
             indices = m.GetFaceVertexIndicesAttr().Get()
             points = m.GetPointsAttr().Get()
             if points is None or counts is None or indices is None:
-                yield Finding("points, faceVertexCounts or faceVertexIndices is not authored",
-                              prim=str(m.GetPath()), hint=self.hint)
+                yield Finding(
+                    "points, faceVertexCounts or faceVertexIndices is not authored",
+                    prim=str(m.GetPath()),
+                    hint=self.hint,
+                )
                 continue
             ok, why = UsdGeom.Mesh.ValidateTopology(indices, counts, len(points))
             if not ok:
                 yield Finding(why, prim=str(m.GetPath()), hint=self.hint)
             elif len(counts) and int(np.min(arr(counts, np.int64))) < 3:
-                yield Finding("a face has fewer than 3 vertices", prim=str(m.GetPath()),
-                              hint=self.hint)
+                yield Finding(
+                    "a face has fewer than 3 vertices", prim=str(m.GetPath()), hint=self.hint
+                )
 
 
 @register
@@ -223,7 +248,7 @@ class Normals(Rule):
     NormalsValid checkers), P2 arkit.mesh_primvar_counts.
     """
     hint = "Recompute normals (unit length, vertex or faceVarying interpolation)."
-    params = {"unit_tolerance": 1e-3}
+    params: ClassVar[dict] = {"unit_tolerance": 1e-3}
 
     def check(self, ctx, params):
         from pxr import UsdGeom
@@ -242,15 +267,21 @@ class Normals(Rule):
                 continue
             want = expected_count(m, interp)
             if want is not None and count != want:
-                yield Finding(f"{count} normals for {interp} interpolation, expected {want}",
-                              prim=str(m.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"{count} normals for {interp} interpolation, expected {want}",
+                    prim=str(m.GetPath()),
+                    hint=self.hint,
+                )
                 continue
             n = arr(values).reshape(-1, 3)
             length = np.linalg.norm(n, axis=1)
             bad = ~np.isfinite(length) | (np.abs(length - 1) > float(params["unit_tolerance"]))
             if bad.any():
-                yield Finding(f"{int(bad.sum())} normal(s) are not finite unit vectors",
-                              prim=str(m.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"{int(bad.sum())} normal(s) are not finite unit vectors",
+                    prim=str(m.GetPath()),
+                    hint=self.hint,
+                )
 
 
 @register
@@ -285,38 +316,47 @@ class PrimvarSizes(Rule):
                     nvals = len(pv.Get() or [])
                     idx = arr(pv.GetIndices(), np.int64)
                     if len(idx) and (idx.min() < 0 or idx.max() >= nvals):
-                        yield Finding(f"primvar {name}: index out of range [0,{nvals})",
-                                      prim=str(m.GetPath()), hint=self.hint)
+                        yield Finding(
+                            f"primvar {name}: index out of range [0,{nvals})",
+                            prim=str(m.GetPath()),
+                            hint=self.hint,
+                        )
                         continue
                 else:
                     val = pv.Get()
                     count = len(val) if val is not None and hasattr(val, "__len__") else 1
                 if count != want * esize:
-                    yield Finding(f"primvar {name}: {count} values for {interp} interpolation "
-                                  f"(elementSize {esize}), expected {want * esize}",
-                                  prim=str(m.GetPath()), hint=self.hint)
+                    yield Finding(
+                        f"primvar {name}: {count} values for {interp} interpolation "
+                        f"(elementSize {esize}), expected {want * esize}",
+                        prim=str(m.GetPath()),
+                        hint=self.hint,
+                    )
 
 
 @register
 class SubdivisionNone(Rule):
     id = "geom.subdivision_none"
     severity = Severity.WARNING
-    summary = "Game meshes author subdivisionScheme = \"none\"."
+    summary = 'Game meshes author subdivisionScheme = "none".'
     doc = """
     USD's default subdivisionScheme is catmullClark: usdview and Omniverse then smooth a game
     mesh (and ignore its authored normals), while Unity's importer does not support subdivision
     surfaces. Author "none" on polygonal meshes. Source: engine-rules.md P6 ov.subdiv_explicit
     (SubdivisionSchemeChecker, VG.010), P4 unity.unsupported.
     """
-    hint = "mesh.CreateSubdivisionSchemeAttr(\"none\")."
+    hint = 'mesh.CreateSubdivisionSchemeAttr("none").'
 
     def check(self, ctx, params):
         for m in ctx.meshes:
             attr = m.GetSubdivisionSchemeAttr()
             if not attr.HasAuthoredValue() or attr.Get() != "none":
-                yield Finding(f"subdivisionScheme is {attr.Get()!r}"
-                              + ("" if attr.HasAuthoredValue() else " (not authored)"),
-                              prim=str(m.GetPath()), hint=self.hint)
+                yield Finding(
+                    f"subdivisionScheme is {attr.Get()!r}"
+                    + ("" if attr.HasAuthoredValue() else " (not authored)"),
+                    prim=str(m.GetPath()),
+                    hint=self.hint,
+                )
 
     def fix(self, stage, params):
         from pxr import UsdGeom
@@ -340,7 +380,7 @@ class MaxVertices(Rule):
     P7 sceneviewer.limits.
     """
     hint = "Decimate the mesh or split it into several meshes."
-    params = {"max": 65535}
+    params: ClassVar[dict] = {"max": 65535}
 
     def check(self, ctx, params):
         limit = int(params["max"])

@@ -69,8 +69,15 @@ def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> Asse
         why = "no such file" if not p.exists() else "not a readable file"
         return AssetReport(str(path), fmt, (), (), {}, time.perf_counter() - t0, io_error=why)
     if fmt == "unknown":
-        return AssetReport(str(path), fmt, (), (), {}, time.perf_counter() - t0,
-                           io_error="not a USD (.usd/.usda/.usdc/.usdz) or glTF (.gltf/.glb) file")
+        return AssetReport(
+            str(path),
+            fmt,
+            (),
+            (),
+            {},
+            time.perf_counter() - t0,
+            io_error="not a USD (.usd/.usda/.usdc/.usdz) or glTF (.gltf/.glb) file",
+        )
     rules = all_rules()
     ctx = AssetContext(p, allow_external=options.allow_external, timeout=options.timeout)
     ctx.pixar_selected = {c.rule for c in checks if rules[c.rule].source == "pxr.UsdValidation"}
@@ -91,18 +98,30 @@ def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> Asse
             found: list[Issue] = []
             try:
                 for f in rule.check(ctx, c.params):
-                    sev = Severity(c.severity) if c.severity is not None else (
-                        f.severity if f.severity is not None else rule.severity)
-                    found.append(_issue(c.rule, sev, f.message, c.profiles, f.prim,
-                                        f.hint or rule.hint, f.code))
+                    sev = (
+                        Severity(c.severity)
+                        if c.severity is not None
+                        else (f.severity if f.severity is not None else rule.severity)
+                    )
+                    found.append(
+                        _issue(
+                            c.rule, sev, f.message, c.profiles, f.prim, f.hint or rule.hint, f.code
+                        )
+                    )
             except Exception as exc:  # a validator bug: reported, never raised
-                found.append(_issue("validator.internal_error", Severity.ERROR,
-                                    f"rule {c.rule} crashed: {type(exc).__name__}: {exc}",
-                                    c.profiles))
+                found.append(
+                    _issue(
+                        "validator.internal_error",
+                        Severity.ERROR,
+                        f"rule {c.rule} crashed: {type(exc).__name__}: {exc}",
+                        c.profiles,
+                    )
+                )
             dt = time.perf_counter() - t
             status = "fail" if found else ("skip" if ctx.skip_reason else "pass")
-            runs.append(CheckRun(c.rule, c.params, c.profiles, status, len(found), dt,
-                                 ctx.skip_reason))
+            runs.append(
+                CheckRun(c.rule, c.params, c.profiles, status, len(found), dt, ctx.skip_reason)
+            )
             issues.extend(found)
 
     run_phase("raw")
@@ -132,14 +151,20 @@ def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> Asse
         issues = issues[: options.max_issues]
     del all_profiles
     verdicts = _profile_verdicts(fmt, checks, issues, options.strict)
-    return AssetReport(str(path), fmt, tuple(issues), tuple(runs), verdicts,
-                       time.perf_counter() - t0, truncated=truncated)
+    return AssetReport(
+        str(path),
+        fmt,
+        tuple(issues),
+        tuple(runs),
+        verdicts,
+        time.perf_counter() - t0,
+        truncated=truncated,
+    )
 
 
 def _failure(path: str, rule: str, message: str, checks, options, seconds: float) -> AssetReport:
     profiles = tuple(dict.fromkeys(n for c in checks for n in c.profiles))
-    issue = _issue(rule, Severity.ERROR, message, profiles,
-                   hint=all_rules()[rule].hint)
+    issue = _issue(rule, Severity.ERROR, message, profiles, hint=all_rules()[rule].hint)
     fmt = asset_format(Path(path))
     verdicts = _profile_verdicts(fmt, checks, [issue], options.strict)
     return AssetReport(str(path), fmt, (issue,), (), verdicts, seconds)
@@ -163,9 +188,9 @@ def _worker(conn) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx):
+    def __init__(self, ctx, target=None):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker, args=(child,), daemon=True)
+        self.proc = ctx.Process(target=target or _worker, args=(child,), daemon=True)
         self.proc.start()
         child.close()
         self.task = None
@@ -192,15 +217,29 @@ def _mp_context():
     return ctx
 
 
-def run_assets(paths: list[str], checks: list[PlannedCheck], options: Options,
-               jobs: int = 1, isolate: bool = True) -> list[AssetReport]:
-    """Check every path; results in input order. `isolate=False` runs in this process."""
+def run_assets(
+    paths: list[str],
+    checks: list[PlannedCheck],
+    options: Options,
+    jobs: int = 1,
+    isolate: bool = True,
+    target=None,
+) -> list[AssetReport]:
+    """Check every path; results in input order. `isolate=False` runs in this process.
+
+    `target` replaces the worker loop (an importable function taking the pipe; for tests).
+    """
     if not isolate:
         return [check_asset(p, checks, options) for p in paths]
     ctx = _mp_context()
     results: list[AssetReport | None] = [None] * len(paths)
-    pending = list(range(len(paths)))[::-1]
-    workers = [_Worker(ctx) for _ in range(max(1, min(jobs, len(paths))))]
+    for i, p in enumerate(paths):  # unreadable or unknown files need no worker
+        if not os.path.isfile(p) or not os.access(p, os.R_OK) or asset_format(Path(p)) == "unknown":
+            results[i] = check_asset(p, checks, options)
+    pending = [i for i in range(len(paths)) if results[i] is None][::-1]
+    if not pending:
+        return [r for r in results if r is not None]
+    workers = [_Worker(ctx, target) for _ in range(max(1, min(jobs, len(pending))))]
     try:
         while pending or any(w.task is not None for w in workers):
             for w in workers:
@@ -223,19 +262,31 @@ def run_assets(paths: list[str], checks: list[PlannedCheck], options: Options,
                         w.task = None
                         continue
                     except (EOFError, OSError):
-                        msg = "the worker process died while checking this asset " \
-                              f"(exit code {w.proc.exitcode})"
-                        results[i] = _failure(paths[i], "validator.internal_error", msg, checks,
-                                              options, time.monotonic() - w.started)
+                        msg = (
+                            "the worker process died while checking this asset "
+                            f"(exit code {w.proc.exitcode})"
+                        )
+                        results[i] = _failure(
+                            paths[i],
+                            "validator.internal_error",
+                            msg,
+                            checks,
+                            options,
+                            time.monotonic() - w.started,
+                        )
                 elif time.monotonic() - w.started >= options.timeout:
                     results[i] = _failure(
-                        paths[i], "validator.time_limit",
+                        paths[i],
+                        "validator.time_limit",
                         f"checking took longer than the {options.timeout:g} s time limit",
-                        checks, options, time.monotonic() - w.started)
+                        checks,
+                        options,
+                        time.monotonic() - w.started,
+                    )
                 else:
                     continue
                 w.stop(kill=True)
-                workers[workers.index(w)] = _Worker(ctx)
+                workers[workers.index(w)] = _Worker(ctx, target)
     finally:
         for w in workers:
             w.stop()

@@ -1,0 +1,100 @@
+"""Every rule fires on its own fixture and no other rule does; the good assets pass everything."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+from exporter.validate import all_rules, validate
+from exporter.validate.profiles import load_profiles, shipped_profiles
+
+ROOT = Path(__file__).resolve().parents[1]
+FIX = ROOT / "tests" / "fixtures" / "validate"
+MANIFEST = json.loads((FIX / "manifest.json").read_text())
+
+
+def _tool():
+    spec = importlib.util.spec_from_file_location(
+        "mvf", ROOT / "tools" / "make_validate_fixtures.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def fixture_paths(tmp_path_factory) -> dict[str, str]:
+    """Rule id -> fixture path; the few fixtures too big or machine-specific are built here."""
+    out, gen = {}, None
+    for rid, entry in MANIFEST["rules"].items():
+        if entry.get("generated"):
+            gen = gen or _tool()
+            out[rid] = str(gen.build_rule_fixture(rid, tmp_path_factory.mktemp("gen")))
+        else:
+            out[rid] = str(FIX / entry["path"])
+    return out
+
+
+def _profiles_for(rid: str, entry: dict, tmp: Path) -> list[str]:
+    shipped = entry.get("profiles") or shipped_profiles()
+    if any(rid in p.rules for p in load_profiles(shipped)):
+        return shipped
+    only = tmp / f"only_{rid.replace(':', '_')}.json"  # a rule no shipped profile selects
+    only.write_text(json.dumps({"name": "only", "rules": {rid: {}}}))
+    return [str(only)]
+
+
+def test_every_rule_has_a_fixture():
+    rules = set(all_rules())
+    covered = set(MANIFEST["rules"]) | set(MANIFEST["special"])
+    assert rules - covered == set(), "rules without a fixture"
+    assert covered - rules == set(), "fixtures for unknown rules"
+
+
+def test_rules_are_documented():
+    for rid, rule in all_rules().items():
+        assert rule.summary and rule.summary.endswith("."), rid
+        if rule.source == "wakeup":
+            assert "Source:" in rule.doc or rule.phase == "meta", rid
+        assert rule.formats, rid
+
+
+def test_each_rule_fires_alone(fixture_paths, tmp_path):
+    """One validate call (2 workers) for all fixtures checked with every shipped profile."""
+    groups: dict[tuple, list[str]] = {}
+    for rid, entry in MANIFEST["rules"].items():
+        profs = tuple(_profiles_for(rid, entry, tmp_path))
+        groups.setdefault((profs, bool(entry.get("allow_external"))), []).append(rid)
+    failures = []
+    for (profs, allow), rids in groups.items():
+        report = validate(
+            [fixture_paths[r] for r in rids], list(profs), jobs=2, allow_external=allow
+        )
+        for rid, asset in zip(rids, report.assets, strict=True):
+            fired = {i.rule for i in asset.issues}
+            if fired != {rid}:
+                failures.append((rid, sorted(fired)))
+    assert failures == []
+
+
+def test_good_assets_pass_every_profile():
+    paths = [str(FIX / p) for p in MANIFEST["good"]]
+    report = validate(paths, shipped_profiles(), jobs=2)
+    for asset in report.assets:
+        assert asset.issues == (), (asset.path, [i.to_dict() for i in asset.issues])
+        assert set(asset.profiles) == set(shipped_profiles())
+        assert all(v == "pass" for v in asset.profiles.values()), asset.profiles
+        assert all(c.status in ("pass", "skip") for c in asset.checks)
+    assert report.passed and report.exit_code == 0
+    # the Khronos validator really ran on the GLB (not skipped)
+    glb = next(a for a in report.assets if a.format == "glb")
+    assert any(c.rule == "gltf.khronos" and c.status == "pass" for c in glb.checks)
+
+
+def test_thresholds_come_from_profiles(fixture_paths):
+    """The 5-influence mesh fails the 4-influence profiles and passes unreal's 8."""
+    report = validate([fixture_paths["skel.influence.max"]], ["arkit", "unreal", "unity"])
+    assert report.assets[0].profiles == {"arkit": "fail", "unreal": "pass", "unity": "fail"}
