@@ -119,7 +119,9 @@ def test_channel_order_is_matrix_product_in_listed_order():
     assert np.allclose(r, Rotation.from_euler("z", 20, degrees=True).as_matrix())
     world, _ = fk(from_bvh(bvh))
     assert np.allclose(world[2, 0, :3, 3], [2, 9, 0])
-    assert np.allclose(world[2, 1, :3, 3], [2 - 10 * np.sin(np.radians(20)), 9 + 10 * np.cos(np.radians(20)), 0])
+    assert np.allclose(
+        world[2, 1, :3, 3], [2 - 10 * np.sin(np.radians(20)), 9 + 10 * np.cos(np.radians(20)), 0]
+    )
 
 
 def test_position_channels_on_a_child_joint_replace_its_offset():
@@ -127,7 +129,11 @@ def test_position_channels_on_a_child_joint_replace_its_offset():
         "    OFFSET 0 10 0\n    CHANNELS 3 Zrotation Xrotation Yrotation",
         "    OFFSET 0 10 0\n    CHANNELS 6 Xrotation Yrotation Zrotation Xposition Yposition Zposition",
     )
-    rows = ["0 9 0 0 0 0 0 0 0 0 11 0 0 0 0", "0 9 0 0 0 0 0 0 0 1 12 0 0 0 0", "0 9 0 0 0 0 0 0 0 2 13 0 0 0 0"]
+    rows = [
+        "0 9 0 0 0 0 0 0 0 0 11 0 0 0 0",
+        "0 9 0 0 0 0 0 0 0 1 12 0 0 0 0",
+        "0 9 0 0 0 0 0 0 0 2 13 0 0 0 0",
+    ]
     text = text.split("0 9 0 0 0 0 0 0 0 0 0 0")[0] + "\n".join(rows) + "\n"
     bvh = parse_bvh(text)
     assert bvh.channels[1][3:] == ("Xposition", "Yposition", "Zposition")
@@ -154,18 +160,45 @@ def _lines(text: str) -> list[str]:
 
 
 BAD = {
-    "truncated hierarchy": (lambda s: s[: s.index("JOINT Leg") + 30], r"line \d+: .*(Leg|truncated)"),
-    "truncated frame": (lambda s: s.rstrip("\n")[:-6] + "\n", r"line 30: frame 3 has 10 values.*declares 12.*Leg"),
+    "truncated hierarchy": (
+        lambda s: s[: s.index("JOINT Leg") + 30],
+        r"line \d+: .*(Leg|truncated)",
+    ),
+    "truncated frame": (
+        lambda s: s.rstrip("\n")[:-6] + "\n",
+        r"line 30: frame 3 has 10 values.*declares 12.*Leg",
+    ),
     "no motion": (lambda s: s[: s.index("MOTION")], r"no MOTION section"),
-    "non-numeric value": (lambda s: s.replace("1 9 0 10 0 0", "1 9 0 ten 0 0"), r"line 29: value 4 \('ten', channel of Hips\)"),
+    "non-numeric value": (
+        lambda s: s.replace("1 9 0 10 0 0", "1 9 0 ten 0 0"),
+        r"line 29: value 4 \('ten', channel of Hips\)",
+    ),
     "nan value": (lambda s: s.replace("1 9 0 10 0 0", "1 9 0 nan 0 0"), r"line 29: .*not a number"),
-    "too few frames": (lambda s: s.replace("Frames: 3", "Frames: 4"), r"Frames: 4 but the file holds 3"),
-    "too many frames": (lambda s: s.replace("Frames: 3", "Frames: 2"), r"Frames: 2 but the file holds 3"),
+    "too few frames": (
+        lambda s: s.replace("Frames: 3", "Frames: 4"),
+        r"Frames: 4 but the file holds 3",
+    ),
+    "too many frames": (
+        lambda s: s.replace("Frames: 3", "Frames: 2"),
+        r"Frames: 2 but the file holds 3",
+    ),
     "zero frame time": (lambda s: s.replace("0.033333", "0"), r"line 27: Frame Time is 0"),
     "negative frames": (lambda s: s.replace("Frames: 3", "Frames: -3"), r"line 26: Frames: -3"),
-    "bad offset": (lambda s: s.replace("OFFSET 2 -1 0", "OFFSET 2 x 0"), r"line 17: OFFSET of joint 'Leg': 'x'"),
-    "unknown channel": (lambda s: s.replace("CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n      OFFSET 0 -9", "CHANNELS 3 Zrotation Xrotation Wrotation\n    End Site\n    {\n      OFFSET 0 -9"), r"line 18: joint 'Leg': unknown channel 'Wrotation'"),
-    "two roots": (lambda s: s.replace("MOTION", "ROOT Other\n{\n OFFSET 0 0 0\n}\nMOTION"), r"line 25: a second ROOT"),
+    "bad offset": (
+        lambda s: s.replace("OFFSET 2 -1 0", "OFFSET 2 x 0"),
+        r"line 17: OFFSET of joint 'Leg': 'x'",
+    ),
+    "unknown channel": (
+        lambda s: s.replace(
+            "CHANNELS 3 Zrotation Xrotation Yrotation\n    End Site\n    {\n      OFFSET 0 -9",
+            "CHANNELS 3 Zrotation Xrotation Wrotation\n    End Site\n    {\n      OFFSET 0 -9",
+        ),
+        r"line 18: joint 'Leg': unknown channel 'Wrotation'",
+    ),
+    "two roots": (
+        lambda s: s.replace("MOTION", "ROOT Other\n{\n OFFSET 0 0 0\n}\nMOTION"),
+        r"line 25: a second ROOT",
+    ),
     "not a bvh": (lambda s: "hello\n" + s, r"line 1: expected HIERARCHY"),
 }
 
@@ -190,5 +223,7 @@ def test_truncated_real_file(tmp_path):
     text = (MOCAP / "cmu_12_01_walk.bvh").read_text()
     path = tmp_path / "cut.bvh"
     path.write_text(text[: len(text) // 2])
-    with pytest.raises(InputError, match=r"cut\.bvh, line \d+: frame \d+ has \d+ values, the HIERARCHY declares 96"):
+    with pytest.raises(
+        InputError, match=r"cut\.bvh, line \d+: frame \d+ has \d+ values, the HIERARCHY declares 96"
+    ):
         read_bvh(path)

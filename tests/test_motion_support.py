@@ -19,7 +19,12 @@ MOCAP_FILES = sorted(MOCAP.glob("*.bvh"))
 LIMBS = [
     (a + s, b + s)
     for s in ("_l", "_r")
-    for a, b in (("upperarm", "lowerarm"), ("lowerarm", "hand"), ("thigh", "calf"), ("calf", "foot"))
+    for a, b in (
+        ("upperarm", "lowerarm"),
+        ("lowerarm", "hand"),
+        ("thigh", "calf"),
+        ("calf", "foot"),
+    )
 ]
 
 
@@ -30,7 +35,8 @@ def template_skeleton() -> Skeleton:
 
 @lru_cache(maxsize=1)
 def photo_pose_skeleton() -> Skeleton:
-    """The template bound in a photo-like pose: an arm raised, elbow and knee bent, legs apart."""
+    """The template bound in a photo-like pose: an arm raised, an elbow bent, the left leg
+    lifted sideways and its knee bent, the right foot planted (as in a yoga or walking photo)."""
     tpl = load_template()
     sk = template_skeleton()
     rot = np.tile(np.eye(3), (len(sk.names), 1, 1))
@@ -39,7 +45,7 @@ def photo_pose_skeleton() -> Skeleton:
         "lowerarm_l": ("z", (-60,)),
         "upperarm_r": ("x", (25,)),
         "thigh_l": ("xz", (20, 15)),
-        "calf_r": ("x", (-35,)),
+        "calf_l": ("x", (-35,)),
         "spine_02": ("y", (15,)),
         "head": ("x", (10,)),
     }

@@ -89,9 +89,9 @@ def prepare(
         units, mpu = source.detect_units(height_u)
         assumed = True
     world_raw, rest_raw = source.fk(src)
-    basis, up = source.detect_basis(world_raw, jmap, options.up_axis or jmap.up_axis)
+    basis, up = source.detect_basis(world_raw, jmap, options.up_axis or jmap.up_axis, src.fps)
     world = source.to_world(world_raw, basis, mpu)
-    rest = source.to_world(rest_raw, basis, mpu)
+    rest = source.to_world(rest_raw, source.rest_basis(rest_raw, jmap, up), mpu)
     ends = src.end_sites * mpu
     info = SourceInfo(
         path=path,

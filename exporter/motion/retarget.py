@@ -61,7 +61,7 @@ _FOOT_DIR = unit(np.array([0.0, -0.45, 1.0]))
 
 def canonical_direction(name: str) -> np.ndarray | None:
     """Direction of a bone in the canonical T-pose (our axes), None for unknown joints."""
-    if name == "pelvis" or name.startswith(("spine", "neck")):
+    if name in ("pelvis", "head") or name.startswith(("spine", "neck")):
         return np.array([0.0, 1.0, 0.0])
     side = name[-2:]
     sign = 1.0 if side == "_l" else -1.0 if side == "_r" else 0.0
@@ -71,7 +71,22 @@ def canonical_direction(name: str) -> np.ndarray | None:
         return np.array([0.0, -1.0, 0.0])
     if sign and name.startswith("foot"):
         return _FOOT_DIR.copy()
+    if sign and name.startswith("ball"):
+        return np.array([0.0, 0.0, 1.0])
     return None
+
+
+# Joints aligned by a full frame (bone direction plus a left-right line), not by direction
+# only: their twist carries the whole upper or lower body.
+LATERAL = {"pelvis": ("thigh_l", "thigh_r"), "spine_03": ("upperarm_l", "upperarm_r")}
+
+
+def _lateral(name: str, tindex: dict[str, int], jmap: JointMap):
+    """((target l, r), (source l, r)) joints of `name`'s left-right line, or None."""
+    pair = LATERAL.get(name)
+    if pair is None or not all(p in tindex and p in jmap.joints for p in pair):
+        return None
+    return (tindex[pair[0]], tindex[pair[1]]), (jmap.joints[pair[0]], jmap.joints[pair[1]])
 
 
 @dataclass(frozen=True)
@@ -96,27 +111,43 @@ class _Bone:
     has_tip: bool
 
 
-def _source_tip(src: SourceWorld, k: int, mapped_tip: int | None) -> tuple[int, np.ndarray]:
-    """(tip joint or -1, local offset): the mapped tip, else the first distinct descendant."""
-    if mapped_tip is not None:
-        return mapped_tip, np.zeros(3)
+def _source_tip(
+    src: SourceWorld, k: int, candidates: list[int], eps: float
+) -> tuple[int, np.ndarray]:
+    """(tip joint, or -1 with a local offset in joint k's frame) giving k's bone direction.
+
+    In order: the first candidate (mapped joints along the target's tip chain) away from k;
+    the first descendant away from k along first children; an End Site on the way; else the
+    continuation of the bone coming into k.
+    """
     rest_pos = src.rest[:, :3, 3]
-    children = {i: [c for c in range(len(src.names)) if src.parents[c] == i] for i in (k,)}
+    far = lambda i: np.linalg.norm(rest_pos[i] - rest_pos[k]) > eps  # noqa: E731
+    for c in candidates:
+        if far(c):
+            return c, np.zeros(3)
+    children: dict[int, list[int]] = {}
+    for c, p in enumerate(np.asarray(src.parents).tolist()):
+        children.setdefault(p, []).append(c)
     j = k
     while True:
-        kids = children.get(j)
-        if kids is None:
-            kids = [c for c in range(len(src.names)) if src.parents[c] == j]
+        end = src.end_sites[j]
+        if not np.isnan(end[0]):
+            tip_world = src.rest[j, :3, :3] @ end + rest_pos[j]
+            if np.linalg.norm(tip_world - rest_pos[k]) > eps:
+                off = src.rest[k, :3, :3].T @ (tip_world - rest_pos[k])
+                return -1, off
+        kids = children.get(j, [])
         if not kids:
-            end = src.end_sites[j]
-            if j == k and not np.isnan(end[0]) and np.linalg.norm(end) > 1e-6:
-                return -1, end
-            if j != k:
-                return j, np.zeros(3)
-            return -2, np.zeros(3)
+            break
         j = kids[0]
-        if np.linalg.norm(rest_pos[j] - rest_pos[k]) > 1e-4:
+        if far(j):
             return j, np.zeros(3)
+    a = int(src.parents[k])
+    while a >= 0 and not far(a):
+        a = int(src.parents[a])
+    if a < 0:
+        return -2, np.zeros(3)
+    return -1, src.rest[k, :3, :3].T @ (rest_pos[k] - rest_pos[a])
 
 
 def _tip_positions(src_world: np.ndarray, bone: _Bone) -> np.ndarray:
@@ -134,34 +165,43 @@ def plan_bones(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> list[_Bo
     tpos, trot = trest[:, :3, 3], trest[:, :3, :3]
     spos, srot = src.rest[:, :3, 3], src.rest[:, :3, :3]
     bones: dict[str, _Bone] = {}
+    eps = 1e-4 * max(float(np.ptp(spos, axis=0).max()), 1e-9)
     for j, name in enumerate(names):
         if name not in jmap.joints:
             continue
         k = jmap.joints[name]
-        # Target tip: the named tip if the rig has it, else its first child.
+        canon = canonical_direction(name)
+        # Target direction: towards the named tip (or first child), else continuing the bone
+        # coming in (head, toes, finger tips).
         tc = TIPS.get(name)
         tip_t = tindex.get(tc, -1) if tc else -1
         if tip_t < 0:
             kids = [c for c in range(len(names)) if skeleton.parents[c] == j]
-            tip_t = kids[0] if kids and canonical_direction(name) is not None else -1
-        # Source tip: the first mapped joint along the tip chain, else a descendant.
-        mapped = None
+            tip_t = kids[0] if kids else -1
+        if tip_t >= 0 and np.linalg.norm(tpos[tip_t] - tpos[j]) > 1e-6:
+            dt = tpos[tip_t] - tpos[j]
+        else:
+            a = int(skeleton.parents[j])
+            while a >= 0 and np.linalg.norm(tpos[j] - tpos[a]) < 1e-6:
+                a = int(skeleton.parents[a])
+            dt = tpos[j] - tpos[a] if a >= 0 else np.zeros(3)
+        # Source direction: mapped joints along the tip chain, else its own geometry.
+        candidates = []
         walk = tc
         while walk:
             if walk in jmap.joints:
-                mapped = jmap.joints[walk]
-                break
+                candidates.append(jmap.joints[walk])
             walk = TIPS.get(walk)
-        tip_s, off = _source_tip(src, k, mapped)
-        canon = canonical_direction(name)
-        has_tip = tip_t >= 0 and tip_s != -2 and canon is not None
+        tip_s, off = _source_tip(src, k, candidates, eps)
+        has_tip = canon is not None and tip_s != -2 and np.linalg.norm(dt) > 1e-6
         if has_tip:
-            dt = tpos[tip_t] - tpos[j]
             ds = (spos[tip_s] if tip_s >= 0 else srot[k] @ off + spos[k]) - spos[k]
-            has_tip = np.linalg.norm(dt) > 1e-6 and np.linalg.norm(ds) > 1e-9
-        if has_tip and name == "pelvis":
-            lat_t = tpos[tindex["thigh_l"]] - tpos[tindex["thigh_r"]]
-            lat_s = spos[jmap.joints["thigh_l"]] - spos[jmap.joints["thigh_r"]]
+            has_tip = np.linalg.norm(ds) > eps
+        lateral = _lateral(name, tindex, jmap)
+        if has_tip and lateral is not None:
+            (tl, tr), (sl, sr) = lateral
+            lat_t = tpos[tl] - tpos[tr]
+            lat_s = spos[sl] - spos[sr]
             x, y = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
             swing_t = align_frames(dt, lat_t, y, x)
             swing_s = align_frames(ds, lat_s, y, x)
@@ -213,12 +253,11 @@ def retarget_rotations(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> 
             ) - spos_rest[b.source]
             u = d @ rest_dir
             v = _tip_positions(src.world, b) - src.world[:, b.source, :3, 3]
-            if skeleton.names[j] == "pelvis":
-                ls = (
-                    src.world[:, jmap.joints["thigh_l"], :3, 3]
-                    - src.world[:, jmap.joints["thigh_r"], :3, 3]
-                )
-                lr = spos_rest[jmap.joints["thigh_l"]] - spos_rest[jmap.joints["thigh_r"]]
+            lateral = _lateral(skeleton.names[j], tindex, jmap)
+            if lateral is not None:
+                _, (sl, sr) = lateral
+                ls = src.world[:, sl, :3, 3] - src.world[:, sr, :3, 3]
+                lr = spos_rest[sl] - spos_rest[sr]
                 corr = align_frames(u, d @ lr, v, ls)
             else:
                 corr = min_rotation(u, v)

@@ -53,6 +53,13 @@ class SourceMotion:
         return int(self.rotations.shape[0])
 
 
+def nominal_fps(frame_time: float) -> float:
+    """Frame rate from a (rounded) frame time: .0083333 s is 120 fps, not 120.0005."""
+    fps = 1.0 / frame_time
+    whole = round(fps)
+    return float(whole) if whole > 0 and abs(fps - whole) < 1e-4 * fps else fps
+
+
 def from_bvh(bvh: Bvh) -> SourceMotion:
     return SourceMotion(
         names=bvh.names,
@@ -61,7 +68,7 @@ def from_bvh(bvh: Bvh) -> SourceMotion:
         end_sites=bvh.end_sites,
         rotations=bvh.local_rotations(),
         translations=bvh.local_translations(),
-        fps=bvh.fps,
+        fps=nominal_fps(bvh.frame_time),
         source=bvh.source,
     )
 
@@ -152,7 +159,7 @@ def detect_units(height_units: float) -> tuple[str, float]:
 
 
 def detect_basis(
-    world: np.ndarray, jmap: JointMap, up_axis: str | None = None
+    world: np.ndarray, jmap: JointMap, up_axis: str | None = None, fps: float = 30.0
 ) -> tuple[np.ndarray, str]:
     """(3, 3) rotation from the file's axes to ours (+Y up, facing +Z at the start), and the
     detected up-axis name. Up is snapped to a file axis; heading is the mean over the first
@@ -166,7 +173,7 @@ def detect_basis(
         k = int(np.argmax(np.abs(up_vec)))
         up_axis = ("-" if up_vec[k] < 0 else "") + "xyz"[k]
     up = np.array(_AXES[up_axis])
-    n = max(1, min(len(pos), 15))
+    n = max(1, min(len(pos), int(round(0.5 * fps))))
     lat = (pos[:n, j["thigh_l"]] - pos[:n, j["thigh_r"]]) + (
         pos[:n, j["upperarm_l"]] - pos[:n, j["upperarm_r"]]
     )
@@ -177,6 +184,20 @@ def detect_basis(
     lat = unit(lat)
     fwd = np.cross(lat, up)
     return np.stack([lat, up, fwd]), up_axis
+
+
+def rest_basis(rest: np.ndarray, jmap: JointMap, up_axis: str) -> np.ndarray:
+    """(3, 3) rotation for the zero-rotation rest pose: the same up axis, heading from the
+    rest pose's own hip line, so that it does not depend on where a (trimmed) clip starts."""
+    up = np.array(_AXES[up_axis])
+    pos = rest[:, :3, 3]
+    j = jmap.joints
+    lat = pos[j["thigh_l"]] - pos[j["thigh_r"]]
+    lat = lat - np.dot(lat, up) * up
+    if np.linalg.norm(lat) < 1e-9 * max(float(np.ptp(pos)), 1e-9):
+        lat = np.cross(up, [0.0, 0.0, 1.0]) if abs(up[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    lat = unit(lat)
+    return np.stack([lat, up, np.cross(lat, up)])
 
 
 def to_world(world: np.ndarray, basis: np.ndarray, scale: float) -> np.ndarray:
