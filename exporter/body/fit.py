@@ -1,0 +1,490 @@
+"""Fit the template's shape, pose and a perspective camera to a person's 2D keypoints and mask.
+
+SMPLify-style (Bogo et al. 2016, as Photo Wake-Up §3 uses it), with scipy's bounded
+least-squares (`least_squares`, method "trf"):
+
+    E = E_keypoints + E_pose prior + E_shape prior + E_focal prior + E_interpenetration
+        (+ E_silhouette in the last stage)
+
+- keypoints: reprojection error of each canonical keypoint in per cent of the person's
+  height, weighted by its confidence, under a robust soft-L1 loss (outliers cost linearly);
+- pose prior: rotation of each joint group away from the natural rest pose over its
+  stiffness; joint limits are bounds on the same components (`fit_prior.POSE_GROUPS`);
+- shape prior: macro sliders away from the average adult, bounded to a plausible adult
+  range (`fit_prior.SHAPE_BOUNDS`);
+- interpenetration: depth by which limb capsules enter the torso or each other;
+- silhouette: template vertices outside the mask, mask contour far from the template
+  (`fit_silhouette`).
+
+Stages: (1) camera from the torso keypoints, rest pose; (2) camera, focal length and pose;
+(3) shape joins; (4) shape, camera and pose refined with the silhouette. Everything is
+deterministic (no random starts; forward-difference Jacobians with fixed steps).
+
+The body keeps the world convention (upright, facing +Z, feet on y = 0): the camera moves,
+and the result is shifted so the posed body's lowest point rests on the floor.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from scipy.spatial.transform import Rotation
+
+from exporter.body import fit_camera as fc
+from exporter.body import fit_prior as fp
+from exporter.body import fit_silhouette as fs
+from exporter.body.fit_landmarks import Landmarks, template_landmarks
+from exporter.body.macros import ShapeParams
+from exporter.body.skinning import forward_kinematics, posed_locals, skin_points
+from exporter.body.template import Body, Template, load_template
+from exporter.character import PhotoCamera, Skin
+from exporter.errors import OperatingRangeError
+from exporter.photo.keypoints import INDEX, KEYPOINT_NAMES, person_height
+
+__all__ = ["BodyFit", "FitOptions", "fit_body", "keypoint_errors", "posed_keypoints"]
+
+#: Fewest keypoints (with confidence > 0, derived neck / mid-hip not counted) a fit needs.
+MIN_KEYPOINTS = 8
+_DERIVED = {INDEX["neck"], INDEX["mid_hip"]}
+_UPPER = ("left_shoulder", "right_shoulder", "neck")
+_LOWER = ("left_hip", "right_hip", "mid_hip")
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Weights and switches of the fit (defaults are what the tests and pipeline use)."""
+
+    focal_px: float | None = None  # fixed focal length; None: fitted around the default
+    focal_sigma: float = 0.25  # prior std of log(focal / default focal)
+    robust_scale: float = 2.0  # soft-L1 scale of keypoint errors, % of person height
+    pose_weight: float = 0.5
+    shape_weight: float = 0.6
+    penetration_weight: float = 3.0
+    fit_shape: bool = True
+    use_silhouette: bool = True
+    silhouette_weight: float = 1.0
+    contour_weight: float = 0.5
+    contour_scale: float = 1.5  # soft-L1 scale of the contour distances, % of height
+    max_evaluations: int = 30  # per stage (each costs one Jacobian)
+
+
+@dataclass(frozen=True)
+class BodyFit:
+    """The fitted template: shaped rest body, its pose, the posed mesh and the photo camera."""
+
+    params: ShapeParams
+    body: Body  # shaped, rest pose
+    rotations: np.ndarray  # (J, 3, 3) per-joint rotations (posed_locals convention)
+    root_translation: np.ndarray  # (3,)
+    posed_world: np.ndarray  # (J, 4, 4)
+    points: np.ndarray  # (V, 3) posed mesh, world
+    camera: PhotoCamera  # full-resolution image
+    residuals: dict = field(default_factory=dict)
+
+
+def posed_keypoints(fit: BodyFit, landmarks: Landmarks | None = None) -> np.ndarray:
+    """(K, 3) world positions of the canonical keypoints on the fitted, posed body."""
+    lm = landmarks or template_landmarks()
+    b = fit.body
+    return lm.positions(b.points, b.skin, b.rest_world, fit.posed_world)
+
+
+def keypoint_errors(fit: BodyFit, keypoints: np.ndarray) -> np.ndarray:
+    """(K,) pixel distance of each projected template keypoint to `keypoints` (nan: missing)."""
+    xy = fit.camera.project(posed_keypoints(fit))
+    err = np.linalg.norm(xy - keypoints[:, :2], axis=1)
+    return np.where(keypoints[:, 2] > 0, err, np.nan)
+
+
+def _soft_l1_factor(norm: np.ndarray, scale: float) -> np.ndarray:
+    """Factor turning residuals of size `norm` into ones whose square is the soft-L1 cost."""
+    z = (norm / scale) ** 2
+    rho = 2.0 * (np.sqrt(1.0 + z) - 1.0)
+    return np.sqrt(rho / np.maximum(z, 1e-18))
+
+
+@dataclass(frozen=True)
+class _Shaped:
+    """What the residuals need of one shape: rest frames, capsules, sample vertices."""
+
+    body: Body
+    caps: fp.Capsules
+    sample_points: np.ndarray
+    sample_skin: Skin
+    height: float
+
+
+class _ShapeModel:
+    """Shaped points, linear in the sliders around a point `s0` (rebuilt per stage).
+
+    MakeHuman's targets mix piecewise-linearly per slider, so a central-difference slope is
+    exact inside a piece and a chord across a breakpoint; mixing the full target set per
+    Jacobian column would cost ten times more. The final body is always shaped exactly.
+    """
+
+    STEP = 0.05
+
+    def __init__(self, template: Template, s0: np.ndarray):
+        self.t = template
+        self.s0 = s0.copy()
+        self.p0 = template.shaped_points(fp.shape_params(s0))
+        grads = []
+        for i in range(len(s0)):
+            lo, hi = s0.copy(), s0.copy()
+            lo[i] = max(0.0, s0[i] - self.STEP)
+            hi[i] = min(1.0, s0[i] + self.STEP)
+            plo = template.shaped_points(fp.shape_params(lo))
+            phi = template.shaped_points(fp.shape_params(hi))
+            grads.append((phi - plo) / (hi[i] - lo[i]))
+        self.grad = np.stack(grads, -1).reshape(-1, len(s0))  # (N * 3, S)
+        self.caps = fp.capsules(template.body_from_points(fp.shape_params(s0), self.p0))
+
+    def points(self, s: np.ndarray) -> np.ndarray:
+        return self.p0 + (self.grad @ (s - self.s0)).reshape(self.p0.shape)
+
+
+class _Problem:
+    """Residuals of one subject for packed vectors x = [camera 6 | log focal | pose | shape]."""
+
+    def __init__(self, template: Template, keypoints: np.ndarray, mask, size, options):
+        self.t = template
+        self.o = options
+        self.lm = template_landmarks()
+        self.layout = fp.pose_layout(template.names)
+        self.kp = keypoints.astype(np.float64)
+        self.present = np.flatnonzero(self.kp[:, 2] > 0)
+        self.width, self.height = size
+        self.principal = (self.width / 2.0, self.height / 2.0)
+        self.f0 = options.focal_px or fc.default_focal(self.width, self.height)
+        px = person_height(keypoints.astype(np.float32))
+        if px <= 0 and mask is not None and mask.any():
+            ys = np.flatnonzero(mask.any(1))
+            px = float(ys[-1] - ys[0] + 1)
+        self.person_px = max(px, 1.0)
+        self.sil = (
+            fs.silhouette_target(mask, self.person_px)
+            if mask is not None and options.use_silhouette
+            else None
+        )
+        self.samples = fs.vertex_sample(template.vertex_count)
+        self.n_pose = self.layout.size
+        self.n_shape = len(fp.SHAPE_NAMES)
+        self.pose0 = 7
+        self.shape0 = 7 + self.n_pose
+        self.size = self.shape0 + self.n_shape
+        self.use_sil = False
+        self.kp_rows = self.present
+        self.model: _ShapeModel | None = None
+        self._last = None
+        self.match: np.ndarray | None = None  # contour point → sample vertex, during a Jacobian
+
+    # ---------------------------------------------------------------- model evaluation
+    def shaped(self, s: np.ndarray) -> _Shaped:
+        """The body at sliders `s` (exact without a linear model, else interpolated)."""
+        key = (id(self.model), s.tobytes())
+        if self._last is not None and self._last[0] == key:
+            return self._last[1]
+        params = fp.shape_params(s)
+        if self.model is None:
+            body = self.t.shape(params)
+            caps = fp.capsules(body)
+        else:
+            body = self.t.body_from_points(params, self.model.points(s))
+            caps = self.model.caps
+        ids = self.samples
+        sk = body.skin
+        out = _Shaped(
+            body,
+            caps,
+            body.points[ids],
+            Skin(indices=sk.indices[ids], weights=sk.weights[ids]),
+            float(body.points[:, 1].max()),
+        )
+        self._last = (key, out)
+        return out
+
+    def residuals(self, x: np.ndarray, sh: _Shaped) -> np.ndarray:
+        """Residual vectors (B, R) of parameter vectors x (B, n) that share the shape `sh`."""
+        cam, focal = x[:, :6], self.f0 * np.exp(x[:, 6])
+        pose = x[:, self.pose0 : self.shape0]
+        shape = x[:, self.shape0 :]
+        b = sh.body
+        rot = self.layout.rotations(pose)
+        world = forward_kinematics(b.parents, posed_locals(b.rest_local, rot))
+        kp3 = self.lm.positions(b.points, b.skin, b.rest_world, world)
+        rows = self.kp_rows
+        err = fc.project(kp3[:, rows], cam, focal, self.principal) - self.kp[rows, :2]
+        err /= self.person_px / 100.0
+        factor = _soft_l1_factor(np.linalg.norm(err, axis=-1), self.o.robust_scale)
+        w = np.sqrt(self.kp[rows, 2]) * factor
+        parts = [(err * w[..., None]).reshape(len(x), -1)]
+        parts.append(self.o.pose_weight * pose / self.layout.sigma)
+        parts.append(self.o.shape_weight * (shape - 0.5) / fp.SHAPE_SIGMA)
+        parts.append(x[:, 6:7] / self.o.focal_sigma)
+        pen = fp.penetration(sh.caps, world) / sh.height * 100.0
+        parts.append(self.o.penetration_weight * pen)
+        if self.use_sil and self.sil is not None:
+            pts = skin_points(sh.sample_points, sh.sample_skin, b.rest_world, world)
+            xy = fc.project(pts, cam, focal, self.principal)
+            k = len(rows)
+            out = fs.outside_distance(self.sil, xy)
+            parts.append(self.o.silhouette_weight * np.sqrt(k / out.shape[-1]) * out)
+            if self.match is None:  # the chamfer distance itself
+                d = np.stack([fs.contour_distance(self.sil, q)[0] for q in xy])
+            else:  # fixed nearest points: the chamfer's derivative (envelope theorem)
+                d = fs.matched_distance(self.sil, xy, self.match)
+            d = d * _soft_l1_factor(d, self.o.contour_scale)
+            parts.append(self.o.contour_weight * np.sqrt(k / d.shape[-1]) * d)
+        return np.concatenate(parts, axis=1)
+
+    def contour_match(self, x: np.ndarray, sh: _Shaped) -> np.ndarray:
+        """Index of the projected sample vertex nearest to each contour point at `x`."""
+        b = sh.body
+        world = forward_kinematics(
+            b.parents,
+            posed_locals(b.rest_local, self.layout.rotations(x[self.pose0 : self.shape0])),
+        )
+        pts = skin_points(sh.sample_points, sh.sample_skin, b.rest_world, world)
+        xy = fc.project(pts, x[:6], self.f0 * np.exp(x[6]), self.principal)
+        return fs.nearest(self.sil, xy)
+
+    # ---------------------------------------------------------------- solving
+    def solve(self, x: np.ndarray, active: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+        """Minimise over the components `active` of x (others fixed); returns (x, result).
+
+        The Jacobian is a forward difference; every non-shape column is evaluated in one
+        batched call (poses and cameras batch through FK and skinning), shape columns one
+        by one on the linear shape model.
+        """
+        x = x.copy()
+        act = np.flatnonzero(active)
+        lo_a, hi_a = lo[act], hi[act]
+        is_shape = act >= self.shape0
+        steps = np.where(is_shape, 1e-3, 1e-5)
+
+        def full(z: np.ndarray) -> np.ndarray:
+            y = np.repeat(x[None], len(z), axis=0)
+            y[:, act] = z
+            return y
+
+        def fun(z):
+            y = full(z[None])
+            return self.residuals(y, self.shaped(y[0, self.shape0 :]))[0]
+
+        def jac(z):
+            h = np.where(z + steps <= hi_a, steps, -steps)
+            probes = np.repeat(z[None], len(z) + 1, axis=0)
+            probes[1:][np.diag_indices(len(z))] += h
+            y = full(probes)
+            sh = self.shaped(y[0, self.shape0 :])
+            if self.use_sil and self.sil is not None:
+                self.match = self.contour_match(y[0], sh)
+            plain = np.concatenate([[0], 1 + np.flatnonzero(~is_shape)])
+            f = np.empty((len(probes), 0))
+            rows = {}
+            r = self.residuals(y[plain], sh)
+            for i, row in zip(plain, r, strict=True):
+                rows[i] = row
+            for i in 1 + np.flatnonzero(is_shape):
+                rows[i] = self.residuals(y[i : i + 1], self.shaped(y[i, self.shape0 :]))[0]
+            f = np.stack([rows[i] for i in range(len(probes))])
+            self.match = None
+            return ((f[1:] - f[0]) / h[:, None]).T
+
+        z0 = np.clip(x[act], lo_a, hi_a)
+        res = least_squares(
+            fun,
+            z0,
+            jac=jac,
+            bounds=(lo_a, hi_a),
+            method="trf",
+            tr_solver="lsmr",
+            x_scale="jac",
+            max_nfev=self.o.max_evaluations,
+            ftol=1e-5,
+            xtol=1e-7,
+            gtol=1e-7,
+        )
+        x[act] = res.x
+        return x, res
+
+
+#: Limbs started by turning them in the image plane onto their keypoints (joint, from, to).
+_LIMB_STARTS = (
+    ("upperarm_l", "left_shoulder", "left_elbow"),
+    ("upperarm_r", "right_shoulder", "right_elbow"),
+    ("thigh_l", "left_hip", "left_knee"),
+    ("thigh_r", "right_hip", "right_knee"),
+)
+
+
+def _limb_start(prob: _Problem, x: np.ndarray, kp: np.ndarray, lo, hi) -> np.ndarray:
+    """Start each upper limb turned about the camera's view axis onto its 2D bone direction.
+
+    Local descent from the rest A-pose reaches raised arms or wide legs through
+    implausible twists; one in-image turn per limb (deterministic, cheap) puts it in the
+    right basin. The turn Q (world) is the local rotation ``Rw^T Q Rw`` of the joint with
+    rest frame Rw; components outside the group's axes are dropped, bounds are kept.
+    """
+    x = x.copy()
+    sh = prob.shaped(x[prob.shape0 :])
+    b = sh.body
+    cam, focal = x[:6], prob.f0 * np.exp(x[6])
+    rc = fc.rotation(cam)
+    view = rc.T @ np.array([0.0, 0.0, 1.0])  # towards the camera, world
+    world = forward_kinematics(
+        b.parents, posed_locals(b.rest_local, prob.layout.rotations(x[7 : prob.shape0]))
+    )
+    names = prob.t.names
+    for joint, a, c in _LIMB_STARTS:
+        ka, kc = kp[INDEX[a]], kp[INDEX[c]]
+        if ka[2] <= 0 or kc[2] <= 0:
+            continue
+        j = names.index(joint)
+        child = int(np.flatnonzero(b.parents == j)[0])
+        ends = fc.project(world[[j, child], :3, 3], cam, focal, prob.principal)
+        d0, d1 = ends[1] - ends[0], kc[:2] - ka[:2]
+        angle = np.arctan2(d1[1], d1[0]) - np.arctan2(d0[1], d0[0])  # image (y down)
+        angle = (angle + np.pi) % (2 * np.pi) - np.pi
+        if abs(angle) < np.radians(20):
+            continue
+        q = Rotation.from_rotvec(-angle * view).as_matrix()  # y down: image turns are mirrored
+        rw = world[j, :3, :3]
+        local = Rotation.from_matrix(rw.T @ q @ rw).as_rotvec()
+        g = next(k for k, grp in enumerate(fp.POSE_GROUPS) if grp.joints == (joint,))
+        s0, s1 = prob.layout.slots[g]
+        x[7 + s0 : 7 + s1] = local[list(prob.layout.axes[g])]
+    return np.clip(x, lo, hi)
+
+
+def _check_keypoints(kp: np.ndarray) -> None:
+    present = [i for i in range(len(KEYPOINT_NAMES)) if kp[i, 2] > 0 and i not in _DERIVED]
+    upper = [n for n in _UPPER if kp[INDEX[n], 2] > 0]
+    lower = [n for n in _LOWER if kp[INDEX[n], 2] > 0]
+    if len(present) < MIN_KEYPOINTS or not upper or not lower:
+        missing = [n for i, n in enumerate(KEYPOINT_NAMES) if kp[i, 2] <= 0]
+        raise OperatingRangeError(
+            f"only {len(present)} body keypoints found (the fit needs at least {MIN_KEYPOINTS}, "
+            "including a shoulder and a hip); missing: "
+            + ", ".join(missing)
+            + ". Photo Wake-Up needs a whole, visible person; add the keypoints with "
+            "--annotations"
+        )
+
+
+def fit_body(subject, template: Template | None = None, options: FitOptions | None = None):
+    """Fit the template to a `Subject` (image size, mask and keypoints are used): `BodyFit`.
+
+    Raises OperatingRangeError when too few keypoints are present to constrain the body.
+    """
+    started = time.perf_counter()
+    options = options or FitOptions()
+    template = template or load_template()
+    kp = np.asarray(subject.keypoints, dtype=np.float32)
+    _check_keypoints(kp)
+    h, w = subject.mask.shape if subject.mask is not None else subject.image.shape[:2]
+    prob = _Problem(template, kp, subject.mask, (w, h), options)
+
+    n = prob.size
+    lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    lo[6], hi[6] = (-1e-9, 1e-9) if options.focal_px else (-1.0, 1.0)
+    lo[prob.pose0 : prob.shape0], hi[prob.pose0 : prob.shape0] = prob.layout.low, prob.layout.high
+    sb = np.array([fp.SHAPE_BOUNDS[s] for s in fp.SHAPE_NAMES])
+    lo[prob.shape0 :], hi[prob.shape0 :] = sb[:, 0], sb[:, 1]
+
+    x = np.zeros(n)
+    x[prob.shape0 :] = 0.5
+    rb = prob.shaped(x[prob.shape0 :]).body
+    rest_kp = prob.lm.positions(rb.points, rb.skin, rb.rest_world, rb.rest_world)
+    x[:6] = fc.initial_camera(kp, rest_kp, prob.f0, prob.principal)
+
+    idx = np.arange(n)
+    cam = idx < 6
+    camf = idx < (6 if options.focal_px else 7)
+    pose = (idx >= prob.pose0) & (idx < prob.shape0)
+    shape = idx >= prob.shape0
+    stages: list[tuple[str, np.ndarray, bool]] = [
+        ("camera", cam, False),
+        ("pose", camf | pose, False),
+    ]
+    if options.fit_shape:
+        stages.append(("shape", camf | pose | shape, False))
+    if prob.sil is not None:
+        stages.append(("silhouette", camf | pose | (shape if options.fit_shape else False), True))
+    report: dict = {}
+    for name, active, sil in stages:
+        prob.use_sil = sil
+        prob.kp_rows = (
+            np.array([INDEX[k] for k in fc.TORSO if kp[INDEX[k], 2] > 0])
+            if name == "camera"
+            else prob.present
+        )
+        if name == "pose":
+            x = _limb_start(prob, x, kp, lo, hi)
+        uses_shape = bool(active[prob.shape0 :].any())
+        prob.model = _ShapeModel(template, x[prob.shape0 :]) if uses_shape else None
+        x, res = prob.solve(x, active, lo, hi)
+        report[name] = {"cost": float(res.cost), "evaluations": int(res.nfev)}
+
+    return _result(prob, x, kp, subject.mask, report, time.perf_counter() - started)
+
+
+def _result(prob: _Problem, x, kp, mask, stages: dict, seconds: float) -> BodyFit:
+    cam, focal = x[:6], prob.f0 * np.exp(x[6])
+    pose, shape = x[prob.pose0 : prob.shape0], x[prob.shape0 :]
+    params = fp.shape_params(shape)
+    body = prob.t.shape(params)
+    rotations = prob.layout.rotations(pose)
+    world0 = forward_kinematics(body.parents, posed_locals(body.rest_local, rotations))
+    points0 = skin_points(body.points, body.skin, body.rest_world, world0)
+    # rest the posed body on the floor; the camera moves with it, the image is unchanged
+    root = np.array([0.0, -float(points0[:, 1].min()), 0.0])
+    world = forward_kinematics(body.parents, posed_locals(body.rest_local, rotations, root))
+    points = points0 + root
+    camera = fc.photo_camera(cam, focal, prob.width, prob.height, offset=root)
+    fit = BodyFit(params, body, rotations, root, world, points, camera)
+    err = keypoint_errors(fit, kp)
+    present = np.isfinite(err)
+    residuals = {
+        "keypoint_px": {
+            KEYPOINT_NAMES[i]: round(float(err[i]), 3) for i in np.flatnonzero(present)
+        },
+        "mean_px": float(np.nanmean(err)),
+        "person_height_px": float(prob.person_px),
+        "mean_percent_height": float(np.nanmean(err) / prob.person_px * 100.0),
+        "max_percent_height": float(np.nanmax(err) / prob.person_px * 100.0),
+        "penetration_mm": float(fp.penetration(fp.capsules(body), world).max() * 1000.0),
+        "focal_px": float(focal),
+        "stages": stages,
+        "seconds": round(seconds, 3),
+    }
+    if mask is not None and mask.any():
+        residuals.update(silhouette_overlap(points, body.faces, camera, mask))
+    return BodyFit(params, body, rotations, root, world, points, camera, residuals)
+
+
+def silhouette_overlap(points, faces, camera: PhotoCamera, mask: np.ndarray) -> dict:
+    """IoU of the template silhouette with `mask`, and the share of template pixels outside it.
+
+    Rendered at the silhouette stage's working resolution (about 320 px of person).
+    """
+    import cv2
+
+    from exporter.maps.raster import rasterize
+
+    ys = np.flatnonzero(mask.any(1))
+    scale = min(1.0, fs.WORK_HEIGHT / max(float(ys[-1] - ys[0] + 1), 1.0))
+    h, w = mask.shape
+    sw, sh = max(1, round(w * scale)), max(1, round(h * scale))
+    small = camera.cropped(0.0, 0.0, sw / w, sw, sh)
+    tmask = rasterize(points, faces, small).mask
+    m = cv2.resize(mask.astype(np.uint8) * 255, (sw, sh), interpolation=cv2.INTER_AREA) >= 128
+    inter = float((tmask & m).sum())
+    union = float((tmask | m).sum())
+    return {
+        "silhouette_iou": inter / union if union else 0.0,
+        "template_outside_mask": float((tmask & ~m).sum() / max(tmask.sum(), 1)),
+    }

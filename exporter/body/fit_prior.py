@@ -1,0 +1,221 @@
+"""Pose and shape parametrisation of the fit, with its priors, joint limits and limb capsules.
+
+A pose is a vector of rotation-vector components in joint rest frames (the `posed_locals`
+convention). Groups share one rotation among several joints (the three spine joints bend
+together, neck and head turn together) so the few 2D keypoints do not have to pin down each
+vertebra. Joint limits are box bounds on the components (the optimizer keeps them); the
+pose prior pulls every group towards the natural rest pose (the template's relaxed A-pose)
+with a per-group stiffness. Elbows and knees are hinges about their bone's local X
+(positive = flexion on this rig) with a small sideways play about Z; their twist about the
+bone (Y) does not move any keypoint and stays at rest. Hands, fingers and toes stay at rest.
+
+Interpenetration: limbs and the torso are capsules along their bones with radii measured on
+the shaped body; a penalty grows with the depth by which a limb capsule enters another.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from exporter.body.macros import ShapeParams
+
+
+@dataclass(frozen=True)
+class PoseGroup:
+    """Joints sharing one rotation (split evenly), its rest-frame axes, bounds and stiffness."""
+
+    joints: tuple[str, ...]
+    axes: tuple[int, ...]  # rotation-vector components used (0 = X, 1 = Y along bone, 2 = Z)
+    low: tuple[float, ...]  # radians, per axis
+    high: tuple[float, ...]
+    sigma: float  # prior standard deviation (radians) around the rest pose
+
+
+def _sym(joint: str, axes, low, high, sigma) -> tuple[PoseGroup, PoseGroup]:
+    return tuple(PoseGroup((f"{joint}_{s}",), axes, low, high, sigma) for s in ("l", "r"))
+
+
+POSE_GROUPS: tuple[PoseGroup, ...] = (
+    PoseGroup(("pelvis",), (0, 1, 2), (-0.8, -0.8, -0.6), (0.8, 0.8, 0.6), 0.25),
+    PoseGroup(("spine_01", "spine_02", "spine_03"), (0, 1, 2), (-0.9,) * 3, (0.9,) * 3, 0.3),
+    PoseGroup(("neck_01", "head"), (0, 1, 2), (-0.9, -1.2, -0.7), (0.9, 1.2, 0.7), 0.35),
+    *_sym("clavicle", (0, 2), (-0.35, -0.35), (0.35, 0.35), 0.12),
+    *_sym("upperarm", (0, 1, 2), (-2.8, -1.6, -2.8), (2.8, 1.6, 2.8), 0.9),
+    *_sym("lowerarm", (0, 2), (-0.8, -0.3), (2.4, 0.3), 0.8),
+    *_sym("thigh", (0, 1, 2), (-2.0, -0.9, -1.2), (2.0, 0.9, 1.2), 0.5),
+    *_sym("calf", (0, 2), (-0.1, -0.15), (2.5, 0.15), 0.6),
+    *_sym("foot", (0, 1, 2), (-0.8, -0.5, -0.5), (0.8, 0.5, 0.5), 0.35),
+)
+
+#: Shape sliders the fit moves and their bounds: a plausible adult range (height 0.2 … 0.8
+#: is about 1.45 … 1.95 m at default elsewhere, age 0.375 … 0.75 is about 19 … 57 years;
+#: the data's full ranges go from babies to giants, far beyond what a photo can resolve).
+SHAPE_BOUNDS: dict[str, tuple[float, float]] = {
+    "gender": (0.0, 1.0),
+    "age": (0.375, 0.75),
+    "muscle": (0.3, 0.7),
+    "weight": (0.15, 0.85),
+    "height": (0.2, 0.8),
+    "proportions": (0.0, 1.0),
+}
+SHAPE_NAMES: tuple[str, ...] = tuple(SHAPE_BOUNDS)
+#: Prior standard deviation of each slider around the average adult (0.5).
+SHAPE_SIGMA = 0.25
+
+
+@dataclass(frozen=True)
+class PoseLayout:
+    """Where each group's components sit in the pose vector, for a rig with joint `names`."""
+
+    names: tuple[str, ...]
+    slots: tuple[tuple[int, int], ...]  # (start, stop) of each group in the pose vector
+    joints: tuple[np.ndarray, ...]  # joint indices of each group
+    axes: tuple[tuple[int, ...], ...]
+    low: np.ndarray
+    high: np.ndarray
+    sigma: np.ndarray  # per component
+
+    @property
+    def size(self) -> int:
+        return len(self.low)
+
+    def rotations(self, pose: np.ndarray) -> np.ndarray:
+        """(…, J, 3, 3) joint rotations of pose vectors `pose` (…, P) (rest = identity)."""
+        pose = np.asarray(pose, dtype=np.float64)
+        rotvecs = np.zeros((*pose.shape[:-1], len(self.names), 3))
+        for (a, b), joints, axes in zip(self.slots, self.joints, self.axes, strict=True):
+            v = np.zeros((*pose.shape[:-1], 3))
+            v[..., list(axes)] = pose[..., a:b]
+            rotvecs[..., joints, :] = v[..., None, :] / len(joints)
+        flat = Rotation.from_rotvec(rotvecs.reshape(-1, 3)).as_matrix()
+        return flat.reshape(*rotvecs.shape, 3)
+
+
+def pose_layout(names: tuple[str, ...]) -> PoseLayout:
+    """The pose vector layout of `POSE_GROUPS` on a rig with joint `names`."""
+    slots, joints, axes, low, high, sigma = [], [], [], [], [], []
+    start = 0
+    for g in POSE_GROUPS:
+        n = len(g.axes)
+        slots.append((start, start + n))
+        joints.append(np.array([names.index(j) for j in g.joints]))
+        axes.append(g.axes)
+        low += g.low
+        high += g.high
+        sigma += [g.sigma] * n
+        start += n
+    return PoseLayout(
+        names, tuple(slots), tuple(joints), tuple(axes), np.array(low), np.array(high),
+        np.array(sigma),
+    )  # fmt: skip
+
+
+def shape_vector(params: ShapeParams) -> np.ndarray:
+    return np.array([getattr(params, n) for n in SHAPE_NAMES])
+
+
+def shape_params(vector: np.ndarray) -> ShapeParams:
+    return ShapeParams(**{n: float(np.clip(v, 0.0, 1.0)) for n, v in zip(SHAPE_NAMES, vector)})
+
+
+# ---------------------------------------------------------------------------- capsules
+
+#: Limb capsules (bone head joint → tail joint) and the part of the segment that may not
+#: enter the other capsule (fractions along the bone: the shoulder and hip ends touch the
+#: torso and each other by construction).
+LIMBS: dict[str, tuple[str, str, float, float]] = {
+    "upperarm_l": ("upperarm_l", "lowerarm_l", 0.45, 1.0),
+    "upperarm_r": ("upperarm_r", "lowerarm_r", 0.45, 1.0),
+    "lowerarm_l": ("lowerarm_l", "hand_l", 0.0, 1.0),
+    "lowerarm_r": ("lowerarm_r", "hand_r", 0.0, 1.0),
+    "thigh_l": ("thigh_l", "calf_l", 0.35, 1.0),
+    "thigh_r": ("thigh_r", "calf_r", 0.35, 1.0),
+    "calf_l": ("calf_l", "foot_l", 0.0, 1.0),
+    "calf_r": ("calf_r", "foot_r", 0.0, 1.0),
+}
+TORSO_CAPSULE = ("pelvis", "neck_01")
+#: (limb, other) pairs that may not interpenetrate; "torso" is the spine capsule.
+PAIRS: tuple[tuple[str, str], ...] = (
+    ("upperarm_l", "torso"),
+    ("upperarm_r", "torso"),
+    ("lowerarm_l", "torso"),
+    ("lowerarm_r", "torso"),
+    ("lowerarm_l", "lowerarm_r"),
+    ("lowerarm_l", "upperarm_r"),
+    ("lowerarm_r", "upperarm_l"),
+    ("thigh_l", "thigh_r"),
+    ("calf_l", "calf_r"),
+    ("calf_l", "thigh_r"),
+    ("calf_r", "thigh_l"),
+)
+SAMPLES = np.linspace(0.0, 1.0, 6)
+
+
+@dataclass(frozen=True)
+class Capsules:
+    """Capsule endpoints (joint indices) and radii (m) of the limbs and the torso."""
+
+    names: tuple[str, ...]  # limb names, then "torso"
+    head: np.ndarray  # (C,) joint index of each capsule's start
+    tail: np.ndarray  # (C,) joint index of its end
+    radius: np.ndarray  # (C,) metres
+    span: np.ndarray  # (C, 2) fraction range of the segment that is tested
+
+
+def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances (..., ) from points p (..., 3) to segments a-b (..., 3)."""
+    ab = b - a
+    t = np.clip(((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+
+
+def capsules(body) -> Capsules:
+    """Capsules of a shaped rest `Body`: radius = a low percentile of the vertex distances of
+    the bone's own vertices to its segment (so the capsule stays inside the flesh), shrunk so
+    no pair already overlaps in the rest pose."""
+    names = (*LIMBS, "torso")
+    ends = [(LIMBS[n][0], LIMBS[n][1]) for n in LIMBS] + [TORSO_CAPSULE]
+    head = np.array([body.names.index(a) for a, _ in ends])
+    tail = np.array([body.names.index(b) for _, b in ends])
+    span = np.array([LIMBS[n][2:] for n in LIMBS] + [(0.0, 1.0)])
+    dominant = body.skin.indices[:, 0]
+    radius = np.empty(len(names))
+    spine = [body.names.index(n) for n in ("pelvis", "spine_01", "spine_02", "spine_03")]
+    for c, n in enumerate(names):
+        own = np.isin(dominant, spine) if n == "torso" else dominant == head[c]
+        d = _point_segment(body.points[own], body.heads[head[c]], body.heads[tail[c]])
+        radius[c] = np.percentile(d, 25 if n == "torso" else 30)
+    rest = np.asarray(body.rest_world)
+    depth = penetration(Capsules(names, head, tail, radius, span), rest, per_pair=True)
+    for (i, j), pen in zip(_pair_index(names), depth, strict=True):
+        if pen > 0:  # shrink both radii so the rest pose is free of contact
+            scale = (radius[i] + radius[j] - pen) / (radius[i] + radius[j]) * 0.97
+            radius[i] *= scale
+            radius[j] *= scale
+    return Capsules(names, head, tail, radius, span)
+
+
+def _pair_index(names: tuple[str, ...]) -> list[tuple[int, int]]:
+    return [(names.index(a), names.index(b)) for a, b in PAIRS]
+
+
+def penetration(caps: Capsules, world: np.ndarray, per_pair: bool = False) -> np.ndarray:
+    """Penetration depth (m) of sample points along each limb into the other capsule.
+
+    `world` (…, J, 4, 4); returns (…, pairs × samples) depths (0 when apart), or with
+    `per_pair` the (…, pairs) maximum.
+    """
+    pos = world[..., :3, 3]
+    a, b = pos[..., caps.head, :], pos[..., caps.tail, :]
+    pairs = np.array(_pair_index(caps.names))
+    i, j = pairs[:, 0], pairs[:, 1]
+    lo, hi = caps.span[i, 0], caps.span[i, 1]
+    t = lo[:, None] + (hi - lo)[:, None] * SAMPLES[None]  # (P, S)
+    ai, bi = a[..., i, None, :], b[..., i, None, :]
+    pts = ai + t[..., None] * (bi - ai)  # (…, P, S, 3)
+    d = _point_segment(pts, a[..., j, None, :], b[..., j, None, :])
+    pen = np.maximum(0.0, (caps.radius[i] + caps.radius[j])[:, None] - d)
+    return pen.max(-1) if per_pair else pen.reshape(*pen.shape[:-2], -1)
