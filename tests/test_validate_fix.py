@@ -14,8 +14,8 @@ FIX = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "validate" / 
 
 
 def _copy(rule: str, tmp: Path) -> Path:
-    src = FIX / rule
-    dst = tmp / rule
+    src = FIX / rule.replace(":", "__")
+    dst = tmp / rule.replace(":", "__")
     shutil.copytree(src, dst)
     return next(p for p in dst.iterdir() if p.is_file() and p.suffix.startswith(".usd"))
 
@@ -34,6 +34,7 @@ def _digest(p: Path) -> str:
         ("geom.extent", ["core"]),
         ("geom.subdivision_none", ["unity"]),
         ("stage.kind_component", ["core"]),
+        ("usdShadeValidators:MaterialBindingApiAppliedValidator", ["core"]),  # Pixar's own fixer
         ("usdz.zip.stored", ["arkit"]),
         ("usdz.zip.alignment", ["arkit"]),
     ],

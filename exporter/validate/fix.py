@@ -1,8 +1,9 @@
 """`--fix`: write a corrected copy of an asset with the fixers of the rules that fired.
 
-Never edits the input unless `in_place` is asked for. USD layers: the stage is opened the
-same safe way as for checking, fixers edit the root layer, and the layer is exported beside
-the original (so its relative asset paths still resolve) as ``name.fixed.ext``. usdz: the
+Never edits the input unless `in_place` is asked for. USD layers: the root layer is copied
+beside the original (so its relative asset paths still resolve), opened the same safe way as
+for checking, fixed, saved and renamed to ``name.fixed.ext`` (or onto the input with
+`in_place`; with `fix_dir` only the root layer is written there). usdz: the
 package is unpacked to a temporary folder, its root layer fixed, and re-packed stored and
 64-byte aligned (which also fixes usdz.zip.stored / usdz.zip.alignment).
 """
@@ -10,6 +11,7 @@ package is unpacked to a temporary folder, its root layer fixed, and re-packed s
 from __future__ import annotations
 
 import dataclasses
+import os
 import posixpath
 import shutil
 import tempfile
@@ -50,13 +52,24 @@ def fix_asset(report: AssetReport, checks, in_place: bool = False, fix_dir=None)
         with atomic_path(dst, overwrite=True) as tmp:
             _fix_usdz(src, tmp, stage_fixers)
         return dataclasses.replace(report, fixed=str(dst))
-    ctx = AssetContext(src)
-    ctx.open_stage()
-    if ctx.stage is None or not stage_fixers:
+    if not stage_fixers:
         return report
-    _apply(ctx.stage, stage_fixers)
-    with atomic_path(dst, overwrite=True) as tmp:
-        ctx.stage.GetRootLayer().Export(str(tmp))
+    # fix a copy placed beside the input (so its relative paths still resolve): some of
+    # Pixar's fixers save the layer they edit, and the input must never change
+    work = src.parent / f".{dst.stem}.fixing{dst.suffix}"
+    shutil.copyfile(src, work)
+    try:
+        ctx = AssetContext(work)
+        ctx.open_stage()
+        if ctx.stage is None:
+            return report
+        _apply(ctx.stage, stage_fixers)
+        ctx.stage.GetRootLayer().Save()
+        del ctx
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(work, dst)
+    finally:
+        work.unlink(missing_ok=True)
     return dataclasses.replace(report, fixed=str(dst))
 
 

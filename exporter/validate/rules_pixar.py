@@ -37,6 +37,26 @@ class PixarRule(Rule):
             return
         yield from pixar_errors(ctx).get(self.validator_name, [])
 
+    @property
+    def fixable(self) -> bool:
+        """Pixar's own fixers (e.g. MaterialBindingApiAppliedValidator applies the API)."""
+        from pxr import UsdValidation
+
+        v = UsdValidation.ValidationRegistry().GetOrLoadValidatorByName(self.validator_name)
+        return bool(v and v.GetFixers())
+
+    def fix(self, stage, params) -> int:
+        from pxr import Usd, UsdValidation
+
+        reg = UsdValidation.ValidationRegistry()
+        ctx = UsdValidation.ValidationContext(reg.GetOrLoadValidatorsByName([self.validator_name]))
+        target, n = stage.GetEditTarget(), 0
+        for err in ctx.Validate(stage):
+            for fixer in err.GetValidator().GetFixers() if err.GetValidator() else []:
+                if fixer.CanApplyFix(err, target, Usd.TimeCode.Default()):
+                    n += int(bool(fixer.ApplyFix(err, target, Usd.TimeCode.Default())))
+        return n
+
 
 def _severity(err) -> Severity:
     from pxr import UsdValidation
