@@ -10,7 +10,7 @@ knees. So stance feet do not slide, on any body shape.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -73,10 +73,11 @@ class Gait:
     elbow: float
     pelvis_yaw: float
     pelvis_roll: float
+    lift_shape: float  # exponent of the swing height curve (< 1: the foot lifts quickly)
 
 
-WALK = Gait(1.1, 1.25, 0.40, 0.62, 0.09, 30.0, 0.02, 4.0, 25.0, 12.0, 18.0, 20.0, 5.0, 3.0)
-RUN = Gait(0.7, 3.2, 0.20, 0.36, 0.22, 45.0, 0.035, 12.0, 40.0, 35.0, 38.0, 88.0, 8.0, 4.0)
+WALK = Gait(1.1, 1.25, 0.40, 0.62, 0.10, 30.0, 0.02, 4.0, 25.0, 12.0, 18.0, 20.0, 5.0, 3.0, 0.8)
+RUN = Gait(0.7, 3.2, 0.20, 0.36, 0.25, 45.0, 0.035, 12.0, 40.0, 35.0, 38.0, 88.0, 8.0, 4.0, 0.7)
 
 
 def _rx(a):
@@ -212,8 +213,24 @@ def _leg_geometry(skeleton: Skeleton):
     return idx, lt, reach, ankle_level, half_width
 
 
+REFERENCE_LEG = 0.80  # metres, thigh + shin of the default template the gaits are tuned on
+
+
+def _scaled(g: Gait, skeleton: Skeleton) -> Gait:
+    """Froude-similar gait for this body: lengths scale with the leg, times with its root."""
+    r = bake.leg_length(skeleton) / REFERENCE_LEG
+    return replace(
+        g,
+        cycle=g.cycle * np.sqrt(r),
+        speed=g.speed * np.sqrt(r),
+        clearance=max(g.clearance * r, 0.08),  # clear the floor on any body
+        bob=g.bob * r,
+    )
+
+
 def _gait(name: str, g: Gait, skeleton: Skeleton, fps: float) -> tuple[Clip, np.ndarray]:
     canon = _Canon(skeleton)
+    g = _scaled(g, skeleton)
     t, cycle = _frames(g.cycle, fps)
     speed = g.speed * cycle / g.cycle  # keep the stride when the cycle is rounded to frames
     tc = len(t)
@@ -290,7 +307,7 @@ def _place_gait(name, g, t, cycle, speed, ph, pitch, world_rot, skeleton, fps):
         )
         nxt = anchor + np.array([0.0, 0.0, stride])
         arc = to_ankle + (nxt - to_ankle) * _smooth(sw)[:, None]
-        arc[:, 1] += g.clearance * np.sin(np.pi * sw) ** 1.5
+        arc[:, 1] += g.clearance * np.sin(np.pi * sw) ** g.lift_shape
         goal[swing] = arc[swing]
         goals[s] = goal
     # Pelvis: forward at constant speed, bobbing twice per cycle, as high as the legs allow.
@@ -508,10 +525,6 @@ def builtin_clip(name: str, skeleton: Skeleton, fps: float = 30, options=None) -
         clip, _ = _jump(skeleton, fps)
     else:
         clip, _ = _idle(skeleton, fps)
-    if name in ("walk", "run"):
-        from exporter.motion.clips import cyclic_foot_lock
-
-        clip = cyclic_foot_lock(clip, skeleton)  # also pins the toe roll and touch-down
     root = "in-place" if options is None else options.root
     fixed = () if options is None else tuple(options.fix_joints)
     clip = bake.fix_joints(clip, skeleton, bake.resolve_fixed(skeleton.names, fixed))
