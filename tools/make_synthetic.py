@@ -153,7 +153,7 @@ def posed(params: ShapeParams, pose: str | dict):
 
 def synthetic(
     pose: str | dict = "rest",
-    params: ShapeParams = ShapeParams(),
+    params: ShapeParams | None = None,
     size: tuple[int, int] = (512, 768),
     *,
     camera: PhotoCamera | None = None,
@@ -161,6 +161,7 @@ def synthetic(
     **camera_options,
 ) -> Synthetic:
     """Render the posed, shaped template through `camera` (default: `camera_for`)."""
+    params = params or ShapeParams()
     body, rot, world, points = posed(params, pose)
     cam = camera or camera_for(points, size[0], size[1], **camera_options)
     kp3 = template_landmarks().positions(body.points, body.skin, body.rest_world, world)

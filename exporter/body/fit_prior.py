@@ -118,7 +118,9 @@ def shape_vector(params: ShapeParams) -> np.ndarray:
 
 
 def shape_params(vector: np.ndarray) -> ShapeParams:
-    return ShapeParams(**{n: float(np.clip(v, 0.0, 1.0)) for n, v in zip(SHAPE_NAMES, vector)})
+    return ShapeParams(
+        **{n: float(np.clip(v, 0.0, 1.0)) for n, v in zip(SHAPE_NAMES, vector, strict=True)}
+    )
 
 
 # ---------------------------------------------------------------------------- capsules
