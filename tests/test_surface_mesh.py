@@ -19,6 +19,10 @@ from exporter.surface.synthetic import (
     render_ellipsoids,
 )
 
+#: Exact analytic maps: no smoothing of the rim depth or normals (those defaults are for the
+#: warp's pixel-scale noise; on exact maps they trade ~4 mm of bias for smoothness).
+EXACT = {"rim_depth_iterations": 0, "normal_sigma": 0.0}
+
 
 def vertex_manifold(faces: np.ndarray) -> bool:
     """True when the faces around every vertex form one fan (no bow-tie vertices)."""
@@ -87,7 +91,7 @@ def silhouette_iou(points, faces, camera, mask) -> float:
 def test_sphere_stitched_mesh_is_closed_manifold():
     cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 200, 200, 400.0)
     front, back, _, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
-    m = build_surface(front, back, cam, triangles=4000)
+    m = build_surface(front, back, cam, triangles=4000, **EXACT)
     tm = check_closed(m.points, m.faces)
     assert tm.euler_number == 2
     assert len(m.faces) <= 4000
@@ -180,7 +184,7 @@ def test_mirrored_back_camera_asymmetric_scene():
     cam = look_camera((0.0, 0.9, 4.2), (0.0, 0.9, 0.0), 280, 520, 1150.0)
     back_cam = look_camera((0.0, 0.9, -4.2), (0.0, 0.9, 0.0), 280, 520, 1150.0)
     front, back, fv, bv = _sides(ells, cam, back_cam=back_cam)
-    m = build_surface(front, back, cam, triangles=8000)
+    m = build_surface(front, back, cam, triangles=8000, **EXACT)
     check_closed(m.points, m.faces)
     err = np.abs(m.back_depth - bv.depth)[m.domain[:, ::-1]]
     assert np.nanmedian(err) < 0.001

@@ -4,7 +4,8 @@ Steps (paper Sec. 4.1): per side, integrate the warped normals to depth with the
 template depth fixed on the silhouette rim (`integrate.py`); back-project both depth maps,
 two triangles per 2x2 pixel block, glued along the rim (`grid.py`); Taubin-smooth the
 stair-cased rim (`smooth.py`); decimate to the triangle budget (`decimate.py`); carry skin
-weights, part labels and sides to the final vertices (`skin.py`).
+weights, part labels and sides to the final vertices (`skin.py`). Work at the working
+resolution (`working.py`): mesh density follows the person's size in pixels, not the photo's.
 
 Frames: the *front frame* is the front view's working image. The back view is either
 rendered through the same camera (farthest surface, `mirrored=False`) or through a camera
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
@@ -25,9 +27,9 @@ from exporter.character import PhotoCamera, Skin
 from exporter.errors import OperatingRangeError
 from exporter.surface.decimate import decimate
 from exporter.surface.grid import GridDomain, meshable_cells, stitch_grid
-from exporter.surface.integrate import integrate_depth
+from exporter.surface.integrate import DepthSolver, edge_log_depth_steps
 from exporter.surface.skin import SkinLookup, merged_skin
-from exporter.surface.smooth import smooth_rim
+from exporter.surface.smooth import boundary_edges, smooth_pixels, taubin
 
 #: Holes in the silhouette smaller than this (working pixels) are filled as mask noise.
 MIN_HOLE_PX = 16
@@ -95,23 +97,88 @@ def _nearest_fill(values: np.ndarray, valid: np.ndarray, where: np.ndarray) -> n
 
 
 def _side_depth(
-    side: SideInput, camera: PhotoCamera, dom: GridDomain, integrate: bool
+    side: SideInput,
+    camera: PhotoCamera,
+    dom: GridDomain,
+    solver: DepthSolver | None,
+    rim_depth: np.ndarray,
+    normal_sigma: float = 0.0,
 ) -> np.ndarray:
-    """Camera depth of one side over the domain, in that side's own image."""
+    """Camera depth of one side over the domain, in that side's own image.
+
+    `rim_depth` (H, W) holds the Dirichlet depth on the rim pixels (this side's image);
+    `solver` is the domain's factorised system (front frame), None for the template-depth
+    baseline. A mirrored side's edge steps are flipped into the front frame and back.
+    """
     pixels = _to_front(dom.pixels, side.mirrored)
     rim = _to_front(dom.rim, side.mirrored)
-    n = np.asarray(side.normals, np.float64)
+    if solver is None:
+        zt = np.asarray(side.template_depth, np.float64)
+        zgood = np.isfinite(zt) & (zt > 0)
+        z = np.where(pixels, _nearest_fill(zt, zgood, pixels), np.nan)
+        z[rim] = rim_depth[rim]
+        return z
+    n = _unit_normals(side.normals, pixels, normal_sigma)
+    qx, qy = edge_log_depth_steps(n, camera.focal_px, camera.principal, pixels)
+    if side.mirrored:  # x runs the other way in the front frame
+        qx, qy = -qx[:, ::-1], qy[:, ::-1]
+    z = solver.solve(qx, qy, _to_front(rim_depth, side.mirrored))
+    return _to_front(z, side.mirrored)
+
+
+def _unit_normals(normals: np.ndarray, where: np.ndarray, sigma: float = 0.0) -> np.ndarray:
+    """Unit normals over `where`: missing ones from the nearest valid, then smoothed.
+
+    `sigma` > 0 (pixels) applies a Gaussian normalised convolution inside `where` only
+    (no bleeding across the silhouette): the warped maps carry pixel-scale steps where
+    several pixels land on one template pixel or in filled holes, which integrate into
+    row-by-row ridges beside the silhouette.
+    """
+    n = np.asarray(normals, np.float64)
     length = np.linalg.norm(n, axis=-1)
     good = np.isfinite(length) & (length > 0.5)
-    n = _nearest_fill(
-        np.where(good[..., None], n / np.where(good, length, 1)[..., None], 0), good, pixels
-    )
+    n = np.where(good[..., None], n / np.where(good, length, 1.0)[..., None], 0.0)
+    n = _nearest_fill(n, good, where)
+    if sigma > 0:
+        wgt = where.astype(np.float64)
+        num = cv2.GaussianBlur(n * wgt[..., None], (0, 0), sigma)
+        den = cv2.GaussianBlur(wgt, (0, 0), sigma)
+        sm = num / np.maximum(den, 1e-12)[..., None]
+        sm /= np.maximum(np.linalg.norm(sm, axis=-1, keepdims=True), 1e-12)
+        n = np.where(where[..., None], sm, n)
+    return n
+
+
+def _template_depth_at(side: SideInput, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The side's warped template depth at pixels (its own image), nearest valid if missing."""
     zt = np.asarray(side.template_depth, np.float64)
     zgood = np.isfinite(zt) & (zt > 0)
-    if not integrate:
-        return np.where(pixels, _nearest_fill(zt, zgood, pixels), np.nan)
-    zb = _nearest_fill(zt, zgood, rim)
-    return integrate_depth(pixels, rim, n, zb, camera.focal_px, camera.principal)
+    want = np.zeros(zt.shape, bool)
+    want[rows, cols] = True
+    return _nearest_fill(zt, zgood, want)[rows, cols]
+
+
+def _rim_depth(
+    side: SideInput,
+    camera: PhotoCamera,
+    rim_rows: np.ndarray,
+    rim_cols: np.ndarray,
+    rim_edges: np.ndarray,
+    iterations: int,
+) -> np.ndarray:
+    """Z_dS of one side on its rim pixels (its own image), log-smoothed along the rim loops.
+
+    The warped depth on a stair-cased rim jumps from row to row (pixel centres sit at
+    varying distances inside the contour, where the body is steep); unsmoothed, those jumps
+    become ridges beside the rim. Each side keeps its own rim depth (front and back are a
+    few centimetres apart half a pixel inside a round silhouette); fusing them before
+    integrating would offset the whole of both sides.
+    """
+    d = _template_depth_at(side, rim_rows, rim_cols)
+    logd = taubin(np.log(d)[:, None], rim_edges, np.ones(len(d), bool), iterations, 0.5, 0.0)
+    out = np.full(side.mask.shape, np.nan)
+    out[rim_rows, rim_cols] = np.exp(logd[:, 0])
+    return out
 
 
 def build_surface(
@@ -122,12 +189,19 @@ def build_surface(
     max_influences: int = 4,
     integrate: bool = True,
     rim_iterations: int = 10,
-    band_rings: int = 3,
+    band_rings: int = 4,
+    rim_depth_iterations: int = 5,
+    normal_sigma: float = 1.0,
 ) -> SkinnedMesh:
     """The closed skinned mesh from the warped front and back maps (see module docstring).
 
     `camera` is the front working camera. `integrate=False` uses the warped template depth
-    directly (the paper's flatter baseline, for comparison only).
+    directly (the paper's flatter baseline, for comparison only). `triangles`: face budget
+    after decimation. `rim_iterations` / `band_rings`: image-plane smoothing of the
+    stair-cased silhouette. `rim_depth_iterations` (log-depth smoothing of Z_dS along the
+    rim) and `normal_sigma` (pixels, Gaussian on N inside the silhouette) suppress the
+    pixel-scale noise of warped maps, which otherwise integrates into ridges beside the
+    silhouette; on exact (unwarped) maps they cost ~4 mm of bias at 512 px, so pass 0 there.
     """
     if triangles < 100:
         raise ValueError("triangles must be at least 100")
@@ -142,25 +216,39 @@ def build_surface(
         small = np.bincount(lab.ravel())[1:] < MIN_HOLE_PX
         mask = mask | np.isin(lab, np.flatnonzero(small) + 1)
     dom = meshable_cells(mask)
-
-    z_front = _side_depth(front, cam_f, dom, integrate)
-    z_back = _side_depth(back, cam_b, dom, integrate)
-
     g = stitch_grid(dom)
-    w = mask.shape[1]
-    rows, cols = g.rows, g.cols
-    xy_front = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
-    xy_back = xy_front.copy()
-    bcols = (w - 1 - cols) if back.mirrored else cols
-    xy_back[:, 0] = bcols + 0.5
-    zf_front_frame = z_front[rows, cols]
-    zb = z_back[rows, bcols]
-    pf = cam_f.unproject(xy_front, zf_front_frame)
-    pb = cam_b.unproject(xy_back, zb)
+    n = int(dom.pixels.sum())  # ids below n: the front grid, rim included
+    grid_front = g.faces[: 2 * int(dom.cells.sum())]
     side = g.vertex_side
-    points = np.where((side == 1)[:, None], pb, pf)
     rim_v = side == 2
-    points[rim_v] = 0.5 * (pf[rim_v] + pb[rim_v])
+    rows, cols = g.rows, g.cols
+    w = mask.shape[1]
+    bcols = (w - 1 - cols) if back.mirrored else cols
+
+    # Each side's Z_dS on the rim pixels (optionally smoothed along the rim), integrate.
+    rim_ids = np.flatnonzero(rim_v)
+    rim_index = np.full(len(side), -1, np.int64)
+    rim_index[rim_ids] = np.arange(len(rim_ids))
+    rim_edges = rim_index[boundary_edges(grid_front)]
+    rr, rc, rbc = rows[rim_ids], cols[rim_ids], bcols[rim_ids]
+    rim_f = _rim_depth(front, cam_f, rr, rc, rim_edges, rim_depth_iterations)
+    rim_b = _rim_depth(back, cam_b, rr, rbc, rim_edges, rim_depth_iterations)
+    solver = DepthSolver(dom.pixels, dom.rim) if integrate else None
+    z_front = _side_depth(front, cam_f, dom, solver, rim_f, normal_sigma)
+    z_back = _side_depth(back, cam_b, dom, solver, rim_b, normal_sigma)
+
+    # Smooth the stair-cased silhouette in the image plane (front grid), then lift.
+    xy = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
+    xy[:n] = smooth_pixels(xy[:n], grid_front, rim_v[:n], rim_iterations, band_rings)
+    xy[n:] = xy[g.front_id[rows[n:], cols[n:]]]
+    xy_b = xy.copy()
+    if back.mirrored:
+        xy_b[:, 0] = w - xy[:, 0]
+    pf = cam_f.unproject(xy, z_front[rows, cols])
+    pb = cam_b.unproject(xy_b, z_back[rows, bcols])
+    points = np.where((side == 1)[:, None], pb, pf)
+    # The shared rim vertex: halfway between the two sides (on the silhouette's contour).
+    points[rim_ids] = 0.5 * (pf[rim_ids] + pb[rim_ids])
     # Where the integrated front passes behind the back, meet in the middle.
     fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
     inner = fid != bid
@@ -171,9 +259,6 @@ def build_surface(
         points[fi[cross]] = mid
         points[bi[cross]] = mid
 
-    front_faces = g.faces[g.face_side == 0]
-    points = smooth_rim(points, g.faces, front_faces, rim_v, rim_iterations, band_rings)
-
     faces = g.faces
     # Orientation: outward normals give positive volume.
     if _signed_volume(points, faces) < 0:
@@ -181,8 +266,11 @@ def build_surface(
 
     # Per dense-vertex attributes.
     is_back = side == 1
-    si_f, sw_f = front.skin(xy_front[~is_back])
-    si_b, sw_b = back.skin(xy_back[is_back])
+    # Lookups at the pixel centres the depths came from (not the smoothed positions).
+    centre_f = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
+    centre_b = np.stack([bcols + 0.5, rows + 0.5], 1).astype(np.float64)
+    si_f, sw_f = front.skin(centre_f[~is_back])
+    si_b, sw_b = back.skin(centre_b[is_back])
     kin = max(si_f.shape[1], si_b.shape[1])
     s_idx = np.zeros((len(points), kin), np.int64)
     s_w = np.zeros((len(points), kin), np.float64)

@@ -19,8 +19,10 @@ import numpy as np
 
 from exporter.surface.smooth import unique_counts
 
-#: Decimation aggressiveness tried in order (fast-simplification's `agg`).
-AGGRESSIVENESS = (5.0, 3.0, 1.0)
+#: Decimation aggressiveness tried in order (fast-simplification's `agg`): 3 leaves ~10x
+#: fewer sliver triangles than the default 7 at the same speed; lower values may miss the
+#: budget, higher ones are the fallbacks.
+AGGRESSIVENESS = (3.0, 2.0, 5.0, 7.0)
 
 
 def collapse_map(n_vertices: int, collapses: np.ndarray) -> np.ndarray:
@@ -76,6 +78,7 @@ def decimate(
         if len(alive) != len(p_out):
             raise RuntimeError("fast-simplification vertex bookkeeping changed; cannot map")
         f_out = remove_fins(f_out)
-        if len(f_out) and np.all(edge_use_counts(f_out) == 2):
+        closed = len(f_out) and np.all(edge_use_counts(f_out) == 2)
+        if closed and len(f_out) <= triangles:
             return p_out, f_out.astype(np.int32), np.searchsorted(alive, root)
-    raise RuntimeError("decimation did not give a closed mesh at any aggressiveness")
+    raise RuntimeError("decimation did not give a closed mesh within budget at any setting")

@@ -99,6 +99,67 @@ def edge_log_depth_steps(
     return qx, qy
 
 
+class DepthSolver:
+    """The integration system of one domain, factorised once, solved for several sides.
+
+    The normal equations ``A^T A g = A^T (q - A_fixed g_fixed)`` depend only on the domain
+    and its boundary, not on the normals, so the front and back of a part (same pixel grid)
+    share one sparse LU factorisation.
+    """
+
+    def __init__(self, domain: np.ndarray, boundary: np.ndarray) -> None:
+        domain = np.asarray(domain, bool)
+        boundary = np.asarray(boundary, bool) & domain
+        if not boundary.any():
+            raise OperatingRangeError("the silhouette has no boundary pixels to anchor the depth")
+        h, w = domain.shape
+        idx = np.full((h, w), -1, dtype=np.int64)
+        n_all = int(domain.sum())
+        idx[domain] = np.arange(n_all)
+        self.domain, self.boundary = domain, boundary
+        self._hz = domain[:, :-1] & domain[:, 1:]
+        self._vt = domain[:-1, :] & domain[1:, :]
+        i0 = np.concatenate([idx[:, :-1][self._hz], idx[:-1, :][self._vt]])
+        i1 = np.concatenate([idx[:, 1:][self._hz], idx[1:, :][self._vt]])
+        n_e = len(i0)
+        e = np.arange(n_e)
+        # A g = q: one row per edge, +1 at its second pixel and -1 at its first.
+        a = sp.csr_matrix(
+            (np.r_[np.ones(n_e), -np.ones(n_e)], (np.r_[e, e], np.r_[i1, i0])),
+            shape=(n_e, n_all),
+        ).tocsc()
+        self._fixed = boundary[domain]
+        free = np.flatnonzero(~self._fixed)
+        self._a_free_t = a[:, free].T.tocsr()
+        self._a_fix = a[:, np.flatnonzero(self._fixed)]
+        self._lu = None
+        if len(free):
+            lap = (self._a_free_t @ a[:, free]).tocsc()
+            self._lu = spla.splu(lap, permc_spec="MMD_AT_PLUS_A")
+
+    def solve(self, qx: np.ndarray, qy: np.ndarray, boundary_depth: np.ndarray) -> np.ndarray:
+        """Depth (H, W) (NaN outside the domain) from edge log-depth steps and boundary depth.
+
+        `qx` (H, W-1) / `qy` (H-1, W): log-depth differences across horizontal / vertical
+        pixel edges (see `edge_log_depth_steps`); `boundary_depth` (H, W) camera depth > 0 on
+        the boundary pixels.
+        """
+        bd = np.asarray(boundary_depth, np.float64)[self.boundary]
+        if not np.all(np.isfinite(bd)) or np.any(bd <= 0):
+            raise ValueError("boundary_depth must be finite and positive on every boundary pixel")
+        q = np.concatenate([qx[self._hz], qy[self._vt]])
+        if not np.all(np.isfinite(q)):
+            raise ValueError("normals must be finite inside the domain (fill holes first)")
+        g = np.empty(len(self._fixed))
+        g[self._fixed] = np.log(bd)
+        if self._lu is not None:
+            rhs = self._a_free_t @ (q - self._a_fix @ g[self._fixed])
+            g[~self._fixed] = self._lu.solve(rhs)
+        out = np.full(self.domain.shape, np.nan)
+        out[self.domain] = np.exp(g)
+        return out
+
+
 def integrate_depth(
     domain: np.ndarray,
     boundary: np.ndarray,
@@ -114,49 +175,6 @@ def integrate_depth(
     pixels whose depth is fixed to `boundary_depth` (camera depth, > 0). `normals` (H, W, 3)
     are unit camera-space normals of this view (OpenGL axes).
     """
-    if not np.any(boundary & domain):
-        raise OperatingRangeError("the silhouette has no boundary pixels to anchor the depth")
-    bd = boundary_depth[boundary & domain]
-    if not np.all(np.isfinite(bd)) or np.any(bd <= 0):
-        raise ValueError("boundary_depth must be finite and positive on every boundary pixel")
+    solver = DepthSolver(domain, boundary)
     qx, qy = edge_log_depth_steps(normals, focal_px, principal, domain, eps)
-    h, w = domain.shape
-    idx = np.full((h, w), -1, dtype=np.int64)
-    n_all = int(domain.sum())
-    idx[domain] = np.arange(n_all)
-
-    # Edges between 4-neighbours inside the domain, with their target differences.
-    hz = domain[:, :-1] & domain[:, 1:]
-    vt = domain[:-1, :] & domain[1:, :]
-    i0 = np.concatenate([idx[:, :-1][hz], idx[:-1, :][vt]])
-    i1 = np.concatenate([idx[:, 1:][hz], idx[1:, :][vt]])
-    q = np.concatenate([qx[hz], qy[vt]])
-    if not np.all(np.isfinite(q)):
-        raise ValueError("normals must be finite inside the domain (fill holes first)")
-
-    fixed = boundary[domain]
-    g = np.empty(n_all)
-    g[fixed] = np.log(bd.astype(np.float64))
-    free = ~fixed
-    n_free = int(free.sum())
-    if n_free:
-        col = np.full(n_all, -1, dtype=np.int64)
-        col[free] = np.arange(n_free)
-        e = np.arange(q.size)
-        # A g = q with rows +1 at i1 and -1 at i0; split free / fixed columns.
-        a = sp.csr_matrix(
-            (
-                np.concatenate([np.ones(q.size), -np.ones(q.size)]),
-                (np.concatenate([e, e]), np.concatenate([i1, i0])),
-            ),
-            shape=(q.size, n_all),
-        )
-        a_free = a[:, np.flatnonzero(free)]
-        a_fix = a[:, np.flatnonzero(fixed)]
-        rhs_edges = q - a_fix @ g[fixed]
-        lap = (a_free.T @ a_free).tocsc()
-        rhs = a_free.T @ rhs_edges
-        g[free] = spla.spsolve(lap, rhs, permc_spec="MMD_AT_PLUS_A")
-    out = np.full((h, w), np.nan)
-    out[domain] = np.exp(g)
-    return out
+    return solver.solve(qx, qy, boundary_depth)

@@ -1,10 +1,10 @@
 """Taubin (lambda/mu) smoothing of the jagged silhouette rim and a band around it.
 
-A binary silhouette gives a stair-cased rim. We smooth it in 3D (paper, end of Sec. 4.2):
-first the rim loops on their own (each rim vertex averaged with its two rim neighbours, so
-the rim stays a curve and does not sink into the front or back), then the vertices of a few
-rings next to the rim with the whole mesh's neighbours while the rim is held. Taubin's
-alternating positive/negative steps remove the stairs without shrinking the silhouette.
+A binary silhouette gives a stair-cased rim (paper, end of Sec. 4.2: Laplacian smoothing of
+the jagged boundary). The stairs are in the image plane, so that is where we smooth: the rim
+loops along themselves (each rim vertex with its two rim neighbours), then a band of rings
+inside while the rim is held (`smooth_pixels`). Taubin's alternating positive/negative
+steps remove the stairs without shrinking the silhouette.
 """
 
 from __future__ import annotations
@@ -87,21 +87,25 @@ def boundary_edges(faces: np.ndarray) -> np.ndarray:
     return np.stack([u // n, u % n], 1)
 
 
-def smooth_rim(
-    points: np.ndarray,
+def smooth_pixels(
+    xy: np.ndarray,
     faces: np.ndarray,
-    front_faces: np.ndarray,
     rim: np.ndarray,
     rim_iterations: int = 10,
-    band_rings: int = 3,
-    band_iterations: int = 5,
+    band_rings: int = 4,
+    band_iterations: int = 10,
 ) -> np.ndarray:
-    """Smooth the rim curve, then a `band_rings`-ring band next to it, of a stitched mesh.
+    """Smooth the stair-cased silhouette of a pixel-grid mesh in the image plane.
 
-    `front_faces` are the faces of the open front grid, whose boundary edges are the rim
-    loops; `rim` (V,) bool marks the rim vertices.
+    `xy` (V, 2) pixel positions of an open grid mesh `faces` (one side), `rim` (V,) bool its
+    boundary vertices. First the rim loops are Taubin-smoothed along themselves (the contour
+    stops being a staircase without shrinking), then the `band_rings` rings inside the rim
+    relax towards it with the rim held (on the regular grid farther in, the neighbour mean
+    is the vertex itself, so nothing moves there). Depth is untouched: lifting the moved
+    pixels with their own depths keeps the surface where it was, but its walls at the
+    silhouette follow the smooth contour instead of the pixel rows.
     """
-    p = taubin(points, boundary_edges(front_faces), rim, rim_iterations)
+    p = taubin(xy, boundary_edges(faces), rim, rim_iterations)
     if band_rings <= 0:
         return p
     edges = mesh_edges(faces)
