@@ -138,3 +138,13 @@ def test_list_and_explain(capsys):
     assert main(["validate", "--explain", "skel.nope"]) == 2
     assert main(["validate", "--list-profiles"]) == 0
     assert "omniverse" in capsys.readouterr().out
+
+
+def test_save_report_picks_format_from_extension(report, tmp_path):
+    from exporter.validate import save_report
+
+    assert json.loads(save_report(report, tmp_path / "r.json").read_text())["exit_code"] == 2
+    assert ET.parse(save_report(report, tmp_path / "r.xml")).getroot().tag == "testsuites"
+    sarif = json.loads(save_report(report, tmp_path / "r.sarif").read_text())
+    assert sarif["version"] == "2.1.0"
+    assert "asset(s)" in save_report(report, tmp_path / "r.txt").read_text()

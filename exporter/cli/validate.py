@@ -123,18 +123,9 @@ def _explain(rule_id: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write(path: str, text: str) -> None:
-    from pathlib import Path
-
-    from exporter.fileio import atomic_path
-
-    with atomic_path(Path(path), overwrite=True) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-
-
 def run(args: argparse.Namespace) -> int:
     from exporter.validate import validate
-    from exporter.validate.formats import render, summary_table
+    from exporter.validate.formats import render, save_report, summary_table
     from exporter.validate.profiles import load_profiles, shipped_profiles
 
     if args.explain:
@@ -163,13 +154,12 @@ def run(args: argparse.Namespace) -> int:
         in_place=args.in_place,
         fix_dir=args.fix_dir,
     )
-    text = render(report, args.format)
     if args.output:
-        _write(args.output, text)
+        save_report(report, args.output, args.format)
         print("\n".join(summary_table(report)))
     else:
-        sys.stdout.write(text)
+        sys.stdout.write(render(report, args.format))
     for fmt, path in (("json", args.json), ("junit", args.junit), ("sarif", args.sarif)):
         if path:
-            _write(path, render(report, fmt))
+            save_report(report, path, fmt)
     return report.exit_code

@@ -5,6 +5,7 @@ Python API (the CLI `wakeup validate` is a thin layer over it)::
     from exporter.validate import validate
     report = validate(["char.usdz", "char.glb"], profiles=["core", "arkit"])
     report.passed, report.exit_code, report.to_dict()
+    save_report(report, "report.json")   # or .xml (JUnit), .sarif, .txt
 
 Rules live in the registry (`all_rules()`), profiles are JSON data in `schemas/profiles/`,
 report formats in `exporter.validate.formats`.
@@ -19,6 +20,7 @@ from pathlib import Path
 
 from exporter import __version__
 from exporter.errors import UsageError
+from exporter.validate.formats import render, save_report
 from exporter.validate.model import AssetReport, Issue, Report, Severity
 from exporter.validate.profiles import DEFAULT_PROFILES, Profile, load_profiles, plan
 from exporter.validate.registry import Rule, all_rules, get_rule
@@ -36,6 +38,8 @@ __all__ = [
     "expand_paths",
     "get_rule",
     "load_profiles",
+    "render",
+    "save_report",
     "validate",
 ]
 

@@ -248,3 +248,16 @@ def to_sarif(report: Report) -> str:
         ],
     }
     return json.dumps(doc, indent=2) + "\n"
+
+
+def save_report(report: Report, path, fmt: str | None = None) -> Path:
+    """Write `report` atomically; the format comes from `fmt` or the extension
+    (.json, .xml = JUnit, .sarif, anything else = text). Returns the path."""
+    from exporter.fileio import atomic_path
+
+    path = Path(path)
+    if fmt is None:
+        fmt = {".json": "json", ".xml": "junit", ".sarif": "sarif"}.get(path.suffix.lower(), "text")
+    with atomic_path(path, overwrite=True) as tmp:
+        tmp.write_text(render(report, fmt), encoding="utf-8")
+    return path

@@ -140,8 +140,9 @@ class TextureFormat(Rule):
         allowed = {f.lower() for f in params["formats"]}
         for t in textures(ctx):
             if t.ext not in allowed:
+                what = f".{t.ext}" if t.ext else "a file without extension"
                 yield Finding(
-                    f"{t.authored}: .{t.ext} is not one of {sorted(allowed)}",
+                    f"{t.authored}: {what} is not one of {sorted(allowed)}",
                     prim=t.shader,
                     hint=self.hint,
                 )
