@@ -174,9 +174,11 @@ def locate(view: View, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     if not ok.any():
         return tri, bary
     v = view.faces[tri[ok]]  # (N, 3)
-    flat = v.reshape(-1)
-    pix = view.camera.project(view.points[flat]).reshape(-1, 3, 2)
-    z = view.camera.depth(view.points[flat]).reshape(-1, 3)
+    used = np.unique(v)  # project each needed vertex once
+    slot = np.zeros(len(view.points), dtype=np.int64)
+    slot[used] = np.arange(len(used))
+    pix = view.camera.project(view.points[used])[slot[v]]  # (N, 3, 2)
+    z = view.camera.depth(view.points[used])[slot[v]]  # (N, 3)
     e1, e2 = pix[:, 1] - pix[:, 0], pix[:, 2] - pix[:, 0]
     d = xy[ok] - pix[:, 0]
     area = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
