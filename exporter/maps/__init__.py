@@ -1,13 +1,15 @@
 """Template maps: a z-buffer rasterizer and the maps derived from its front and back views.
 
-Call `render(points, faces, camera, side)` for a `View`, then derive maps on demand:
-`depth_map`, `normal_map`, `label_map`, `part_mask`, `silhouette`, `locate` + `skin_at` /
-`interpolate` (attributes at continuous image points), `skin_at_pixels`.
+Call `render(points, faces, camera, side)` for a `View` (`render_views` for both sides),
+then derive maps on demand: `depth_map`, `normal_map`, `label_map`, `part_mask`,
+`silhouette`; at arbitrary points `locate` then `normals_at`, `depth_at`, `interpolate`,
+`skin_at`; `skin_at_pixels`; `faces_of_parts` for per-part views.
 """
 
 from exporter.maps.raster import Raster, rasterize, rasterize_screen
 from exporter.maps.views import (
     SIDES,
+    TemplateViews,
     View,
     depth_at,
     depth_map,
@@ -20,6 +22,7 @@ from exporter.maps.views import (
     normals_at,
     part_mask,
     render,
+    render_views,
     silhouette,
     skin_at,
     skin_at_pixels,
@@ -28,6 +31,7 @@ from exporter.maps.views import (
 __all__ = [
     "SIDES",
     "Raster",
+    "TemplateViews",
     "View",
     "depth_at",
     "depth_map",
@@ -42,6 +46,7 @@ __all__ = [
     "rasterize",
     "rasterize_screen",
     "render",
+    "render_views",
     "silhouette",
     "skin_at",
     "skin_at_pixels",

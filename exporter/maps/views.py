@@ -71,6 +71,21 @@ def render(points: np.ndarray, faces: np.ndarray, camera: PhotoCamera, side: str
     return View(r.tri, r.bary, r.depth, side, camera, points, faces)
 
 
+@dataclass(frozen=True)
+class TemplateViews:
+    """The posed template's front and back views through the photo camera (DESIGN.md flow)."""
+
+    front: View
+    back: View
+
+
+def render_views(points: np.ndarray, faces: np.ndarray, camera: PhotoCamera) -> TemplateViews:
+    """Front and back `View`s of the posed template (same camera, same pixel grid)."""
+    return TemplateViews(
+        render(points, faces, camera, "front"), render(points, faces, camera, "back")
+    )
+
+
 def silhouette(view: View) -> np.ndarray:
     """(H, W) bool: pixels covered by the template (identical for front and back)."""
     return view.mask

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from exporter.character import Skin
+from exporter.errors import OperatingRangeError
 from exporter.maps.views import View, depth_at, locate, normals_at, part_mask, skin_at
 from exporter.warp.contour import boundary_pixels, outer_boundary, perimeter, resample
 from exporter.warp.holes import harmonic_fill
@@ -141,7 +142,10 @@ def warp_part(
     holes[rows, cols] = hole_q
     known = mask & ~holes
     if not known.any():
-        raise ValueError("the warp lands entirely outside the template part (check the fit)")
+        raise OperatingRangeError(
+            "the person's silhouette does not overlap the fitted template at all; check the "
+            "keypoints (--annotations) and the mask (--mask)"
+        )
 
     normals = np.zeros((h, w, 3), dtype=np.float64)
     normals[rows, cols] = normals_at(view, tri_q, bary_q)
