@@ -16,6 +16,7 @@ pixels to the world with its own `PhotoCamera`.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import cv2
@@ -192,6 +193,7 @@ def build_surface(
     band_rings: int = 4,
     rim_depth_iterations: int = 5,
     normal_sigma: float = 1.0,
+    timings: dict | None = None,
 ) -> SkinnedMesh:
     """The closed skinned mesh from the warped front and back maps (see module docstring).
 
@@ -202,7 +204,10 @@ def build_surface(
     rim) and `normal_sigma` (pixels, Gaussian on N inside the silhouette) suppress the
     pixel-scale noise of warped maps, which otherwise integrates into ridges beside the
     silhouette; on exact (unwarped) maps they cost ~4 mm of bias at 512 px, so pass 0 there.
+    `timings`, when given, receives seconds per step (domain, integrate, mesh, decimate,
+    attributes).
     """
+    clock = _Clock(timings)
     if triangles < 100:
         raise ValueError("triangles must be at least 100")
     cam_f = front.camera or camera
@@ -217,6 +222,7 @@ def build_surface(
         mask = mask | np.isin(lab, np.flatnonzero(small) + 1)
     dom = meshable_cells(mask)
     g = stitch_grid(dom)
+    clock.lap("domain")
     n = int(dom.pixels.sum())  # ids below n: the front grid, rim included
     grid_front = g.faces[: 2 * int(dom.cells.sum())]
     side = g.vertex_side
@@ -236,6 +242,7 @@ def build_surface(
     solver = DepthSolver(dom.pixels, dom.rim) if integrate else None
     z_front = _side_depth(front, cam_f, dom, solver, rim_f, normal_sigma)
     z_back = _side_depth(back, cam_b, dom, solver, rim_b, normal_sigma)
+    clock.lap("integrate")
 
     # Smooth the stair-cased silhouette in the image plane (front grid), then lift.
     xy = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
@@ -284,8 +291,10 @@ def build_surface(
     if back.labels is not None:
         labels[is_back] = np.asarray(back.labels)[rows[is_back], bcols[is_back]]
 
+    clock.lap("mesh")
     p_out, f_out, vmap = decimate(points, faces, triangles)
     f_out, p_out, vmap = _drop_unused(f_out, p_out, vmap)
+    clock.lap("decimate")
     n_out = len(p_out)
     skin = merged_skin(s_idx, s_w, vmap, n_out, max_influences)
 
@@ -312,10 +321,12 @@ def build_surface(
     pix_b = cam_b.project(p_out)
     pix[v_side == 1] = pix_b[v_side == 1]
 
+    normals = vertex_normals(p_out, f_out).astype(np.float32)
+    clock.lap("attributes")
     return SkinnedMesh(
         points=p_out.astype(np.float32),
         faces=f_out.astype(np.int32),
-        normals=vertex_normals(p_out, f_out).astype(np.float32),
+        normals=normals,
         skin=skin,
         part_labels=out_labels,
         face_side=face_side.astype(np.int8),
@@ -325,6 +336,20 @@ def build_surface(
         back_depth=z_back.astype(np.float32),
         domain=dom.pixels,
     )
+
+
+class _Clock:
+    """Per-step wall-clock seconds into an optional dict."""
+
+    def __init__(self, out: dict | None) -> None:
+        self.out = out
+        self.t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        if self.out is not None:
+            self.out[name] = self.out.get(name, 0.0) + now - self.t
+        self.t = now
 
 
 def _signed_volume(points: np.ndarray, faces: np.ndarray) -> float:

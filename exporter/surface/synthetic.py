@@ -77,8 +77,23 @@ def render_ellipsoids(
         c = np.asarray(e.center, float)
         r = np.asarray(e.radii, float)
         rot = e.rotation()
+        # Only the pixels inside the projected bounding box of the ellipsoid.
+        corners = (
+            c + (np.array(np.meshgrid([-1, 1], [-1, 1], [-1, 1])).reshape(3, -1).T * r) @ rot.T
+        )
+        if np.any(camera.depth(corners) <= 0):
+            sel = np.arange(len(px))
+        else:
+            uv = camera.project(corners)
+            x0, y0 = np.floor(uv.min(0)).astype(int) - 1
+            x1, y1 = np.ceil(uv.max(0)).astype(int) + 1
+            if x1 < 0 or y1 < 0 or x0 >= w or y0 >= h:
+                continue
+            cols = np.arange(max(x0, 0), min(x1, w))
+            rows = np.arange(max(y0, 0), min(y1, h))
+            sel = (rows[:, None] * w + cols[None, :]).ravel()
         o = ((origin - c) @ rot) / r  # row form of R^T (x - c)
-        d = (dirs @ rot) / r
+        d = (dirs[sel] @ rot) / r
         a = np.einsum("ij,ij->i", d, d)
         b = 2.0 * (d @ o)
         cc = o @ o - 1.0
@@ -86,9 +101,10 @@ def render_ellipsoids(
         hit = disc > 0
         sq = np.sqrt(np.where(hit, disc, 0.0))
         t = (-b - sq) / (2 * a) if side == "front" else (-b + sq) / (2 * a)
-        better = hit & (t > 0) & ((t < best_t) if side == "front" else (t > best_t))
-        best_t[better] = t[better]
-        best_k[better] = k
+        cur = best_t[sel]
+        better = hit & (t > 0) & ((t < cur) if side == "front" else (t > cur))
+        best_t[sel[better]] = t[better]
+        best_k[sel[better]] = k
     mask = best_k >= 0
     depth = np.where(mask, best_t, np.nan)  # direction has unit view-axis component
     pts = origin + dirs * np.where(mask, best_t, np.nan)[:, None]
