@@ -541,6 +541,11 @@ def m_skel_outside(s):
     UsdSkel.BindingAPI(_body(s).GetPrim()).GetSkeletonRel().SetTargets(["/Rig"])
 
 
+def m_small_root_extent(s):
+    root = UsdGeom.Boundable(s.GetPrimAtPath("/Character"))
+    root.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.1, 0.0, -0.1), Gf.Vec3f(0.1, 1.0, 0.1)]))
+
+
 def m_dup_joint(s):
     joints = list(JOINTS)
     joints[3] = joints[2]
@@ -1009,6 +1014,7 @@ FIXTURES: dict[str, tuple] = {
     "ue.skel.rest_matches_bind": ("usda", m_rest_differs, {}),
     "blender.skel.leaf_names_unique": ("usda", m_leaf_dup, {}),
     "skel.root.encapsulation": ("usda", m_skel_outside, {}),
+    "skel.root.extent": ("usda", m_small_root_extent, {}),
     "skel.joints.unique": ("usda", m_dup_joint, {}),
     "skel.joints.order": ("usda", m_misordered, {}),
     "skel.bind.count": ("usda", m_short_bind, {}),

@@ -686,3 +686,86 @@ class AnimBinding(Rule):
                 prim=str(ctx.animations[0].GetPath()),
                 hint=self.hint,
             )
+
+
+@register
+class RootExtent(Rule):
+    id = "skel.root.extent"
+    severity = Severity.WARNING
+    summary = "An authored SkelRoot extent contains the skinned character at every animated time."
+    doc = """
+    Renderers and engines cull a skinned character by its SkelRoot's extent. An extent
+    authored from the bind pose (or stale) is too small once the clip moves the limbs, and
+    the character pops out of view at some camera angles. The reference is UsdSkel's own
+    extent computation for the SkelRoot (UsdGeom.Boundable.ComputeExtentFromPlugins),
+    sampled over the stage's time range. NVIDIA's ExtentsChecker (VG.002) reports the same.
+    Source: engine-rules.md P1c geom.extent, P6 ov.extents.
+    """
+    hint = "Author the union of UsdSkel's computed extents over the clip (wakeup validate --fix)."
+    params: ClassVar[dict] = {"tolerance": 1e-3, "max_samples": 48}
+
+    @staticmethod
+    def _times(stage, attr, max_samples: int) -> list:
+        from pxr import Usd
+
+        samples = attr.GetTimeSamples()
+        if samples:
+            return [Usd.TimeCode(t) for t in samples[:: max(1, len(samples) // max_samples)]]
+        times = [Usd.TimeCode.Default()]
+        if stage.HasAuthoredTimeCodeRange():
+            lo, hi = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+            times += [
+                Usd.TimeCode(t) for t in np.linspace(lo, hi, min(max_samples, int(hi - lo) + 1))
+            ]
+        return times
+
+    def check(self, ctx, params):
+        from pxr import UsdGeom, UsdSkel
+
+        tol = float(params["tolerance"])
+        for p in ctx.prims:
+            if not p.IsA(UsdSkel.Root):
+                continue
+            attr = UsdGeom.Boundable(p).GetExtentAttr()
+            if not attr.HasAuthoredValue():
+                continue
+            for t in self._times(ctx.stage, attr, int(params["max_samples"])):
+                have = attr.Get(t)
+                want = UsdGeom.Boundable.ComputeExtentFromPlugins(UsdGeom.Boundable(p), t)
+                if have is None or want is None or len(have) != 2 or len(want) != 2:
+                    continue
+                h, w = arr(have).reshape(2, 3), arr(want).reshape(2, 3)
+                out = max(float((h[0] - w[0]).max()), float((w[1] - h[1]).max()))
+                if out > tol:
+                    when = "default time" if t.IsDefault() else f"time {t.GetValue():g}"
+                    yield Finding(
+                        f"at {when} the skinned character extends {out:.3g} beyond the "
+                        f"authored extent (computed {w.round(4).tolist()})",
+                        prim=str(p.GetPath()),
+                        hint=self.hint,
+                    )
+                    break
+
+    def fix(self, stage, params):
+        from pxr import Gf, UsdGeom, UsdSkel, Vt
+
+        n = 0
+        for p in stage.Traverse():
+            if not p.IsA(UsdSkel.Root):
+                continue
+            attr = UsdGeom.Boundable(p).GetExtentAttr()
+            if not attr.HasAuthoredValue():
+                continue
+            boxes = [
+                UsdGeom.Boundable.ComputeExtentFromPlugins(UsdGeom.Boundable(p), t)
+                for t in self._times(stage, attr, int(params["max_samples"]))
+            ]
+            boxes = [arr(b).reshape(2, 3) for b in boxes if b is not None and len(b) == 2]
+            if not boxes:
+                continue
+            lo = np.min([b[0] for b in boxes], 0)
+            hi = np.max([b[1] for b in boxes], 0)
+            attr.Clear()
+            attr.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
+            n += 1
+        return n
