@@ -34,10 +34,12 @@ from exporter.render import shaded
 POSES: dict[str, dict[str, tuple[float, float, float]]] = {
     "rest": {},
     "natural": {
-        "upperarm_l": (0.05, 0.0, 0.18),
-        "upperarm_r": (0.05, 0.0, -0.18),
-        "lowerarm_l": (-0.35, 0.0, 0.0),
-        "lowerarm_r": (-0.35, 0.0, 0.0),
+        "upperarm_l": (0.05, 0.0, -0.3),
+        "upperarm_r": (0.05, 0.0, 0.3),
+        "lowerarm_l": (-0.4, 0.0, 0.0),
+        "lowerarm_r": (-0.4, 0.0, 0.0),
+        "thigh_l": (0.0, 0.0, 0.04),
+        "thigh_r": (0.0, 0.0, -0.04),
     },
     "arms_raised": {
         "upperarm_l": (0.0, 0.0, 1.9),
