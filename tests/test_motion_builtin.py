@@ -98,7 +98,7 @@ def test_frame_rate_and_bad_names():
     c30 = builtin_clip("run", sk, fps=30)
     assert c60.fps == 60 and abs(c60.duration - c30.duration) < 1 / 30
     assert seam_degrees(c60) < 2.0
-    with pytest.raises(UsageError, match="unknown built-in clip 'dance'.*run, walk, jump, idle"):
+    with pytest.raises(UsageError, match=r"unknown built-in clip 'dance'.*run, walk, jump, idle"):
         builtin_clip("dance", sk)
     with pytest.raises(UsageError, match="frame rate"):
         builtin_clip("run", sk, fps=0)

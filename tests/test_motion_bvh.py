@@ -127,7 +127,8 @@ def test_channel_order_is_matrix_product_in_listed_order():
 def test_position_channels_on_a_child_joint_replace_its_offset():
     text = SMALL.replace(
         "    OFFSET 0 10 0\n    CHANNELS 3 Zrotation Xrotation Yrotation",
-        "    OFFSET 0 10 0\n    CHANNELS 6 Xrotation Yrotation Zrotation Xposition Yposition Zposition",
+        "    OFFSET 0 10 0\n    CHANNELS 6 Xrotation Yrotation Zrotation"
+        " Xposition Yposition Zposition",
     )
     rows = [
         "0 9 0 0 0 0 0 0 0 0 11 0 0 0 0",

@@ -122,10 +122,10 @@ def test_any_rest_pose_gives_the_same_bone_directions(name, tmp_path):
     from exporter.motion.source import fk, from_bvh
 
     w0, _ = fk(from_bvh(bvh))
-    w1, r1 = fk(from_bvh(odd))
+    w1, _r1 = fk(from_bvh(odd))
     assert np.abs(w0[..., :3, 3] - w1[..., :3, 3]).max() < 1e-3  # same world motion
     sk = template_skeleton()
-    e0, c0 = limb_errors(MOCAP / f"{name}.bvh", sk)
+    _e0, c0 = limb_errors(MOCAP / f"{name}.bvh", sk)
     e1, c1 = limb_errors(None, sk, bvh=odd, tmp=tmp_path)
     assert max(e1.values()) < 10.0, e1
     p0 = clip_world(c0, sk)[:, :, :3, 3]
@@ -190,7 +190,7 @@ def test_unknown_dialect_needs_a_map_and_the_map_works(tmp_path):
     odd = rename(bvh, {n: f"Bip01_{n}x" for n in bvh.names})
     path = tmp_path / "odd.bvh"
     path.write_text(format_bvh(odd, decimals=7))
-    with pytest.raises(InputError, match="unknown joint-name dialect.*--motion-map"):
+    with pytest.raises(InputError, match=r"unknown joint-name dialect.*--motion-map"):
         bvh_clip(path, template_skeleton(), NO_LOOP)
     table = detect_dialect(bvh.names)
     joints = {t: f"Bip01_{bvh.names[k]}x" for t, k in table.joints.items()}

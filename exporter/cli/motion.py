@@ -190,6 +190,7 @@ def run_preview(args: argparse.Namespace) -> int:
     from exporter.motion import BUILTIN_CLIPS, builtin_clip
     from exporter.motion.bake import clip_world, leg_length
     from exporter.motion.clips import finish, load_source, retarget_prepared, source_ground
+    from exporter.motion.dialects import is_left
     from exporter.motion.preview import render_strip
 
     out = Path(args.out)
@@ -218,15 +219,7 @@ def run_preview(args: argparse.Namespace) -> int:
         src *= ratio
         sparents = prep.world.parents
         centres = (prep.jmap.joints["pelvis"], skeleton.names.index("pelvis"))
-        left_words = ("left", "_l_", "l_")
-        sleft = np.array(
-            [
-                n.lower().startswith(("left", "l"))
-                and not n.lower().startswith("lower")
-                or any(w in n.lower() for w in left_words[1:2])
-                for n in prep.world.names
-            ]
-        )
+        sleft = np.array([is_left(n) for n in prep.world.names])
     frames = np.unique(np.linspace(0, len(target) - 1, args.frames).round().astype(int))
     labels = tuple(f"t = {f / options.fps:.2f} s" for f in frames)
     img = render_strip(

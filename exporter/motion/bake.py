@@ -98,7 +98,12 @@ def make_clip(
     skeleton: Skeleton,
     loop: bool = False,
 ) -> Clip:
-    """Absolute local transforms from world rotations and the pelvis / Root placement."""
+    """Absolute local transforms from world rotations and the pelvis / Root placement.
+
+    `pelvis_world` (T, 3) is where the pelvis is in the world (travel included); `root_path`
+    (T, 3) is the travel the root joint above the pelvis carries (the pelvis's local
+    translation is then relative to it). Every other joint keeps its rest translation.
+    """
     parents = skeleton.parents
     t = world_rot.shape[0]
     local = world_rot.copy()
@@ -108,9 +113,6 @@ def make_clip(
     trans = np.broadcast_to(skeleton.rest_local[:, :3, 3], (t, len(parents), 3)).copy()
     i = {n: k for k, n in enumerate(skeleton.names)}
     pel = i["pelvis"]
-    root_world = np.broadcast_to(
-        forward_kinematics(parents, skeleton.rest_local), (t, len(parents), 4, 4)
-    ).copy()
     p = int(parents[pel])
     chain = []
     while p >= 0:
@@ -125,8 +127,7 @@ def make_clip(
         inv_r = np.swapaxes(above[:, :3, :3], -1, -2)
         trans[:, pel] = np.einsum("tij,tj->ti", inv_r, pelvis_world - above[:, :3, 3])
     else:
-        trans[:, pel] = pelvis_world + root_path
-    del root_world
+        trans[:, pel] = pelvis_world  # the pelvis is the root: it carries the path itself
     return Clip(
         name=name,
         fps=float(fps),

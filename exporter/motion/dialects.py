@@ -9,6 +9,7 @@ following ``schemas/motion-map.schema.json``.
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -264,7 +265,7 @@ def detect_dialect(names: tuple[str, ...]) -> JointMap | None:
 
 
 def load_map(path: str | Path, names: tuple[str, ...]) -> JointMap:
-    """A user joint map (JSON, schema ``schemas/motion-map.schema.json``) checked against `names`."""
+    """A user joint map (JSON, ``schemas/motion-map.schema.json``) checked against `names`."""
     import jsonschema
 
     path = Path(path)
@@ -305,6 +306,19 @@ def map_schema_path() -> Path:
     return Path(__file__).resolve().parents[2] / "schemas" / "motion-map.schema.json"
 
 
+def is_left(name: str) -> bool:
+    """Whether a joint name, in any known dialect, is on the character's left side."""
+    n = strip_namespace(name)
+    low = n.lower()
+    return (
+        low.startswith("left")
+        or low.endswith(("_l", ".l"))
+        or "_l_" in low
+        or bool(re.match(r"^l[A-Z]", n))
+        or (low.startswith("l") and low[1:].startswith(("hip", "thumb", "hand", "finger")))
+    )
+
+
 def count_extremities(parents: np.ndarray) -> int:
     """How many leaf chains branch off a skeleton (a humanoid has at least 5: arms, legs, head)."""
     parents = np.asarray(parents)
@@ -321,7 +335,7 @@ def unmapped_error(source: str, names: tuple[str, ...], parents: np.ndarray) -> 
         missing = [f"{t} ({table[t]})" for t in CORE_JOINTS if table[t] not in plain]
         closest.append((len(missing), dialect, missing))
     closest.sort()
-    n_missing, dialect, missing = closest[0]
+    _n_missing, dialect, missing = closest[0]
     listed = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
     if len(names) < 10 or count_extremities(parents) < 5:
         return InputError(

@@ -25,11 +25,11 @@ def _draw(img, pos2d, parents, color, left_mask, skip=-1, thickness=2):
         c = color
         if left_mask[j]:
             c = tuple(int(255 - (255 - v) * LEFT_TINT) for v in color)
-        a = tuple(int(round(v)) for v in pos2d[p])
-        b = tuple(int(round(v)) for v in pos2d[j])
+        a = tuple(round(v) for v in pos2d[p])
+        b = tuple(round(v) for v in pos2d[j])
         cv2.line(img, a, b, c, thickness, cv2.LINE_AA)
     for q in pos2d:
-        cv2.circle(img, tuple(int(round(v)) for v in q), 2, color, -1, cv2.LINE_AA)
+        cv2.circle(img, tuple(round(v) for v in q), 2, color, -1, cv2.LINE_AA)
 
 
 def render_strip(
@@ -72,7 +72,7 @@ def render_strip(
                     [cx + (pos[:, axis] - centre) * scale, y0 - pos[:, 1] * scale], axis=1
                 )
                 _draw(img, uv, parents, color, left, _skip_root(pos, parents))
-            yg = int(round(y0))
+            yg = round(y0)
             cv2.line(img, (c * cell + 6, yg), ((c + 1) * cell - 6, yg), (180, 180, 180), 1)
         text = labels[c] if labels else f"frame {int(f)}"
         cv2.putText(img, text, (c * cell + 6, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1)

@@ -145,7 +145,7 @@ class _Canon:
 
 
 def _frames(cycle: float, fps: float) -> tuple[np.ndarray, float]:
-    n = max(8, int(round(cycle * fps)))
+    n = max(8, round(cycle * fps))
     return np.arange(n + 1) / fps, n / fps
 
 
@@ -481,7 +481,7 @@ def _idle(skeleton: Skeleton, fps: float) -> tuple[Clip, np.ndarray]:
         _set(rot, canon, f"foot_{s}", np.swapaxes(chain, -1, -2))
     src = canon.world(rot, np.zeros((tc, 3)))
     world_rot = retarget_rotations(src, canon.jmap, skeleton)
-    idx, lt, reach, ankle_level, half_width = _leg_geometry(skeleton)
+    idx, _lt, reach, ankle_level, half_width = _leg_geometry(skeleton)
     rest = forward_kinematics(skeleton.parents, skeleton.rest_local)
     pel = idx["pelvis"]
     hips = _hip_offsets(world_rot, skeleton)

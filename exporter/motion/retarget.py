@@ -2,7 +2,8 @@
 
 Both skeletons are brought, bone by bone, into one canonical rest (a T-pose facing +Z: spine
 up, arms out along ±X, legs down, feet forward) by the smallest rotation of each bone's rest
-direction onto its canonical direction (the pelvis by a two-vector frame: up and left). With
+direction onto its canonical direction (the pelvis and chest by two-vector frames: bone and
+left-right line, so the twist of the hips and shoulders is carried exactly). With
 ``Swing_s``/``Swing_t`` those rotations, the target bone's world rotation in a frame is
 
     W_t(t) = C(t) · D_s(t) · Swing_s⁻¹ · Swing_t · R_t(rest)
@@ -162,7 +163,7 @@ def plan_bones(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> list[_Bo
     names = skeleton.names
     tindex = {n: i for i, n in enumerate(names)}
     trest = forward_kinematics(skeleton.parents, skeleton.rest_local)
-    tpos, trot = trest[:, :3, 3], trest[:, :3, :3]
+    tpos, _trot = trest[:, :3, 3], trest[:, :3, :3]
     spos, srot = src.rest[:, :3, 3], src.rest[:, :3, :3]
     bones: dict[str, _Bone] = {}
     eps = 1e-4 * max(float(np.ptp(spos, axis=0).max()), 1e-9)
@@ -263,7 +264,6 @@ def retarget_rotations(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> 
                 corr = min_rotation(u, v)
             rot = corr @ rot
         world[:, j] = rot
-    del tindex
     return world
 
 

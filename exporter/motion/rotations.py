@@ -86,7 +86,7 @@ def slerp(q0: np.ndarray, q1: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def to_matrix4(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotations and (..., 3) translations -> (..., 4, 4)."""
-    out = np.zeros(rot.shape[:-2] + (4, 4))
+    out = np.zeros((*rot.shape[:-2], 4, 4))
     out[..., :3, :3] = rot
     out[..., :3, 3] = trans
     out[..., 3, 3] = 1.0

@@ -173,7 +173,7 @@ def detect_basis(
         k = int(np.argmax(np.abs(up_vec)))
         up_axis = ("-" if up_vec[k] < 0 else "") + "xyz"[k]
     up = np.array(_AXES[up_axis])
-    n = max(1, min(len(pos), int(round(0.5 * fps))))
+    n = max(1, min(len(pos), round(0.5 * fps)))
     lat = (pos[:n, j["thigh_l"]] - pos[:n, j["thigh_r"]]) + (
         pos[:n, j["upperarm_l"]] - pos[:n, j["upperarm_r"]]
     )
