@@ -1,0 +1,22 @@
+"""Texture room: projection charts packed by xatlas, one baked colour atlas blending front and
+back, a tangent-space normal map, and the background plate.
+
+Entry: `texture_mesh(surface, image, mask, camera, work_camera, size=2048, back="mirror")
+-> Textured` (`.mesh`, `.skin`, `.material`, `.background`, `.metrics`).
+"""
+
+from exporter.texture.texture import (
+    MAX_TEXTURE_SIZE,
+    Textured,
+    check_back_mode,
+    check_texture_size,
+    texture_mesh,
+)
+
+__all__ = [
+    "MAX_TEXTURE_SIZE",
+    "Textured",
+    "check_back_mode",
+    "check_texture_size",
+    "texture_mesh",
+]

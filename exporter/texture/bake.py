@@ -1,0 +1,175 @@
+"""Baking the atlas: colour and tangent-space normal texels from the grid images and depth.
+
+Every atlas texel covered by a UV triangle knows its face and barycentrics (the maps room's
+rasterizer run on the UV layout), hence its side and grid-image position; colours are read
+bilinearly from that side's grid image. Empty texels are then filled with the nearest chart
+texel (edge dilation), so mip-map levels never average in a background colour.
+
+Normal map: the working-resolution integrated depth (before decimation) holds the folds the
+decimated mesh lost. Its normals are expressed in the low-poly mesh's per-vertex tangent frame
+(tangent = d(position)/du, bitangent = handedness x N x T, OpenGL +Y = +v) and stored as
+RGB = 0.5 n + 0.5.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from exporter.character import PhotoCamera
+from exporter.maps.raster import Raster, rasterize_screen
+
+
+def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
+    """Texel-centre raster of the UV layout (row 0 = top = v 1)."""
+    xy = np.stack([uvs[:, 0] * size, (1.0 - uvs[:, 1]) * size], 1)
+    return rasterize_screen(xy, np.zeros(len(uvs)), faces, size, size, perspective=False)
+
+
+def dilate_into_empty(texture: np.ndarray, filled: np.ndarray) -> np.ndarray:
+    """Every texel outside `filled` takes the value of its nearest filled texel."""
+    if filled.all() or not filled.any():
+        return texture
+    src = np.where(filled, 255, 0).astype(np.uint8)
+    _, labels = cv2.distanceTransformWithLabels(
+        255 - src, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
+    )
+    # Labels number the zero pixels of the input (the filled texels) in row-major order.
+    rr, cc = np.nonzero(filled)
+    lab = labels - 1
+    return texture[rr[lab], cc[lab]]
+
+
+def sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Bilinear samples of `image` at continuous pixel coordinates (N, 2) (corner origin)."""
+    n = len(xy)
+    cols = 1024
+    rows = max(1, -(-n // cols))
+    maps = np.zeros((rows * cols, 2), np.float32)
+    maps[:n] = np.asarray(xy, np.float64) - 0.5
+    maps = maps.reshape(rows, cols, 2)
+    out = cv2.remap(image, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return out.reshape((rows * cols,) + image.shape[2:])[:n]
+
+
+def bake_colour(
+    raster: Raster,
+    faces: np.ndarray,
+    grid_xy: np.ndarray,
+    face_side: np.ndarray,
+    front: np.ndarray,
+    back: np.ndarray,
+) -> np.ndarray:
+    """(S, S, 3) uint8 atlas: each texel's side image at its grid position, then dilated."""
+    m = raster.mask
+    tri = raster.tri[m]
+    b = raster.bary[m].astype(np.float64)
+    xy = np.einsum("nk,nkd->nd", b, grid_xy[faces[tri]])
+    on_back = face_side[tri] == 1
+    col = np.empty((len(tri), 3), np.uint8)
+    col[~on_back] = sample(front, xy[~on_back])
+    col[on_back] = sample(back, xy[on_back])
+    size = m.shape[0]
+    tex = np.zeros((size, size, 3), np.uint8)
+    tex[m] = col
+    return dilate_into_empty(tex, m)
+
+
+def vertex_tangents(points: np.ndarray, faces: np.ndarray, normals: np.ndarray, uvs: np.ndarray):
+    """Per-vertex unit tangents (V, 3) along +u, orthogonal to the normal, and handedness (V,)."""
+    p = np.asarray(points, np.float64)
+    uv = np.asarray(uvs, np.float64)
+    f = np.asarray(faces, np.int64)
+    e1, e2 = p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]
+    d1, d2 = uv[f[:, 1]] - uv[f[:, 0]], uv[f[:, 2]] - uv[f[:, 0]]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1.0, det), 0.0)[:, None]
+    t = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r
+    bt = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r
+    tv = np.zeros_like(p)
+    bv = np.zeros_like(p)
+    for k in range(3):
+        np.add.at(tv, f[:, k], t)
+        np.add.at(bv, f[:, k], bt)
+    n = np.asarray(normals, np.float64)
+    tv -= n * np.einsum("ij,ij->i", n, tv)[:, None]
+    tv /= np.maximum(np.linalg.norm(tv, axis=1, keepdims=True), 1e-12)
+    hand = np.where(np.einsum("ij,ij->i", np.cross(n, tv), bv) < 0, -1.0, 1.0)
+    return tv, hand
+
+
+def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):
+    """World unit normals (H, W, 3) of an integrated depth map and a 0..1 trust weight."""
+    h, w = depth.shape
+    valid = np.isfinite(depth) & (depth > 0)
+    if not valid.any():
+        return np.zeros((h, w, 3)), np.zeros((h, w))
+    from scipy import ndimage as ndi
+
+    _, (ri, ci) = ndi.distance_transform_edt(~valid, return_indices=True)
+    z = depth[ri, ci].astype(np.float64)
+    yy, xx = np.mgrid[:h, :w]
+    px = np.stack([xx.ravel() + 0.5, yy.ravel() + 0.5], 1)
+    pts = camera.unproject(px, z.ravel()).reshape(h, w, 3)
+    dx = np.gradient(pts, axis=1)
+    dy = np.gradient(pts, axis=0)
+    n = np.cross(dy, dx)  # x right, y down in the image: dy x dx faces the camera
+    n /= np.maximum(np.linalg.norm(n, axis=2, keepdims=True), 1e-12)
+    to_cam = camera.world_from_camera[:3, 3] - pts
+    facing = np.einsum("ijk,ijk->ij", n, to_cam)
+    sign = -1.0 if outward_away else 1.0
+    if np.median(facing[valid]) * sign < 0:
+        n = -n
+    trust = np.clip((ndi.distance_transform_edt(valid) - 1.0) / 3.0, 0.0, 1.0)
+    return n, trust
+
+
+def bake_normals(
+    raster: Raster,
+    faces: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray,
+    uvs: np.ndarray,
+    work_xy: np.ndarray,
+    face_side: np.ndarray,
+    side_normals: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+) -> np.ndarray:
+    """(S, S, 3) uint8 tangent-space normal map (OpenGL +Y) of the depth maps' normals."""
+    m = raster.mask
+    tri = raster.tri[m]
+    b = raster.bary[m].astype(np.float64)
+    fv = faces[tri]
+    tv, hand = vertex_tangents(points, faces, normals, uvs)
+    nn = np.einsum("nk,nkd->nd", b, np.asarray(normals, np.float64)[fv])
+    nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
+    tt = np.einsum("nk,nkd->nd", b, tv[fv])
+    tt -= nn * np.einsum("ij,ij->i", nn, tt)[:, None]
+    tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
+    bb = np.cross(nn, tt) * np.where(hand[fv].sum(1) < 0, -1.0, 1.0)[:, None]
+    xy = np.einsum("nk,nkd->nd", b, work_xy[fv])
+    target = nn.copy()
+    side = face_side[tri]
+    for s in (0, 1):
+        sel = side == s
+        if not sel.any():
+            continue
+        n_map, trust = side_normals[s]
+        nd = np.stack([sample(n_map[..., k].astype(np.float32), xy[sel]) for k in range(3)], 1)
+        wt = sample(trust.astype(np.float32), xy[sel])[:, None]
+        agree = np.einsum("ij,ij->i", nd, nn[sel])[:, None] > 0.2  # far off: a rim artefact
+        target[sel] = np.where(agree, wt * nd + (1 - wt) * nn[sel], nn[sel])
+    target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-12)
+    ts = np.stack(
+        [
+            np.einsum("ij,ij->i", target, tt),
+            np.einsum("ij,ij->i", target, bb),
+            np.einsum("ij,ij->i", target, nn),
+        ],
+        1,
+    )
+    ts[:, 2] = np.maximum(ts[:, 2], 0.05)
+    ts /= np.linalg.norm(ts, axis=1, keepdims=True)
+    size = m.shape[0]
+    tex = np.zeros((size, size, 3), np.uint8)
+    tex[m] = np.clip(np.round((ts * 0.5 + 0.5) * 255), 0, 255).astype(np.uint8)
+    return dilate_into_empty(tex, m)

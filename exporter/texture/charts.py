@@ -1,0 +1,151 @@
+"""UV charts from the camera projections, packed into one atlas by xatlas.
+
+The front and back of the reconstructed mesh are height fields over the photo's image plane,
+so projecting them through the camera is already a distortion-free parametrisation (up to the
+grazing band at the silhouette). Each face goes to the chart of its side (front / back) and
+its body part; the front chart uses the image position as (u, v) = (x, -y), the back chart
+the mirror (-x, -y), so every chart keeps a positive (counter-clockwise) orientation. xatlas
+only packs these charts (`Atlas.add_uv_mesh`): no re-parametrisation, uniform scale for all
+charts (so texel density is the same on front and back), padding between charts.
+
+Vertices are split where charts meet; `PackedCharts.vmap` maps each new vertex to its
+original vertex so positions, normals, skin and labels are carried over.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import xatlas
+
+from exporter.errors import OperatingRangeError
+
+
+@dataclass(frozen=True)
+class PackedCharts:
+    """The split mesh's UV layout in one atlas."""
+
+    vmap: np.ndarray  # (V', ) int64 original vertex of each split vertex
+    faces: np.ndarray  # (F, 3) int32 faces over split vertices (same order as the input)
+    uvs: np.ndarray  # (V', 2) float64 in [0, 1], v up
+    grid_xy: np.ndarray  # (V', 2) float64 grid-image position each split vertex samples
+    vertex_side: np.ndarray  # (V', ) int8 0 front, 1 back (the chart side of the copy)
+    face_side: np.ndarray  # (F, ) int8
+    face_part: np.ndarray  # (F, ) int16 chart part label of each face
+    size: int  # atlas side in texels
+
+
+def face_parts(part_labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """One part label per face: the most common label of its corners (ties: the lowest)."""
+    lab = np.asarray(part_labels, np.int64)[faces]
+    lab = np.where(lab < 0, 0, lab)
+    a, b, c = lab[:, 0], lab[:, 1], lab[:, 2]
+    return np.where((b == c) & (a != b), b, a).astype(np.int16)
+
+
+def split_by_chart(
+    faces: np.ndarray, face_side: np.ndarray, face_part: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split vertices so each (vertex, side, part) is its own vertex.
+
+    Returns (vmap (V',), faces (F, 3) over the split vertices, side (V',) of each copy).
+    """
+    faces = np.asarray(faces, np.int64)
+    chart = face_side.astype(np.int64) * 1024 + face_part.astype(np.int64)  # (F,)
+    key = faces * 4096 + chart[:, None]  # unique per (vertex, chart)
+    uniq, inv = np.unique(key.ravel(), return_inverse=True)
+    vmap = uniq // 4096
+    side = ((uniq % 4096) // 1024).astype(np.int8)
+    return vmap, inv.reshape(-1, 3).astype(np.int32), side
+
+
+def chart_uvs(grid_xy: np.ndarray, side: np.ndarray, grid_width: float) -> np.ndarray:
+    """Chart coordinates (texels of the grid image): front (x, -y), back (W - x, -y)."""
+    x = np.where(side == 1, grid_width - grid_xy[:, 0], grid_xy[:, 0])
+    return np.stack([x, -grid_xy[:, 1]], 1)
+
+
+def pack_charts(
+    grid_xy: np.ndarray,
+    faces: np.ndarray,
+    face_side: np.ndarray,
+    part_labels: np.ndarray,
+    grid_width: int,
+    size: int,
+    padding: int = 4,
+) -> PackedCharts:
+    """Split the mesh into projection charts and pack them into a `size` x `size` atlas.
+
+    `grid_xy` (V, 2): each vertex's position in the grid image (front camera projection; a
+    back vertex's position is the front pixel in front of it). xatlas places the charts
+    (rotations allowed, `padding` texels between them, brute-force placement for a tight
+    atlas) at the largest uniform scale that fits one atlas.
+    """
+    face_side = np.asarray(face_side, np.int8)
+    parts = face_parts(part_labels, faces)
+    vmap, sfaces, vside = split_by_chart(faces, face_side, parts)
+    gxy = np.asarray(grid_xy, np.float64)[vmap]
+    cuv = chart_uvs(gxy, vside, grid_width)
+    area = _signed_area(cuv, sfaces)
+    if np.any(area <= 0):
+        # A face folded over in the projection: keep it, but give xatlas a sliver it can pack.
+        bad = area <= 0
+        if bad.mean() > 0.01:
+            raise OperatingRangeError(
+                f"{int(bad.sum())} faces fold over in the camera projection; the surface is "
+                "not a height field of the photo (check the reconstruction)"
+            )
+    charts = face_side.astype(np.int64) * 1024 + parts
+    uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
+    # xatlas may split vertices again (its own seams) and keeps faces in order.
+    return PackedCharts(
+        vmap=vmap[out_vmap],
+        faces=out_faces,
+        uvs=uv01,
+        grid_xy=gxy[out_vmap],
+        vertex_side=vside[out_vmap],
+        face_side=face_side,
+        face_part=parts,
+        size=size,
+    )
+
+
+def _signed_area(uv: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    a, b, c = uv[faces[:, 0]], uv[faces[:, 1]], uv[faces[:, 2]]
+    e1, e2 = b - a, c - a
+    return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+
+def _xatlas_pack(
+    uv: np.ndarray, faces: np.ndarray, charts: np.ndarray, size: int, padding: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Pack the charts (one id per face) into one square atlas; returns (uv01, faces, vmap).
+
+    Packing runs on a coarse bitmap (1 pack texel = `padding` atlas texels) with xatlas'
+    brute-force placement, which is tight and fast at that size; xatlas' chart bitmaps are
+    conservative, so scaling the layout up keeps charts apart by at least `padding` texels.
+    """
+    extent = uv.max(0) - uv.min(0)
+    norm = (uv - uv.min(0)) / max(float(extent.max()), 1e-9)
+    po = xatlas.PackOptions()
+    po.resolution = max(64, int(size) // max(1, padding))
+    po.padding = 1
+    po.bruteForce = True
+    po.rotate_charts = True
+    atlas = xatlas.Atlas()
+    atlas.add_uv_mesh(
+        norm.astype(np.float32), faces.astype(np.uint32), charts.astype(np.uint32).reshape(-1, 1)
+    )
+    atlas.generate(pack_options=po)
+    if atlas.atlas_count != 1:
+        raise OperatingRangeError("the UV charts do not fit one atlas; use a larger texture size")
+    vmap, idx, uv01 = atlas.get_mesh(0)
+    idx = np.asarray(idx, np.int64).reshape(-1, 3)
+    vmap = np.asarray(vmap, np.int64)
+    if not np.array_equal(vmap[idx], faces):
+        raise RuntimeError("xatlas reordered faces")  # a programming error, not a user's
+    # Fill the square: the packed box's longer side becomes the atlas side (v up is kept).
+    w, h = atlas.width, atlas.height
+    texel = np.asarray(uv01, np.float64) * [w, h] / max(w, h)
+    return texel, idx.astype(np.int32), vmap

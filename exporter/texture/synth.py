@@ -1,0 +1,197 @@
+"""Front and back colour images on one image grid (the photo's pixels around the person).
+
+Both sides of the reconstructed mesh are height fields over the photo's image plane: a front
+point and the back point behind it share one image position. So both sides' textures live as
+two images on the same grid (the working frame, at the photo's resolution capped at
+`MAX_GRID_SIDE`), and the atlas is baked by sampling them.
+
+* Front (`front_image`): the photo. Pixels the photo does not see well — the grazing band at
+  the silhouette (surface normal more than ~72° from the view ray) and mesh pixels outside
+  the person mask, whose colours are the background's — are filled by FSR from the well-seen
+  person pixels (`fill.fill_region`).
+* Back, ``mirror`` (paper's default): the front colour at the same image position (the back
+  seen through the person), except the head. Head, both modes: the back of the head is filled
+  from the head's *hair band* only: the head pixels of the front within a band along the
+  person's silhouette (12 % of the head's width) in the upper 60 % of the head. The face lies
+  inside that band and is never a source, so the back of the head shows hair (or, for a bald
+  head or a hat, what is at its outline), never a mirrored face.
+* Back, ``inpaint``: every body part is synthesised from the same part's front outline band
+  (a quarter of the part's half-width along the silhouette), so prints, buttons and the face
+  in the middle of the front do not repeat on the back.
+* Seam: front and back meet at the silhouette. The back image is Poisson-blended
+  (`cv2.seamlessClone`, gradient domain) into the front image with the silhouette ring as the
+  boundary: the back keeps its gradients and takes the front's colours on the seam.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import ndimage as ndi
+
+from exporter.body.parts import PART_NAMES
+from exporter.character import PhotoCamera
+from exporter.maps.raster import Raster, rasterize
+from exporter.surface.working import WorkingFrame, to_working
+from exporter.texture.fill import fill_region
+
+#: Largest grid side (pixels); the grid never samples finer than the photo.
+MAX_GRID_SIDE = 1024
+#: Front pixels whose surface normal is more than acos(GRAZING_COS) from the ray are refilled.
+GRAZING_COS = 0.3
+HEAD = PART_NAMES.index("head") if "head" in PART_NAMES else 1
+BACK_MODES = ("mirror", "inpaint")
+
+
+@dataclass(frozen=True)
+class SideImages:
+    """Front and back colour images on the grid, and what was synthesised."""
+
+    camera: PhotoCamera  # the grid image's camera
+    scale: float  # grid pixels per working pixel
+    photo: np.ndarray  # (h, w, 3) uint8 the photo resampled onto the grid
+    front: np.ndarray  # (h, w, 3) uint8 front colours (grazing band refilled)
+    back_raw: np.ndarray  # (h, w, 3) uint8 back colours before seam blending
+    back: np.ndarray  # (h, w, 3) uint8 back colours after seam blending
+    covered: np.ndarray  # (h, w) bool pixels the mesh covers
+    front_filled: np.ndarray  # (h, w) bool front pixels synthesised
+    seam: np.ndarray  # (h, w) bool the silhouette ring (seam boundary)
+
+
+def grid_frame(camera: PhotoCamera, work_camera: PhotoCamera) -> WorkingFrame:
+    """The grid: the working frame at the photo's resolution (capped at `MAX_GRID_SIDE`)."""
+    s = work_camera.focal_px / camera.focal_px  # working pixels per photo pixel
+    x0 = camera.principal[0] - work_camera.principal[0] / s
+    y0 = camera.principal[1] - work_camera.principal[1] / s
+    k = min(1.0 / s, MAX_GRID_SIDE / max(work_camera.width, work_camera.height))
+    w = max(1, math.ceil(work_camera.width * k))
+    h = max(1, math.ceil(work_camera.height * k))
+    return WorkingFrame(x0, y0, s * k, w, h, camera.cropped(x0, y0, s * k, w, h))
+
+
+def _vertex_normal_cos(points, faces, normals, raster: Raster, camera: PhotoCamera):
+    """|cos| between the interpolated vertex normal and the view ray at covered pixels."""
+    m = raster.mask
+    tri = faces[raster.tri[m]]
+    b = raster.bary[m][:, :, None]
+    n = (normals[tri] * b).sum(1)
+    p = (points[tri] * b).sum(1)
+    ray = p - camera.world_from_camera[:3, 3]
+    cos = np.abs(np.einsum("ij,ij->i", n, ray)) / np.maximum(
+        np.linalg.norm(n, axis=1) * np.linalg.norm(ray, axis=1), 1e-12
+    )
+    out = np.zeros(m.shape, np.float32)
+    out[m] = cos
+    return out
+
+
+def _labels(raster: Raster, face_part: np.ndarray) -> np.ndarray:
+    out = np.full(raster.tri.shape, -1, np.int16)
+    m = raster.mask
+    out[m] = face_part[raster.tri[m]]
+    return out
+
+
+def _disk(r: int) -> np.ndarray:
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+
+
+def hair_band(front_labels: np.ndarray, inside_dist: np.ndarray) -> np.ndarray:
+    """The head's outline band in the front image (the source for the back of the head)."""
+    head = front_labels == HEAD
+    if not head.any():
+        return head
+    rows = np.flatnonzero(head.any(1))
+    cols = np.flatnonzero(head.any(0))
+    width = cols[-1] - cols[0] + 1
+    top, height = rows[0], rows[-1] - rows[0] + 1
+    yy = np.arange(head.shape[0])[:, None]
+    band = head & (inside_dist <= max(2.0, 0.12 * width)) & (yy <= top + 0.6 * height)
+    return band
+
+
+def side_images(
+    points: np.ndarray,
+    faces: np.ndarray,
+    normals: np.ndarray,
+    face_part: np.ndarray,
+    image: np.ndarray,
+    mask: np.ndarray,
+    camera: PhotoCamera,
+    work_camera: PhotoCamera,
+    back: str = "mirror",
+) -> SideImages:
+    """Front and back colour images of the mesh on the grid (see the module docstring)."""
+    frame = grid_frame(camera, work_camera)
+    gcam = frame.camera
+    photo = to_working(image, frame)
+    pmask = to_working(np.asarray(mask, bool), frame)
+    pts = np.asarray(points, np.float64)
+    nrm = np.asarray(normals, np.float64)
+    fr = rasterize(pts, faces, gcam)
+    br = rasterize(pts, faces, gcam, farthest=True)
+    covered = fr.mask | br.mask
+    cos = _vertex_normal_cos(pts, faces, nrm, fr, gcam)
+    good = fr.mask & cv2.erode(pmask.astype(np.uint8), _disk(1)).astype(bool) & (cos > GRAZING_COS)
+    ring = max(2, round(0.004 * max(frame.width, frame.height)))
+    region = cv2.dilate(covered.astype(np.uint8), _disk(ring)).astype(bool)
+    hole = region & ~good
+    front = fill_region(photo, hole, known=good, max_side=MAX_GRID_SIDE)
+
+    inside = ndi.distance_transform_edt(covered)
+    flab = _labels(fr, face_part)
+    blab = _labels(br, face_part)
+    back_img = front.copy()
+    back_region = cv2.dilate(br.mask.astype(np.uint8), _disk(ring)).astype(bool)
+    near = ndi.distance_transform_edt(blab < 0, return_indices=True)[1]
+    blab_ext = blab[near[0], near[1]]  # every pixel: the nearest back label
+    parts = [HEAD] if back == "mirror" else sorted(int(p) for p in np.unique(blab[blab >= 0]))
+    for p in parts:
+        target = back_region & (blab_ext == p)
+        if not target.any():
+            continue
+        if p == HEAD:
+            src = hair_band(flab, inside)
+        else:
+            fpart = (flab == p) & good
+            half_width = float(inside[fpart].max()) if fpart.any() else 0.0
+            src = fpart & (inside <= max(2.0, 0.25 * half_width))
+        if not src.any():
+            continue
+        back_img = fill_region(back_img, target & ~src, known=src, max_side=160)
+
+    seam_ring = covered & ~cv2.erode(covered.astype(np.uint8), _disk(2)).astype(bool)
+    blended = poisson_blend(back_img, front, covered & ~seam_ring)
+    return SideImages(
+        camera=gcam,
+        scale=frame.scale / (work_camera.focal_px / camera.focal_px),
+        photo=photo,
+        front=front,
+        back_raw=back_img,
+        back=blended,
+        covered=covered,
+        front_filled=hole,
+        seam=seam_ring,
+    )
+
+
+def poisson_blend(src: np.ndarray, dst: np.ndarray, interior: np.ndarray) -> np.ndarray:
+    """`src` inside `interior` with `dst`'s colours on its boundary (gradient-domain clone).
+
+    Outside `interior` the result is `dst`. The images are padded so the region never touches
+    the border (OpenCV's solver needs a frame of known pixels).
+    """
+    if not interior.any():
+        return dst.copy()
+    pad = 4
+    s = cv2.copyMakeBorder(src, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
+    d = cv2.copyMakeBorder(dst, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
+    m = np.pad(interior, pad).astype(np.uint8) * 255
+    x, y, w, h = cv2.boundingRect(m)
+    centre = (x + w // 2, y + h // 2)
+    out = cv2.seamlessClone(s, d, m, centre, cv2.NORMAL_CLONE)
+    out = out[pad:-pad, pad:-pad]
+    return np.where(interior[..., None], out, dst)

@@ -1,0 +1,206 @@
+"""`texture_mesh`: the reconstructed surface -> split mesh with atlas UVs, colour and normal maps.
+
+Steps (paper Sec. 4.3 "Texturing", plus what game engines need): front and back colour images
+on the photo's grid (`synth.py`: projection, grazing-band fill, mirrored or synthesised back,
+hair for the back of the head, Poisson seam blending); projection charts packed by xatlas
+(`charts.py`); one power-of-two atlas baked with edge dilation, and a tangent-space normal map
+from the integrated depth (`bake.py`); metrics (`metrics.py`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from exporter.character import Material, Mesh, PhotoCamera, Skin
+from exporter.errors import InputError, UsageError
+from exporter.texture.bake import bake_colour, bake_normals, depth_normals, rasterize_uvs
+from exporter.texture.charts import PackedCharts, face_parts, pack_charts
+from exporter.texture.metrics import (
+    atlas_colours,
+    psnr,
+    render_unlit,
+    seam_difference,
+    texel_density,
+    uv_coverage,
+)
+from exporter.texture.synth import BACK_MODES, SideImages, side_images
+
+MAX_TEXTURE_SIZE = 8192
+MIN_TEXTURE_SIZE = 64
+
+
+@dataclass(frozen=True)
+class Textured:
+    """The textured character surface: split mesh, carried skin, material and plate."""
+
+    mesh: Mesh  # vertices split at chart seams, per-vertex UVs (v up), part labels
+    skin: Skin  # the surface's skin carried to the split vertices
+    material: Material  # base colour atlas (sRGB) + tangent-space normal map (OpenGL +Y)
+    background: np.ndarray  # (H, W, 3) uint8 photo with the person removed
+    metrics: dict  # numbers: utilisation, texel density, seam difference, PSNR, timings
+    charts: PackedCharts  # the UV layout (split-vertex maps, sides)
+    sides: SideImages  # the front / back grid images (debug pictures)
+
+
+def check_texture_size(size: int) -> int:
+    """`size` as an int when it is a power of two in [64, 8192]; UsageError otherwise."""
+    try:
+        s = int(size)
+    except (TypeError, ValueError):
+        raise UsageError(f"texture size {size!r} is not a number; use e.g. 2048") from None
+    if s != size or s < MIN_TEXTURE_SIZE or s > MAX_TEXTURE_SIZE or s & (s - 1):
+        raise UsageError(
+            f"texture size {size} must be a power of two between {MIN_TEXTURE_SIZE} and "
+            f"{MAX_TEXTURE_SIZE} (e.g. 1024, 2048, 4096)"
+        )
+    return s
+
+
+def check_back_mode(back: str) -> str:
+    if back not in BACK_MODES:
+        raise UsageError(f"back texture mode {back!r} is unknown; use one of {BACK_MODES}")
+    return back
+
+
+def _check_photo(image: np.ndarray, mask: np.ndarray, camera: PhotoCamera) -> None:
+    image = np.asarray(image)
+    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
+        raise InputError(
+            f"the photo must be an RGB 8-bit image (H, W, 3) uint8, got {image.dtype} "
+            f"{image.shape}; re-save it as an 8-bit RGB PNG or JPEG"
+        )
+    if np.asarray(mask).shape != image.shape[:2]:
+        raise InputError(
+            f"the person mask {np.asarray(mask).shape} does not match the photo "
+            f"{image.shape[:2]}; give a mask of the photo's size"
+        )
+    if (camera.height, camera.width) != image.shape[:2]:
+        raise InputError("the photo camera's image size does not match the photo")
+    if not np.asarray(mask).any():
+        raise InputError("the person mask is empty; nothing to texture")
+
+
+def texture_mesh(
+    surface,
+    image: np.ndarray,
+    mask: np.ndarray,
+    camera: PhotoCamera,
+    work_camera: PhotoCamera,
+    size: int = 2048,
+    back: str = "mirror",
+    padding: int = 4,
+) -> Textured:
+    """Texture the surface room's `SkinnedMesh` from the photo (see the module docstring).
+
+    `camera` is the full-resolution photo camera, `work_camera` the working frame's camera
+    the surface's depth maps live in. `size`: atlas side (power of two, <= 8192). `back`:
+    "mirror" (front colours seen through the body; hair on the back of the head) or "inpaint"
+    (each part's back synthesised from its own front outline band).
+    """
+    from exporter.photo import background_plate
+
+    size = check_texture_size(size)
+    back = check_back_mode(back)
+    _check_photo(image, mask, camera)
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+
+    points = np.asarray(surface.points, np.float64)
+    faces = np.asarray(surface.faces, np.int64)
+    normals = np.asarray(surface.normals, np.float64)
+    parts = face_parts(surface.part_labels, faces)
+    sides = side_images(points, faces, normals, parts, image, mask, camera, work_camera, back)
+    t1 = time.perf_counter()
+    timings["synthesis_s"] = t1 - t0
+
+    grid_xy = sides.camera.project(points)
+    packed = pack_charts(
+        grid_xy, faces, surface.face_side, surface.part_labels, sides.camera.width, size, padding
+    )
+    t2 = time.perf_counter()
+    timings["packing_s"] = t2 - t1
+
+    raster = rasterize_uvs(packed.uvs, packed.faces, size)
+    colour = bake_colour(
+        raster, packed.faces, packed.grid_xy, packed.face_side, sides.front, sides.back
+    )
+    t3 = time.perf_counter()
+    timings["bake_colour_s"] = t3 - t2
+
+    sp = points[packed.vmap]
+    sn = normals[packed.vmap]
+    work_xy = work_camera.project(sp)
+    side_n = (
+        depth_normals(np.asarray(surface.front_depth), work_camera, outward_away=False),
+        depth_normals(np.asarray(surface.back_depth), work_camera, outward_away=True),
+    )
+    normal_tex = bake_normals(
+        raster, packed.faces, sp, sn, packed.uvs, work_xy, packed.face_side, side_n
+    )
+    t4 = time.perf_counter()
+    timings["bake_normals_s"] = t4 - t3
+
+    plate = background_plate(np.asarray(image), np.asarray(mask, bool))
+    t5 = time.perf_counter()
+    timings["background_s"] = t5 - t4
+
+    mesh = Mesh(
+        points=sp.astype(np.float32),
+        faces=packed.faces.astype(np.int32),
+        normals=sn.astype(np.float32),
+        uvs=packed.uvs.astype(np.float32),
+        part_labels=np.asarray(surface.part_labels, np.int16)[packed.vmap],
+    )
+    skin = Skin(
+        indices=np.asarray(surface.skin.indices)[packed.vmap],
+        weights=np.asarray(surface.skin.weights)[packed.vmap],
+    )
+    material = Material(
+        name="Skin",
+        base_color=(1.0, 1.0, 1.0),
+        base_color_texture=colour,
+        normal_texture=normal_tex,
+    )
+    metrics = _metrics(mesh, packed, sides, colour, image, mask, camera, size)
+    metrics.update({k: round(v, 4) for k, v in timings.items()})
+    metrics["total_s"] = round(time.perf_counter() - t0, 4)
+    return Textured(mesh, skin, material, plate, metrics, packed, sides)
+
+
+def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
+    covered, overlap, uv_area = uv_coverage(mesh.uvs, mesh.faces, size)
+    front = packed.face_side == 0
+    d_front = texel_density(mesh.points, mesh.uvs, mesh.faces, size, front)
+    d_back = texel_density(mesh.points, mesh.uvs, mesh.faces, size, ~front)
+    from exporter.texture.bake import sample
+
+    blended = seam_difference(atlas_colours(colour, mesh.uvs), packed.vmap, packed.vertex_side)
+    on_back = packed.vertex_side == 1
+    raw = np.where(
+        on_back[:, None],
+        sample(sides.back_raw, packed.grid_xy),
+        sample(sides.front, packed.grid_xy),
+    )
+    unblended = seam_difference(raw, packed.vmap, packed.vertex_side)
+    render, seen = render_unlit(mesh.points, mesh.faces, mesh.uvs, colour, camera)
+    where = seen & np.asarray(mask, bool)
+    return {
+        "texture_size": size,
+        "utilisation": round(covered / size**2, 4),
+        "uv_overlap_texels": overlap,
+        "uv_min_area_texels": round(float(uv_area.min()), 6),
+        "texel_density_front": round(d_front, 2),
+        "texel_density_back": round(d_back, 2),
+        "texel_density_ratio": round(max(d_front, d_back) / max(min(d_front, d_back), 1e-9), 4),
+        "seam_difference": round(blended, 3),
+        "seam_difference_unblended": round(unblended, 3),
+        "psnr_db": round(psnr(render, np.asarray(image), where), 3),
+        "front_filled_fraction": round(
+            float((sides.front_filled & sides.covered).sum() / max(sides.covered.sum(), 1)), 4
+        ),
+        "charts": int(len(np.unique(packed.face_side.astype(np.int64) * 1024 + packed.face_part))),
+        "vertices": len(mesh.points),
+    }
