@@ -103,4 +103,4 @@ def test_integrated_depth_is_not_flatter_than_warped_template_depth(record_prope
         ri, rf = np.ptp(zi), np.ptp(zf)
         record_property(f"{name}_range_integrated_mm", float(ri * 1000))
         record_property(f"{name}_range_template_mm", float(rf * 1000))
-        assert ri > 1.05 * rf, (name, ri, rf)
+        assert ri > 1.1 * rf, (name, ri, rf)

@@ -19,8 +19,8 @@ from exporter.surface.synthetic import (
     render_ellipsoids,
 )
 
-#: Exact analytic maps: no smoothing of the rim depth or normals (those defaults are for the
-#: warp's pixel-scale noise; on exact maps they trade ~4 mm of bias for smoothness).
+#: No optional denoising of the rim depth or normals (the defaults; spelled out because
+#: these tests measure exactness).
 EXACT = {"rim_depth_iterations": 0, "normal_sigma": 0.0}
 
 

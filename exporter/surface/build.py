@@ -191,8 +191,8 @@ def build_surface(
     integrate: bool = True,
     rim_iterations: int = 10,
     band_rings: int = 4,
-    rim_depth_iterations: int = 5,
-    normal_sigma: float = 1.0,
+    rim_depth_iterations: int = 0,
+    normal_sigma: float = 0.0,
     timings: dict | None = None,
 ) -> SkinnedMesh:
     """The closed skinned mesh from the warped front and back maps (see module docstring).
@@ -200,10 +200,12 @@ def build_surface(
     `camera` is the front working camera. `integrate=False` uses the warped template depth
     directly (the paper's flatter baseline, for comparison only). `triangles`: face budget
     after decimation. `rim_iterations` / `band_rings`: image-plane smoothing of the
-    stair-cased silhouette. `rim_depth_iterations` (log-depth smoothing of Z_dS along the
-    rim) and `normal_sigma` (pixels, Gaussian on N inside the silhouette) suppress the
-    pixel-scale noise of warped maps, which otherwise integrates into ridges beside the
-    silhouette; on exact (unwarped) maps they cost ~4 mm of bias at 512 px, so pass 0 there.
+    stair-cased silhouette. Optional denoising of the warped maps, off by default:
+    `rim_depth_iterations` (log-depth smoothing of Z_dS along the rim) and `normal_sigma`
+    (pixels, Gaussian on N inside the silhouette) reduce the thin ridges that pixel-scale
+    warp noise leaves beside the silhouette, but flatten the body (rim smoothing blurs the
+    real depth steps where limbs meet the torso: pelvis depth range -25 % on the template;
+    sigma 1 takes -5 % off the head), so the exact solution is the default.
     `timings`, when given, receives seconds per step (domain, integrate, mesh, decimate,
     attributes).
     """
