@@ -1,0 +1,210 @@
+"""Part-by-part reconstruction (Photo Wake-Up §4.2, "Mesh construction").
+
+Every part of a `PartLayout` (the completed body region B, and each arm that crosses it) is
+reconstructed on its own exactly as a whole body is (§4.1): the template is rendered with
+only that part's faces (front and back, so the torso hidden behind a forearm is there to
+warp), warped onto the part's mask, integrated and meshed by `exporter.surface`. The closed
+part meshes are then assembled into one `SkinnedMesh`.
+
+Depth order: an arm in front of the body must stay in front where it overlaps it. The arm's
+rim depth comes from the template's own arm (rendered alone), which sits in front of the
+template torso when the fit's arm does; any remaining overlap where the arm's back passes
+behind the body's front is pushed towards the camera by a smooth per-pixel offset (along the
+camera rays, so the silhouette is unchanged). Each part's jagged rim is Laplacian (Taubin)
+smoothed by `build_surface` before the parts are joined, as the paper does after assembly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage as ndi
+from scipy.spatial import cKDTree
+
+from exporter.character import PhotoCamera, Skin
+from exporter.maps.views import View
+from exporter.occlusion.layout import Part, PartLayout, render_part
+from exporter.surface import SideInput, SkinnedMesh, build_surface
+from exporter.surface.adapters import warped_labels
+from exporter.warp import PartWarp, warp_part, warp_skin
+
+#: Clearance (m) kept between an arm's back surface and the body's front surface.
+DEPTH_MARGIN = 0.005
+#: Smallest triangle budget of one part.
+MIN_PART_TRIANGLES = 500
+
+
+def _skin_lookup(warp: PartWarp, view: View, skin: Skin, k: int):
+    """W(x) = W_template(f(x)) at continuous points; points just outside the part take the
+    nearest pixel of the part (rim vertices sit on pixel corners)."""
+    h, w = warp.mask.shape
+    rr, cc = np.nonzero(warp.mask)
+    tree = cKDTree(np.stack([rr, cc], 1))
+
+    def lookup(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cols = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, w - 1)
+        rows = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, h - 1)
+        out = ~warp.mask[rows, cols]
+        if out.any():
+            idx = tree.query(np.stack([rows[out], cols[out]], 1))[1]
+            rows[out], cols[out] = rr[idx], cc[idx]
+        s = warp_skin(warp, view, skin, rows, cols, k)
+        return s.indices, s.weights
+
+    return lookup
+
+
+def _side(warp: PartWarp, view: View, skin: Skin, vertex_labels, k: int) -> SideInput:
+    return SideInput(
+        mask=warp.mask,
+        normals=warp.normals,
+        template_depth=warp.depth,
+        skin=_skin_lookup(warp, view, skin, k),
+        labels=warped_labels(warp, view, vertex_labels),
+        camera=view.camera,
+    )
+
+
+def part_surface(
+    part: Part,
+    points: np.ndarray,
+    faces: np.ndarray,
+    vertex_labels: np.ndarray,
+    camera: PhotoCamera,
+    skin: Skin,
+    triangles: int,
+    max_influences: int = 4,
+    views: tuple[View, View] | None = None,
+) -> SkinnedMesh:
+    """One part's closed skinned mesh: its own template views, warp, integration, mesh.
+
+    `views` (front, back) override the part renders (the single-part path passes the
+    whole-body views it already has).
+    """
+    if views is None:
+        views = tuple(
+            render_part(points, faces, vertex_labels, part.labels, camera, side)
+            for side in ("front", "back")
+        )
+    front, back = views
+    wf = warp_part(front, part.mask)
+    wb = warp_part(back, part.mask, reuse=wf)
+    return build_surface(
+        _side(wf, front, skin, vertex_labels, max_influences),
+        _side(wb, back, skin, vertex_labels, max_influences),
+        camera,
+        triangles=triangles,
+        max_influences=max_influences,
+    )
+
+
+def depth_offset(front: SkinnedMesh, body: SkinnedMesh, margin: float = DEPTH_MARGIN):
+    """(H, W) depth (m) an arm must move towards the camera so that its back surface stays
+    `margin` in front of the body's front surface; smooth, zero away from the overlap."""
+    need = front.back_depth - body.front_depth + margin
+    need = np.where(np.isfinite(need), np.maximum(need, 0.0), 0.0)
+    if not need.any():
+        return need
+    # Spread the largest need over the arm so the correction has no step, then fade out.
+    grown = ndi.grey_dilation(need, size=(9, 9))
+    return ndi.gaussian_filter(grown, 3.0)
+
+
+def push_forward(mesh: SkinnedMesh, offset: np.ndarray, camera: PhotoCamera) -> SkinnedMesh:
+    """`mesh` with each vertex moved `offset`[its pixel] towards the camera along its ray."""
+    from dataclasses import replace
+
+    h, w = offset.shape
+    px = np.asarray(mesh.pixel, np.float64)
+    c = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
+    r = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+    d = offset[r, c]
+    p = np.asarray(mesh.points, np.float64)
+    z = camera.depth(p)
+    eye = camera.world_from_camera[:3, 3]
+    scale = np.maximum(z - d, 1e-3) / z
+    moved = eye + (p - eye) * scale[:, None]
+    return replace(
+        mesh,
+        points=moved.astype(np.float32),
+        front_depth=(mesh.front_depth - offset).astype(np.float32),
+        back_depth=(mesh.back_depth - offset).astype(np.float32),
+    )
+
+
+def merge_meshes(meshes: list[SkinnedMesh]) -> SkinnedMesh:
+    """Concatenate part meshes; depth maps keep the nearest front and the farthest back."""
+    offsets = np.cumsum([0] + [len(m.points) for m in meshes])
+    k = max(m.skin.indices.shape[1] for m in meshes)
+
+    def pad(a, fill):
+        return np.pad(a, ((0, 0), (0, k - a.shape[1])), constant_values=fill)
+
+    with np.errstate(invalid="ignore"):
+        front = np.fmin.reduce([m.front_depth for m in meshes])
+        back = np.fmax.reduce([m.back_depth for m in meshes])
+    return SkinnedMesh(
+        points=np.concatenate([m.points for m in meshes]).astype(np.float32),
+        faces=np.concatenate([m.faces + o for m, o in zip(meshes, offsets, strict=False)]).astype(
+            np.int32
+        ),
+        normals=np.concatenate([m.normals for m in meshes]).astype(np.float32),
+        skin=Skin(
+            np.concatenate([pad(m.skin.indices, 0) for m in meshes]).astype(np.int32),
+            np.concatenate([pad(m.skin.weights, 0) for m in meshes]).astype(np.float32),
+        ),
+        part_labels=np.concatenate([m.part_labels for m in meshes]).astype(np.int16),
+        face_side=np.concatenate([m.face_side for m in meshes]).astype(np.int8),
+        vertex_side=np.concatenate([m.vertex_side for m in meshes]).astype(np.int8),
+        pixel=np.concatenate([m.pixel for m in meshes]).astype(np.float32),
+        front_depth=front.astype(np.float32),
+        back_depth=back.astype(np.float32),
+        domain=np.logical_or.reduce([m.domain for m in meshes]),
+    )
+
+
+def reconstruct_parts(
+    layout: PartLayout,
+    front_view: View,
+    back_view: View,
+    fit_points: np.ndarray,
+    faces: np.ndarray,
+    part_labels: np.ndarray,
+    camera: PhotoCamera,
+    skin: Skin,
+    options=None,
+) -> SkinnedMesh:
+    """The body's skinned mesh from a `PartLayout`, part by part (see module docstring).
+
+    `front_view` / `back_view`: the whole template's views (working grid); a layout without
+    occlusion is reconstructed from them as one part. `fit_points` / `faces`: the posed
+    template mesh; `part_labels`: `Template.part_labels`; `camera`: the working camera;
+    `skin`: the template's skin (`BodyFit.body.skin`). `options` supplies ``triangles``
+    (total budget, shared by area) and ``max_influences`` (a `BuildOptions` does).
+    """
+    triangles = int(getattr(options, "triangles", 20_000))
+    k = int(getattr(options, "max_influences", 4))
+    if not layout.occluded:
+        whole = Part("body", layout.parts[0].mask, layout.parts[0].labels)
+        return part_surface(
+            whole,
+            fit_points,
+            faces,
+            part_labels,
+            camera,
+            skin,
+            triangles,
+            k,
+            views=(front_view, back_view),
+        )
+    areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
+    budgets = np.maximum(MIN_PART_TRIANGLES, np.round(triangles * areas / areas.sum()))
+    meshes = [
+        part_surface(p, fit_points, faces, part_labels, camera, skin, int(b), k)
+        for p, b in zip(layout.parts, budgets, strict=True)
+    ]
+    body = meshes[0]
+    for i in range(1, len(meshes)):
+        offset = depth_offset(meshes[i], body)
+        if offset.any():
+            meshes[i] = push_forward(meshes[i], offset, camera)
+    return merge_meshes(meshes)

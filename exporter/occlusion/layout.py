@@ -1,0 +1,116 @@
+"""`body_layout`: label map, occlusion mask and completed parts for one photo (§4.2 entry).
+
+Flow: L_SMPL (template label map) → L_init (MRF, γ = 16) → occlusion boundaries and O
+(part-by-part warps, geodesic test) → L (colour MRF inside O, γ = 8) → completed body region
+B → `PartLayout`. When no arm crosses the body the layout says ``occluded=False`` and holds
+one part (the whole silhouette, every label) so the caller keeps its single-part path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from exporter.body.parts import PART_INDEX, PART_NAMES
+from exporter.maps.views import View, label_map, render
+from exporter.occlusion.boundaries import GEODESIC_THRESHOLD, occlusion_boundary
+from exporter.occlusion.completion import complete_region
+from exporter.occlusion.labels import initial_labels, refine_labels
+
+#: Region B of the paper: the parts an arm can cover.
+BODY_PARTS: tuple[str, ...] = ("torso", "head", "leg_l", "leg_r")
+ARM_PARTS: tuple[str, ...] = ("arm_l", "arm_r")
+
+
+@dataclass(frozen=True)
+class Part:
+    """One reconstruction part: a person mask plus the template labels it corresponds to."""
+
+    name: str
+    mask: np.ndarray  # (H, W) bool
+    labels: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class PartLayout:
+    """Body labels and parts of the working image (labels index `PART_NAMES`)."""
+
+    labels: np.ndarray  # (H, W) int16 final L, -1 outside S
+    initial: np.ndarray  # (H, W) int16 L_init
+    template_labels: np.ndarray  # (H, W) int16 L_SMPL
+    occlusion: np.ndarray  # (H, W) bool O
+    boundary: np.ndarray  # (H, W) bool occlusion pixels before dilation
+    parts: tuple[Part, ...]
+    occluded: bool
+    outlines: tuple[np.ndarray, ...] = ()  # completed ∂B polygons (empty when not occluded)
+
+
+def part_faces(faces: np.ndarray, vertex_labels: np.ndarray, labels) -> np.ndarray:
+    """Faces with at least one vertex labelled in `labels` (seam faces belong to both sides)."""
+    hit = np.isin(np.asarray(vertex_labels), np.atleast_1d(labels))
+    return faces[hit[faces].any(axis=1)]
+
+
+def render_part(
+    points: np.ndarray, faces: np.ndarray, vertex_labels: np.ndarray, labels, camera, side: str
+) -> View:
+    """The template view of only the faces of part `labels` (hidden parts become visible)."""
+    return render(points, part_faces(faces, vertex_labels, labels), camera, side)
+
+
+def _ids(names) -> tuple[int, ...]:
+    return tuple(PART_INDEX[n] for n in names)
+
+
+def body_layout(
+    image: np.ndarray,
+    mask: np.ndarray,
+    view: View,
+    vertex_labels: np.ndarray,
+    *,
+    threshold: float = GEODESIC_THRESHOLD,
+    radius: int | None = None,
+    min_overlap: float = 0.1,
+) -> PartLayout:
+    """The `PartLayout` of a person (`image`, `mask`: working resolution) and the fitted
+    template's front `view` on the same grid; `vertex_labels` = `Template.part_labels`.
+
+    An arm becomes its own part when at least `min_overlap` of its visible pixels lie over
+    the completed body region; other arms stay in the body part.
+    """
+    mask = np.asarray(mask, bool)
+    if mask.shape != view.shape or image.shape[:2] != mask.shape:
+        raise ValueError("image, mask and template view must share the working grid")
+    all_labels = tuple(range(len(PART_NAMES)))
+    l_smpl = label_map(view, vertex_labels)
+    l_init = initial_labels(mask, l_smpl, len(PART_NAMES))
+    arms, body = _ids(ARM_PARTS), _ids(BODY_PARTS)
+    occ = occlusion_boundary(
+        view, mask, l_init, vertex_labels, arms, threshold=threshold, radius=radius
+    )
+    single = (Part("body", mask, all_labels),)
+    if not occ.mask.any():
+        return PartLayout(l_init, l_init, l_smpl, occ.mask, occ.pixels, single, False)
+    labels = refine_labels(image, mask, l_init, occ.mask)
+    b_smpl = render_part(view.points, view.faces, vertex_labels, body, view.camera, "front").mask
+    region = np.isin(labels, body)
+    if not region.any():
+        return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, single, False)
+    completed, outlines, _ = complete_region(region, occ.mask, b_smpl, mask)
+    body_mask, body_labels, parts = completed.copy(), list(body), []
+    for name, lab in zip(ARM_PARTS, arms, strict=True):
+        arm = labels == lab
+        if not arm.any():
+            continue
+        if (arm & completed).sum() >= min_overlap * arm.sum() and (arm & occ.pixels).any():
+            parts.append(Part(name, arm, (lab,)))
+        else:
+            body_mask |= arm
+            body_labels.append(lab)
+    if not parts:
+        return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, single, False)
+    leftover = mask & ~body_mask & ~np.any([p.mask for p in parts], axis=0)
+    body_mask |= leftover  # unlabelled specks of S stay with the body
+    out = (Part("body", body_mask, tuple(sorted(body_labels))), *parts)
+    return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, out, True, tuple(outlines))
