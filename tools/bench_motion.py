@@ -48,6 +48,7 @@ def run() -> dict:
         locked = _best(lambda: bvh_clip(path, skeleton, replace(opts, foot_lock=True)), repeat=1)
     builtin = _best(lambda: [builtin_clip(n, skeleton) for n in ("run", "walk", "jump", "idle")])
     return {
+        "feet": foot_report(skeleton),
         "long_file": {"frames": frames, "joints": len(walk.names), "megabytes": round(size_mb, 2)},
         "parse_s": round(parse, 4),
         "retarget_bake_s_per_1000_frames": round(max(bake - parse, 0.0) / frames * 1000, 4),
@@ -56,6 +57,44 @@ def run() -> dict:
         "foot_lock_retarget_bake_s_per_1000_frames": round(locked / frames * 1000, 4),
         "builtin_clips_all_four_s": round(builtin, 4),
     }
+
+
+def foot_report(skeleton) -> dict:
+    """Foot sliding (cm per contact frame, 30 fps, with root motion) and ground penetration
+    (max cm) of every shipped clip and every mocap file: source, retargeted, with --foot-lock.
+    """
+    from exporter.motion import (
+        BUILTIN_CLIPS,
+        MotionOptions,
+        builtin_clip,
+        bvh_clip,
+        clip_foot_metrics,
+        source_foot_metrics,
+    )
+    from exporter.motion.clips import load_source
+
+    def short(m: dict) -> dict:
+        return {
+            "sliding_cm": round(m["sliding_cm_per_contact_frame"], 3),
+            "penetration_max_cm": round(m["penetration_cm_max"], 2),
+        }
+
+    rm = MotionOptions(root="root-motion", loop="off")
+    out: dict = {}
+    for name in BUILTIN_CLIPS:
+        out[name] = short(clip_foot_metrics(builtin_clip(name, skeleton, options=rm), skeleton))
+    for path in sorted(MOCAP.glob("*.bvh")):
+        prep = load_source(path, rm)
+        j = prep.jmap.joints
+        soles = {s: [j[f"foot_{s}"], j[f"ball_{s}"]] for s in "lr"}
+        out[path.stem] = {
+            "source": short(source_foot_metrics(prep.world.world[:, :, :3, 3], soles)),
+            "retargeted": short(clip_foot_metrics(bvh_clip(path, skeleton, rm), skeleton)),
+            "foot_lock": short(
+                clip_foot_metrics(bvh_clip(path, skeleton, replace(rm, foot_lock=True)), skeleton)
+            ),
+        }
+    return out
 
 
 if __name__ == "__main__":
