@@ -517,15 +517,10 @@ def m_stray_shader(s):
 
 
 def m_curves(s):
-    c = UsdGeom.BasisCurves.Define(s, "/Character/Hair")
-    c.CreatePointsAttr(
-        Vt.Vec3fArray(
-            [Gf.Vec3f(0, 1.7, 0), Gf.Vec3f(0, 1.8, 0), Gf.Vec3f(0, 1.9, 0), Gf.Vec3f(0, 2.0, 0)]
-        )
-    )
-    c.CreateCurveVertexCountsAttr(Vt.IntArray([4]))
-    c.CreateTypeAttr("linear")
-    c.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.01, 1.7, -0.01), Gf.Vec3f(0.01, 2.0, 0.01)]))
+    """A light: Unity imports it, RealityKit does not (not in the ARKit prim types)."""
+    from pxr import UsdLux
+
+    UsdLux.DistantLight.Define(s, "/Character/Sun")
 
 
 def m_skel_outside(s):
@@ -544,6 +539,27 @@ def m_skel_outside(s):
 def m_small_root_extent(s):
     root = UsdGeom.Boundable(s.GetPrimAtPath("/Character"))
     root.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.1, 0.0, -0.1), Gf.Vec3f(0.1, 1.0, 0.1)]))
+
+
+def m_sphere(s):
+    sp = UsdGeom.Sphere.Define(s, "/Character/Bead")
+    sp.CreateRadiusAttr(0.02)
+    sp.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.02), Gf.Vec3f(0.02)]))
+
+
+def m_long_clip(s):
+    anim = _anim(s)
+    for attr in (anim.GetTranslationsAttr(), anim.GetRotationsAttr(), anim.GetScalesAttr()):
+        attr.Set(attr.Get(2), 330)  # 11 s at 30 fps
+    s.SetEndTimeCode(330)
+
+
+def r_udim(folder: Path) -> Path:
+    s = good_stage()
+    m_texture_path("./textures/skin.<UDIM>.png")(s)
+    path = write_folder(s, folder)
+    (folder / TEXTURE).rename(folder / "textures" / "skin.1001.png")
+    return path
 
 
 def m_dup_joint(s):
@@ -695,9 +711,12 @@ def m_inherited_binding(s):
 
 
 def m_nested_gprim(s):
-    c = UsdGeom.Cube.Define(s, "/Character/Body/Nub")
-    c.CreateSizeAttr(0.05)
-    c.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.025), Gf.Vec3f(0.025)]))
+    pts = UsdGeom.Points.Define(s, "/Character/Body/Freckles")
+    pts.CreatePointsAttr(Vt.Vec3fArray([Gf.Vec3f(0.2, 1.5, 0.0)]))
+    pts.CreateWidthsAttr(Vt.FloatArray([0.01]))
+    pts.CreateExtentAttr(
+        Vt.Vec3fArray([Gf.Vec3f(0.195, 1.495, -0.005), Gf.Vec3f(0.205, 1.505, 0.005)])
+    )
 
 
 def _faces(s) -> int:
@@ -1016,6 +1035,9 @@ FIXTURES: dict[str, tuple] = {
     "skel.root.encapsulation": ("usda", m_skel_outside, {}),
     "skel.root.extent": ("usda", m_small_root_extent, {}),
     "skel.joints.unique": ("usda", m_dup_joint, {}),
+    "unity.unsupported_prims": ("usda", m_sphere, {}),
+    "arkit.budget": ("usda", m_long_clip, {}),
+    "shade.texture.udim": ("raw", r_udim, {}),
     "skel.joints.order": ("usda", m_misordered, {}),
     "skel.bind.count": ("usda", m_short_bind, {}),
     "skel.rest.count": ("usda", m_no_rest, {}),

@@ -370,3 +370,80 @@ class LeafNamesUnique(Rule):
                     prim=str(s.GetPath()),
                     hint=self.hint,
                 )
+
+
+UNITY_UNSUPPORTED = {
+    "Sphere",
+    "Cube",
+    "Cylinder",
+    "Capsule",
+    "Cone",
+    "Plane",
+    "PointInstancer",
+    "BasisCurves",
+    "NurbsCurves",
+    "NurbsPatch",
+    "HermiteCurves",
+    "TetMesh",
+    "Volume",
+}
+
+
+@register
+class UnityUnsupported(Rule):
+    id = "unity.unsupported_prims"
+    summary = "No prim types Unity's USD importer drops (intrinsic shapes, instancers, curves)."
+    doc = """
+    Unity's USD importer does not import UsdGeom intrinsic shapes (Sphere, Cube, Cylinder,
+    Capsule, Cone), PointInstancers, curves or volumes; they vanish silently on import.
+    Source: engine-rules.md P4 unity.unsupported (docs.unity3d.com/Packages/
+    com.unity.importer.usd@1.0/manual/NotesLimitationsIssues.html).
+    """
+    hint = "Convert the prim to a Mesh (bake instances and shapes) before export."
+
+    def check(self, ctx, params):
+        for p in ctx.prims:
+            if str(p.GetTypeName()) in UNITY_UNSUPPORTED:
+                yield Finding(
+                    f"{p.GetTypeName()} is not imported by Unity",
+                    prim=str(p.GetPath()),
+                    hint=self.hint,
+                )
+
+
+@register
+class Budget(Rule):
+    id = "arkit.budget"
+    severity = Severity.WARNING
+    summary = "Within AR Quick Look's rule-of-thumb budget (≈100k triangles, ≤10 s of animation)."
+    doc = """
+    Apple's guidance for AR Quick Look content is about 100,000 polygons, one 2048² texture
+    set and animations of at most about 10 seconds; larger assets load slowly or are cut on
+    older devices. Counts triangles after fan triangulation; clip length from the bound
+    SkelAnimations' time samples and timeCodesPerSecond.
+    Source: engine-rules.md P2 arkit.budget (developer.apple.com/forums/thread/693867;
+    google/usd_from_gltf README).
+    """
+    hint = "Decimate the mesh / shorten or split the clip for AR Quick Look."
+    params: ClassVar[dict] = {"max_triangles": 100000, "max_clip_seconds": 10.0}
+
+    def check(self, ctx, params):
+        tris = 0
+        for m in ctx.meshes:
+            counts = arr(m.GetFaceVertexCountsAttr().Get(), np.int64)
+            tris += int(np.maximum(counts - 2, 0).sum())
+        if tris > int(params["max_triangles"]):
+            yield Finding(f"{tris} triangles > {int(params['max_triangles'])}", hint=self.hint)
+        fps = ctx.stage.GetTimeCodesPerSecond() or 24.0
+        for a in ctx.animations:
+            times = set()
+            for attr in (a.GetTranslationsAttr(), a.GetRotationsAttr(), a.GetScalesAttr()):
+                times.update(attr.GetTimeSamples())
+            if len(times) > 1:
+                seconds = (max(times) - min(times)) / fps
+                if seconds > float(params["max_clip_seconds"]):
+                    yield Finding(
+                        f"clip is {seconds:.1f} s long (> {params['max_clip_seconds']} s)",
+                        prim=str(a.GetPath()),
+                        hint=self.hint,
+                    )

@@ -251,3 +251,29 @@ class UvPrimvar(Rule):
                         prim=str(m.GetPath()),
                         hint=self.hint,
                     )
+
+
+@register
+class Udim(Rule):
+    id = "shade.texture.udim"
+    summary = "No UDIM texture sets (<UDIM> paths): AR Quick Look and Unity do not read them."
+    doc = """
+    UDIM tiles (`skin.<UDIM>.png`) are a film-pipeline convention; RealityKit/AR Quick Look
+    and Unity's USD importer do not support them (NVIDIA AA.OV.001 also forbids UDIM inside
+    usdz). Bake the tiles into one 0-1 texture. Source: engine-rules.md P2 arkit.no_udim,
+    P4 unity.unsupported, P6 ov.files (AA.OV.001).
+    """
+    hint = "Bake the UDIM tiles into a single texture in the 0-1 UV range."
+
+    def check(self, ctx, params):
+        from pxr import UsdShade
+
+        for p in ctx.prims:
+            if not p.IsA(UsdShade.Shader):
+                continue
+            inp = UsdShade.Shader(p).GetInput("file")
+            value = inp.Get() if inp else None
+            if value is not None and "<UDIM>" in (value.path or ""):
+                yield Finding(
+                    f"{value.path} is a UDIM texture set", prim=str(p.GetPath()), hint=self.hint
+                )
