@@ -6,7 +6,7 @@ read → map joints (dialect or user map) → trim → resample → FK → units
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +34,6 @@ class MotionOptions:
     meters_per_unit: float | None = None  # override the detected units
     up_axis: str | None = None  # override the detected up axis: x, y, z, -x, -y, -z
     name: str | None = None  # clip name (default: the file's stem)
-    extra: dict = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -81,6 +80,9 @@ def prepare(
     raw_frames: int,
 ) -> Prepared:
     """Units, axes and world transforms (metres, +Y up, facing +Z) of a source motion."""
+    up_axis = options.up_axis or jmap.up_axis
+    if up_axis is not None and up_axis not in source.AXES:
+        raise UsageError(f"BVH up axis {up_axis!r}: use one of {', '.join(source.AXES)}")
     leg_u, height_u = source.chain_lengths(src, jmap)
     mpu = options.meters_per_unit or jmap.meters_per_unit
     if mpu:
@@ -89,7 +91,7 @@ def prepare(
         units, mpu = source.detect_units(height_u)
         assumed = True
     world_raw, rest_raw = source.fk(src)
-    basis, up = source.detect_basis(world_raw, jmap, options.up_axis or jmap.up_axis, src.fps)
+    basis, up = source.detect_basis(world_raw, jmap, up_axis, src.fps)
     world = source.to_world(world_raw, basis, mpu)
     rest = source.to_world(rest_raw, source.rest_basis(rest_raw, jmap, up), mpu)
     ends = src.end_sites * mpu

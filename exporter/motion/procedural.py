@@ -335,7 +335,6 @@ def _place_gait(name, g, t, cycle, speed, ph, pitch, world_rot, skeleton, fps):
 
 def _hermite(knots: list[tuple[float, float, float]], x: np.ndarray) -> np.ndarray:
     """Piecewise cubic Hermite through (x, value, slope) knots."""
-    xs = np.array([k[0] for k in knots])
     out = np.empty_like(x)
     for i in range(len(knots) - 1):
         x0, y0, m0 = knots[i]
@@ -349,7 +348,6 @@ def _hermite(knots: list[tuple[float, float, float]], x: np.ndarray) -> np.ndarr
             + (-2 * s**3 + 3 * s**2) * y1
             + (s**3 - s**2) * h * m1
         )
-    del xs
     return out
 
 
@@ -426,18 +424,15 @@ def _jump(skeleton: Skeleton, fps: float) -> tuple[Clip, np.ndarray]:
         dxz2 = rel[:, 0] ** 2 + rel[:, 2] ** 2
         h = goals[s][:, 1] - hips[s][:, 1] + np.sqrt(np.maximum((0.97 * reach) ** 2 - dxz2, 0))
         heights.append(h)
-    h_stand = min(
-        stand,
-        float(np.min(np.minimum(*heights)[ground & (y >= -0.001)]))
-        if (ground & (y >= -0.001)).any()
-        else stand,
-    )
+    upright = ground & (y >= -0.001)  # standing frames: the legs must reach the floor there
+    reachable = float(np.minimum(*heights)[upright].min()) if upright.any() else stand
+    h_stand = min(stand, reachable)
     pelvis = np.stack([np.zeros(tc), h_stand + y, np.zeros(tc)], axis=1)
     # In the air the feet hang below the hips: blend the goal from ground to hip-relative.
     for s in ("l", "r"):
         hip = pelvis + hips[s]
         rel_air = goals[s] - (
-            np.stack([np.zeros(tc), h_stand + 0.02 + 0 * y, np.zeros(tc)], 1) + hips[s]
+            np.stack([np.zeros(tc), np.full(tc, h_stand + 0.02), np.zeros(tc)], 1) + hips[s]
         )
         tuck = 0.18 * air
         air_goal = hip + rel_air + np.stack([np.zeros(tc), tuck, np.zeros(tc)], 1)

@@ -25,7 +25,7 @@ UNITS: dict[str, float] = {
 }
 TYPICAL_HEIGHT_M = 1.7
 
-_AXES = {
+AXES = {
     "x": (1.0, 0.0, 0.0),
     "y": (0.0, 1.0, 0.0),
     "z": (0.0, 0.0, 1.0),
@@ -172,7 +172,7 @@ def detect_basis(
         up_vec = np.mean(pos[:, j["head"]] - hips, axis=0)
         k = int(np.argmax(np.abs(up_vec)))
         up_axis = ("-" if up_vec[k] < 0 else "") + "xyz"[k]
-    up = np.array(_AXES[up_axis])
+    up = np.array(AXES[up_axis])
     n = max(1, min(len(pos), round(0.5 * fps)))
     lat = (pos[:n, j["thigh_l"]] - pos[:n, j["thigh_r"]]) + (
         pos[:n, j["upperarm_l"]] - pos[:n, j["upperarm_r"]]
@@ -189,7 +189,7 @@ def detect_basis(
 def rest_basis(rest: np.ndarray, jmap: JointMap, up_axis: str) -> np.ndarray:
     """(3, 3) rotation for the zero-rotation rest pose: the same up axis, heading from the
     rest pose's own hip line, so that it does not depend on where a (trimmed) clip starts."""
-    up = np.array(_AXES[up_axis])
+    up = np.array(AXES[up_axis])
     pos = rest[:, :3, 3]
     j = jmap.joints
     lat = pos[j["thigh_l"]] - pos[j["thigh_r"]]
