@@ -46,7 +46,8 @@ def test_fit_shared_data(folder: Path, tmp_path_factory, capsys):
     with capsys.disabled():
         print(
             f"\n[fit {folder.parent.name}/{folder.name}] keypoints: "
-            f"{'annotations' if ann.is_file() else 'detector'}, keypoint error {r['mean_px']:.1f} px"
+            f"{'annotations' if ann.is_file() else 'detector'}, "
+            f"keypoint error {r['mean_px']:.1f} px"
             f" = {r['mean_percent_height']:.2f} % of height (max {r['max_percent_height']:.1f} %),"
             f" silhouette IoU {r.get('silhouette_iou', float('nan')):.2f}, {r['seconds']:.2f} s,"
             f" overlay {png}"

@@ -1,4 +1,4 @@
-"""Fit on synthetic photos of the template with known shape, pose and camera (tools/make_synthetic)."""
+"""Fit on synthetic photos of the template with known shape, pose and camera (make_synthetic)."""
 
 from __future__ import annotations
 
@@ -10,14 +10,14 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
-import make_synthetic as ms  # noqa: E402
+import make_synthetic as ms
 
-from exporter.body.fit import FitOptions, fit_body, keypoint_errors  # noqa: E402
-from exporter.body.macros import ShapeParams  # noqa: E402
-from exporter.body.template import load_template  # noqa: E402
-from exporter.errors import OperatingRangeError  # noqa: E402
-from exporter.photo.keypoints import INDEX  # noqa: E402
-from exporter.photo.subject import Subject  # noqa: E402
+from exporter.body.fit import FitOptions, fit_body, keypoint_errors
+from exporter.body.macros import ShapeParams
+from exporter.body.template import load_template
+from exporter.errors import OperatingRangeError
+from exporter.photo.keypoints import INDEX
+from exporter.photo.subject import Subject
 
 CASES = {
     # pose, shape, camera: the issue's arms raised, walking stride and arms crossing the torso

@@ -49,6 +49,7 @@ __all__ = ["BodyFit", "FitOptions", "fit_body", "keypoint_errors", "posed_keypoi
 #: Fewest keypoints (with confidence > 0, derived neck / mid-hip not counted) a fit needs.
 MIN_KEYPOINTS = 8
 _DERIVED = {INDEX["neck"], INDEX["mid_hip"]}
+_STAGES = ("camera", "pose", "shape", "silhouette")
 _UPPER = ("left_shoulder", "right_shoulder", "neck")
 _LOWER = ("left_hip", "right_hip", "mid_hip")
 
@@ -68,7 +69,9 @@ class FitOptions:
     silhouette_weight: float = 1.0
     contour_weight: float = 0.5
     contour_scale: float = 1.5  # soft-L1 scale of the contour distances, % of height
-    max_evaluations: int = 30  # per stage (each costs one Jacobian)
+    #: function evaluations (each with one batched Jacobian) of the camera, pose, shape and
+    #: silhouette stages
+    max_evaluations: tuple[int, int, int, int] = (20, 30, 20, 20)
 
 
 @dataclass(frozen=True)
@@ -252,7 +255,7 @@ class _Problem:
         return fs.nearest(self.sil, xy)
 
     # ---------------------------------------------------------------- solving
-    def solve(self, x: np.ndarray, active: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    def solve(self, x: np.ndarray, active: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_nfev):
         """Minimise over the components `active` of x (others fixed); returns (x, result).
 
         The Jacobian is a forward difference; every non-shape column is evaluated in one
@@ -301,9 +304,9 @@ class _Problem:
             jac=jac,
             bounds=(lo_a, hi_a),
             method="trf",
-            tr_solver="lsmr",
+            tr_solver="lsmr",  # no SVD: threaded LAPACK crawls on a busy 2-core machine
             x_scale="jac",
-            max_nfev=self.o.max_evaluations,
+            max_nfev=max_nfev,
             ftol=1e-5,
             xtol=1e-7,
             gtol=1e-7,
@@ -426,7 +429,7 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
             x = _limb_start(prob, x, kp, lo, hi)
         uses_shape = bool(active[prob.shape0 :].any())
         prob.model = _ShapeModel(template, x[prob.shape0 :]) if uses_shape else None
-        x, res = prob.solve(x, active, lo, hi)
+        x, res = prob.solve(x, active, lo, hi, options.max_evaluations[_STAGES.index(name)])
         report[name] = {"cost": float(res.cost), "evaluations": int(res.nfev)}
 
     return _result(prob, x, kp, subject.mask, report, time.perf_counter() - started)

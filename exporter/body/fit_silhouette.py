@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 #: The working copy of the mask is scaled so the person is about this many pixels tall.
 WORK_HEIGHT = 320
 CONTOUR_POINTS = 160
-VERTEX_SAMPLES = 1500
+VERTEX_SAMPLES = 1000
 
 
 @dataclass(frozen=True)
