@@ -174,3 +174,9 @@ def test_part_labels_and_errors():
         warp_part(view, np.ones((10, 10), bool))
     with pytest.raises(ValueError):
         warp_part(view, mask, [1])  # labels without vertex labels
+    two = _ellipse((20, 20), centre=(50, 100)) | _ellipse((20, 20), centre=(150, 100))
+    with pytest.raises(ValueError, match="separate pieces"):
+        warp_part(view, two)
+    speck = _ellipse((60, 40))
+    speck[5, 5] = True  # a stray pixel is tolerated
+    assert warp_part(view, speck).mask[5, 5]

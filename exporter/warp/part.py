@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from exporter.character import Skin
@@ -107,6 +108,7 @@ def warp_part(
         tmask = part_mask(view, vertex_labels, labels)
     if not mask.any() or not tmask.any():
         raise ValueError("empty person part or template part: nothing to warp")
+    _check_one_piece(mask)
 
     if reuse is not None and np.array_equal(reuse.mask, mask) and reuse.labels == labels:
         poly, tpoly, phi, ks, f = (
@@ -259,6 +261,19 @@ def warp_skin(
     idx[q, :k] = joints[order[:, :k]]
     wts[q, :k] = top[:, :k]
     return Skin(idx, wts.astype(np.float32))
+
+
+def _check_one_piece(mask: np.ndarray, tolerance: float = 0.01) -> None:
+    """S must be one region: MVC over its outer boundary only extrapolates into other pieces."""
+    count, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+    if count <= 2:
+        return
+    areas = np.sort(stats[1:, cv2.CC_STAT_AREA])[::-1]
+    if areas[1:].sum() > tolerance * areas.sum():
+        raise ValueError(
+            f"the part mask has {count - 1} separate pieces ({areas[1:].sum()} pixels outside "
+            "the largest); complete or split the part before warping"
+        )
 
 
 def _dilate(m: np.ndarray) -> np.ndarray:
