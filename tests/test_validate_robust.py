@@ -116,3 +116,18 @@ def _dying_worker(conn):
         if path.endswith("die.usda"):
             os._exit(11)
         conn.send((index, runner.check_asset(path, checks, options)))
+
+
+def test_search_path_style_reference_stays_inside(tmp_path):
+    """`@part.usda@` (no ./) that is missing is a missing reference, not an external one."""
+    layer = tmp_path / "a.usda"
+    layer.write_text(
+        '#usda 1.0\n(\n    defaultPrim = "A"\n)\n\n'
+        'def Xform "A" (\n    references = @part.usda@\n)\n{\n}\n'
+    )
+    fired = {i.rule for i in validate([str(layer)], ["core"]).assets[0].issues}
+    assert "package.external_refs" not in fired
+    assert fired & {
+        "usdUtilsValidators:MissingReferenceValidator",
+        "usdValidation:CompositionErrorTest",
+    }

@@ -138,7 +138,7 @@ class AssetContext:
             for dep in layer.GetCompositionAssetDependencies():
                 if not dep:
                     continue
-                resolved = Sdf.ComputeAssetPathRelativeToLayer(layer, dep)
+                resolved = _anchor(layer, dep, Sdf.ComputeAssetPathRelativeToLayer(layer, dep))
                 kind = "sublayer" if dep in subs else "reference/payload"
                 if dep in subs and self._is_external(dep, resolved):
                     # the same path may also be referenced: report both uses
@@ -193,7 +193,7 @@ class AssetContext:
                     p = a.path if isinstance(a, Sdf.AssetPath) else str(a or "")
                     if not p or "<UDIM>" in p:
                         continue
-                    resolved = Sdf.ComputeAssetPathRelativeToLayer(layer, p)
+                    resolved = _anchor(layer, p, Sdf.ComputeAssetPathRelativeToLayer(layer, p))
                     if self._is_external(p, resolved):
                         self.externals.append(
                             ExternalRef(
@@ -329,6 +329,22 @@ class AssetContext:
             return pygltflib.GLTF2.load_json(str(self.path))
         except Exception:
             return None
+
+
+def _anchor(layer, dep: str, resolved: str) -> str:
+    """A search-path style asset path ("tex.png", not "./tex.png") that does not exist comes
+    back unanchored; anchor it to its layer, where the default resolver looks first."""
+    if not resolved or os.path.isabs(resolved) or "[" in resolved or _URL.match(resolved):
+        return resolved
+    base = layer.realPath or ""
+    if base.endswith("]"):  # a layer inside a package: keep the package form
+        return (
+            base.rsplit("[", 1)[0]
+            + "["
+            + posixpath.join(posixpath.dirname(base.rsplit("[", 1)[1][:-1]), dep)
+            + "]"
+        )
+    return os.path.join(os.path.dirname(base), dep) if base else resolved
 
 
 def _fresh(layer):
