@@ -20,6 +20,7 @@ import numpy as np
 import xatlas
 
 from exporter.errors import OperatingRangeError
+from exporter.texture.metrics import overlapping_faces
 
 
 @dataclass(frozen=True)
@@ -45,19 +46,34 @@ def face_parts(part_labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def split_by_chart(
-    faces: np.ndarray, face_side: np.ndarray, face_part: np.ndarray
+    faces: np.ndarray, chart: np.ndarray, face_side: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split vertices so each (vertex, side, part) is its own vertex.
+    """Split vertices so each (vertex, chart) pair is its own vertex.
 
     Returns (vmap (V',), faces (F, 3) over the split vertices, side (V',) of each copy).
     """
     faces = np.asarray(faces, np.int64)
-    chart = face_side.astype(np.int64) * 1024 + face_part.astype(np.int64)  # (F,)
-    key = faces * 4096 + chart[:, None]  # unique per (vertex, chart)
-    uniq, inv = np.unique(key.ravel(), return_inverse=True)
-    vmap = uniq // 4096
-    side = ((uniq % 4096) // 1024).astype(np.int8)
+    chart = np.asarray(chart, np.int64)
+    n_charts = int(chart.max()) + 1
+    key = faces * n_charts + chart[:, None]  # unique per (vertex, chart)
+    uniq, first, inv = np.unique(key.ravel(), return_index=True, return_inverse=True)
+    vmap = uniq // n_charts
+    side = np.repeat(np.asarray(face_side, np.int8), 3)[first]
     return vmap, inv.reshape(-1, 3).astype(np.int32), side
+
+
+def orient_sides(
+    grid_xy: np.ndarray, faces: np.ndarray, face_side: np.ndarray, grid_width: float
+) -> np.ndarray:
+    """Face sides (and which changed) by how each face is seen: a face folded over the silhouette (seen from
+    behind in the front view, e.g. after rim smoothing or decimation) goes to the back chart,
+    where its projection has the right orientation, and vice versa."""
+    side = np.asarray(face_side, np.int8).copy()
+    uv_front = chart_uvs(grid_xy, np.zeros(len(grid_xy), np.int8), grid_width)
+    area = _signed_area(uv_front, np.asarray(faces, np.int64))
+    moved = ((side == 0) & (area < 0)) | ((side == 1) & (area > 0))
+    side[moved] = 1 - side[moved]
+    return side, moved
 
 
 def chart_uvs(grid_xy: np.ndarray, side: np.ndarray, grid_width: float) -> np.ndarray:
@@ -79,25 +95,31 @@ def pack_charts(
 
     `grid_xy` (V, 2): each vertex's position in the grid image (front camera projection; a
     back vertex's position is the front pixel in front of it). xatlas places the charts
-    (rotations allowed, `padding` texels between them, brute-force placement for a tight
+    (no rotations: xatlas rotates by transposing, a mirror; `padding` texels between them, brute-force placement for a tight
     atlas) at the largest uniform scale that fits one atlas.
     """
-    face_side = np.asarray(face_side, np.int8)
     parts = face_parts(part_labels, faces)
-    vmap, sfaces, vside = split_by_chart(faces, face_side, parts)
-    gxy = np.asarray(grid_xy, np.float64)[vmap]
-    cuv = chart_uvs(gxy, vside, grid_width)
-    area = _signed_area(cuv, sfaces)
-    if np.any(area <= 0):
-        # A face folded over in the projection: keep it, but give xatlas a sliver it can pack.
-        bad = area <= 0
-        if bad.mean() > 0.01:
-            raise OperatingRangeError(
-                f"{int(bad.sum())} faces fold over in the camera projection; the surface is "
-                "not a height field of the photo (check the reconstruction)"
-            )
+    face_side, moved = orient_sides(np.asarray(grid_xy, np.float64), faces, face_side, grid_width)
+    # A folded face overlaps its neighbours in either projection: it becomes its own chart.
     charts = face_side.astype(np.int64) * 1024 + parts
-    uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
+    charts[moved] = 2048 + np.arange(int(moved.sum()))
+    for _attempt in range(3):
+        vmap, sfaces, vside = split_by_chart(faces, charts, face_side)
+        gxy = np.asarray(grid_xy, np.float64)[vmap]
+        cuv = chart_uvs(gxy, vside, grid_width)
+        flat = _signed_area(cuv, sfaces) <= 0
+        if flat.mean() > 0.01:
+            raise OperatingRangeError(
+                f"{int(flat.sum())} faces are edge-on to the camera; the surface is not a "
+                "height field of the photo (check the reconstruction)"
+            )
+        uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
+        # Faces whose projection overlaps another face of their chart: their own charts.
+        clash = overlapping_faces(uv01, out_faces, size)
+        clash = clash[charts[clash] < 2048]
+        if len(clash) == 0:
+            break
+        charts[clash] = charts.max() + 1 + np.arange(len(clash))
     # xatlas may split vertices again (its own seams) and keeps faces in order.
     return PackedCharts(
         vmap=vmap[out_vmap],
@@ -132,7 +154,8 @@ def _xatlas_pack(
     po.resolution = max(64, int(size) // max(1, padding))
     po.padding = 1
     po.bruteForce = True
-    po.rotate_charts = True
+    po.rotate_charts = False  # xatlas "rotates" by transposing, which mirrors a chart
+    po.rotate_charts_to_axis = False  # its principal-axis alignment can mirror a chart
     atlas = xatlas.Atlas()
     atlas.add_uv_mesh(
         norm.astype(np.float32), faces.astype(np.uint32), charts.astype(np.uint32).reshape(-1, 1)

@@ -12,12 +12,9 @@ from exporter.texture.bake import sample
 _CHUNK = 1 << 22
 
 
-def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int, np.ndarray]:
-    """(covered texels, texels inside two or more triangles, signed UV areas in texels²).
-
-    A texel belongs to a triangle when its centre is strictly inside (a hair of tolerance
-    keeps shared edges from counting as overlaps).
-    """
+def _texel_pairs(uvs: np.ndarray, faces: np.ndarray, size: int):
+    """(face, texel) pairs with the texel centre strictly inside the face's UV triangle, and
+    the faces' doubled signed areas in texel rows (yields chunks)."""
     xy = np.stack([uvs[:, 0] * size, (1.0 - uvs[:, 1]) * size], 1).astype(np.float64)
     p0, p1, p2 = (xy[faces[:, k]] for k in range(3))
     e1, e2 = p1 - p0, p2 - p0
@@ -26,11 +23,8 @@ def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int
     hi = np.ceil(np.maximum(np.maximum(p0, p1), p2) - 0.5).astype(np.int64)
     lo, hi = np.clip(lo, 0, size - 1), np.clip(hi, 0, size - 1)
     bw, bh = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
-    counts = np.zeros(size * size, np.int32)
-    ok = np.abs(area2) > 1e-12
-    idx = np.flatnonzero(ok)
-    n = bw[idx] * bh[idx]
-    ends = np.cumsum(n)
+    idx = np.flatnonzero(np.abs(area2) > 1e-12)
+    ends = np.cumsum(bw[idx] * bh[idx])
     start = 0
     while start < len(idx):
         stop = int(np.searchsorted(ends, (ends[start - 1] if start else 0) + _CHUNK, "right"))
@@ -46,11 +40,36 @@ def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int
         b1 = (e2[f, 1] * dx - e2[f, 0] * dy) / area2[f]
         b2 = (-e1[f, 1] * dx + e1[f, 0] * dy) / area2[f]
         inside = (b1 > 1e-6) & (b2 > 1e-6) & (1 - b1 - b2 > 1e-6)
-        pix = ((y - 0.5).astype(np.int64) * size + (x - 0.5).astype(np.int64))[inside]
-        counts += np.bincount(pix, minlength=size * size).astype(np.int32)
+        pix = (y - 0.5).astype(np.int64) * size + (x - 0.5).astype(np.int64)
+        yield f[inside], pix[inside], area2
         start = stop
+
+
+def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int, np.ndarray]:
+    """(covered texels, texels inside two or more triangles, signed UV areas in texels²).
+
+    A texel belongs to a triangle when its centre is strictly inside (a hair of tolerance
+    keeps shared edges from counting as overlaps).
+    """
+    counts = np.zeros(size * size, np.int32)
+    area2 = np.zeros(len(faces))
+    for _, pix, area2 in _texel_pairs(uvs, faces, size):
+        counts += np.bincount(pix, minlength=size * size).astype(np.int32)
     # v up flips the orientation in texel rows: a counter-clockwise (u, v) face has area2 < 0.
     return int((counts > 0).sum()), int((counts > 1).sum()), -0.5 * area2
+
+
+def overlapping_faces(uvs: np.ndarray, faces: np.ndarray, size: int) -> np.ndarray:
+    """Indices of faces sharing a texel centre with another face."""
+    fs, ps = [], []
+    for f, pix, _ in _texel_pairs(uvs, faces, size):
+        fs.append(f)
+        ps.append(pix)
+    if not fs:
+        return np.zeros(0, np.int64)
+    f, pix = np.concatenate(fs), np.concatenate(ps)
+    counts = np.bincount(pix, minlength=size * size)
+    return np.unique(f[counts[pix] > 1])
 
 
 def texel_density(

@@ -1,0 +1,193 @@
+"""Texture room on an analytic person (ellipsoids) photographed with a known albedo.
+
+The photo is an exact ray-cast of the ellipsoids at twice the working resolution, coloured
+by a procedural albedo: striped shirt, trousers, skin arms, hair on the head with a face (skin
+disc, dark eyes, red mouth) on the front of the head only. The surface room builds the mesh
+from the same scene at the working resolution; the texture room textures it from the photo.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from exporter.body.parts import PART_NAMES
+from exporter.character import Skin
+from exporter.errors import InputError, UsageError
+from exporter.surface import PixelSkin, SideInput, build_surface
+from exporter.surface.synthetic import look_camera, person_ellipsoids, render_ellipsoids
+from exporter.texture import check_texture_size, texture_mesh
+from exporter.texture.metrics import psnr, render_unlit, uv_coverage
+
+HEAD, TORSO = PART_NAMES.index("head"), PART_NAMES.index("torso")
+HAIR = np.array([70, 40, 20], np.float64)
+FACE = np.array([230, 180, 150], np.float64)
+# ellipsoid labels of `person_ellipsoids` -> PART_NAMES indices
+LABELS = {0: HEAD, 1: TORSO, 2: PART_NAMES.index("arm_r"), 3: PART_NAMES.index("arm_l")}
+LABELS |= {4: PART_NAMES.index("leg_r"), 5: PART_NAMES.index("leg_l")}
+
+
+def albedo(points: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """Procedural RGB colour of world points by part."""
+    x, y, z = points[:, 0], points[:, 1], points[:, 2]
+    out = np.zeros((len(points), 3))
+    torso = labels == TORSO
+    stripe = (np.sin(y * 60.0) > 0)[:, None]
+    out[torso] = np.where(stripe[torso], [200, 40, 40], [240, 220, 200])
+    arms = np.isin(labels, [PART_NAMES.index("arm_l"), PART_NAMES.index("arm_r")])
+    out[arms] = [210, 160, 130]
+    legs = np.isin(labels, [PART_NAMES.index("leg_l"), PART_NAMES.index("leg_r")])
+    out[legs] = np.where(
+        ((np.sin(x * 90) * np.sin(y * 90)) > 0)[legs, None], [40, 50, 90], [60, 70, 120]
+    )
+    head = labels == HEAD
+    out[head] = HAIR
+    # The face: front of the head, within 0.065 m of the face centre.
+    c = np.array([0.0, 1.60, 0.10])
+    face = head & (z > 0.03) & (np.hypot(x - c[0], y - c[1]) < 0.065)
+    out[face] = FACE
+    eyes = face & (np.abs(y - 1.625) < 0.01) & (np.abs(np.abs(x) - 0.03) < 0.012)
+    out[eyes] = [20, 20, 30]
+    mouth = face & (np.abs(y - 1.565) < 0.006) & (np.abs(x) < 0.025)
+    out[mouth] = [180, 30, 40]
+    return out
+
+
+@pytest.fixture(scope="module")
+def scene():
+    ells = [dataclasses.replace(e, label=LABELS[e.label]) for e in person_ellipsoids()]
+    work = look_camera((0.0, 0.9, 4.2), (0.0, 0.9, 0.0), 280, 520, 1150.0)
+    photo_cam = look_camera((0.0, 0.9, 4.2), (0.0, 0.9, 0.0), 560, 1040, 2300.0)
+    fv = render_ellipsoids(ells, work, "front")
+    bv = render_ellipsoids(ells, work, "back")
+    h, w = work.height, work.width
+    skin = PixelSkin(np.zeros((h, w, 1), np.int32), np.ones((h, w, 1), np.float32))
+    front = SideInput(fv.mask, fv.normals, fv.depth, skin, fv.labels)
+    back = SideInput(bv.mask, bv.normals, bv.depth, skin, bv.labels)
+    surface = build_surface(front, back, work, triangles=12000)
+    pv = render_ellipsoids(ells, photo_cam, "front")
+    image = np.zeros((photo_cam.height, photo_cam.width, 3), np.uint8)
+    image[:] = (90, 160, 90)  # a green background the texture must not pick up
+    pts = pv.points[pv.mask]
+    image[pv.mask] = np.clip(albedo(pts, pv.labels[pv.mask]), 0, 255).astype(np.uint8)
+    return dict(surface=surface, image=image, mask=pv.mask, camera=photo_cam, work=work, ells=ells)
+
+
+@pytest.fixture(scope="module")
+def mirror(scene):
+    s = scene
+    return texture_mesh(s["surface"], s["image"], s["mask"], s["camera"], s["work"], size=1024)
+
+
+@pytest.fixture(scope="module")
+def inpaint(scene):
+    s = scene
+    return texture_mesh(
+        s["surface"], s["image"], s["mask"], s["camera"], s["work"], size=1024, back="inpaint"
+    )
+
+
+def test_psnr_through_photo_camera(scene, mirror):
+    render, seen = render_unlit(
+        mirror.mesh.points,
+        mirror.mesh.faces,
+        mirror.mesh.uvs,
+        mirror.material.base_color_texture,
+        scene["camera"],
+    )
+    where = seen & scene["mask"]
+    assert where.sum() > 0.9 * scene["mask"].sum()
+    assert psnr(render, scene["image"], where) >= 28.0
+    assert mirror.metrics["psnr_db"] >= 28.0
+    # A wrong texture (another photo) fails the same check.
+    assert psnr(render[:, ::-1], scene["image"], where & where[:, ::-1]) < 28.0
+
+
+def test_uv_layout_no_overlap_positive_area_density(mirror):
+    m = mirror.mesh
+    size = mirror.material.base_color_texture.shape[0]
+    covered, overlap, area = uv_coverage(m.uvs, m.faces, size)
+    assert overlap == 0
+    assert area.min() > 0, "every UV triangle has positive (counter-clockwise) area"
+    assert m.uvs.min() >= 0 and m.uvs.max() <= 1
+    ratio = mirror.metrics["texel_density_ratio"]
+    assert 1.0 <= ratio <= 2.0
+    assert mirror.metrics["utilisation"] == pytest.approx(covered / size**2, abs=1e-3)
+    assert mirror.metrics["utilisation"] > 0.3
+
+
+def test_split_mesh_carries_skin_and_labels(scene, mirror):
+    s = scene["surface"]
+    m, v = mirror.mesh, mirror.charts.vmap
+    assert len(m.points) >= len(s.points)
+    np.testing.assert_array_equal(m.points, s.points[v])
+    np.testing.assert_array_equal(m.part_labels, s.part_labels[v])
+    assert isinstance(mirror.skin, Skin)
+    np.testing.assert_array_equal(mirror.skin.indices, s.skin.indices[v])
+    # Same triangles, same orientation (vertices only split).
+    np.testing.assert_array_equal(v[m.faces], s.faces)
+    t = mirror.material.base_color_texture
+    assert t.shape == (1024, 1024, 3) and t.dtype == np.uint8
+    n = mirror.material.normal_texture.astype(np.float64) / 127.5 - 1.0
+    assert n.shape == (1024, 1024, 3)
+    assert np.median(n[..., 2]) > 0.9  # mostly the mesh's own normal
+    assert np.abs(np.linalg.norm(n, axis=2) - 1).max() < 0.05
+
+
+def _back_head_colour(scene, textured) -> np.ndarray:
+    cam = look_camera((0.0, 1.6, -4.2), (0.0, 1.6, 0.0), 300, 300, 2300.0)
+    render, seen = render_unlit(
+        textured.mesh.points,
+        textured.mesh.faces,
+        textured.mesh.uvs,
+        textured.material.base_color_texture,
+        cam,
+    )
+    c = cam.project(np.array([[0.0, 1.60, -0.09]]))[0]
+    yy, xx = np.mgrid[: cam.height, : cam.width]
+    disc = seen & (np.hypot(xx + 0.5 - c[0], yy + 0.5 - c[1]) < 0.05 * 2300 / 4.2)
+    assert disc.sum() > 100
+    return render[disc].astype(np.float64).mean(0)
+
+
+@pytest.mark.parametrize("mode", ["mirror", "inpaint"])
+def test_back_of_head_is_hair_not_face(scene, mirror, inpaint, mode):
+    col = _back_head_colour(scene, mirror if mode == "mirror" else inpaint)
+    assert np.linalg.norm(col - HAIR) < 0.3 * np.linalg.norm(col - FACE)
+
+
+def test_seam_blending_reduces_seam_difference(inpaint, mirror):
+    m = inpaint.metrics
+    assert m["seam_difference_unblended"] > 0
+    assert m["seam_difference"] <= m["seam_difference_unblended"] / 3
+    assert mirror.metrics["seam_difference"] <= max(
+        mirror.metrics["seam_difference_unblended"], 1.0
+    )
+
+
+def test_background_plate_removes_person(scene, mirror):
+    plate = mirror.background
+    assert plate.shape == scene["image"].shape
+    person = scene["mask"]
+    diff = np.abs(plate[person].astype(int) - [90, 160, 90]).mean()
+    assert diff < 20
+
+
+@pytest.mark.parametrize("bad", [1000, 0, 16384, 3.5, "big"])
+def test_bad_texture_size_is_a_usage_error(bad):
+    with pytest.raises(UsageError):
+        check_texture_size(bad)
+
+
+def test_bad_photo_is_an_input_error(scene):
+    s = scene
+    with pytest.raises(InputError):
+        texture_mesh(s["surface"], s["image"][..., 0], s["mask"], s["camera"], s["work"])
+    with pytest.raises(InputError):
+        texture_mesh(s["surface"], s["image"], s["mask"][:10], s["camera"], s["work"])
+    with pytest.raises(UsageError):
+        texture_mesh(s["surface"], s["image"], s["mask"], s["camera"], s["work"], size=3000)
+    with pytest.raises(UsageError):
+        texture_mesh(s["surface"], s["image"], s["mask"], s["camera"], s["work"], back="tile")
