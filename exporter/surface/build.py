@@ -24,7 +24,7 @@ import numpy as np
 from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
 
-from exporter.character import PhotoCamera, Skin
+from exporter.character import Mesh, PhotoCamera, Skin
 from exporter.errors import OperatingRangeError
 from exporter.surface.decimate import decimate
 from exporter.surface.grid import GridDomain, meshable_cells, stitch_grid
@@ -73,6 +73,16 @@ class SkinnedMesh:
     front_depth: np.ndarray  # (H, W) float32 integrated camera depth, front image, NaN outside
     back_depth: np.ndarray  # (H, W) float32 integrated camera depth, back image, NaN outside
     domain: np.ndarray  # (H, W) bool meshed pixels, front frame
+
+    def mesh(self, uvs: np.ndarray | None = None) -> Mesh:
+        """The geometry as an `exporter.character.Mesh` (skin travels separately)."""
+        return Mesh(
+            points=self.points,
+            faces=self.faces,
+            normals=self.normals,
+            uvs=uvs,
+            part_labels=self.part_labels,
+        )
 
     def side_pixels(self, side: int, front_camera: PhotoCamera, back_camera: PhotoCamera):
         """(V, 2) coordinates of every vertex projected into the front (0) or back (1) view."""

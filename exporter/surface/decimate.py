@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import fast_simplification
 import numpy as np
+from scipy.spatial import cKDTree
 
 from exporter.surface.smooth import unique_counts
 
@@ -75,10 +76,12 @@ def decimate(
         )
         root = collapse_map(len(points), np.asarray(coll, np.int64).reshape(-1, 2))
         alive, _ = unique_counts(root)
-        if len(alive) != len(p_out):
-            raise RuntimeError("fast-simplification vertex bookkeeping changed; cannot map")
+        if len(alive) == len(p_out):
+            vmap = np.searchsorted(alive, root)
+        else:  # collapse log and output disagree (seen rarely): nearest output vertex
+            vmap = cKDTree(p_out).query(p_in)[1]
         f_out = remove_fins(f_out)
         closed = len(f_out) and np.all(edge_use_counts(f_out) == 2)
         if closed and len(f_out) <= triangles:
-            return p_out, f_out.astype(np.int32), np.searchsorted(alive, root)
+            return p_out, f_out.astype(np.int32), vmap
     raise RuntimeError("decimation did not give a closed mesh within budget at any setting")
