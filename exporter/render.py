@@ -8,7 +8,8 @@ Main entry::
 * ``view``: ``"front"`` (looking at the character's face, from +Z towards -Z), ``"back"``
   (from -Z), ``"side"`` (from +X, i.e. the character's left side), ``"right"`` (from -X), or a
   yaw angle in degrees about +Y (0 = front, 90 = side, 180 = back). Orthographic, framed on the
-  mesh's bounding box with a 5 % margin, +Y up in the image.
+  mesh's bounding box with a 5 % margin, +Y up in the image. ``fov_deg`` (e.g. 30) makes it a
+  perspective view from the same direction instead, framed the same way.
 * ``camera``: a `PhotoCamera` to render a perspective view through instead (e.g. the photo's
   camera, for overlays); then ``view`` and ``size`` are ignored (the image is the camera's).
 * ``colors``: per-vertex RGB (V, 3) in [0, 1] float or uint8; ``uvs`` (V, 2) in [0, 1] with v
@@ -62,6 +63,24 @@ def rasterize_view(
     return raster, rot
 
 
+def view_camera(
+    points: np.ndarray, view: str | float = "front", size: int | tuple = 512, fov_deg: float = 30.0
+) -> PhotoCamera:
+    """A perspective `PhotoCamera` looking at the mesh from `view`, framing its bounds."""
+    w, h = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
+    rot = view_rotation(view)
+    q = np.asarray(points, dtype=np.float64) @ rot.T
+    lo, hi = q.min(0), q.max(0)
+    centre = (lo + hi) / 2
+    tan_half = np.tan(np.radians(fov_deg) / 2)
+    half = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 * h / w, 1e-9) * 1.05
+    dist = half / tan_half + (hi[2] - lo[2]) / 2
+    m = np.eye(4)
+    m[:3, :3] = rot.T  # camera axes (view frame) in world
+    m[:3, 3] = rot.T @ (centre + np.array([0.0, 0.0, dist]))
+    return PhotoCamera(w, h, (h / 2) / tan_half, (w / 2, h / 2), m)
+
+
 def shaded(
     points: np.ndarray,
     faces: np.ndarray,
@@ -72,11 +91,14 @@ def shaded(
     uvs: np.ndarray | None = None,
     texture: np.ndarray | None = None,
     camera: PhotoCamera | None = None,
+    fov_deg: float | None = None,
     background: tuple[int, int, int] = (255, 255, 255),
 ) -> np.ndarray:
     """A Lambert-shaded RGB uint8 render of the mesh (see the module docstring)."""
     points = np.asarray(points, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
+    if camera is None and fov_deg is not None:
+        camera = view_camera(points, view, size, fov_deg)
     if camera is not None:
         raster = rasterize(points, faces, camera)
         rot = np.linalg.inv(camera.world_from_camera)[:3, :3]

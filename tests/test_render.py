@@ -54,3 +54,13 @@ def test_vertex_colours_texture_and_camera():
     img = shaded(p, f, camera=cam)
     assert img.shape == (60, 80, 3) and (img[30, 40] != 255).any() and (img[2, 2] == 255).all()
     assert grid([img, img[..., 0]], 2).shape == (60, 160, 3)
+
+
+def test_perspective_views_frame_the_mesh():
+    b = trimesh.creation.box(extents=(0.4, 1.8, 0.3))
+    for view in ("front", "side", "back"):
+        img = shaded(b.vertices, b.faces, view=view, size=(100, 120), fov_deg=30.0)
+        fg = np.any(img != 255, axis=2)
+        rows = np.nonzero(fg.any(1))[0]
+        assert img.shape == (120, 100, 3)
+        assert rows[0] > 0 and rows[-1] < 119 and (rows[-1] - rows[0]) > 100  # framed, not cut
