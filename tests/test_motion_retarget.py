@@ -132,6 +132,15 @@ def test_any_rest_pose_gives_the_same_bone_directions(name, tmp_path):
     p1 = clip_world(c1, sk)[:, :, :3, 3]
     limbs = [sk.names.index(n) for n in ("lowerarm_l", "hand_r", "calf_l", "foot_r", "head")]
     assert np.abs(p0[:, limbs] - p1[:, limbs]).max() < 0.01
+    # Twist too: the knee and elbow hinges found in the motion fix each limb's roll, so the
+    # limb joints' world rotations agree, not just their directions.
+    w0 = clip_world(c0, sk)[:, :, :3, :3]
+    w1 = clip_world(c1, sk)[:, :, :3, :3]
+    for name in ("thigh_l", "calf_r", "upperarm_l", "lowerarm_r", "foot_l"):
+        j = sk.names.index(name)
+        rel = np.swapaxes(w0[:, j], -1, -2) @ w1[:, j]
+        angle = np.degrees(Rotation.from_matrix(rel).magnitude())
+        assert angle.mean() < 10.0, (name, angle.mean())
 
 
 @pytest.mark.parametrize("path", MOCAP_FILES, ids=lambda p: p.stem)

@@ -17,9 +17,10 @@ a photo), and nothing depends on either side's local axis conventions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from exporter.body.skinning import forward_kinematics
 from exporter.character import Skeleton
@@ -110,6 +111,8 @@ class _Bone:
     tip_offset: np.ndarray  # (3,) local offset of the tip when tip_source == -1
     align: np.ndarray  # (3, 3) Swing_s⁻¹ · Swing_t
     has_tip: bool
+    swing_s: np.ndarray | None = None  # (3, 3) for direction-aligned bones
+    swing_t: np.ndarray | None = None
 
 
 def _source_tip(
@@ -208,7 +211,8 @@ def plan_bones(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> list[_Bo
             swing_s = align_frames(ds, lat_s, y, x)
             align = swing_s.T @ swing_t
         elif has_tip:
-            align = min_rotation(ds, canon).T @ min_rotation(dt, canon)
+            swing_s, swing_t = min_rotation(ds, canon), min_rotation(dt, canon)
+            align = swing_s.T @ swing_t
         else:
             parent = int(skeleton.parents[j])
             pb = bones.get(names[parent]) if parent >= 0 else None
@@ -221,8 +225,73 @@ def plan_bones(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> list[_Bo
             tip_offset=off,
             align=align,
             has_tip=bool(has_tip),
+            swing_s=swing_s if has_tip and lateral is None else None,
+            swing_t=swing_t if has_tip and lateral is None else None,
         )
+    _hinge_twist(src, bones)
     return [bones[n] for n in names if n in bones]
+
+
+def _hinges() -> dict[str, tuple[str, str, np.ndarray]]:
+    """Joint -> (upper bone, lower bone, canonical hinge axis) of the knee/elbow/ankle that
+    fixes its twist: in the canonical T-pose knees bend about +X, ankles about -X, the left
+    elbow about -Y and the right one about +Y."""
+    x, y = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    out = {}
+    for s, sign in (("l", -1.0), ("r", 1.0)):
+        out[f"thigh_{s}"] = (f"thigh_{s}", f"calf_{s}", x)
+        out[f"calf_{s}"] = (f"thigh_{s}", f"calf_{s}", x)
+        out[f"foot_{s}"] = (f"calf_{s}", f"foot_{s}", -x)
+        out[f"upperarm_{s}"] = (f"upperarm_{s}", f"lowerarm_{s}", sign * y)
+        out[f"lowerarm_{s}"] = (f"upperarm_{s}", f"lowerarm_{s}", sign * y)
+    return out
+
+
+HINGES = _hinges()
+MIN_BEND = 0.05  # mean sine of the bend angle below which a hinge is not trusted
+
+
+def _hinge_twist(src: SourceWorld, bones: dict[str, _Bone]) -> None:
+    """Fix the twist of limb bones from the motion itself (in place).
+
+    The smallest swing of a source bone from its rest to the canonical T-pose leaves its
+    twist as the rest pose had it, which for BVH rests that are not a T-pose (zero-rotation
+    poses with legs forward, random frames) is arbitrary. The knee or elbow, though, bends
+    about one axis fixed in the bone: its mean over the clip, carried into the canonical
+    pose, must be the canonical hinge. The bone's swing is turned about its own axis until
+    it is.
+    """
+    dirs: dict[str, np.ndarray] = {}
+
+    def direction(name: str) -> np.ndarray:
+        if name not in dirs:
+            b = bones[name]
+            dirs[name] = unit(_tip_positions(src.world, b) - src.world[:, b.source, :3, 3])
+        return dirs[name]
+
+    for name, (upper, lower, hinge) in HINGES.items():
+        b = bones.get(name)
+        if b is None or b.swing_s is None or upper not in bones or lower not in bones:
+            continue
+        if not (bones[upper].has_tip and bones[lower].has_tip):
+            continue
+        n = np.cross(direction(upper), direction(lower))  # (T, 3), |n| = sin(bend)
+        if np.linalg.norm(n, axis=-1).mean() < MIN_BEND:
+            continue
+        rot = src.world[:, b.source, :3, :3]
+        h_local = np.einsum("tji,tj->i", rot, n)  # sum of hinge axes in the bone's frame
+        if np.linalg.norm(h_local) < MIN_BEND * len(n) * 0.5:
+            continue  # bends about changing axes: no stable hinge
+        h_can = b.swing_s @ src.rest[b.source, :3, :3] @ unit(h_local)
+        axis = unit(canonical_direction(name))
+        p = h_can - np.dot(h_can, axis) * axis
+        q = hinge - np.dot(hinge, axis) * axis
+        if np.linalg.norm(p) < 1e-6 or np.linalg.norm(q) < 1e-6:
+            continue
+        angle = np.arctan2(np.dot(np.cross(p, q), axis), np.dot(p, q))
+        twist = Rotation.from_rotvec(axis * angle).as_matrix()
+        swing_s = twist @ b.swing_s
+        bones[name] = replace(b, swing_s=swing_s, align=swing_s.T @ b.swing_t)
 
 
 def retarget_rotations(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> np.ndarray:
