@@ -235,24 +235,26 @@ def skin_at(
     ok = np.flatnonzero(tri >= 0)
     if len(ok) == 0:
         return Skin(idx_out, w_out)
-    verts = view.faces[tri[ok]]  # (M, 3)
-    joints = skin.indices[verts].reshape(len(ok), -1).astype(np.int64)  # (M, 3K')
-    weights = (skin.weights[verts] * np.asarray(bary)[ok][:, :, None]).reshape(len(ok), -1)
-    rows = np.repeat(np.arange(len(ok)), joints.shape[1])
-    big = int(joints.max()) + 1
-    key = rows * big + joints.reshape(-1)
-    uniq, inv = np.unique(key, return_inverse=True)
-    summed = np.bincount(inv, weights=weights.reshape(-1).astype(np.float64))
-    urow, ujoint = uniq // big, uniq % big
-    order = np.lexsort((-summed, urow))  # by row, then weight descending
-    urow, ujoint, summed = urow[order], ujoint[order], summed[order]
-    first = np.searchsorted(urow, np.arange(len(ok)))
-    rank = np.arange(len(urow)) - first[urow]
-    keep = rank < k
-    idx_out[ok[urow[keep]], rank[keep]] = ujoint[keep]
-    w_out[ok[urow[keep]], rank[keep]] = summed[keep]
+    joint_count = int(skin.indices.max()) + 1
+    kk = min(k, joint_count)
+    bary = np.asarray(bary, dtype=np.float32)
+    # Bounded chunks of a dense (queries × joints) table: never a per-pixel image of all joints.
+    step = max(1, (1 << 22) // joint_count)
+    for a in range(0, len(ok), step):
+        q = ok[a : a + step]
+        verts = view.faces[tri[q]]  # (c, 3)
+        joints = skin.indices[verts].reshape(len(q), -1)  # (c, 3K')
+        weights = (skin.weights[verts] * bary[q][:, :, None]).reshape(len(q), -1)
+        dense = np.zeros((len(q), joint_count), dtype=np.float64)
+        rows = np.repeat(np.arange(len(q)), joints.shape[1])
+        np.add.at(dense, (rows, joints.reshape(-1)), weights.reshape(-1))
+        order = np.argsort(-dense, axis=1, kind="stable")[:, :kk]  # ties: lower joint first
+        top = np.take_along_axis(dense, order, 1)
+        idx_out[q, :kk] = order
+        w_out[q, :kk] = top
     total = w_out.sum(1, keepdims=True)
     w_out = np.where(total > 0, w_out / np.maximum(total, 1e-30), 0.0).astype(np.float32)
+    idx_out[w_out == 0] = 0
     return Skin(idx_out, w_out)
 
 

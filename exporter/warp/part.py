@@ -237,12 +237,13 @@ def warp_skin(
         view, skin, warp.tri[r0:r1, c0:c1][rr, rc], warp.bary[r0:r1, c0:c1][rr, rc], 8
     )
     joints = np.unique(ring_skin.indices[ring_skin.weights > 0])
-    col_of = {int(j): k for k, j in enumerate(joints)}
+    column = np.full(int(skin.indices.max()) + 1, -1, dtype=np.int64)
+    column[joints] = np.arange(len(joints))
     dense_ring = np.zeros((len(rr), len(joints)))
-    for k in range(ring_skin.indices.shape[1]):
-        cidx = np.array([col_of.get(int(j), -1) for j in ring_skin.indices[:, k]])
-        ok = (cidx >= 0) & (ring_skin.weights[:, k] > 0)
-        dense_ring[np.flatnonzero(ok), cidx[ok]] += ring_skin.weights[ok, k]
+    cidx = column[ring_skin.indices]  # (R, 8)
+    ok = (cidx >= 0) & (ring_skin.weights > 0)
+    ring_rows = np.nonzero(ok)[0]
+    np.add.at(dense_ring, (ring_rows, cidx[ok]), ring_skin.weights[ok])
     local = np.zeros((*region.shape, len(joints)))
     local[rr, rc] = dense_ring
     known = ring
