@@ -122,9 +122,13 @@ def shaded(
         tex = np.asarray(texture)[..., :3]
         mapx = (uv[:, 0] * tex.shape[1] - 0.5).astype(np.float32)
         mapy = ((1.0 - uv[:, 1]) * tex.shape[0] - 0.5).astype(np.float32)
-        albedo = cv2.remap(
-            tex, mapx[:, None], mapy[:, None], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-        )[:, 0].astype(np.float32)
+        # cv2.remap maps must be under 32767 on each side: sample in rows of 4096.
+        cols = 4096
+        pad = -len(mapx) % cols
+        mx = np.pad(mapx, (0, pad)).reshape(-1, cols)
+        my = np.pad(mapy, (0, pad)).reshape(-1, cols)
+        albedo = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        albedo = albedo.reshape(-1, albedo.shape[-1])[: len(mapx)].astype(np.float32)
         albedo /= 255.0
     elif colors is not None:
         c = np.asarray(colors)
