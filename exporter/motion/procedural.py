@@ -74,10 +74,15 @@ class Gait:
     pelvis_yaw: float
     pelvis_roll: float
     lift_shape: float  # exponent of the swing height curve (< 1: the foot lifts quickly)
+    height: float  # pelvis height as a fraction of standing, where the legs allow
 
 
-WALK = Gait(1.1, 1.25, 0.40, 0.62, 0.10, 30.0, 0.02, 4.0, 25.0, 12.0, 18.0, 20.0, 5.0, 3.0, 0.8)
-RUN = Gait(0.7, 3.2, 0.20, 0.36, 0.42, 45.0, 0.035, 12.0, 40.0, 35.0, 38.0, 88.0, 8.0, 4.0, 0.7)
+WALK = Gait(
+    1.1, 1.25, 0.40, 0.62, 0.10, 30.0, 0.02, 4.0, 25.0, 12.0, 18.0, 20.0, 5.0, 3.0, 0.8, 0.98
+)
+RUN = Gait(
+    0.7, 3.2, 0.20, 0.36, 0.42, 45.0, 0.035, 12.0, 40.0, 35.0, 38.0, 88.0, 8.0, 4.0, 0.7, 0.94
+)
 
 
 def _rx(a):
@@ -310,27 +315,36 @@ def _place_gait(name, g, t, cycle, speed, ph, pitch, world_rot, skeleton, fps):
         arc[:, 1] += g.clearance * np.sin(np.pi * sw) ** g.lift_shape
         goal[swing] = arc[swing]
         goals[s] = goal
-    # Pelvis: forward at constant speed, bobbing twice per cycle, as high as the legs allow.
+    # Pelvis: forward at constant speed, bobbing twice per cycle at `height` of standing, but
+    # never so high that a leg cannot reach its goal (frame by frame, eased periodically).
     bob = g.bob * np.cos(4 * np.pi * (t / cycle - g.flat_end / 2 - 0.25))
     hips = _hip_offsets(world_rot, skeleton)
-    base = np.inf
-    for s in ("l", "r"):
-        rel = goals[s] - np.stack(
-            [hips[s][:, 0], bob + hips[s][:, 1], speed * t + hips[s][:, 2]], 1
-        )
-        dxz2 = rel[:, 0] ** 2 + rel[:, 2] ** 2
-        h = (
-            goals[s][:, 1]
-            - (bob + hips[s][:, 1])
-            + np.sqrt(np.maximum((0.97 * reach) ** 2 - dxz2, 0))
-        )
-        base = min(base, float(h.min()))
     rest = forward_kinematics(skeleton.parents, skeleton.rest_local)
-    base = min(base, float(rest[pel, 1, 3]))
-    pelvis = np.stack([np.zeros(tc), base + bob, speed * t], axis=1)
+    reachable = np.full(tc, np.inf)
+    for s in ("l", "r"):
+        rel = goals[s] - np.stack([hips[s][:, 0], hips[s][:, 1], speed * t + hips[s][:, 2]], 1)
+        dxz2 = rel[:, 0] ** 2 + rel[:, 2] ** 2
+        h = goals[s][:, 1] - hips[s][:, 1] + np.sqrt(np.maximum((0.97 * reach) ** 2 - dxz2, 0))
+        reachable = np.minimum(reachable, h)
+    want = g.height * float(rest[pel, 1, 3]) + bob
+    y = np.minimum(want, reachable)
+    k = max(1, int(round(0.06 * fps)))  # ease kinks over ~0.1 s, on the cycle
+    for _ in range(2):
+        y = np.minimum(_periodic_smooth(y, k), reachable)
+    pelvis = np.stack([np.zeros(tc), y, speed * t], axis=1)
     world_rot = _solve_legs(world_rot, pelvis, goals, skeleton)
     path = np.stack([np.zeros(tc), np.zeros(tc), speed * t], axis=1)
     return bake.make_clip(name, fps, world_rot, pelvis, path, skeleton, loop=True), path
+
+
+def _periodic_smooth(y: np.ndarray, half: int) -> np.ndarray:
+    """Moving average over 2 * half + 1 samples of a cycle whose last sample repeats the first."""
+    core = y[:-1]
+    padded = np.concatenate([core[-half:], core, core[:half]])
+    c = np.cumsum(np.concatenate([[0.0], padded]))
+    w = 2 * half + 1
+    sm = (c[w:] - c[:-w]) / w
+    return np.concatenate([sm, sm[:1]])
 
 
 def _hermite(knots: list[tuple[float, float, float]], x: np.ndarray) -> np.ndarray:
