@@ -149,9 +149,10 @@ def test_parses_a_long_file_fast(tmp_path):
     big = replace(bvh, motion=np.tile(bvh.motion, (reps, 1))[:10_000])
     path = tmp_path / "long.bvh"
     path.write_text(format_bvh(big, decimals=4))
-    t0 = time.perf_counter()
+    # CPU time, not wall time: the shared machine's load must not fail the test.
+    t0 = time.process_time()
     parsed = read_bvh(path)
-    elapsed = time.perf_counter() - t0
+    elapsed = time.process_time() - t0
     assert parsed.frame_count == 10_000 and len(parsed.names) == 31
     assert elapsed < 1.0, f"10,000 frames x 31 joints took {elapsed:.2f} s"
 

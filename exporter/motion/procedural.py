@@ -328,7 +328,7 @@ def _place_gait(name, g, t, cycle, speed, ph, pitch, world_rot, skeleton, fps):
         reachable = np.minimum(reachable, h)
     want = g.height * float(rest[pel, 1, 3]) + bob
     y = np.minimum(want, reachable)
-    k = max(1, int(round(0.06 * fps)))  # ease kinks over ~0.1 s, on the cycle
+    k = max(1, round(0.06 * fps))  # ease kinks over ~0.1 s, on the cycle
     for _ in range(2):
         y = np.minimum(_periodic_smooth(y, k), reachable)
     pelvis = np.stack([np.zeros(tc), y, speed * t], axis=1)
