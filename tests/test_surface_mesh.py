@@ -206,3 +206,17 @@ def test_empty_or_tiny_silhouette_is_an_operating_range_error():
     s = SideInput(m, np.zeros((40, 40, 3)), np.ones((40, 40)), _skin(40, 40))
     with pytest.raises(OperatingRangeError):
         build_surface(s, s, cam)
+
+
+def test_deterministic_and_budget_is_a_usage_error():
+    from exporter.errors import UsageError
+
+    cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 120, 120, 240.0)
+    front, back, _, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.4, 0.3))], cam)
+    a = build_surface(front, back, cam, triangles=2000)
+    b = build_surface(front, back, cam, triangles=2000)
+    for field in ("points", "faces", "normals", "pixel", "face_side", "part_labels"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
+    assert np.array_equal(a.skin.weights, b.skin.weights)
+    with pytest.raises(UsageError):
+        build_surface(front, back, cam, triangles=10)

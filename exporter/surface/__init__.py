@@ -1,6 +1,20 @@
-"""Surface room: warped normal maps -> integrated depth -> closed, skinned, decimated mesh."""
+"""Surface room: warped normal maps -> integrated depth -> closed, skinned, decimated mesh.
+
+Main entries: `working_frame` (crop + scale to the working resolution, person 512 px tall),
+`build_surface(front, back, camera, triangles=20000)` -> `SkinnedMesh`, with `SideInput`
+per side (`exporter.surface.adapters.side_input` builds one from the warp's `PartWarp`).
+"""
 
 from exporter.surface.build import SideInput, SkinnedMesh, build_surface
 from exporter.surface.skin import PixelSkin
+from exporter.surface.working import WorkingFrame, to_working, working_frame
 
-__all__ = ["PixelSkin", "SideInput", "SkinnedMesh", "build_surface"]
+__all__ = [
+    "PixelSkin",
+    "SideInput",
+    "SkinnedMesh",
+    "WorkingFrame",
+    "build_surface",
+    "to_working",
+    "working_frame",
+]

@@ -25,7 +25,7 @@ from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
 
 from exporter.character import Mesh, PhotoCamera, Skin
-from exporter.errors import OperatingRangeError
+from exporter.errors import OperatingRangeError, UsageError
 from exporter.surface.decimate import decimate
 from exporter.surface.grid import GridDomain, meshable_cells, stitch_grid
 from exporter.surface.integrate import DepthSolver, edge_log_depth_steps
@@ -221,7 +221,13 @@ def build_surface(
     """
     clock = _Clock(timings)
     if triangles < 100:
-        raise ValueError("triangles must be at least 100")
+        raise UsageError(f"--triangles must be at least 100 (got {triangles})")
+    for name, sd in (("front", front), ("back", back)):
+        hw = np.shape(sd.mask)
+        if np.shape(sd.normals) != (*hw, 3) or np.shape(sd.template_depth) != hw:
+            raise ValueError(f"{name}: mask, normals (H, W, 3) and template_depth disagree")
+    if np.shape(front.mask) != np.shape(back.mask):
+        raise ValueError("front and back maps must have the same size")
     cam_f = front.camera or camera
     cam_b = back.camera or camera
     mask = np.asarray(front.mask, bool) & _to_front(np.asarray(back.mask, bool), back.mirrored)
