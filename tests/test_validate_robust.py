@@ -131,3 +131,12 @@ def test_search_path_style_reference_stays_inside(tmp_path):
         "usdUtilsValidators:MissingReferenceValidator",
         "usdValidation:CompositionErrorTest",
     }
+
+
+def test_variants_are_checked_like_usdchecker():
+    path = str(FIX / MANIFEST["variants"])
+    issues = validate([path], ["core"]).assets[0].issues
+    assert [(i.rule, i.message.split("]")[0]) for i in issues] == [
+        ("geom.primvar_sizes", "[variant lod=broken")
+    ]
+    assert validate([path], ["core"], max_variants=0).passed

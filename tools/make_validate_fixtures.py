@@ -1235,6 +1235,22 @@ def build_malformed() -> list[str]:
     return sorted(made)
 
 
+def build_variants() -> str:
+    """A good asset whose non-default variant ("lod=broken") breaks geom.primvar_sizes."""
+    s = good_stage()
+    vs = s.GetPrimAtPath("/Character").GetVariantSets().AddVariantSet("lod")
+    vs.AddVariant("high")
+    vs.AddVariant("broken")
+    vs.SetVariantSelection("broken")
+    with vs.GetVariantEditContext():
+        m_bad_primvar(s)
+    vs.SetVariantSelection("high")
+    folder = OUT / "variants"
+    shutil.rmtree(folder, ignore_errors=True)
+    write_folder(s, folder)
+    return "variants/asset.usda"
+
+
 def main() -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     good = OUT / "good"
@@ -1270,6 +1286,7 @@ def main() -> int:
             **{k: v for k, v in opts.items() if k in ("profiles", "note", "allow_external")},
         }
     manifest["malformed"] = build_malformed()
+    manifest["variants"] = build_variants()
     (OUT / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     total = sum(p.stat().st_size for p in OUT.rglob("*") if p.is_file())
     print(

@@ -55,6 +55,13 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="time limit per asset in seconds (default 60)",
     )
     p.add_argument(
+        "--max-variants",
+        type=int,
+        default=16,
+        metavar="N",
+        help="also check up to N other variant selections of the default prim (0: none)",
+    )
+    p.add_argument(
         "--allow-external",
         action="store_true",
         help="follow references that leave the asset's folder or package",
@@ -153,6 +160,7 @@ def run(args: argparse.Namespace) -> int:
         fix=args.fix,
         in_place=args.in_place,
         fix_dir=args.fix_dir,
+        max_variants=args.max_variants,
     )
     if args.output:
         save_report(report, args.output, args.format)

@@ -83,6 +83,7 @@ def validate(
     fix: bool = False,
     in_place: bool = False,
     fix_dir: str | os.PathLike | None = None,
+    max_variants: int = 16,
     isolate: bool = True,
 ) -> Report:
     """Validate assets against profiles (default: core, arkit, unreal, unity, blender, gltf).
@@ -90,6 +91,8 @@ def validate(
     Each asset runs in a worker process with a `timeout` (seconds); `jobs` workers run in
     parallel. `fix=True` writes a corrected copy (``name.fixed.ext`` beside it, or into
     `fix_dir`; the original only with `in_place=True`) and reports that copy's path.
+    Like usdchecker, the stage checks also run under up to `max_variants` other variant
+    selections of the default prim (0: only the authored selection).
     Raises UsageError for bad options or profiles; file problems are in the report.
     """
     if isinstance(paths, (str, os.PathLike)):
@@ -112,8 +115,14 @@ def validate(
         )
         for c in plan(profs)
     ]
+    if max_variants < 0:
+        raise UsageError("--max-variants must be 0 or more")
     options = Options(
-        allow_external=allow_external, timeout=float(timeout), strict=strict, max_issues=max_issues
+        allow_external=allow_external,
+        timeout=float(timeout),
+        strict=strict,
+        max_issues=max_issues,
+        max_variants=max_variants,
     )
     reports = run_assets(files, checks, options, jobs=jobs, isolate=isolate)
     if fix or in_place:
@@ -130,6 +139,7 @@ def validate(
             "timeout": timeout,
             "jobs": jobs,
             "max_issues": max_issues,
+            "max_variants": max_variants,
             "fix": bool(fix or in_place),
         },
     )

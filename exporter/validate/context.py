@@ -223,6 +223,14 @@ class AssetContext:
             self.stage = None
             self.open_error = _short(exc)
 
+    def fork(self) -> AssetContext:
+        """A context on the same composed stage with fresh query caches (after the stage
+        changed, e.g. another variant selection)."""
+        other = AssetContext(self.path, self.allow_external, self.timeout)
+        other.stage, other.externals, other._keep = self.stage, self.externals, self._keep
+        other.pixar_selected = getattr(self, "pixar_selected", None)
+        return other
+
     @property
     def blocked_externals(self) -> bool:
         return bool(self.externals) and not self.allow_external

@@ -9,6 +9,9 @@ asset fails ``validator.time_limit`` / ``validator.internal_error``.
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+import json
 import multiprocessing as mp
 import os
 import time
@@ -37,6 +40,7 @@ class Options:
     timeout: float = 60.0
     strict: bool = False
     max_issues: int | None = None
+    max_variants: int = 16  # variant combinations checked besides the default (0: none)
 
 
 def _issue(rule: str, sev: Severity, msg: str, profiles, prim=None, hint=None, code=None):
@@ -64,7 +68,6 @@ def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> Asse
     t0 = time.perf_counter()
     p = Path(path)
     fmt = asset_format(p)
-    all_profiles = tuple(dict.fromkeys(n for c in checks for n in c.profiles))
     if not p.is_file() or not os.access(p, os.R_OK):
         why = "no such file" if not p.exists() else "not a readable file"
         return AssetReport(str(path), fmt, (), (), {}, time.perf_counter() - t0, io_error=why)
@@ -86,42 +89,8 @@ def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> Asse
     issues: list[Issue] = []
 
     def run_phase(phase: str, skip: str | None = None) -> None:
-        for c in applicable:
-            rule = rules[c.rule]
-            if rule.phase != phase:
-                continue
-            if skip:
-                runs.append(CheckRun(c.rule, c.params, c.profiles, "skip", 0, 0.0, skip))
-                continue
-            t = time.perf_counter()
-            ctx.skip_reason = None
-            found: list[Issue] = []
-            try:
-                for f in rule.check(ctx, c.params):
-                    sev = (
-                        Severity(c.severity)
-                        if c.severity is not None
-                        else (f.severity if f.severity is not None else rule.severity)
-                    )
-                    found.append(
-                        _issue(
-                            c.rule, sev, f.message, c.profiles, f.prim, f.hint or rule.hint, f.code
-                        )
-                    )
-            except Exception as exc:  # a validator bug: reported, never raised
-                found.append(
-                    _issue(
-                        "validator.internal_error",
-                        Severity.ERROR,
-                        f"rule {c.rule} crashed: {type(exc).__name__}: {exc}",
-                        c.profiles,
-                    )
-                )
-            dt = time.perf_counter() - t
-            status = "fail" if found else ("skip" if ctx.skip_reason else "pass")
-            runs.append(
-                CheckRun(c.rule, c.params, c.profiles, status, len(found), dt, ctx.skip_reason)
-            )
+        for c, status, found, dt, reason in _run_checks(ctx, applicable, phase, skip):
+            runs.append(CheckRun(c.rule, c.params, c.profiles, status, len(found), dt, reason))
             issues.extend(found)
 
     run_phase("raw")
@@ -132,6 +101,8 @@ def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> Asse
             ctx.open_stage()
             run_phase("open")
             run_phase("stage", None if ctx.stage is not None else "the stage did not open")
+            if ctx.stage is not None and options.max_variants > 0:
+                runs[:] = _check_variants(ctx, applicable, options.max_variants, runs, issues)
         else:
             run_phase("open", ctx.skip_stage)
             run_phase("stage", ctx.skip_stage)
@@ -149,7 +120,6 @@ def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> Asse
     if options.max_issues is not None and len(issues) > options.max_issues:
         truncated = len(issues) - options.max_issues
         issues = issues[: options.max_issues]
-    del all_profiles
     verdicts = _profile_verdicts(fmt, checks, issues, options.strict)
     return AssetReport(
         str(path),
@@ -160,6 +130,126 @@ def check_asset(path: str, checks: list[PlannedCheck], options: Options) -> Asse
         time.perf_counter() - t0,
         truncated=truncated,
     )
+
+
+def _run_checks(ctx, applicable, phase: str, skip: str | None = None, prefix: str = ""):
+    """Run the checks of one phase on ctx: yields (check, status, issues, seconds, reason)."""
+    rules = all_rules()
+    for c in applicable:
+        rule = rules[c.rule]
+        if rule.phase != phase:
+            continue
+        if skip:
+            yield c, "skip", [], 0.0, skip
+            continue
+        t = time.perf_counter()
+        ctx.skip_reason = None
+        found: list[Issue] = []
+        try:
+            for f in rule.check(ctx, c.params):
+                sev = (
+                    Severity(c.severity)
+                    if c.severity is not None
+                    else (f.severity if f.severity is not None else rule.severity)
+                )
+                found.append(
+                    _issue(
+                        c.rule,
+                        sev,
+                        prefix + f.message,
+                        c.profiles,
+                        f.prim,
+                        f.hint or rule.hint,
+                        f.code,
+                    )
+                )
+        except Exception as exc:  # a validator bug: reported, never raised
+            found.append(
+                _issue(
+                    "validator.internal_error",
+                    Severity.ERROR,
+                    f"{prefix}rule {c.rule} crashed: {type(exc).__name__}: {exc}",
+                    c.profiles,
+                )
+            )
+        dt = time.perf_counter() - t
+        status = "fail" if found else ("skip" if ctx.skip_reason else "pass")
+        yield c, status, found, dt, ctx.skip_reason
+
+
+def variant_combinations(stage, limit: int) -> list[tuple[str, dict]]:
+    """Variant selections of the default prim other than the current one (at most `limit`)."""
+    import itertools
+
+    prim = stage.GetDefaultPrim()
+    if not prim:
+        return []
+    vsets = prim.GetVariantSets()
+    names = list(vsets.GetNames())
+    if not names:
+        return []
+    current = {n: vsets.GetVariantSelection(n) for n in names}
+    choices = [list(vsets.GetVariantSet(n).GetVariantNames()) for n in names]
+    out = []
+    for combo in itertools.product(*choices):
+        sel = dict(zip(names, combo, strict=True))
+        if sel == current:
+            continue
+        out.append((",".join(f"{k}={v}" for k, v in sel.items()), sel))
+        if len(out) >= limit:
+            break
+    return out
+
+
+def _check_variants(ctx, applicable, limit: int, runs: list, issues: list) -> list:
+    """Re-run the stage checks under every other variant selection of the default prim
+    (like usdchecker); new findings are prefixed with the selection. Returns updated runs."""
+    combos = variant_combinations(ctx.stage, limit)
+    if not combos:
+        return runs
+    seen = {(i.rule, i.prim, i.message) for i in issues}
+    extra: dict[int, list[Issue]] = {}
+    stage = ctx.stage
+    session = stage.GetSessionLayer()
+    prim = stage.GetDefaultPrim()
+    for label, sel in combos:
+        with _session_edit(stage):
+            for name, value in sel.items():
+                prim.GetVariantSets().GetVariantSet(name).SetVariantSelection(value)
+            vctx = ctx.fork()
+            prefix = f"[variant {label}] "
+            for c, _status, found, _dt, _reason in _run_checks(
+                vctx, applicable, "stage", prefix=prefix
+            ):
+                for i in found:
+                    key = (i.rule, i.prim, i.message[len(prefix) :])
+                    if key not in seen:
+                        seen.add(key)
+                        extra.setdefault(id(c), []).append(i)
+                        issues.append(i)
+        session.Clear()
+    if not extra:
+        return runs
+    by_check = {
+        (c.rule, json.dumps(c.params, sort_keys=True), c.profiles): len(extra[id(c)])
+        for c in applicable
+        if id(c) in extra
+    }
+    out = []
+    for r in runs:
+        n = by_check.get((r.rule, json.dumps(r.params, sort_keys=True), r.profiles), 0)
+        out.append(dataclasses.replace(r, status="fail", issues=r.issues + n) if n else r)
+    return out
+
+
+@contextlib.contextmanager
+def _session_edit(stage):
+    target = stage.GetEditTarget()
+    stage.SetEditTarget(stage.GetSessionLayer())
+    try:
+        yield
+    finally:
+        stage.SetEditTarget(target)
 
 
 def _failure(path: str, rule: str, message: str, checks, options, seconds: float) -> AssetReport:
