@@ -92,7 +92,8 @@ def warp_part(
     far-field accuracy (0 = exact everywhere, see `mvc_warp_mask`). ``reuse``: a warp of the
     same part and mask for the other side, whose boundary matching and f are reused (they
     are identical by construction).
-    Raises ValueError for empty or non-overlapping masks.
+    Raises ValueError for empty, mismatched or many-piece masks, OperatingRangeError when
+    the person's silhouette and the template do not overlap at all.
     """
     mask = np.asarray(person_mask, dtype=bool)
     if mask.shape != view.shape:
@@ -153,9 +154,10 @@ def warp_part(
     normals[rows, cols] = normals_at(view, tri_q, bary_q)
     depth = np.full((h, w), np.nan)
     depth[rows, cols] = depth_at(view, tri_q, bary_q)
-    if holes.any():
-        normals = harmonic_fill(normals, known, mask)
-        depth = harmonic_fill(np.nan_to_num(depth), known, mask)
+    if holes.any():  # one harmonic solve for the four channels (normal xyz, depth)
+        both = np.concatenate([normals, np.nan_to_num(depth)[..., None]], axis=-1)
+        both = harmonic_fill(both, known, mask)
+        normals, depth = both[..., :3], both[..., 3]
         nrm = np.linalg.norm(normals, axis=-1, keepdims=True)
         normals = np.where(nrm > 1e-12, normals / np.maximum(nrm, 1e-12), 0.0)
     depth = np.where(mask, depth, np.nan)
