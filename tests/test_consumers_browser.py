@@ -17,7 +17,7 @@ from exporter.viewer import ViewerServer, prepare
 
 pytestmark = pytest.mark.consumers
 REPO = Path(__file__).resolve().parents[1]
-CLEAR = np.array([0x27, 0x21, 0x1D])  # the page's clear colour #1d2127, as BGR
+CLEAR = np.array([255, 0, 255])  # the clear colour tools/browser_viewer.mjs asks for (BGR)
 
 
 def drive(node: str, chromium: Path, asset: Path, out: Path) -> dict:

@@ -28,7 +28,8 @@ try {
   const page = await context.newPage();
   page.on("console", (m) => result.console.push(`${m.type()}: ${m.text()}`));
   page.on("pageerror", (e) => result.console.push(`pageerror: ${e.message}`));
-  await page.goto(`${url}?pause=1.0`, { waitUntil: "load", timeout: 60000 });
+  // pure magenta behind the character, so the caller can segment it by colour
+  await page.goto(`${url}?pause=1.0&clear=ff00ff`, { waitUntil: "load", timeout: 60000 });
   await page.waitForFunction(
     () => ["loaded", "error"].includes(document.body.dataset.status), null, { timeout: 60000 });
   result.status = await page.evaluate(() => document.body.dataset.status);

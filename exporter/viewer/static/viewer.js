@@ -22,7 +22,9 @@ function setStatus(status, text) {
 const container = $("view");
 const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
 renderer.setPixelRatio(window.devicePixelRatio);
-renderer.setClearColor(0x1d2127, 1);
+const params = new URLSearchParams(location.search);
+// ?clear=RRGGBB sets the background colour (tests use a colour no character has)
+renderer.setClearColor(/^[0-9a-f]{6}$/i.test(params.get("clear") || "") ? `#${params.get("clear")}` : 0x1d2127, 1);
 container.appendChild(renderer.domElement);
 
 const scene = new THREE.Scene();
@@ -191,9 +193,8 @@ async function main() {
   if (photo) enterPhotoView();
   resize();
 
-  const query = new URLSearchParams(location.search);
-  const wanted = query.get("clip");
-  if (query.has("pause")) report.pauseAt = Number(query.get("pause"));
+  const wanted = params.get("clip");
+  if (params.has("pause")) report.pauseAt = Number(params.get("pause"));
   if (gltf.animations.length) play(wanted && actions.has(wanted) ? wanted : gltf.animations[0].name);
 
   Object.assign(report, {
