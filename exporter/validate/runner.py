@@ -329,7 +329,19 @@ def run_assets(
     pending = [i for i in range(len(paths)) if results[i] is None][::-1]
     if not pending:
         return [r for r in results if r is not None]
-    workers = [_Worker(ctx, target) for _ in range(max(1, min(jobs, len(pending))))]
+    try:
+        workers = [_Worker(ctx, target) for _ in range(max(1, min(jobs, len(pending))))]
+    except OSError as exc:  # no process support here (sandbox): check in-process, no limit
+        import warnings
+
+        warnings.warn(
+            f"cannot start validator workers ({exc}); checking in-process without a time limit",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+        for i in pending:
+            results[i] = check_asset(paths[i], checks, options)
+        return [r for r in results if r is not None]
     try:
         while pending or any(w.task is not None for w in workers):
             for w in workers:
