@@ -21,8 +21,9 @@ from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
 
 from exporter.character import PhotoCamera, Skin
-from exporter.maps.views import View
-from exporter.occlusion.layout import Part, PartLayout, render_part
+from exporter.maps.views import View, depth_at, locate
+from exporter.body.parts import PART_INDEX
+from exporter.occlusion.layout import ARM_PARTS, Part, PartLayout, render_part
 from exporter.surface import SideInput, SkinnedMesh, build_surface
 from exporter.surface.adapters import warped_labels
 from exporter.warp import PartWarp, warp_part, warp_skin
@@ -74,11 +75,11 @@ def part_surface(
     triangles: int,
     max_influences: int = 4,
     views: tuple[View, View] | None = None,
-) -> SkinnedMesh:
+) -> tuple[SkinnedMesh, tuple[View, View], tuple[PartWarp, PartWarp]]:
     """One part's closed skinned mesh: its own template views, warp, integration, mesh.
 
-    `views` (front, back) override the part renders (the single-part path passes the
-    whole-body views it already has).
+    Returns (mesh, (front view, back view), (front warp, back warp)). `views` override the
+    part renders (the single-part path passes the whole-body views it already has).
     """
     if views is None:
         views = tuple(
@@ -88,25 +89,68 @@ def part_surface(
     front, back = views
     wf = warp_part(front, part.mask)
     wb = warp_part(back, part.mask, reuse=wf)
-    return build_surface(
+    mesh = build_surface(
         _side(wf, front, skin, vertex_labels, max_influences),
         _side(wb, back, skin, vertex_labels, max_influences),
         camera,
         triangles=triangles,
         max_influences=max_influences,
     )
+    return mesh, (front, back), (wf, wb)
 
 
-def depth_offset(front: SkinnedMesh, body: SkinnedMesh, margin: float = DEPTH_MARGIN):
-    """(H, W) depth (m) an arm must move towards the camera so that its back surface stays
-    `margin` in front of the body's front surface; smooth, zero away from the overlap."""
-    need = front.back_depth - body.front_depth + margin
-    need = np.where(np.isfinite(need), np.maximum(need, 0.0), 0.0)
+def template_gap(arm_back: PartWarp, body_front: View) -> np.ndarray:
+    """(H, W) template clearance at f(x) over the arm: the template body's front depth minus
+    the template arm's back depth where both exist (> 0: the template arm is in front),
+    NaN elsewhere."""
+    rows, cols = np.nonzero(arm_back.mask)
+    fx = arm_back.f[rows, cols].astype(np.float64)
+    tri, bary = locate(body_front, fx)
+    gap = np.full(arm_back.mask.shape, np.nan)
+    gap[rows, cols] = depth_at(body_front, tri, bary) - arm_back.depth[rows, cols]
+    gap[arm_back.holes] = np.nan
+    return gap
+
+
+def attachment_zone(layout: PartLayout, arm: Part, radius: float | None = None) -> np.ndarray:
+    """(H, W) bool: arm pixels near where the arm meets the visible body without occlusion
+    (the shoulder seam), within `radius` px (default 4 % of the person's height)."""
+    body = np.isin(layout.labels, np.asarray(layout.parts[0].labels)) & ~arm.mask
+    touch = arm.mask & ndi.binary_dilation(body, structure=np.ones((3, 3))) & ~layout.occlusion
+    if not touch.any():
+        return np.zeros_like(arm.mask)
+    if radius is None:
+        rows = np.flatnonzero(layout.labels.max(axis=1) >= 0)
+        radius = 0.04 * (rows[-1] - rows[0] + 1)
+    return arm.mask & (ndi.distance_transform_edt(~touch) <= radius)
+
+
+def depth_offset(
+    arm: SkinnedMesh,
+    body: SkinnedMesh,
+    gap: np.ndarray,
+    margin: float = DEPTH_MARGIN,
+    exclude: np.ndarray | None = None,
+) -> np.ndarray:
+    """(H, W) depth (m) the arm must move towards the camera so that its back surface stays
+    in front of the body's front surface wherever the template's arm is in front of the
+    template's body (`gap` > 0; clearance min(gap, margin)); smooth, zero elsewhere.
+
+    Where the template's arm is not clearly in front (gap ≤ margin: the shared surface at
+    the shoulder, an arm beside the torso) or inside `exclude` (the attachment zone) the two
+    surfaces meet or pass side by side and no order is imposed.
+    """
+    with np.errstate(invalid="ignore"):
+        front_of = np.isfinite(gap) & (gap > margin)
+        if exclude is not None:
+            front_of &= ~exclude
+        need = arm.back_depth - body.front_depth + np.minimum(np.nan_to_num(gap), margin)
+        need = np.where(front_of & np.isfinite(need), np.maximum(need, 0.0), 0.0)
     if not need.any():
         return need
-    # Spread the largest need over the arm so the correction has no step, then fade out.
-    grown = ndi.grey_dilation(need, size=(9, 9))
-    return ndi.gaussian_filter(grown, 3.0)
+    # Spread the largest need a little so the correction has no step, then fade out.
+    grown = ndi.grey_dilation(need, size=(5, 5))
+    return ndi.gaussian_filter(grown, 2.0)
 
 
 def push_forward(mesh: SkinnedMesh, offset: np.ndarray, camera: PhotoCamera) -> SkinnedMesh:
@@ -162,6 +206,10 @@ def merge_meshes(meshes: list[SkinnedMesh]) -> SkinnedMesh:
     )
 
 
+def _arm_ids() -> tuple[int, ...]:
+    return tuple(PART_INDEX[n] for n in ARM_PARTS)
+
+
 def reconstruct_parts(
     layout: PartLayout,
     front_view: View,
@@ -198,13 +246,18 @@ def reconstruct_parts(
         )
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.maximum(MIN_PART_TRIANGLES, np.round(triangles * areas / areas.sum()))
-    meshes = [
+    built = [
         part_surface(p, fit_points, faces, part_labels, camera, skin, int(b), k)
         for p, b in zip(layout.parts, budgets, strict=True)
     ]
-    body = meshes[0]
-    for i in range(1, len(meshes)):
-        offset = depth_offset(meshes[i], body)
-        if offset.any():
-            meshes[i] = push_forward(meshes[i], offset, camera)
+    body, (body_front, _), _ = built[0]
+    meshes = [body]
+    arms = set(_arm_ids())
+    for part, (mesh, _, (_, arm_back)) in zip(layout.parts[1:], built[1:], strict=True):
+        if not set(part.labels) <= arms:  # another piece of the body: no order to keep
+            meshes.append(mesh)
+            continue
+        gap = template_gap(arm_back, body_front)
+        offset = depth_offset(mesh, body, gap, exclude=attachment_zone(layout, part))
+        meshes.append(push_forward(mesh, offset, camera) if offset.any() else mesh)
     return merge_meshes(meshes)

@@ -34,33 +34,44 @@ class OcclusionBoundary:
     pixels: np.ndarray  # (H, W) bool, pixels of flagged pairs
     mask: np.ndarray  # (H, W) bool, O = pixels dilated, inside S
     vertex: np.ndarray  # (H, W) int64 template vertex at f_L(x)(x), -1 outside S
-    warps: dict[int, PartWarp]  # label -> f_ℓ (front view)
+    warps: list[tuple[int, PartWarp]]  # (label, f_ℓ of one piece), front view
 
 
 def label_warps(
     view: View, labels: np.ndarray, vertex_labels: np.ndarray, min_pixels: int = 30
-) -> dict[int, PartWarp]:
-    """f_ℓ for every label ℓ with at least `min_pixels` in `labels` and in the template view."""
+) -> list[tuple[int, PartWarp]]:
+    """f_ℓ for every label ℓ with at least `min_pixels` in `labels` and in the template view.
+
+    A label region in several pieces (a torso cut in two by a forearm) is warped piece by
+    piece onto the same template part (the warp needs one region); specks are left out.
+    """
     from exporter.maps.views import label_map
 
     template = label_map(view, vertex_labels)
-    out = {}
+    out = []
     for lab in np.unique(labels[labels >= 0]):
-        part = labels == lab
-        if part.sum() < min_pixels or (template == lab).sum() < min_pixels:
+        if (template == lab).sum() < min_pixels:
             continue
-        out[int(lab)] = warp_part(view, part, [int(lab)], vertex_labels=vertex_labels)
+        pieces, n = ndi.label(labels == lab, structure=np.ones((3, 3)))
+        for k in range(1, n + 1):
+            piece = pieces == k
+            if piece.sum() >= min_pixels:
+                out.append(
+                    (int(lab), warp_part(view, piece, [int(lab)], vertex_labels=vertex_labels))
+                )
     return out
 
 
-def surface_vertices(view: View, labels: np.ndarray, warps: dict[int, PartWarp]) -> np.ndarray:
+def surface_vertices(
+    view: View, labels: np.ndarray, warps: list[tuple[int, PartWarp]]
+) -> np.ndarray:
     """(H, W) template vertex nearest to f_{L(x)}(x) per labelled pixel (-1 where unknown).
 
     Holes of a warp (f(x) off the template part) take the vertex of the nearest pixel of the
     same label that has one.
     """
     out = np.full(labels.shape, -1, np.int64)
-    for lab, w in warps.items():
+    for lab, w in warps:
         part = (labels == lab) & w.mask
         known = part & (w.tri >= 0)
         if not known.any():

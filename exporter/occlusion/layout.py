@@ -11,9 +11,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_INDEX, PART_NAMES
-from exporter.maps.views import View, label_map, render
+from exporter.maps.views import View, faces_of_parts, label_map, render
 from exporter.occlusion.boundaries import GEODESIC_THRESHOLD, occlusion_boundary
 from exporter.occlusion.completion import complete_region
 from exporter.occlusion.labels import initial_labels, refine_labels
@@ -46,17 +47,29 @@ class PartLayout:
     outlines: tuple[np.ndarray, ...] = ()  # completed ∂B polygons (empty when not occluded)
 
 
-def part_faces(faces: np.ndarray, vertex_labels: np.ndarray, labels) -> np.ndarray:
-    """Faces with at least one vertex labelled in `labels` (seam faces belong to both sides)."""
-    hit = np.isin(np.asarray(vertex_labels), np.atleast_1d(labels))
-    return faces[hit[faces].any(axis=1)]
-
-
 def render_part(
     points: np.ndarray, faces: np.ndarray, vertex_labels: np.ndarray, labels, camera, side: str
 ) -> View:
     """The template view of only the faces of part `labels` (hidden parts become visible)."""
-    return render(points, part_faces(faces, vertex_labels, labels), camera, side)
+    return render(points, faces_of_parts(faces, vertex_labels, labels), camera, side)
+
+
+def split_part(part: Part, min_fraction: float = 0.01) -> list[Part]:
+    """A part in one piece per 8-connected region (the warp needs one region each); pieces
+    under `min_fraction` of the part stay with the largest as specks. Extra pieces are
+    named ``name.2``, ``name.3``, … largest first."""
+    pieces, n = ndi.label(part.mask, structure=np.ones((3, 3)))
+    if n <= 1:
+        return [part]
+    sizes = np.bincount(pieces.ravel())[1:]
+    order = np.argsort(-sizes, kind="stable")
+    big = [k for k in order if sizes[k] >= min_fraction * sizes.sum()]
+    main = part.mask & ~np.isin(pieces, np.array(big[1:], dtype=np.int64) + 1)
+    out = [Part(part.name, main, part.labels)]
+    out += [
+        Part(f"{part.name}.{i + 2}", pieces == k + 1, part.labels) for i, k in enumerate(big[1:])
+    ]
+    return out
 
 
 def _ids(names) -> tuple[int, ...]:
@@ -112,5 +125,9 @@ def body_layout(
         return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, single, False)
     leftover = mask & ~body_mask & ~np.any([p.mask for p in parts], axis=0)
     body_mask |= leftover  # unlabelled specks of S stay with the body
-    out = (Part("body", body_mask, tuple(sorted(body_labels))), *parts)
+    out = tuple(
+        piece
+        for p in (Part("body", body_mask, tuple(sorted(body_labels))), *parts)
+        for piece in split_part(p)
+    )
     return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, out, True, tuple(outlines))
