@@ -20,9 +20,9 @@ import numpy as np
 from scipy import ndimage as ndi
 from scipy.spatial import cKDTree
 
+from exporter.body.parts import PART_INDEX
 from exporter.character import PhotoCamera, Skin
 from exporter.maps.views import View, depth_at, locate
-from exporter.body.parts import PART_INDEX
 from exporter.occlusion.layout import ARM_PARTS, Part, PartLayout, render_part
 from exporter.surface import SideInput, SkinnedMesh, build_surface
 from exporter.surface.adapters import warped_labels
