@@ -64,3 +64,12 @@ def test_perspective_views_frame_the_mesh():
         rows = np.nonzero(fg.any(1))[0]
         assert img.shape == (120, 100, 3)
         assert rows[0] > 0 and rows[-1] < 119 and (rows[-1] - rows[0]) > 100  # framed, not cut
+
+
+def test_texture_on_more_pixels_than_cv2_remap_takes_in_one_row():
+    p, f = _sphere()
+    uvs = np.stack([(p[:, 0] + 1) / 2, (p[:, 1] + 1) / 2], 1)
+    tex = np.zeros((8, 8, 3), np.uint8)
+    tex[:4] = (0, 255, 0)
+    img = shaded(p, f, size=256, uvs=uvs, texture=tex)  # ~47k covered pixels > 32767
+    assert img[60, 128, 1] > 100 and img[200, 128, 1] < 30
