@@ -71,7 +71,7 @@ class FitOptions:
     contour_scale: float = 1.5  # soft-L1 scale of the contour distances, % of height
     #: function evaluations (each with one batched Jacobian) of the camera, pose, shape and
     #: silhouette stages
-    max_evaluations: tuple[int, int, int, int] = (20, 30, 20, 20)
+    max_evaluations: tuple[int, int, int, int] = (15, 20, 15, 15)
 
 
 @dataclass(frozen=True)
