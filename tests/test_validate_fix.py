@@ -32,7 +32,7 @@ def _digest(p: Path) -> str:
         ("skel.influence.max", ["arkit"]),
         ("skel.geom_bind", ["core"]),
         ("geom.extent", ["core"]),
-    ("skel.root.extent", ["core"]),
+        ("skel.root.extent", ["core"]),
         ("geom.subdivision_none", ["unity"]),
         ("stage.kind_component", ["core"]),
         ("usdShadeValidators:MaterialBindingApiAppliedValidator", ["core"]),  # Pixar's own fixer
