@@ -78,10 +78,40 @@ class Gait:
 
 
 WALK = Gait(
-    1.1, 1.25, 0.40, 0.62, 0.10, 30.0, 0.02, 4.0, 25.0, 12.0, 18.0, 20.0, 5.0, 3.0, 0.8, 0.98
+    cycle=1.1,
+    speed=1.15,
+    flat_end=0.35,
+    toe_off=0.62,
+    clearance=0.10,
+    toe_pitch=30.0,
+    bob=0.02,
+    lean=4.0,
+    hip_amp=25.0,
+    knee_base=12.0,
+    arm_swing=18.0,
+    elbow=20.0,
+    pelvis_yaw=5.0,
+    pelvis_roll=3.0,
+    lift_shape=0.8,
+    height=0.98,
 )
 RUN = Gait(
-    0.7, 3.2, 0.20, 0.36, 0.42, 45.0, 0.035, 12.0, 40.0, 35.0, 38.0, 88.0, 8.0, 4.0, 0.7, 0.94
+    cycle=0.7,
+    speed=3.2,
+    flat_end=0.20,
+    toe_off=0.36,
+    clearance=0.42,
+    toe_pitch=45.0,
+    bob=0.035,
+    lean=12.0,
+    hip_amp=40.0,
+    knee_base=35.0,
+    arm_swing=38.0,
+    elbow=88.0,
+    pelvis_yaw=8.0,
+    pelvis_roll=4.0,
+    lift_shape=0.7,
+    height=0.94,
 )
 
 
@@ -290,7 +320,7 @@ def _place_gait(name, g, t, cycle, speed, ph, pitch, world_rot, skeleton, fps):
         p = ph[s]
         ft, ball = idx[f"foot_{s}"], idx[f"ball_{s}"]
         t_strike = t - p * cycle  # time of this stance's heel strike
-        lead = 0.5 * speed * g.flat_end * cycle  # the hip passes over the ankle mid-flat
+        lead = 0.45 * g.toe_off * stride  # lands a little less than half its stance ahead
         anchor_z = speed * t_strike + lead
         x = half_width if s == "l" else -half_width
         # world_rot[:, ft] = Rx(pitch) · (flat foot rotation): undo the pitch.
