@@ -126,3 +126,22 @@ def test_build_folder(tmp_path):
     write_glb(synthetic_character(), tmp_path / "b.glb")
     with pytest.raises(InputError, match=r"name the \.glb"):
         prepare(tmp_path)
+
+
+def test_cli_view_prints_the_url_and_serves(tmp_path):
+    import subprocess
+    import sys
+
+    asset = write_glb(synthetic_character(), tmp_path / "hero.glb")
+    code = "import sys; from exporter.cli import main; sys.exit(main(sys.argv[1:]))"
+    cmd = [sys.executable, "-c", code, "view", str(asset), "--port", "0", "--no-open"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.startswith("wakeup view: http://127.0.0.1:"), line + proc.stderr.read()
+        url = line.split()[2]
+        status, _, body = get(url + "asset.glb")
+        assert status == 200 and body == asset.read_bytes()
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)

@@ -153,6 +153,8 @@ async function main() {
     m.computeBoundingBox();
     box.union(m.boundingBox.clone().applyMatrix4(m.matrixWorld));
   }
+  if (box.isEmpty()) box.setFromObject(root); // a glb without a skinned mesh
+  if (box.isEmpty()) box.set(new THREE.Vector3(-1, 0, -1), new THREE.Vector3(1, 2, 1));
   report.centre = box.getCenter(new THREE.Vector3());
   const size = box.getSize(new THREE.Vector3()).length();
 
