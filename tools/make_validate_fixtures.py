@@ -38,9 +38,14 @@ TEXTURE = "textures/skin.png"
 
 
 def _png(width: int, height: int, seed: int = 0) -> bytes:
-    """A tiny deterministic RGB PNG written by hand (zlib), so bytes never depend on a codec."""
-    rng = np.random.default_rng(seed)
-    pix = rng.integers(0, 255, size=(height, width, 3), dtype=np.uint8)
+    """A tiny deterministic RGB PNG written by hand (zlib), so bytes never depend on a codec.
+    Small images get noise, big ones a gradient (so they compress to a few bytes)."""
+    if width * height <= 4096:
+        rng = np.random.default_rng(seed)
+        pix = rng.integers(0, 255, size=(height, width, 3), dtype=np.uint8)
+    else:
+        ramp = (np.arange(width) * 255 // max(1, width - 1)).astype(np.uint8)
+        pix = np.repeat(np.repeat(ramp[None, :, None], height, 0), 3, 2)
     raw = b"".join(b"\x00" + pix[y].tobytes() for y in range(height))
 
     def chunk(kind: bytes, data: bytes) -> bytes:
