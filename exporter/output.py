@@ -219,7 +219,7 @@ def _depth_image(depth: np.ndarray) -> np.ndarray:
     out = np.zeros((*d.shape, 3), np.uint8)
     if ok.any():
         lo, hi = np.percentile(d[ok], [1, 99])
-        v = np.clip((hi - d) / max(hi - lo, 1e-9), 0, 1)
+        v = np.clip((hi - np.where(ok, d, hi)) / max(hi - lo, 1e-9), 0, 1)
         gray = (40 + 215 * v).astype(np.uint8)
         cm = cv2.applyColorMap(gray, cv2.COLORMAP_VIRIDIS)[..., ::-1]
         out[ok] = cm[ok]

@@ -14,8 +14,12 @@ import os
 import sys
 import traceback
 
-from exporter import __version__
-from exporter.errors import WakeupError
+# Multi-threaded OpenBLAS is slower than one thread for the small products of this program
+# (measured 10x on 2 cores); set before numpy loads. A user's own setting wins.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from exporter import __version__  # noqa: E402
+from exporter.errors import WakeupError  # noqa: E402
 
 # command name -> module in this package; imported lazily so `wakeup --help` stays fast.
 COMMANDS: dict[str, str] = {

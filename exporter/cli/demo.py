@@ -28,6 +28,8 @@ def run(args: argparse.Namespace) -> int:
 
     if not (SAMPLE / "image.png").is_file():
         raise InputError(f"the shipped sample is missing from {SAMPLE} (a broken install?)")
+    if not args.clips and not args.motion:
+        args.clips = "run,walk,jump,idle"
     if args.out is None:
         args.out = Path("wakeup-demo")
         args.overwrite = True
