@@ -385,3 +385,41 @@ def test_loops():
     )
     assert locked.loop and seam_degrees(locked) < 2.0
     assert clip_foot_metrics(locked, sk)["sliding_cm_per_contact_frame"] < 0.5
+
+
+ASF_NAMES = {
+    "Hips": "root",
+    "LHipJoint": "lhipjoint",
+    "LeftHip": "lfemur",
+    "LeftKnee": "ltibia",
+    "LeftAnkle": "lfoot",
+    "LeftToe": "ltoes",
+    "RHipJoint": "rhipjoint",
+    "RightHip": "rfemur",
+    "RightKnee": "rtibia",
+    "RightAnkle": "rfoot",
+    "RightToe": "rtoes",
+    "Chest": "upperback",
+    "Chest2": "thorax",
+    "Neck": "upperneck",
+    "Head": "head",
+    "LeftCollar": "lclavicle",
+    "LeftShoulder": "lhumerus",
+    "LeftElbow": "lradius",
+    "LeftWrist": "lwrist",
+    "LFingers": "lfingers",
+    "LThumb": "lthumb",
+    "RightCollar": "rclavicle",
+    "RightShoulder": "rhumerus",
+    "RightElbow": "rradius",
+    "RightWrist": "rwrist",
+    "RFingers": "rfingers",
+    "RThumb": "rthumb",
+}
+
+
+def test_asf_names_are_detected(tmp_path):
+    bvh = rename(read_bvh(MOCAP / "cmu_jumping_jacks.bvh"), ASF_NAMES)
+    assert detect_dialect(bvh.names).dialect == "cmu_asf"
+    errors, _ = limb_errors(None, template_skeleton(), bvh=bvh, tmp=tmp_path)
+    assert max(errors.values()) < 10.0, errors

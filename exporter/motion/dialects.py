@@ -68,7 +68,30 @@ _CC_FINGERS = {
     "pinky": "Pinky",
 }
 
-DIALECTS: dict[str, dict[str, str]] = {
+DIALECTS: dict[str, dict[str, str | tuple[str, ...]]] = {
+    # CMU ASF names, as ASF/AMC to BVH converters keep them (lfemur, ltibia, lhumerus, ...).
+    "cmu_asf": {
+        "pelvis": ("root", "hip", "Hips", "hips"),
+        "spine_01": "lowerback",
+        "spine_02": "upperback",
+        "spine_03": "thorax",
+        "neck_01": "lowerneck",
+        "head": "head",
+        **{
+            f"{t}_{s}": f"{s}{a}"
+            for s in ("l", "r")
+            for t, a in (
+                ("clavicle", "clavicle"),
+                ("upperarm", "humerus"),
+                ("lowerarm", "radius"),
+                ("hand", "wrist"),
+                ("thigh", "femur"),
+                ("calf", "tibia"),
+                ("foot", "foot"),
+                ("ball", "toes"),
+            )
+        },
+    },
     # CMU via cgspeed's MotionBuilder-friendly release (and the ASF-derived names).
     "cmu": _sided(
         {
@@ -218,6 +241,7 @@ DIALECTS: dict[str, dict[str, str]] = {
 
 # Joints only one dialect has: a tie-breaker when several dialects match all their names.
 _MARKERS: dict[str, tuple[str, ...]] = {
+    "cmu_asf": ("lhipjoint", "upperneck", "lfingers"),
     "cmu": ("LHipJoint", "LowerBack", "Neck1"),
     "cmu_3dsmax": ("LHipJoint", "lowerback", "LeftCollar"),
     "fair": ("Spine3", "LeftHandEnd", "RightHandEnd"),
@@ -242,13 +266,21 @@ def strip_namespace(name: str) -> str:
     return name.rsplit(":", 1)[-1].rsplit("|", 1)[-1]
 
 
+def _candidates(entry: str | tuple[str, ...]) -> tuple[str, ...]:
+    return (entry,) if isinstance(entry, str) else entry
+
+
 def detect_dialect(names: tuple[str, ...]) -> JointMap | None:
     """The best matching known dialect, or None when no dialect has all core joints."""
     plain = [strip_namespace(n) for n in names]
     index = {n: i for i, n in enumerate(plain)}
     best: tuple[tuple[int, int, int, int], str, dict[str, int]] | None = None
     for dialect, table in DIALECTS.items():
-        found = {t: index[s] for t, s in table.items() if s in index}
+        found = {}
+        for t, s in table.items():
+            hit = next((c for c in _candidates(s) if c in index), None)
+            if hit is not None:
+                found[t] = index[hit]
         if not all(t in found for t in CORE_JOINTS):
             continue
         markers = sum(m in index for m in _MARKERS[dialect])
@@ -332,7 +364,11 @@ def unmapped_error(source: str, names: tuple[str, ...], parents: np.ndarray) -> 
     plain = {strip_namespace(n) for n in names}
     closest = []
     for dialect, table in DIALECTS.items():
-        missing = [f"{t} ({table[t]})" for t in CORE_JOINTS if table[t] not in plain]
+        missing = [
+            f"{t} ({' or '.join(_candidates(table[t]))})"
+            for t in CORE_JOINTS
+            if not any(c in plain for c in _candidates(table[t]))
+        ]
         closest.append((len(missing), dialect, missing))
     closest.sort()
     _n_missing, dialect, missing = closest[0]
