@@ -18,21 +18,11 @@ import traceback
 # (measured 10x on 2 cores); set before numpy loads. A user's own setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from exporter import __version__  # noqa: E402
-from exporter.errors import WakeupError  # noqa: E402
+from exporter import __version__
+from exporter.errors import WakeupError
 
-# command name -> module in this package; imported lazily so `wakeup --help` stays fast.
-COMMANDS: dict[str, str] = {
-    "demo": "demo",
-    "build": "build",
-    "analyze": "analyze",
-    "fit": "fit",
-    "template": "template",
-    "motion": "motion",
-    "convert": "convert",
-    "validate": "validate",
-    "view": "view",
-}
+# one module per command, imported lazily so each command loads only what it needs.
+COMMANDS = ("demo", "build", "analyze", "fit", "template", "motion", "convert", "validate", "view")
 
 EXIT_INTERNAL = 70
 
@@ -55,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"wakeup {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name, module in COMMANDS.items():
+    for module in COMMANDS:
         importlib.import_module(f"exporter.cli.{module}").add(sub)
     return parser
 
