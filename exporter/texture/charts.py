@@ -90,18 +90,22 @@ def pack_charts(
     grid_width: int,
     size: int,
     padding: int = 4,
+    bands: int = 8,
 ) -> PackedCharts:
     """Split the mesh into projection charts and pack them into a `size` x `size` atlas.
 
     `grid_xy` (V, 2): each vertex's position in the grid image (front camera projection; a
     back vertex's position is the front pixel in front of it). xatlas places the charts
-    (no rotations: xatlas rotates by transposing, a mirror; `padding` texels between them, brute-force placement for a tight
-    atlas) at the largest uniform scale that fits one atlas.
+    (rotations allowed, `padding` texels between them, brute-force placement for a tight
+    atlas) at the largest uniform scale that fits one atlas. Each side x part chart is cut
+    into `bands` horizontal bands of the image: near-rectangular pieces pack tighter (0.54
+    utilisation instead of 0.38-0.50 on the sample photos, for ~5 % more vertices; the cuts
+    are invisible since every piece samples the same continuous image).
     """
     parts = face_parts(part_labels, faces)
     face_side, moved = orient_sides(np.asarray(grid_xy, np.float64), faces, face_side, grid_width)
     # A folded face overlaps its neighbours in either projection: it becomes its own chart.
-    charts = face_side.astype(np.int64) * 1024 + parts
+    charts = face_side.astype(np.int64) * 1024 + parts * 32 + _bands(grid_xy, faces, bands)
     charts[moved] = 2048 + np.arange(int(moved.sum()))
     for _attempt in range(3):
         vmap, sfaces, vside = split_by_chart(faces, charts, face_side)
@@ -113,9 +117,12 @@ def pack_charts(
                 f"{int(flat.sum())} faces are edge-on to the camera; the surface is not a "
                 "height field of the photo (check the reconstruction)"
             )
-        uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
+        uv01, out_faces, out_vmap, flipped = _xatlas_pack(cuv, sfaces, charts, size, padding)
+        clash, inter = overlapping_faces(uv01, out_faces, size, charts)
+        if inter:  # an un-mirrored chart runs into a neighbour: pack without rotations
+            uv01, out_faces, out_vmap, _ = _xatlas_pack(cuv, sfaces, charts, size, padding, False)
+            clash, _ = overlapping_faces(uv01, out_faces, size, charts)
         # Faces whose projection overlaps another face of their chart: their own charts.
-        clash = overlapping_faces(uv01, out_faces, size)
         clash = clash[charts[clash] < 2048]
         if len(clash) == 0:
             break
@@ -133,6 +140,13 @@ def pack_charts(
     )
 
 
+def _bands(grid_xy: np.ndarray, faces: np.ndarray, bands: int) -> np.ndarray:
+    """Horizontal band (0..bands-1) of each face's centre over the mesh's image extent."""
+    y = np.asarray(grid_xy, np.float64)[np.asarray(faces, np.int64), 1].mean(1)
+    lo, hi = y.min(), y.max()
+    return np.clip(((y - lo) / max(hi - lo, 1e-9) * bands).astype(np.int64), 0, bands - 1)
+
+
 def _signed_area(uv: np.ndarray, faces: np.ndarray) -> np.ndarray:
     a, b, c = uv[faces[:, 0]], uv[faces[:, 1]], uv[faces[:, 2]]
     e1, e2 = b - a, c - a
@@ -140,13 +154,21 @@ def _signed_area(uv: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def _xatlas_pack(
-    uv: np.ndarray, faces: np.ndarray, charts: np.ndarray, size: int, padding: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pack the charts (one id per face) into one square atlas; returns (uv01, faces, vmap).
+    uv: np.ndarray,
+    faces: np.ndarray,
+    charts: np.ndarray,
+    size: int,
+    padding: int,
+    rotate: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pack the charts (one id per face) into one square atlas.
 
-    Packing runs on a coarse bitmap (1 pack texel = `padding` atlas texels) with xatlas'
-    brute-force placement, which is tight and fast at that size; xatlas' chart bitmaps are
-    conservative, so scaling the layout up keeps charts apart by at least `padding` texels.
+    Returns (uv01 (V', 2) v up, faces, vmap into the input vertices, flipped (F,) faces of
+    charts that were un-mirrored). Packing runs on a coarse bitmap (1 pack texel = `padding`
+    atlas texels) with xatlas' brute-force placement, which is tight and fast at that size;
+    xatlas' chart bitmaps are conservative, so scaling the layout up keeps charts apart by at
+    least `padding` texels. xatlas "rotates" a chart by transposing it, which mirrors it;
+    such a chart is mirrored back inside its own box (the caller checks for overlaps).
     """
     extent = uv.max(0) - uv.min(0)
     norm = (uv - uv.min(0)) / max(float(extent.max()), 1e-9)
@@ -154,8 +176,8 @@ def _xatlas_pack(
     po.resolution = max(64, int(size) // max(1, padding))
     po.padding = 1
     po.bruteForce = True
-    po.rotate_charts = False  # xatlas "rotates" by transposing, which mirrors a chart
-    po.rotate_charts_to_axis = False  # its principal-axis alignment can mirror a chart
+    po.rotate_charts = rotate
+    po.rotate_charts_to_axis = False  # its principal-axis alignment can mirror a chart too
     atlas = xatlas.Atlas()
     atlas.add_uv_mesh(
         norm.astype(np.float32), faces.astype(np.uint32), charts.astype(np.uint32).reshape(-1, 1)
@@ -170,5 +192,15 @@ def _xatlas_pack(
         raise RuntimeError("xatlas reordered faces")  # a programming error, not a user's
     # Fill the square: the packed box's longer side becomes the atlas side (v up is kept).
     w, h = atlas.width, atlas.height
-    texel = np.asarray(uv01, np.float64) * [w, h] / max(w, h)
-    return texel, idx.astype(np.int32), vmap
+    out = np.asarray(uv01, np.float64) * [w, h] / max(w, h)
+    area = _signed_area(out, idx)
+    flipped = np.zeros(len(idx), bool)
+    order = np.argsort(charts, kind="stable")
+    bounds = np.flatnonzero(np.diff(charts[order])) + 1
+    for group in np.split(order, bounds):
+        if area[group].sum() < 0:
+            vs = np.unique(idx[group])
+            lo, hi = out[vs, 0].min(), out[vs, 0].max()
+            out[vs, 0] = lo + hi - out[vs, 0]
+            flipped[group] = True
+    return out, idx.astype(np.int32), vmap, flipped

@@ -59,17 +59,30 @@ def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int
     return int((counts > 0).sum()), int((counts > 1).sum()), -0.5 * area2
 
 
-def overlapping_faces(uvs: np.ndarray, faces: np.ndarray, size: int) -> np.ndarray:
-    """Indices of faces sharing a texel centre with another face."""
+def overlapping_faces(
+    uvs: np.ndarray, faces: np.ndarray, size: int, charts: np.ndarray | None = None
+) -> tuple[np.ndarray, bool]:
+    """(faces sharing a texel centre with another face of their own chart, whether faces of
+    two different charts share one). Without `charts`, every face is one chart."""
     fs, ps = [], []
     for f, pix, _ in _texel_pairs(uvs, faces, size):
         fs.append(f)
         ps.append(pix)
     if not fs:
-        return np.zeros(0, np.int64)
+        return np.zeros(0, np.int64), False
     f, pix = np.concatenate(fs), np.concatenate(ps)
     counts = np.bincount(pix, minlength=size * size)
-    return np.unique(f[counts[pix] > 1])
+    multi = counts[pix] > 1
+    f, pix = f[multi], pix[multi]
+    if charts is None:
+        return np.unique(f), False
+    c = np.asarray(charts)[f]
+    cmin = np.full(size * size, np.iinfo(np.int64).max)
+    cmax = np.full(size * size, np.iinfo(np.int64).min)
+    np.minimum.at(cmin, pix, c)
+    np.maximum.at(cmax, pix, c)
+    inter = cmin[pix] != cmax[pix]
+    return np.unique(f[~inter]), bool(inter.any())
 
 
 def texel_density(
