@@ -11,11 +11,12 @@ def add(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "view",
         help="show a .glb/.usdz character in a local browser viewer",
-        description="Serve a local three.js viewer for ASSET (a .glb, or a USD file through its "
-        ".glb sibling) on 127.0.0.1 and print its URL: clip menu, orbit camera, skeleton "
-        "toggle, and the photo's background.png (beside the asset) seen from the photo camera.",
+        description="Serve a local three.js viewer for ASSET (a .glb, a USD file through its "
+        ".glb sibling, or a build folder) on 127.0.0.1 and print its URL: clip menu, orbit "
+        "camera, skeleton toggle, and the photo's background.png (beside the asset) seen from "
+        "the photo camera.",
     )
-    p.add_argument("asset", help="the character: .glb, .usdz, .usda or .usdc")
+    p.add_argument("asset", help="the character: .glb, .usdz, .usda, .usdc, or a build folder")
     p.add_argument(
         "--port", type=int, default=8765, help="port on 127.0.0.1 (default 8765; 0 = any free port)"
     )
