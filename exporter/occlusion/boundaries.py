@@ -25,6 +25,9 @@ from exporter.warp import PartWarp, warp_part
 
 #: Surface distance (m) beyond which two image neighbours are not surface neighbours.
 GEODESIC_THRESHOLD = 0.12
+#: Boundary samples per label warp: f_ℓ only has to land on the right stretch of the
+#: template part, so a coarser outline than the reconstruction warp's keeps this step fast.
+LABEL_WARP_POINTS = 160
 
 
 @dataclass(frozen=True)
@@ -57,7 +60,16 @@ def label_warps(
             piece = pieces == k
             if piece.sum() >= min_pixels:
                 out.append(
-                    (int(lab), warp_part(view, piece, [int(lab)], vertex_labels=vertex_labels))
+                    (
+                        int(lab),
+                        warp_part(
+                            view,
+                            piece,
+                            [int(lab)],
+                            vertex_labels=vertex_labels,
+                            max_points=LABEL_WARP_POINTS,
+                        ),
+                    )
                 )
     return out
 
