@@ -78,14 +78,17 @@ def _sides(ells, cam, skin=None, back_cam=None):
     return front, back, fv, bv
 
 
-def silhouette_iou(points, faces, camera, mask) -> float:
-    uv = camera.project(points.astype(np.float64)) - 0.5  # OpenCV: pixel centres at integers
-    img = np.zeros(mask.shape, np.uint8)
+def silhouette_iou(points, faces, camera, mask, supersample: int = 4) -> float:
+    """IoU of the projected mesh and the mask, as areas (both drawn `supersample` x finer)."""
+    k = supersample
+    uv = camera.project(points.astype(np.float64)) * k - 0.5  # OpenCV: centres at integers
+    img = np.zeros((mask.shape[0] * k, mask.shape[1] * k), np.uint8)
     tri = np.round(uv[faces] * 16).astype(np.int32)
     for t in tri:  # one by one: fillPoly on a list would fill overlaps by parity
         cv2.fillConvexPoly(img, t, 1, lineType=cv2.LINE_8, shift=4)
     got = img > 0
-    return float((got & mask).sum() / (got | mask).sum())
+    big = np.kron(mask, np.ones((k, k), bool))
+    return float((got & big).sum() / (got | big).sum())
 
 
 def test_sphere_stitched_mesh_is_closed_manifold():
@@ -169,8 +172,10 @@ def test_person_sides_labels_and_pixels(person):
     assert np.mean(facing == (m.face_side == 0)) > 0.97
     assert 0.4 < np.mean(m.face_side == 0) < 0.6
     # Pixel coordinates land on the vertex's part label (both sides through one camera).
+    # (Rim vertices sit on the silhouette's edge, between pixels: left out.)
     px = np.floor(m.pixel).astype(int)
     inside = (px[:, 0] >= 0) & (px[:, 0] < cam.width) & (px[:, 1] >= 0) & (px[:, 1] < cam.height)
+    inside &= m.vertex_side != 2
     lab_f = fv.labels[px[inside, 1], px[inside, 0]]
     lab_b = bv.labels[px[inside, 1], px[inside, 0]]
     ok = (m.part_labels[inside] == lab_f) | (m.part_labels[inside] == lab_b)

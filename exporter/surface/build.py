@@ -204,6 +204,7 @@ def build_surface(
     rim_depth_iterations: int = 0,
     normal_sigma: float = 0.0,
     timings: dict | None = None,
+    rim_offset: float = 0.5,
 ) -> SkinnedMesh:
     """The closed skinned mesh from the warped front and back maps (see module docstring).
 
@@ -216,8 +217,9 @@ def build_surface(
     warp noise leaves beside the silhouette, but flatten the body (rim smoothing blurs the
     real depth steps where limbs meet the torso: pelvis depth range -25 % on the template;
     sigma 1 takes -5 % off the head), so the exact solution is the default.
-    `timings`, when given, receives seconds per step (domain, integrate, mesh, decimate,
-    attributes).
+    `rim_offset` (pixels): how far the shared rim vertices move out from the rim pixel
+    centres, onto the mask's edge. `timings`, when given, receives seconds per step
+    (domain, integrate, mesh, decimate, attributes).
     """
     clock = _Clock(timings)
     if triangles < 100:
@@ -272,8 +274,12 @@ def build_surface(
     pf = cam_f.unproject(xy, z_front[rows, cols])
     pb = cam_b.unproject(xy_b, z_back[rows, bcols])
     points = np.where((side == 1)[:, None], pb, pf)
-    # The shared rim vertex: halfway between the two sides (on the silhouette's contour).
-    points[rim_ids] = 0.5 * (pf[rim_ids] + pb[rim_ids])
+    # The shared rim vertex: on the silhouette's edge, halfway in depth between the sides.
+    # Rim pixel centres lie half a pixel inside the binary mask's edge; left there the
+    # silhouette would shrink by half a pixel all round (~3 % IoU at 512 px).
+    mid_depth = cam_f.depth(0.5 * (pf[rim_ids] + pb[rim_ids]))
+    edge_xy = xy[rim_ids] + rim_offset * _outward(dom.pixels, rr, rc)
+    points[rim_ids] = cam_f.unproject(edge_xy, mid_depth)
     # Where the integrated front passes behind the back, meet in the middle.
     fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
     inner = fid != bid
@@ -370,6 +376,14 @@ class _Clock:
         self.t = now
 
 
+def _outward(domain: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Unit outward silhouette normals (N, 2) in image (x, y) at the given pixels."""
+    soft = cv2.GaussianBlur(domain.astype(np.float32), (0, 0), 1.0)
+    gy, gx = np.gradient(soft)
+    d = -np.stack([gx[rows, cols], gy[rows, cols]], 1).astype(np.float64)
+    return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+
+
 def _signed_volume(points: np.ndarray, faces: np.ndarray) -> float:
     a, b, c = (points[faces[:, k]] for k in range(3))
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
@@ -388,9 +402,10 @@ def _face_centers(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """Unit vertex normals: area-weighted mean of the incident face normals."""
     fn = _face_normals(points, faces)
-    vn = np.zeros_like(points, dtype=np.float64)
-    for k in range(3):
-        np.add.at(vn, faces[:, k], fn)
+    idx = np.asarray(faces, np.int64).ravel()
+    vn = np.stack(
+        [np.bincount(idx, np.repeat(fn[:, c], 3), minlength=len(points)) for c in range(3)], 1
+    )
     length = np.linalg.norm(vn, axis=1, keepdims=True)
     return vn / np.where(length > 0, length, 1.0)
 
