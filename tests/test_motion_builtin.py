@@ -128,3 +128,19 @@ def test_clips_from_options(tmp_path):
     fixed = clips_from_options(sk, [], ["walk"], MotionOptions(fix_joints=("arm_l",)))[0]
     j = sk.names.index("upperarm_l")
     assert np.degrees(quat_angle(fixed.rotations[:, j], fixed.rotations[:1, j]).max()) < 0.05
+
+
+@pytest.mark.parametrize("name", BUILTIN_CLIPS)
+def test_a_rig_placed_elsewhere_animates_the_same_there(name):
+    """Photo rigs live where the photo camera put them: clips follow the rig's rest spot."""
+    from exporter.body.skinning import forward_kinematics
+    from exporter.character import Skeleton
+
+    sk = template_skeleton()
+    shift = np.array([0.3, -0.9, 2.0])
+    local = sk.rest_local.copy()
+    local[0, :3, 3] += shift
+    moved = Skeleton(sk.names, sk.parents, forward_kinematics(sk.parents, local), local)
+    a = clip_world(builtin_clip(name, sk), sk)[:, :, :3, 3]
+    b = clip_world(builtin_clip(name, moved), moved)[:, :, :3, 3]
+    assert np.abs(b - a - shift).max() < 1e-5

@@ -356,15 +356,25 @@ def _place_gait(name, g, t, cycle, speed, ph, pitch, world_rot, skeleton, fps):
         dxz2 = rel[:, 0] ** 2 + rel[:, 2] ** 2
         h = goals[s][:, 1] - hips[s][:, 1] + np.sqrt(np.maximum((0.97 * reach) ** 2 - dxz2, 0))
         reachable = np.minimum(reachable, h)
-    want = g.height * float(rest[pel, 1, 3]) + bob
+    floor = min(float(rest[idx[f"ball_{s}"], 1, 3]) for s in "lr")  # the rig's ground, near enough
+    want = floor + g.height * (float(rest[pel, 1, 3]) - floor) + bob
     y = np.minimum(want, reachable)
     k = max(1, round(0.06 * fps))  # ease kinks over ~0.1 s, on the cycle
     for _ in range(2):
         y = np.minimum(_periodic_smooth(y, k), reachable)
     pelvis = np.stack([np.zeros(tc), y, speed * t], axis=1)
+    pelvis, goals = _at_rest_spot(pelvis, goals, skeleton)
     world_rot = _solve_legs(world_rot, pelvis, goals, skeleton)
     path = np.stack([np.zeros(tc), np.zeros(tc), speed * t], axis=1)
     return bake.make_clip(name, fps, world_rot, pelvis, path, skeleton, loop=True), path
+
+
+def _at_rest_spot(pelvis, goals, skeleton):
+    """Move a clip made about the origin to where the rig stands (its rest pelvis, on the
+    ground plane), so that a rig placed anywhere in the world animates in place there."""
+    rest = forward_kinematics(skeleton.parents, skeleton.rest_local)
+    o = rest[skeleton.names.index("pelvis"), :3, 3] * np.array([1.0, 0.0, 1.0])
+    return pelvis + o, {s: g + o for s, g in goals.items()}
 
 
 def _periodic_smooth(y: np.ndarray, half: int) -> np.ndarray:
@@ -481,6 +491,7 @@ def _jump(skeleton: Skeleton, fps: float) -> tuple[Clip, np.ndarray]:
         tuck = 0.18 * air
         air_goal = hip + rel_air + np.stack([np.zeros(tc), tuck, np.zeros(tc)], 1)
         goals[s] = np.where(ground[:, None], goals[s], air_goal)
+    pelvis, goals = _at_rest_spot(pelvis, goals, skeleton)
     world_rot = _solve_legs(world_rot, pelvis, goals, skeleton)
     path = np.zeros((tc, 3))
     return bake.make_clip("jump", fps, world_rot, pelvis, path, skeleton, loop=True), path
@@ -540,6 +551,7 @@ def _idle(skeleton: Skeleton, fps: float) -> tuple[Clip, np.ndarray]:
         )
     base = min(float(rest[pel, 1, 3]), float(np.min(np.minimum(*h))))
     pelvis = np.stack([sway, base - 0.004 * (1 - breath), np.zeros(tc)], axis=1)
+    pelvis, goals = _at_rest_spot(pelvis, goals, skeleton)
     world_rot = _solve_legs(world_rot, pelvis, goals, skeleton)
     return bake.make_clip(
         "idle", fps, world_rot, pelvis, np.zeros((tc, 3)), skeleton, loop=True
