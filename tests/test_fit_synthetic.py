@@ -103,8 +103,9 @@ def test_fit_is_deterministic():
 
 def test_keypoints_only_fit_without_silhouette():
     s = ms.synthetic("arms_crossed", size=(384, 576))
-    fit = fit_body(ms.subject_of(s), options=FitOptions(use_silhouette=False, fit_shape=False))
+    fit = fit_body(ms.subject_of(s), options=FitOptions(use_silhouette=False, gender=0.9))
     assert "silhouette" not in fit.residuals["stages"]
+    assert fit.params.gender == 0.9  # a given gender is kept
     assert fit.residuals["mean_percent_height"] < 2.0
 
 

@@ -65,8 +65,11 @@ class FitOptions:
     shape_weight: float = 0.6
     penetration_weight: float = 3.0
     fit_shape: bool = True
+    #: gender slider to use instead of fitting it (0 female … 1 male); the keypoints decide
+    #: it otherwise, and the silhouette never moves it (clothes say little about sex)
+    gender: float | None = None
     use_silhouette: bool = True
-    silhouette_weight: float = 1.0
+    silhouette_weight: float = 2.0
     contour_weight: float = 0.5
     contour_scale: float = 1.5  # soft-L1 scale of the contour distances, % of height
     #: function evaluations (each with one batched Jacobian) of the camera, pose, shape and
@@ -400,6 +403,9 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
 
     x = np.zeros(n)
     x[prob.shape0 :] = 0.5
+    gi = prob.shape0 + fp.SHAPE_NAMES.index("gender")
+    if options.gender is not None:
+        x[gi] = float(np.clip(options.gender, 0.0, 1.0))
     rb = prob.shaped(x[prob.shape0 :]).body
     rest_kp = prob.lm.positions(rb.points, rb.skin, rb.rest_world, rb.rest_world)
     x[:6] = fc.initial_camera(kp, rest_kp, prob.f0, prob.principal)
@@ -408,7 +414,8 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
     cam = idx < 6
     camf = idx < (6 if options.focal_px else 7)
     pose = (idx >= prob.pose0) & (idx < prob.shape0)
-    shape = idx >= prob.shape0
+    shape = (idx >= prob.shape0) & ((idx != gi) | (options.gender is None))
+    body_shape = shape & (idx != gi)
     stages: list[tuple[str, np.ndarray, bool]] = [
         ("camera", cam, False),
         ("pose", camf | pose, False),
@@ -416,7 +423,9 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
     if options.fit_shape:
         stages.append(("shape", camf | pose | shape, False))
     if prob.sil is not None:
-        stages.append(("silhouette", camf | pose | (shape if options.fit_shape else False), True))
+        stages.append(
+            ("silhouette", camf | pose | (body_shape if options.fit_shape else False), True)
+        )
     report: dict = {}
     for name, active, sil in stages:
         prob.use_sil = sil
