@@ -140,3 +140,16 @@ def test_no_crossing_arm_keeps_the_single_part_path():
     assert not lay.occluded
     assert len(lay.parts) == 1 and np.array_equal(lay.parts[0].mask, view.mask)
     assert lay.parts[0].labels == tuple(range(6))
+    mesh = reconstruct_parts(
+        lay,
+        view,
+        render(pts, t.faces, cam, "back"),
+        pts,
+        t.faces,
+        t.part_labels,
+        cam,
+        t.shape().skin,
+        _Options,
+    )
+    seen = render(mesh.points.astype(np.float64), mesh.faces, cam).mask
+    assert iou(seen, view.mask) > 0.95

@@ -243,7 +243,7 @@ def reconstruct_parts(
             triangles,
             k,
             views=(front_view, back_view),
-        )
+        )[0]
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.maximum(MIN_PART_TRIANGLES, np.round(triangles * areas / areas.sum()))
     built = [
