@@ -32,7 +32,10 @@ def built(tmp_path_factory):
     if not (SAMPLE / "image.png").is_file():
         pytest.fail(f"the sample photo {SAMPLE / 'image.png'} is missing")
     options = BuildOptions(
-        annotations=SAMPLE / "keypoints.json", mask=SAMPLE / "mask.png", texture_size=1024
+        annotations=SAMPLE / "keypoints.json",
+        mask=SAMPLE / "mask.png",
+        texture_size=512,
+        triangles=8000,
     )
     character = build(SAMPLE / "image.png", options).character
     folder = tmp_path_factory.mktemp("photo")
