@@ -68,7 +68,7 @@ class SkinnedMesh:
     skin: Skin
     part_labels: np.ndarray  # (V,) int16, -1 when no labels were given
     face_side: np.ndarray  # (F,) int8, 0 front, 1 back
-    vertex_side: np.ndarray  # (V,) int8, 0 front, 1 back, 2 silhouette rim
+    vertex_side: np.ndarray  # (V,) int8, 0 front, 1 back, 2 on the silhouette (shared)
     pixel: np.ndarray  # (V, 2) float32 working-image coordinate in the vertex's side view
     front_depth: np.ndarray  # (H, W) float32 integrated camera depth, front image, NaN outside
     back_depth: np.ndarray  # (H, W) float32 integrated camera depth, back image, NaN outside
@@ -171,19 +171,16 @@ def _template_depth_at(side: SideInput, rows: np.ndarray, cols: np.ndarray) -> n
 
 def _rim_depth(
     side: SideInput,
-    camera: PhotoCamera,
     rim_rows: np.ndarray,
     rim_cols: np.ndarray,
     rim_edges: np.ndarray,
     iterations: int,
 ) -> np.ndarray:
-    """Z_dS of one side on its rim pixels (its own image), log-smoothed along the rim loops.
+    """Z_dS of one side on its rim pixels (its own image), `iterations` of log-depth
+    Laplacian smoothing along the rim loops (0: the warped values as they are).
 
-    The warped depth on a stair-cased rim jumps from row to row (pixel centres sit at
-    varying distances inside the contour, where the body is steep); unsmoothed, those jumps
-    become ridges beside the rim. Each side keeps its own rim depth (front and back are a
-    few centimetres apart half a pixel inside a round silhouette); fusing them before
-    integrating would offset the whole of both sides.
+    Each side keeps its own rim depth: half a pixel inside a round silhouette front and back
+    are centimetres apart, and fusing them before integrating would offset both sides.
     """
     d = _template_depth_at(side, rim_rows, rim_cols)
     logd = taubin(np.log(d)[:, None], rim_edges, np.ones(len(d), bool), iterations, 0.5, 0.0)
@@ -257,8 +254,8 @@ def build_surface(
     rim_index[rim_ids] = np.arange(len(rim_ids))
     rim_edges = rim_index[boundary_edges(grid_front)]
     rr, rc, rbc = rows[rim_ids], cols[rim_ids], bcols[rim_ids]
-    rim_f = _rim_depth(front, cam_f, rr, rc, rim_edges, rim_depth_iterations)
-    rim_b = _rim_depth(back, cam_b, rr, rbc, rim_edges, rim_depth_iterations)
+    rim_f = _rim_depth(front, rr, rc, rim_edges, rim_depth_iterations)
+    rim_b = _rim_depth(back, rr, rbc, rim_edges, rim_depth_iterations)
     solver = DepthSolver(dom.pixels, dom.rim) if integrate else None
     z_front = _side_depth(front, cam_f, dom, solver, rim_f, normal_sigma)
     z_back = _side_depth(back, cam_b, dom, solver, rim_b, normal_sigma)
