@@ -145,3 +145,26 @@ def test_cli_view_prints_the_url_and_serves(tmp_path):
     finally:
         proc.terminate()
         proc.wait(timeout=10)
+
+
+def test_vendored_three_serves_the_page(tmp_path, monkeypatch):
+    """`python -m exporter.viewer.vendor` copies every module the page imports."""
+    from exporter.viewer.vendor import vendor
+
+    import re
+
+    target = vendor(find_three(), tmp_path / "three")
+    # every relative import of every copied module is copied too
+    for js in target.rglob("*.js"):
+        for rel in re.findall(r"""from\s+['"](\.{1,2}/[^'"]+)['"]""", js.read_text()):
+            assert (js.parent / rel).resolve().is_file(), f"{js.name} imports missing {rel}"
+    monkeypatch.setenv("WAKEUP_THREE_DIR", str(target))
+    server = ViewerServer(prepare(write_glb(synthetic_character(), tmp_path / "a.glb")))
+    assert server.three == target
+    server.start_background()
+    try:
+        for module in (*MODULES, "examples/jsm/utils/BufferGeometryUtils.js"):
+            assert get(server.url + "three/" + module)[0] == 200, module
+    finally:
+        server.shutdown()
+        server.server_close()
