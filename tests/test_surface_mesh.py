@@ -225,3 +225,16 @@ def test_deterministic_and_budget_is_a_usage_error():
     assert np.array_equal(a.skin.weights, b.skin.weights)
     with pytest.raises(UsageError):
         build_surface(front, back, cam, triangles=10)
+
+
+def test_pixels_without_skin_weights_take_the_nearest():
+    cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 120, 120, 240.0)
+    idx = np.zeros((120, 120, 2), np.int32)
+    idx[..., 1] = 7
+    w = np.zeros((120, 120, 2), np.float32)
+    w[:, :60] = (1.0, 0.0)  # the right half of the image has no weights at all
+    skin = PixelSkin(idx, w)
+    front, back, _, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.4, 0.3))], cam, skin)
+    m = build_surface(front, back, cam, triangles=2000)
+    assert np.allclose(m.skin.weights.sum(1), 1.0, atol=1e-6)
+    assert np.all(m.skin.indices[:, 0] == 0)

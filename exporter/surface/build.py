@@ -306,6 +306,13 @@ def build_surface(
     s_w[~is_back, : sw_f.shape[1]] = sw_f
     s_idx[is_back, : si_b.shape[1]] = si_b
     s_w[is_back, : sw_b.shape[1]] = sw_b
+    empty = ~(np.nan_to_num(s_w).sum(1) > 0)
+    if empty.all():
+        raise OperatingRangeError("the skin lookup gave no weights inside the silhouette")
+    if empty.any():  # e.g. unfilled warp holes: take the nearest vertex that has weights
+        _, nn = cKDTree(points[~empty]).query(points[empty])
+        s_idx[empty] = s_idx[~empty][nn]
+        s_w[empty] = s_w[~empty][nn]
     labels = np.full(len(points), -1, np.int16)
     if front.labels is not None:
         labels[~is_back] = np.asarray(front.labels)[rows[~is_back], cols[~is_back]]
