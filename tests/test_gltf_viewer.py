@@ -149,9 +149,9 @@ def test_cli_view_prints_the_url_and_serves(tmp_path):
 
 def test_vendored_three_serves_the_page(tmp_path, monkeypatch):
     """`python -m exporter.viewer.vendor` copies every module the page imports."""
-    from exporter.viewer.vendor import vendor
-
     import re
+
+    from exporter.viewer.vendor import vendor
 
     target = vendor(find_three(), tmp_path / "three")
     # every relative import of every copied module is copied too
