@@ -16,7 +16,7 @@ from exporter import __version__
 from exporter.body.fit import BodyFit, fit_body
 from exporter.body.skinning import forward_kinematics
 from exporter.body.template import Template, load_template
-from exporter.character import Character, PhotoCamera, Provenance, Skeleton
+from exporter.character import Character, Material, PhotoCamera, Provenance, Skeleton
 from exporter.maps import View, label_map, render
 from exporter.motion import MotionOptions, clips_from_options
 from exporter.photo import Subject, analyze
@@ -66,6 +66,31 @@ class BuildResult:
     metrics: dict
     notes: tuple[str, ...]
     timings: dict[str, float]
+
+
+def template_character(
+    clip_names: tuple[str, ...] = (),
+    motion_paths: tuple[Path, ...] = (),
+    max_influences: int = 4,
+    motion: MotionOptions | None = None,
+) -> Character:
+    """The default-shaped template body as a `Character` with the requested clips (the
+    built-in run when none are named); unknown clip names raise `UsageError`."""
+    body = load_template().shape(max_influences=max_influences)
+    skeleton = body.skeleton()
+    clips = clips_from_options(skeleton, motion_paths, clip_names, motion)
+    return Character(
+        name="template",
+        mesh=body.mesh(),
+        skin=body.skin,
+        skeleton=skeleton,
+        material=Material(name="Skin", base_color=(0.8, 0.62, 0.52), roughness=0.7),
+        clips=clips,
+        provenance=Provenance(
+            tool_version=__version__,
+            options={"clips": [c.name for c in clips], "motions": [str(m) for m in motion_paths]},
+        ),
+    )
 
 
 def skeleton_from_fit(fit: BodyFit, template: Template) -> Skeleton:

@@ -103,9 +103,11 @@ def test_debug_renders_show_the_clip(tmp_path):
 def test_template_command_plumbing(tmp_path, monkeypatch):
     """Every option reaches the writer (clips stubbed with the computed test arm swing, so
     this runs before the motion room lands)."""
-    import exporter.cli.template as cmd
+    import exporter.pipeline as pipeline
 
-    monkeypatch.setattr(cmd, "template_clips", lambda skel, names, motions: (arm_swing(skel),))
+    monkeypatch.setattr(
+        pipeline, "clips_from_options", lambda skel, paths, names, options: (arm_swing(skel),)
+    )
     out = tmp_path / "t.usda"
     argv = ["template", "--out", str(out), "--up-axis", "Z", "--meters-per-unit", "0.01"]
     argv += ["--influences", "8", "--split-clips", "--debug-dir", str(tmp_path / "dbg")]

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from exporter.cli.template import template_character
 from exporter.gltf import glb_bytes, read_glb
+from exporter.pipeline import template_character
 
 
 def _best(fn, repeat: int = 3) -> float:
@@ -23,7 +23,7 @@ def _best(fn, repeat: int = 3) -> float:
 
 
 def run() -> dict:
-    c = template_character(["walk", "run"], [])
+    c = template_character(("walk", "run"))
     rng = np.random.default_rng(0)
     yy, xx = np.mgrid[0:1024, 0:1024]
     tex = np.stack([xx / 4, yy / 4, (xx + yy) / 8], -1) + rng.normal(0, 6, (1024, 1024, 3))

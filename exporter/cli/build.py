@@ -22,6 +22,8 @@ from exporter.errors import UsageError
 
 def add_build_arguments(p: argparse.ArgumentParser) -> None:
     """The options `build` and `demo` share."""
+    from exporter.cli.motion import add_clip_options
+
     p.add_argument("--out", type=Path, help="output folder")
     p.add_argument(
         "--motion",
@@ -38,18 +40,6 @@ def add_build_arguments(p: argparse.ArgumentParser) -> None:
         help="built-in clips to bake, comma separated: run, walk, jump, idle "
         "(default: run, unless --motion is given)",
     )
-    p.add_argument(
-        "--root-motion",
-        action="store_true",
-        help="keep the root's travel in BVH clips (default: in place)",
-    )
-    p.add_argument(
-        "--fix-joints",
-        default="",
-        metavar="PARTS",
-        help="body parts or joints to keep still in BVH clips, comma separated",
-    )
-    p.add_argument("--foot-lock", action="store_true", help="lock feet in contact with the ground")
     p.add_argument("--triangles", type=int, default=20_000, help="triangle budget (default 20000)")
     p.add_argument(
         "--texture-size",
@@ -109,6 +99,8 @@ def add_build_arguments(p: argparse.ArgumentParser) -> None:
         help="progress on stderr: a line per stage, or JSON events",
     )
 
+    add_clip_options(p)
+
 
 def add(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -129,7 +121,7 @@ def _csv(text: str | None) -> tuple[str, ...]:
 
 
 def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
-    from exporter.motion import MotionOptions
+    from exporter.cli.motion import options_from_args
     from exporter.output import SaveOptions, save_build
     from exporter.pipeline import BuildOptions, build
     from exporter.progress import Progress
@@ -160,11 +152,7 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
         person=getattr(args, "person", None),
         motion_paths=tuple(args.motion),
         clip_names=_csv(args.clips),
-        motion=MotionOptions(
-            root="root-motion" if args.root_motion else "in-place",
-            fix_joints=_csv(args.fix_joints),
-            foot_lock=args.foot_lock,
-        ),
+        motion=options_from_args(args),
         triangles=args.triangles,
         max_influences=args.influences,
         texture_size=size,

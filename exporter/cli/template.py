@@ -16,8 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exporter import __version__
-from exporter.character import Character, Clip, Material, Provenance, Skeleton
+from exporter.cli.motion import add_clip_options
 from exporter.errors import NotImplementedYet, OutputError, UsageError
 from exporter.fileio import check_output
 
@@ -70,10 +69,13 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--debug-dir", type=Path, metavar="D", help="write bind-pose and clip-frame renders here"
     )
+    add_clip_options(p)
     p.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from exporter.cli.motion import options_from_args
+    from exporter.pipeline import template_character
     from exporter.usd import ExportOptions, write_character
 
     out = Path(args.out)
@@ -90,56 +92,15 @@ def run(args: argparse.Namespace) -> int:
     if args.debug_dir:
         for name in DEBUG_RENDERS:
             check_output(Path(args.debug_dir) / f"{name}.png", args.overwrite)
-    character = template_character(args.clip, args.motion, args.influences)
+    character = template_character(
+        tuple(args.clip), tuple(args.motion), args.influences, options_from_args(args)
+    )
     path = write_character(character, out, options)
     print(f"wrote {path}")
     if args.debug_dir:
         for written in write_debug_renders(path, Path(args.debug_dir), args.overwrite):
             print(f"wrote {written}")
     return 0
-
-
-def template_clips(skeleton: Skeleton, names: list[str], motions: list[Path]) -> tuple[Clip, ...]:
-    """Built-in clips `names` and BVH files `motions` baked onto `skeleton` by the motion
-    room (its default, the built-in run, when neither is given). Unknown names raise
-    `UsageError` listing the built-in clips."""
-    try:
-        from exporter.motion import BUILTIN_CLIPS, clips_from_options
-    except ImportError as exc:
-        raise NotImplementedYet(
-            "clips for `wakeup template` come from exporter.motion (the motion room: "
-            f"builtin_clip, bvh_clip), which is not importable yet ({exc})"
-        ) from exc
-    unknown = [n for n in names if n not in BUILTIN_CLIPS]
-    if unknown:
-        raise UsageError(
-            f"--clip {unknown[0]}: unknown clip; available clips: {', '.join(BUILTIN_CLIPS)}"
-            " (or bake your own with --motion FILE.bvh)"
-        )
-    return clips_from_options(skeleton, list(motions), list(names))
-
-
-def template_character(
-    clip_names: list[str], motions: list[Path], max_influences: int = 4
-) -> Character:
-    """The default-shaped template body as a `Character` with the requested clips."""
-    from exporter.body.template import load_template
-
-    body = load_template().shape(max_influences=max_influences)
-    skeleton = body.skeleton()
-    clips = template_clips(skeleton, list(clip_names), list(motions))
-    return Character(
-        name="template",
-        mesh=body.mesh(),
-        skin=body.skin,
-        skeleton=skeleton,
-        material=Material(name="Skin", base_color=(0.8, 0.62, 0.52), roughness=0.7),
-        clips=clips,
-        provenance=Provenance(
-            tool_version=__version__,
-            options={"clips": [c.name for c in clips], "motions": [str(m) for m in motions]},
-        ),
-    )
 
 
 def write_debug_renders(asset: Path, folder: Path, overwrite: bool) -> list[Path]:
