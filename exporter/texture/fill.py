@@ -30,10 +30,13 @@ def fill_region(
     known: np.ndarray | None = None,
     max_side: int = 512,
     margin: int = 8,
+    ring: int = 6,
 ) -> np.ndarray:
     """RGB uint8 `image` with `hole` (bool) filled by FSR from `known` pixels (default ~hole).
 
-    Pixels outside `hole` are returned unchanged.
+    Pixels outside `hole` are returned unchanged. Deep holes are filled from the outside in,
+    `ring` pixels at a time (FSR reconstructs a block from the known pixels around it; a
+    block far from any known pixel would otherwise come out flat grey).
     """
     hole = np.asarray(hole, bool)
     known = ~hole if known is None else (np.asarray(known, bool) & ~hole)
@@ -63,11 +66,28 @@ def fill_region(
         small_hole = cv2.resize(khole.astype(np.uint8), size, interpolation=cv2.INTER_AREA) > 0
     else:
         small, small_hole = src, khole
-    valid = np.where(small_hole, 0, 255).astype(np.uint8)
-    dst = np.zeros_like(small)
-    cv2.xphoto.inpaint(np.ascontiguousarray(small), valid, dst, cv2.xphoto.INPAINT_FSR_FAST)
+    dst = _onion_fsr(small, small_hole, ring)
     if f < 1.0:
         dst = cv2.resize(dst, (cw, ch), interpolation=cv2.INTER_CUBIC)
     region = out[r0:r1, c0:c1]
     region[khole] = dst[khole]
     return out
+
+
+def _onion_fsr(image: np.ndarray, hole: np.ndarray, ring: int) -> np.ndarray:
+    """FSR-fill `hole` in rings of `ring` pixels from its border inwards."""
+    img = image.copy()
+    todo = hole.copy()
+    while todo.any():
+        depth = ndi.distance_transform_edt(todo)
+        now = todo & (depth <= ring)
+        rest = todo & ~now
+        # The deeper rest of the hole is provisionally its nearest known colour (valid), so
+        # this round only reconstructs the ring.
+        src = nearest_extend(img, ~todo) if rest.any() else img
+        valid = np.where(now, 0, 255).astype(np.uint8)
+        dst = np.zeros_like(src)
+        cv2.xphoto.inpaint(np.ascontiguousarray(src), valid, dst, cv2.xphoto.INPAINT_FSR_FAST)
+        img[now] = dst[now]
+        todo = rest
+    return img

@@ -6,13 +6,13 @@ two images on the same grid (the working frame, at the photo's resolution capped
 `MAX_GRID_SIDE`), and the atlas is baked by sampling them.
 
 * Front (`front_image`): the photo. Pixels the photo does not see well — the grazing band at
-  the silhouette (surface normal more than ~72° from the view ray) and mesh pixels outside
+  the silhouette (surface normal more than ~81° from the view ray) and mesh pixels outside
   the person mask, whose colours are the background's — are filled by FSR from the well-seen
   person pixels (`fill.fill_region`).
 * Back, ``mirror`` (paper's default): the front colour at the same image position (the back
   seen through the person), except the head. Head, both modes: the back of the head is filled
   from the head's *hair band* only: the head pixels of the front within a band along the
-  person's silhouette (12 % of the head's width) in the upper 60 % of the head. The face lies
+  person's silhouette (12 % of the head's width) in the upper 45 % of the head (above the eyes). The face lies
   inside that band and is never a source, so the back of the head shows hair (or, for a bald
   head or a hat, what is at its outline), never a mirrored face.
 * Back, ``inpaint``: every body part is synthesised from the same part's front outline band
@@ -40,8 +40,9 @@ from exporter.texture.fill import fill_region
 
 #: Largest grid side (pixels); the grid never samples finer than the photo.
 MAX_GRID_SIDE = 1024
-#: Front pixels whose surface normal is more than acos(GRAZING_COS) from the ray are refilled.
-GRAZING_COS = 0.3
+#: Front pixels whose surface normal is more than acos(GRAZING_COS) (81°) from the ray are
+#: refilled: the photo squeezes them to a sliver (and mixes in the background at the edge).
+GRAZING_COS = 0.15
 HEAD = PART_NAMES.index("head") if "head" in PART_NAMES else 1
 BACK_MODES = ("mirror", "inpaint")
 
@@ -109,7 +110,7 @@ def hair_band(front_labels: np.ndarray, inside_dist: np.ndarray) -> np.ndarray:
     width = cols[-1] - cols[0] + 1
     top, height = rows[0], rows[-1] - rows[0] + 1
     yy = np.arange(head.shape[0])[:, None]
-    band = head & (inside_dist <= max(2.0, 0.12 * width)) & (yy <= top + 0.6 * height)
+    band = head & (inside_dist <= max(2.0, 0.12 * width)) & (yy <= top + 0.45 * height)
     return band
 
 
@@ -135,7 +136,7 @@ def side_images(
     br = rasterize(pts, faces, gcam, farthest=True)
     covered = fr.mask | br.mask
     cos = _vertex_normal_cos(pts, faces, nrm, fr, gcam)
-    good = fr.mask & cv2.erode(pmask.astype(np.uint8), _disk(1)).astype(bool) & (cos > GRAZING_COS)
+    good = fr.mask & pmask & (cos > GRAZING_COS)
     ring = max(2, round(0.004 * max(frame.width, frame.height)))
     region = cv2.dilate(covered.astype(np.uint8), _disk(ring)).astype(bool)
     hole = region & ~good
