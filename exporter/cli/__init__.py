@@ -22,7 +22,18 @@ from exporter import __version__
 from exporter.errors import WakeupError
 
 # one module per command, imported lazily so each command loads only what it needs.
-COMMANDS = ("demo", "build", "analyze", "fit", "template", "motion", "convert", "validate", "view")
+COMMANDS = (
+    "demo",
+    "build",
+    "analyze",
+    "fit",
+    "template",
+    "motion",
+    "convert",
+    "validate",
+    "view",
+    "edit",
+)
 
 EXIT_INTERNAL = 70
 

@@ -1,0 +1,119 @@
+"""Pose editing for the animation (Photo Wake-Up "User interface" (1)) and `pose.json`.
+
+The user drags a joint of the fitted skeleton in the photo; the bone ending there (its
+parent joint) turns about the camera ray through the parent, in the picture plane, until the
+joint lands under the cursor. Edits are kept as per-joint rotations D relative to the fitted
+pose, applied in each joint's frame (``local = rest_local @ R_fit @ D``, the
+`posed_locals` convention), so they are also rotations relative to the character's rest
+pose (the character is bound in the fitted pose, `pipeline.skeleton_from_fit`).
+
+`pose.json`::
+
+    {"format": "wakeup.pose", "version": 1, "relative_to": "fit",
+     "joints": {"upperarm_l": [w, x, y, z], ...},     # every rig joint, identity when unedited
+     "fix_joints": ["arm_r", ...], "clips": ["run"], "back": "mirror"}
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from exporter.body.skinning import forward_kinematics, posed_locals
+from exporter.errors import InputError
+
+FORMAT = "wakeup.pose"
+#: finger joints are not shown or dragged (too small to grab in a photo)
+_FINGERS = ("thumb", "index", "middle", "ring", "pinky")
+
+
+def shown_joints(names: tuple[str, ...]) -> list[int]:
+    """Indices of the joints the editor draws: everything but the root and the fingers."""
+    return [i for i, n in enumerate(names) if n != "Root" and not n.startswith(_FINGERS)]
+
+
+def posed_world(fit, parents: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """(J, 4, 4) world joint frames of the fitted pose with per-joint edits `delta` (J, 3, 3)."""
+    rot = np.asarray(fit.rotations, dtype=np.float64) @ delta
+    return forward_kinematics(parents, posed_locals(fit.body.rest_local, rot, fit.root_translation))
+
+
+def _camera_centre(camera) -> np.ndarray:
+    return np.asarray(camera.world_from_camera, dtype=np.float64)[:3, 3]
+
+
+def drag(fit, parents: np.ndarray, delta: np.ndarray, joint: int, target: np.ndarray) -> np.ndarray:
+    """New edits after dragging `joint` to pixel `target`: its parent bone turns in the
+    picture plane (about the camera ray through the parent joint). Returns (J, 3, 3)."""
+    p = int(parents[joint])
+    if p < 0:
+        raise ValueError("the root joint has no bone to turn")
+    world = posed_world(fit, parents, delta)
+    pivot, tip = world[p, :3, 3], world[joint, :3, 3]
+    axis = pivot - _camera_centre(fit.camera)
+    axis /= np.linalg.norm(axis)
+    cam = fit.camera
+    p_img = cam.project(pivot[None])[0]
+    want = np.arctan2(*(np.asarray(target, float) - p_img)[::-1])
+
+    def image_angle(theta: float) -> float:
+        moved = Rotation.from_rotvec(axis * theta).apply(tip - pivot) + pivot
+        d = cam.project(moved[None])[0] - p_img
+        return float(np.arctan2(d[1], d[0]))
+
+    def error(theta: float) -> float:
+        return float(np.angle(np.exp(1j * (image_angle(theta) - want))))
+
+    # the picture-plane angle is nearly linear in theta; two secant steps from the best sign
+    start = -error(0.0)
+    theta = min((start, -start), key=lambda t: abs(error(t)))
+    prev, e_prev = 0.0, error(0.0)
+    for _ in range(4):
+        e = error(theta)
+        if abs(e) < 1e-6 or e == e_prev:
+            break
+        prev, theta, e_prev = theta, theta - e * (theta - prev) / (e - e_prev), e
+    spin = Rotation.from_rotvec(axis * theta).as_matrix()
+    frame = world[p, :3, :3]
+    out = delta.copy()
+    out[p] = delta[p] @ (frame.T @ spin @ frame)
+    return out
+
+
+def pose_document(names, delta: np.ndarray, extra: dict | None = None) -> dict:
+    """The `pose.json` document of edits `delta` (J, 3, 3)."""
+    q = Rotation.from_matrix(delta).as_quat(scalar_first=True)
+    q[q[:, 0] < 0] *= -1  # one sign per rotation: deterministic files
+    joints = {n: [round(float(v), 6) for v in qi] for n, qi in zip(names, q, strict=True)}
+    return {"format": FORMAT, "version": 1, "relative_to": "fit", "joints": joints, **(extra or {})}
+
+
+def read_pose(path: str | Path, names: tuple[str, ...]) -> np.ndarray:
+    """(J, 3, 3) edits from a `pose.json` (joints it leaves out stay unedited)."""
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: not a readable JSON file ({exc})") from exc
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise InputError(f"{path}: not a wakeup pose file (format must be {FORMAT!r})")
+    joints = doc.get("joints")
+    if not isinstance(joints, dict):
+        raise InputError(f"{path}: 'joints' must map joint names to [w, x, y, z]")
+    delta = np.repeat(np.eye(3)[None], len(names), axis=0)
+    index = {n: i for i, n in enumerate(names)}
+    for name, q in joints.items():
+        if name not in index:
+            raise InputError(
+                f"{path}: unknown joint {name!r} (the rig's joints: {', '.join(names)})"
+            )
+        q = np.asarray(q, dtype=float) if isinstance(q, list) else np.zeros(0)
+        if q.shape != (4,) or not np.isfinite(q).all() or np.linalg.norm(q) < 1e-6:
+            raise InputError(f"{path}: joint {name!r} needs a non-zero quaternion [w, x, y, z]")
+        delta[index[name]] = Rotation.from_quat(
+            q / np.linalg.norm(q), scalar_first=True
+        ).as_matrix()
+    return delta
