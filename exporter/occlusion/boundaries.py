@@ -19,6 +19,7 @@ import scipy.sparse as sp
 from scipy import ndimage as ndi
 from scipy.sparse.csgraph import dijkstra
 
+from exporter.errors import OperatingRangeError
 from exporter.maps.views import View
 from exporter.occlusion.mrf import grid_edges
 from exporter.warp import PartWarp, warp_part
@@ -58,19 +59,19 @@ def label_warps(
         pieces, n = ndi.label(labels == lab, structure=np.ones((3, 3)))
         for k in range(1, n + 1):
             piece = pieces == k
-            if piece.sum() >= min_pixels:
-                out.append(
-                    (
-                        int(lab),
-                        warp_part(
-                            view,
-                            piece,
-                            [int(lab)],
-                            vertex_labels=vertex_labels,
-                            max_points=LABEL_WARP_POINTS,
-                        ),
-                    )
+            if piece.sum() < min_pixels:
+                continue
+            try:
+                warp = warp_part(
+                    view,
+                    piece,
+                    [int(lab)],
+                    vertex_labels=vertex_labels,
+                    max_points=LABEL_WARP_POINTS,
                 )
+            except (ValueError, OperatingRangeError):
+                continue  # a sliver the warp cannot outline: its pixels get no surface point
+            out.append((int(lab), warp))
     return out
 
 

@@ -45,6 +45,7 @@ class PartLayout:
     parts: tuple[Part, ...]
     occluded: bool
     outlines: tuple[np.ndarray, ...] = ()  # completed ∂B polygons (empty when not occluded)
+    notes: tuple[str, ...] = ()  # why the stage fell back to one part, for the build report
 
 
 def render_part(
@@ -72,6 +73,28 @@ def split_part(part: Part, min_fraction: float = 0.01) -> list[Part]:
     return out
 
 
+#: Fraction of S an arm of the fitted template must cover in front of its own body (by
+#: more than `CROSSING_DEPTH`) for the occlusion stage to run; arms hanging beside the body
+#: cover ~0.3 %, a forearm across the torso ~4 %.
+MIN_CROSSING = 0.01
+CROSSING_DEPTH = 0.01
+
+
+def template_crossings(view: View, vertex_labels: np.ndarray) -> dict[int, float]:
+    """Per arm label: the fraction of the template silhouette where the fitted template's
+    arm (rendered alone) lies in front of its body region B (rendered alone)."""
+    body = render_part(
+        view.points, view.faces, vertex_labels, _ids(BODY_PARTS), view.camera, "front"
+    )
+    total = max(int(view.mask.sum()), 1)
+    out = {}
+    for lab in _ids(ARM_PARTS):
+        arm = render_part(view.points, view.faces, vertex_labels, [lab], view.camera, "front")
+        over = arm.mask & body.mask & (arm.depth < body.depth - CROSSING_DEPTH)
+        out[lab] = float(over.sum()) / total
+    return out
+
+
 def _ids(names) -> tuple[int, ...]:
     return tuple(PART_INDEX[n] for n in names)
 
@@ -85,12 +108,15 @@ def body_layout(
     threshold: float = GEODESIC_THRESHOLD,
     radius: int | None = None,
     min_overlap: float = 0.1,
+    min_crossing: float = MIN_CROSSING,
 ) -> PartLayout:
     """The `PartLayout` of a person (`image`, `mask`: working resolution) and the fitted
     template's front `view` on the same grid; `vertex_labels` = `Template.part_labels`.
 
     An arm becomes its own part when at least `min_overlap` of its visible pixels lie over
-    the completed body region; other arms stay in the body part.
+    the completed body region; other arms stay in the body part. When no arm of the fitted
+    template itself crosses in front of its body (`template_crossings` < `min_crossing`)
+    the label map stops at L_init and the layout is the single whole-body part.
     """
     mask = np.asarray(mask, bool)
     if mask.shape != view.shape or image.shape[:2] != mask.shape:
@@ -99,10 +125,13 @@ def body_layout(
     l_smpl = label_map(view, vertex_labels)
     l_init = initial_labels(mask, l_smpl, len(PART_NAMES))
     arms, body = _ids(ARM_PARTS), _ids(BODY_PARTS)
+    single = (Part("body", mask, all_labels),)
+    none = np.zeros_like(mask)
+    if max(template_crossings(view, vertex_labels).values()) < min_crossing:
+        return PartLayout(l_init, l_init, l_smpl, none, none, single, False)
     occ = occlusion_boundary(
         view, mask, l_init, vertex_labels, arms, threshold=threshold, radius=radius
     )
-    single = (Part("body", mask, all_labels),)
     if not occ.mask.any():
         return PartLayout(l_init, l_init, l_smpl, occ.mask, occ.pixels, single, False)
     labels = refine_labels(image, mask, l_init, occ.mask)
@@ -110,7 +139,13 @@ def body_layout(
     region = np.isin(labels, body)
     if not region.any():
         return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, single, False)
-    completed, outlines, _ = complete_region(region, occ.mask, b_smpl, mask)
+    try:
+        completed, outlines, _ = complete_region(region, occ.mask, b_smpl, mask)
+    except ValueError as exc:  # an outline the matcher cannot follow: keep one part
+        note = f"occlusion: body region not completed ({exc}); reconstructed as one part"
+        return PartLayout(
+            labels, l_init, l_smpl, occ.mask, occ.pixels, single, False, notes=(note,)
+        )
     body_mask, body_labels, parts = completed.copy(), list(body), []
     for name, lab in zip(ARM_PARTS, arms, strict=True):
         arm = labels == lab
