@@ -237,6 +237,7 @@ def build(
     from exporter.texture import texture_mesh
 
     options = options or BuildOptions()
+    check_options(options)
     progress = progress or Progress(mode="quiet")
     notes: list[str] = []
     template = load_template()
@@ -298,6 +299,21 @@ def build(
     return BuildResult(
         character, subject, fit, recon, metrics, tuple(notes), dict(progress.timings)
     )
+
+
+def check_options(options: BuildOptions) -> None:
+    """Fail before any work on options that would only fail late (clip names, BVH paths)."""
+    from exporter.errors import InputError, UsageError
+    from exporter.motion.procedural import BUILTIN_CLIPS
+
+    for name in options.clip_names:
+        if name not in BUILTIN_CLIPS:
+            raise UsageError(
+                f"--clips: unknown clip {name!r}; built-in clips are {', '.join(BUILTIN_CLIPS)}"
+            )
+    for path in options.motion_paths:
+        if not Path(path).is_file():
+            raise InputError(f"BVH file {path} does not exist (or is not a file)")
 
 
 def _asset_name(photo: str | Path) -> str:
