@@ -42,12 +42,17 @@ class OcclusionBoundary:
 
 
 def label_warps(
-    view: View, labels: np.ndarray, vertex_labels: np.ndarray, min_pixels: int = 30
+    view: View,
+    labels: np.ndarray,
+    vertex_labels: np.ndarray,
+    min_pixels: int = 30,
+    needed: np.ndarray | None = None,
 ) -> list[tuple[int, PartWarp]]:
     """f_ℓ for every label ℓ with at least `min_pixels` in `labels` and in the template view.
 
     A label region in several pieces (a torso cut in two by a forearm) is warped piece by
     piece onto the same template part (the warp needs one region); specks are left out.
+    `needed` (H, W) bool: only pieces touching these pixels are warped.
     """
     from exporter.maps.views import label_map
 
@@ -59,7 +64,7 @@ def label_warps(
         pieces, n = ndi.label(labels == lab, structure=np.ones((3, 3)))
         for k in range(1, n + 1):
             piece = pieces == k
-            if piece.sum() < min_pixels:
+            if piece.sum() < min_pixels or (needed is not None and not needed[piece].any()):
                 continue
             try:
                 warp = warp_part(
@@ -125,14 +130,19 @@ def occlusion_boundary(
     `radius` (pixels) of the dilation defaults to 2 % of the person's height in the image.
     """
     mask = np.asarray(mask, bool)
-    warps = label_warps(view, labels, vertex_labels)
-    vert = surface_vertices(view, labels, warps)
     rows, cols = np.nonzero(mask)
     p, q, _ = grid_edges(mask)
     lp, lq = labels[rows[p], cols[p]], labels[rows[q], cols[q]]
-    vp, vq = vert[rows[p], cols[p]], vert[rows[q], cols[q]]
     arms = np.asarray(arm_labels)
-    cand = (lp != lq) & (np.isin(lp, arms) | np.isin(lq, arms)) & (vp >= 0) & (vq >= 0)
+    cand = (lp != lq) & (np.isin(lp, arms) | np.isin(lq, arms))
+    # Only the label pieces along arm boundaries need their warp f_ℓ.
+    needed = np.zeros(mask.shape, bool)
+    needed[rows[p[cand]], cols[p[cand]]] = True
+    needed[rows[q[cand]], cols[q[cand]]] = True
+    warps = label_warps(view, labels, vertex_labels, needed=needed)
+    vert = surface_vertices(view, labels, warps)
+    vp, vq = vert[rows[p], cols[p]], vert[rows[q], cols[q]]
+    cand &= (vp >= 0) & (vq >= 0)
     pixels = np.zeros(mask.shape, bool)
     if cand.any():
         a, b = vp[cand], vq[cand]
