@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_synthetic import camera_for, posed
 
 from exporter.body.macros import ShapeParams
-from exporter.body.parts import PART_INDEX, PART_NAMES
+from exporter.body.parts import PART_INDEX
 from exporter.body.template import load_template
 from exporter.character import PhotoCamera, Skin
 from exporter.maps import View, label_map, render
@@ -92,22 +92,6 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
     return float((a & b).sum() / max((a | b).sum(), 1))
 
 
-def label_picture(labels: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 BGR picture of a label map (white outside)."""
-    pal = np.array(
-        [
-            [60, 60, 200],
-            [80, 200, 200],
-            [200, 80, 80],
-            [80, 200, 80],
-            [200, 200, 60],
-            [200, 60, 200],
-        ],
-        np.uint8,
-    )
-    return np.where((labels >= 0)[..., None], pal[np.maximum(labels, 0)], 255).astype(np.uint8)
-
-
 def run(out_dir: str | None = None) -> dict:
     """Timings and quality numbers of the occlusion stage on the synthetic scene."""
     from exporter.occlusion import body_layout, reconstruct_parts
@@ -150,28 +134,13 @@ def run(out_dir: str | None = None) -> dict:
     if out_dir:
         import cv2
 
+        from exporter.occlusion.pictures import label_image, layout_images
+
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        lf = label_picture(lay.labels)
-        lf[o] = (lf[o] * 0.5 + 127).astype(np.uint8)
-        lf[lay.boundary] = 0
-        body = np.full((*m.shape, 3), 255, np.uint8)
-        body[lay.parts[0].mask] = 150
-        for ol in lay.outlines:
-            cv2.polylines(body, [np.round(ol - 0.5).astype(np.int32)], True, (0, 0, 255), 1)
-        sheet = [
-            s.image[..., ::-1],
-            label_picture(s.truth_labels),
-            label_picture(lay.template_labels),
-        ]
-        sheet += [
-            label_picture(lay.initial),
-            lf,
-            label_picture(lay.labels),
-            body,
-            label_picture(nearest),
-        ]
-        cv2.imwrite(str(out / "occlusion_synthetic.png"), np.hstack(sheet))
+        pics = [s.image, label_image(s.truth_labels), *layout_images(lay).values()]
+        pics.append(label_image(nearest))
+        cv2.imwrite(str(out / "occlusion_synthetic.png"), np.hstack(pics)[..., ::-1])
     return result
 
 
@@ -179,4 +148,3 @@ if __name__ == "__main__":
     import json
 
     print(json.dumps(run(sys.argv[1] if len(sys.argv) > 1 else None), indent=2))
-    _ = PART_NAMES
