@@ -75,6 +75,8 @@ class _Handler(BaseHTTPRequestHandler):
                 if not preview.is_file():
                     raise UsageError("no preview yet: run a build first")
                 self._send(preview.read_bytes(), ".png")
+            elif route == "/favicon.ico":
+                self._send(b"", ".ico", HTTPStatus.NO_CONTENT)
             else:
                 self.send_error(HTTPStatus.NOT_FOUND)
         except WakeupError as exc:
