@@ -137,10 +137,12 @@ def bake_normals(
     """(S, S, 3) uint8 tangent-space normal map (OpenGL +Y) of the depth maps' normals."""
     m = raster.mask
     tri = raster.tri[m]
-    b = raster.bary[m].astype(np.float64)
+    b = raster.bary[m]
     fv = faces[tri]
     tv, hand = vertex_tangents(points, faces, normals, uvs)
-    nn = np.einsum("nk,nkd->nd", b, np.asarray(normals, np.float64)[fv])
+    tv = tv.astype(np.float32)
+    work_xy = np.asarray(work_xy, np.float32)
+    nn = np.einsum("nk,nkd->nd", b, np.asarray(normals, np.float32)[fv])
     nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
     tt = np.einsum("nk,nkd->nd", b, tv[fv])
     tt -= nn * np.einsum("ij,ij->i", nn, tt)[:, None]
@@ -154,7 +156,7 @@ def bake_normals(
         if not sel.any():
             continue
         n_map, trust = side_normals[s]
-        nd = np.stack([sample(n_map[..., k].astype(np.float32), xy[sel]) for k in range(3)], 1)
+        nd = sample(n_map.astype(np.float32), xy[sel])
         wt = sample(trust.astype(np.float32), xy[sel])[:, None]
         agree = np.einsum("ij,ij->i", nd, nn[sel])[:, None] > 0.2  # far off: a rim artefact
         target[sel] = np.where(agree, wt * nd + (1 - wt) * nn[sel], nn[sel])

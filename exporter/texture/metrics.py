@@ -24,6 +24,14 @@ def _texel_pairs(uvs: np.ndarray, faces: np.ndarray, size: int):
     lo, hi = np.clip(lo, 0, size - 1), np.clip(hi, 0, size - 1)
     bw, bh = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
     idx = np.flatnonzero(np.abs(area2) > 1e-12)
+    # Barycentrics as affine functions of the offset from the box's first texel centre.
+    inv = np.where(np.abs(area2) > 1e-12, 1.0 / np.where(area2 == 0, 1.0, area2), 0.0)
+    ox, oy = lo[:, 0] + 0.5 - p0[:, 0], lo[:, 1] + 0.5 - p0[:, 1]
+    a1x, a1y = e2[:, 1] * inv, -e2[:, 0] * inv
+    a2x, a2y = -e1[:, 1] * inv, e1[:, 0] * inv
+    table = np.stack([a1x, a1y, a1x * ox + a1y * oy, a2x, a2y, a2x * ox + a2y * oy], 1).astype(
+        np.float32
+    )
     ends = np.cumsum(bw[idx] * bh[idx])
     start = 0
     while start < len(idx):
@@ -34,13 +42,14 @@ def _texel_pairs(uvs: np.ndarray, faces: np.ndarray, size: int):
         t = np.repeat(np.arange(len(sel)), m)
         k = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
         f = sel[t]
-        x = lo[f, 0] + k % bw[f] + 0.5
-        y = lo[f, 1] + k // bw[f] + 0.5
-        dx, dy = x - p0[f, 0], y - p0[f, 1]
-        b1 = (e2[f, 1] * dx - e2[f, 0] * dy) / area2[f]
-        b2 = (-e1[f, 1] * dx + e1[f, 0] * dy) / area2[f]
+        w = bw[f]
+        dj, di = k % w, k // w
+        tb = table[f]
+        djf, dif = dj.astype(np.float32), di.astype(np.float32)
+        b1 = tb[:, 0] * djf + tb[:, 1] * dif + tb[:, 2]
+        b2 = tb[:, 3] * djf + tb[:, 4] * dif + tb[:, 5]
         inside = (b1 > 1e-6) & (b2 > 1e-6) & (1 - b1 - b2 > 1e-6)
-        pix = (y - 0.5).astype(np.int64) * size + (x - 0.5).astype(np.int64)
+        pix = (lo[f, 1] + di) * size + (lo[f, 0] + dj)
         yield f[inside], pix[inside], area2
         start = stop
 
@@ -53,7 +62,7 @@ def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int
     """
     counts = np.zeros(size * size, np.int32)
     area2 = np.zeros(len(faces))
-    for _, pix, area2 in _texel_pairs(uvs, faces, size):
+    for _, pix, area2 in _texel_pairs(uvs, faces, size):  # noqa: B007 (area2 kept)
         counts += np.bincount(pix, minlength=size * size).astype(np.int32)
     # v up flips the orientation in texel rows: a counter-clockwise (u, v) face has area2 < 0.
     return int((counts > 0).sum()), int((counts > 1).sum()), -0.5 * area2

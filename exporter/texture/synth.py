@@ -5,16 +5,17 @@ point and the back point behind it share one image position. So both sides' text
 two images on the same grid (the working frame, at the photo's resolution capped at
 `MAX_GRID_SIDE`), and the atlas is baked by sampling them.
 
-* Front (`front_image`): the photo. Pixels the photo does not see well — the grazing band at
+* Front: the photo. Pixels the photo does not see well — the grazing band at
   the silhouette (surface normal more than ~81° from the view ray) and mesh pixels outside
   the person mask, whose colours are the background's — are filled by FSR from the well-seen
   person pixels (`fill.fill_region`).
 * Back, ``mirror`` (paper's default): the front colour at the same image position (the back
   seen through the person), except the head. Head, both modes: the back of the head is filled
   from the head's *hair band* only: the head pixels of the front within a band along the
-  person's silhouette (12 % of the head's width) in the upper 45 % of the head (above the eyes). The face lies
-  inside that band and is never a source, so the back of the head shows hair (or, for a bald
-  head or a hat, what is at its outline), never a mirrored face.
+  person's silhouette (12 % of the head's width) in the upper 45 % of the head (above the
+  eyes). The face lies inside what that band encloses and is never a source, so the back of
+  the head shows hair (or, for a bald head or a hat, what is at its outline), never a
+  mirrored face.
 * Back, ``inpaint``: every body part is synthesised from the same part's front outline band
   (a quarter of the part's half-width along the silhouette), so prints, buttons and the face
   in the middle of the front do not repeat on the back.
@@ -26,6 +27,7 @@ two images on the same grid (the working frame, at the photo's resolution capped
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import cv2
@@ -45,6 +47,8 @@ MAX_GRID_SIDE = 1024
 GRAZING_COS = 0.15
 HEAD = PART_NAMES.index("head") if "head" in PART_NAMES else 1
 BACK_MODES = ("mirror", "inpaint")
+#: The grazing band is filled at most at this resolution (it is a few pixels wide).
+FILL_SIDE = 512
 
 
 @dataclass(frozen=True)
@@ -60,6 +64,7 @@ class SideImages:
     covered: np.ndarray  # (h, w) bool pixels the mesh covers
     front_filled: np.ndarray  # (h, w) bool front pixels synthesised
     seam: np.ndarray  # (h, w) bool the silhouette ring (seam boundary)
+    timings: dict  # seconds: projection, inpainting, blending
 
 
 def grid_frame(camera: PhotoCamera, work_camera: PhotoCamera) -> WorkingFrame:
@@ -126,6 +131,7 @@ def side_images(
     back: str = "mirror",
 ) -> SideImages:
     """Front and back colour images of the mesh on the grid (see the module docstring)."""
+    t0 = time.perf_counter()
     frame = grid_frame(camera, work_camera)
     gcam = frame.camera
     photo = to_working(image, frame)
@@ -140,7 +146,8 @@ def side_images(
     ring = max(2, round(0.004 * max(frame.width, frame.height)))
     region = cv2.dilate(covered.astype(np.uint8), _disk(ring)).astype(bool)
     hole = region & ~good
-    front = fill_region(photo, hole, known=good, max_side=MAX_GRID_SIDE)
+    t1 = time.perf_counter()
+    front = fill_region(photo, hole, known=good, max_side=FILL_SIDE)
 
     inside = ndi.distance_transform_edt(covered)
     flab = _labels(fr, face_part)
@@ -164,6 +171,7 @@ def side_images(
             continue
         back_img = fill_region(back_img, target & ~src, known=src, max_side=160)
 
+    t2 = time.perf_counter()
     seam_ring = covered & ~cv2.erode(covered.astype(np.uint8), _disk(2)).astype(bool)
     blended = poisson_blend(back_img, front, covered & ~seam_ring)
     return SideImages(
@@ -176,6 +184,11 @@ def side_images(
         covered=covered,
         front_filled=hole,
         seam=seam_ring,
+        timings={
+            "projection_s": t1 - t0,
+            "inpainting_s": t2 - t1,
+            "blending_s": time.perf_counter() - t2,
+        },
     )
 
 

@@ -114,7 +114,7 @@ def texture_mesh(
     parts = face_parts(surface.part_labels, faces)
     sides = side_images(points, faces, normals, parts, image, mask, camera, work_camera, back)
     t1 = time.perf_counter()
-    timings["synthesis_s"] = t1 - t0
+    timings.update(sides.timings)
 
     grid_xy = sides.camera.project(points)
     packed = pack_charts(
