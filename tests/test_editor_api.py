@@ -188,7 +188,7 @@ def test_save_is_all_or_nothing(client, monkeypatch):
                 "label": "torso",
             },
             "fit the template first",
-        ),  # fmt: skip
+        ),
         ("/api/undo", {"target": "mask"}, "nothing to undo"),
         ("/api/drag", {"joint": "hand_l", "target": [1, 1]}, "fit the template first"),
         ("/api/options", {"clips": ["swim"]}, "clips"),
@@ -296,7 +296,9 @@ def test_drag_joint_turns_its_bone_and_saves_pose(fitted):
         j = sk["names"].index(n)
         np.testing.assert_allclose(sk2["xy"][j], sk["xy"][j], atol=1e-3)
     status, body, _ = fitted.get("/api/posed.png")
-    assert status == 200
+    posed = cv2.imdecode(np.frombuffer(body, np.uint8), cv2.IMREAD_UNCHANGED)
+    mid = ((shoulder + new) / 2).astype(int)  # the turned upper arm is drawn where it now is
+    assert status == 200 and posed[mid[1], mid[0], 3] > 0
 
     doc = fitted.ok("/api/save", {})
     out = s.out
@@ -318,8 +320,8 @@ def test_drag_joint_turns_its_bone_and_saves_pose(fitted):
     bad.write_text(json.dumps({**pose_doc, "joints": {"elbow": [1, 0, 0, 0]}}))
     with pytest.raises(InputError, match="unknown joint"):
         read_pose(bad, names)
-    status, d = fitted.post("/api/drag", {"joint": "pelvis", "target": [1, 1]})
-    assert status == 400
+    status, doc = fitted.post("/api/drag", {"joint": "pelvis", "target": [1, 1]})
+    assert status == 400 and "draggable" in doc["error"]
     fitted.ok("/api/undo", {"target": "pose"})
     np.testing.assert_allclose(s.delta, zero, atol=1e-9)
 
