@@ -26,6 +26,9 @@ FOLDERS = sorted(
 #: Mean keypoint error bound (% of the person's height): the adult template cannot follow a
 #: child's drawing as closely as a photo.
 BOUND = {"photos": 3.0, "drawings": 8.0}
+#: Least silhouette IoU: a stick figure's thin strokes, a skier's poles and skis are in the
+#: mask but not in any body.
+IOU = {"photos": 0.55, "drawings": 0.45}
 
 
 @pytest.mark.slow
@@ -56,4 +59,4 @@ def test_fit_shared_data(folder: Path, tmp_path_factory, capsys):
     jsonschema.validate(json.loads(json.dumps(doc)), fit_schema())
     assert np.isfinite(fit.points).all()
     assert r["mean_percent_height"] < BOUND[folder.parent.name]
-    assert r["silhouette_iou"] > 0.5
+    assert r["silhouette_iou"] > IOU[folder.parent.name]

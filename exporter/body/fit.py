@@ -16,9 +16,18 @@ least-squares (`least_squares`, method "trf"):
 - silhouette: template vertices outside the mask, mask contour far from the template
   (`fit_silhouette`).
 
-Stages: (1) camera from the torso keypoints, rest pose; (2) camera, focal length and pose;
-(3) shape joins; (4) shape, camera and pose refined with the silhouette. Everything is
+Stages: (1) camera from the torso keypoints, rest pose; (2) upper arms and thighs turned in
+the image plane onto their 2D bones, then camera, focal length and pose; (3) shape joins;
+(4) shape (but gender), camera and pose refined with the silhouette. Everything is
 deterministic (no random starts; forward-difference Jacobians with fixed steps).
+
+Speed: a Jacobian is one batched evaluation (FK and skinning take a batch of poses), shape
+columns use a per-stage linear model of the shaped points, and the trust-region steps use
+LSMR instead of an SVD. About 1 s of CPU per fit whatever the image size (the mask is
+worked on at about 320 px of person height).
+
+Height and camera distance trade off in one image: the absolute height comes mostly from
+the shape prior and the proportions, not from the photo.
 
 The body keeps the world convention (upright, facing +Z, feet on y = 0): the camera moves,
 and the result is shifted so the posed body's lowest point rests on the floor.
@@ -237,6 +246,7 @@ class _Problem:
             xy = fc.project(pts, cam, focal, self.principal)
             k = len(rows)
             out = fs.outside_distance(self.sil, xy)
+            out = out * _soft_l1_factor(out, self.o.contour_scale)
             parts.append(self.o.silhouette_weight * np.sqrt(k / out.shape[-1]) * out)
             if self.match is None:  # the chamfer distance itself
                 d = np.stack([fs.contour_distance(self.sil, q)[0] for q in xy])

@@ -4,7 +4,8 @@ Two one-sided chamfer distances on a working-resolution copy of the mask (so the
 not grow with the photo):
 
 - *inside*: projected template vertices outside the mask pay their distance to it (a
-  distance transform of the background, sampled bilinearly);
+  distance transform of the background, sampled bilinearly), under a robust loss so thin
+  strokes of a drawing cannot squeeze a limb out of its keypoints;
 - *centred*: points along the mask's outer contour pay their distance to the nearest
   projected template vertex, under a robust loss, so the template spreads to fill the mask
   but clothes, hair and held objects (wider than a body) cannot drag it far.
