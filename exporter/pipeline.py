@@ -246,11 +246,13 @@ def build(
             photo, annotations=options.annotations, mask=options.mask, person=options.person
         )
         subject = analysis.subject
-        for w in getattr(analysis, "warnings", ()):
+        for w in subject.warnings:
             notes.append(str(w))
             progress.info(str(w))
+        check_person_mask(subject.mask, subject.keypoints)
     with progress.stage("fit"):
         fit = fit_body(subject, template)
+        check_fit_matches_mask(fit)
     recon = reconstruct(subject.mask, fit, template, options, progress)
     with progress.stage("texture"):
         textured = texture_mesh(
@@ -314,6 +316,57 @@ def check_options(options: BuildOptions) -> None:
     for path in options.motion_paths:
         if not Path(path).is_file():
             raise InputError(f"BVH file {path} does not exist (or is not a file)")
+
+
+#: Pieces of the person mask outside its largest region, as a fraction of the mask, that the
+#: warp tolerates (specks); more means the silhouette is not one person.
+MAX_EXTRA_PIECES = 0.01
+#: Below this silhouette IoU between the fitted template and the mask, the mask and the
+#: keypoints describe different things (a blob, a line, another person): nothing to warp.
+MIN_FIT_IOU = 0.25
+
+
+#: The mask must be at least this fraction of the keypoints' person height.
+MIN_MASK_HEIGHT = 0.5
+
+
+def check_person_mask(mask: np.ndarray, keypoints: np.ndarray) -> None:
+    """The silhouette must be one region (the warp maps one boundary polygon) about as tall
+    as the person the keypoints describe."""
+    import cv2
+
+    from exporter.errors import OperatingRangeError
+    from exporter.photo.keypoints import person_height
+
+    count, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    order = np.argsort(stats[1:, cv2.CC_STAT_AREA])[::-1] + 1
+    areas = stats[order, cv2.CC_STAT_AREA]
+    if len(areas) > 1 and areas[1:].sum() > MAX_EXTRA_PIECES * areas.sum():
+        raise OperatingRangeError(
+            f"the person mask has {count - 1} separate components (the second largest is "
+            f"{areas[1]} px, the person {areas[0]} px); Photo Wake-Up needs one person as one "
+            "connected region: erase the other pieces or join them in the mask (--mask)"
+        )
+    tall = float(stats[order[0], cv2.CC_STAT_HEIGHT]) if len(order) else 0.0
+    person = person_height(np.asarray(keypoints))
+    if tall < MIN_MASK_HEIGHT * person:
+        raise OperatingRangeError(
+            f"the person mask is {tall:.0f} px tall but the keypoints describe a person "
+            f"{person:.0f} px tall; the mask must cover the whole person (check --mask)"
+        )
+
+
+def check_fit_matches_mask(fit: BodyFit) -> None:
+    """The fitted body and the mask must overlap: else the mask or keypoints are wrong."""
+    from exporter.errors import OperatingRangeError
+
+    iou = fit.residuals.get("silhouette_iou")
+    if iou is not None and iou < MIN_FIT_IOU:
+        raise OperatingRangeError(
+            f"the person mask does not match the keypoints (the body fitted to the keypoints "
+            f"covers the mask with IoU {iou:.2f}, at least {MIN_FIT_IOU} needed); check the "
+            "mask (--mask) and the keypoints (--annotations)"
+        )
 
 
 def _asset_name(photo: str | Path) -> str:
