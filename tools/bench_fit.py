@@ -2,7 +2,8 @@
 
 Each size renders the template in a walking stride through a known camera
 (`make_synthetic`), then times the whole fit (keypoints, shape, silhouette) once warm.
-Reports wall and CPU seconds, the evaluations each stage used, the keypoint error and the silhouette IoU.
+Reports wall and CPU seconds, the evaluations each stage used, the keypoint error and
+the silhouette IoU.
 """
 
 from __future__ import annotations
