@@ -17,13 +17,14 @@ from exporter.body.fit import BodyFit, fit_body
 from exporter.body.skinning import forward_kinematics
 from exporter.body.template import Template, load_template
 from exporter.character import Character, Material, PhotoCamera, Provenance, Skeleton
-from exporter.maps import View, label_map, render
+from exporter.maps import View, render
 from exporter.motion import MotionOptions, clips_from_options
 from exporter.photo import Subject, analyze
 from exporter.progress import Progress
-from exporter.surface import SideInput, SkinnedMesh, build_surface
+from exporter.surface import SkinnedMesh, build_surface
+from exporter.surface.adapters import side_input
 from exporter.surface.working import WorkingFrame, to_working, working_frame
-from exporter.warp import PartWarp, warp_part, warp_skin
+from exporter.warp import PartWarp, warp_part
 
 
 @dataclass(frozen=True)
@@ -119,18 +120,10 @@ def reconstruct(
         warp_f = warp_part(front, work_mask)
         warp_b = warp_part(back, work_mask, reuse=warp_f)
     with progress.stage("surface"):
-        sides = []
-        for view, warp in ((front, warp_f), (back, warp_b)):
-            labels = label_map(view, template.part_labels)
-            sides.append(
-                SideInput(
-                    mask=warp.mask,
-                    normals=warp.normals,
-                    template_depth=warp.depth,
-                    skin=_skin_lookup(warp, view, fit, options.max_influences),
-                    labels=_warped_labels(warp, labels),
-                )
-            )
+        sides = [
+            side_input(warp, view, fit.body.skin, template.part_labels, options.max_influences)
+            for view, warp in ((front, warp_f), (back, warp_b))
+        ]
         surface = build_surface(
             sides[0],
             sides[1],
@@ -139,48 +132,6 @@ def reconstruct(
             max_influences=options.max_influences,
         )
     return Reconstruction(frame, work_mask, front, back, (warp_f, warp_b), surface)
-
-
-def _skin_lookup(warp: PartWarp, view: View, fit: BodyFit, k: int):
-    """Skin weights W(x) = W_template(f(x)) at continuous working-image points."""
-    h, w = warp.mask.shape
-
-    def lookup(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cols = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, w - 1)
-        rows = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, h - 1)
-        inside = warp.mask[rows, cols]
-        if not inside.all():  # rim vertices can sit half a pixel outside S
-            rr, cc = np.nonzero(warp.mask)
-            tree_idx = _nearest_pixels(np.stack([rr, cc], 1), np.stack([rows, cols], 1)[~inside])
-            rows[~inside], cols[~inside] = rr[tree_idx], cc[tree_idx]
-        skin = warp_skin(warp, view, fit.body.skin, rows, cols, k)
-        return skin.indices, skin.weights
-
-    return lookup
-
-
-def _nearest_pixels(pixels: np.ndarray, queries: np.ndarray) -> np.ndarray:
-    from scipy.spatial import cKDTree
-
-    return cKDTree(pixels).query(queries)[1]
-
-
-def _warped_labels(warp: PartWarp, template_labels: np.ndarray) -> np.ndarray:
-    """Per-pixel part label L(x) = L_template(f(x)) (nearest template pixel; -1 outside)."""
-    h, w = warp.mask.shape
-    out = np.full((h, w), -1, dtype=np.int16)
-    rows, cols = np.nonzero(warp.mask)
-    fx = warp.f[rows, cols]
-    fc = np.clip(np.round(fx[:, 0] - 0.5).astype(np.int64), 0, w - 1)
-    fr = np.clip(np.round(fx[:, 1] - 0.5).astype(np.int64), 0, h - 1)
-    lab = template_labels[fr, fc]
-    missing = lab < 0
-    if missing.any():
-        tr, tc = np.nonzero(template_labels >= 0)
-        idx = _nearest_pixels(np.stack([tr, tc], 1), np.stack([fr, fc], 1)[missing])
-        lab[missing] = template_labels[tr[idx], tc[idx]]
-    out[rows, cols] = lab
-    return out
 
 
 def silhouette_iou(
@@ -194,25 +145,25 @@ def silhouette_iou(
     return float(np.count_nonzero(seen & mask) / union) if union else 0.0
 
 
-def clip_stretch(character: Character) -> dict[str, float]:
-    """Skinning sanity over every clip: the largest distance (m) of a vertex from where its
-    main bone would carry it rigidly. A skinned vertex far from its rigid position means an
-    exploding or stretched part."""
-    from exporter.body.skinning import skin_points
+def clip_stretch(character: Character, chunk: int = 8) -> dict[str, float]:
+    """Skinning sanity over every frame of every clip: the largest distance (m) of a skinned
+    vertex from its bind-pose position relative to its main (highest-weight) bone, carried
+    rigidly by that bone. A vertex far from there means an exploding or stretched part."""
+    from exporter.body.skinning import skin_points, skinning_matrices
 
     sk = character.skeleton
     pts = np.asarray(character.mesh.points, dtype=np.float64)
     main = character.skin.indices[:, 0]
-    rel = np.einsum("vij,vj->vi", np.linalg.inv(sk.bind_world)[main], np.c_[pts, np.ones(len(pts))])
     out = {}
     for clip in character.clips:
-        local = _clip_locals(clip)
-        world = forward_kinematics(sk.parents, local)
+        world = forward_kinematics(sk.parents, _clip_locals(clip))
         worst = 0.0
-        for t in range(0, clip.frame_count, max(1, clip.frame_count // 24)):
-            skinned = skin_points(pts, character.skin, sk.bind_world, world[t])
-            rigid = np.einsum("vij,vj->vi", world[t][main], rel)[:, :3]
-            worst = max(worst, float(np.linalg.norm(skinned - rigid, axis=1).max()))
+        for t0 in range(0, clip.frame_count, chunk):  # every frame, a few at a time
+            w = world[t0 : t0 + chunk]
+            skinned = skin_points(pts, character.skin, sk.bind_world, w)
+            m = skinning_matrices(sk.bind_world, w)[:, main, :3, :]  # (t, V, 3, 4)
+            rigid = np.einsum("tvij,vj->tvi", m[..., :3], pts) + m[..., 3]
+            worst = max(worst, float(np.linalg.norm(skinned - rigid, axis=-1).max()))
         out[clip.name] = round(worst, 4)
     return out
 
