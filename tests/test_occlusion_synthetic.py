@@ -153,3 +153,13 @@ def test_no_crossing_arm_keeps_the_single_part_path():
     )
     seen = render(mesh.points.astype(np.float64), mesh.faces, cam).mask
     assert iou(seen, view.mask) > 0.95
+
+
+def test_layout_is_deterministic(scene, layout):
+    again = body_layout(scene.image, scene.mask, scene.front, load_template().part_labels)
+    assert np.array_equal(again.labels, layout.labels)
+    assert np.array_equal(again.occlusion, layout.occlusion)
+    assert [p.name for p in again.parts] == [p.name for p in layout.parts]
+    assert all(
+        np.array_equal(a.mask, b.mask) for a, b in zip(again.parts, layout.parts, strict=True)
+    )
