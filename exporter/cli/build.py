@@ -22,6 +22,7 @@ from exporter.errors import UsageError
 
 def add_build_arguments(p: argparse.ArgumentParser) -> None:
     """The options `build` and `demo` share."""
+    from exporter.cli.common import add_export_arguments
     from exporter.cli.motion import add_clip_options
 
     p.add_argument("--out", type=Path, help="output folder")
@@ -67,30 +68,7 @@ def add_build_arguments(p: argparse.ArgumentParser) -> None:
         "(default core,arkit,unreal,unity,blender,gltf)",
     )
     p.add_argument("--no-validate", action="store_true", help="skip validating the output")
-    p.add_argument("--up-axis", choices=("Y", "Z"), default="Y", help="USD up axis (default Y)")
-    p.add_argument(
-        "--meters-per-unit",
-        type=float,
-        choices=(1.0, 0.01),
-        default=1.0,
-        metavar="1|0.01",
-        help="USD scene unit (default 1 = metres)",
-    )
-    p.add_argument(
-        "--influences",
-        type=int,
-        choices=(4, 8),
-        default=4,
-        metavar="4|8",
-        help="joint influences per vertex (default 4)",
-    )
-    p.add_argument(
-        "--split-clips",
-        action="store_true",
-        help="also write one .usda per clip (Blender and Unreal import only one)",
-    )
     p.add_argument("--debug-dir", type=Path, metavar="D", help="write every stage's pictures here")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing --out folder")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument(
         "--progress",
@@ -99,6 +77,7 @@ def add_build_arguments(p: argparse.ArgumentParser) -> None:
         help="progress on stderr: a line per stage, or JSON events",
     )
 
+    add_export_arguments(p)
     add_clip_options(p)
 
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from exporter.cli.common import add_export_arguments
+
 USD = (".usda", ".usdc", ".usdz", ".usd")
 USD_OUT = (".usda", ".usdc", ".usdz")
 GLB = (".glb",)
@@ -32,15 +34,7 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "output", type=Path, metavar="OUT", help="the .glb or .usda/.usdc/.usdz to write"
     )
-    p.add_argument("--up-axis", choices=("Y", "Z"), default="Y", help="USD output only")
-    p.add_argument(
-        "--meters-per-unit", type=float, choices=(1.0, 0.01), default=1.0, help="USD output only"
-    )
-    p.add_argument("--influences", type=int, choices=(4, 8), default=4, help="joints per vertex")
-    p.add_argument(
-        "--split-clips", action="store_true", help="USD output only: one .usda per clip too"
-    )
-    p.add_argument("--overwrite", action="store_true", help="replace an existing OUT")
+    add_export_arguments(p, usd_only_note=" (USD output only)")
     p.set_defaults(run=run)
 
 

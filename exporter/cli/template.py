@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from exporter.cli.common import add_export_arguments, export_options
 from exporter.cli.motion import add_clip_options
 from exporter.errors import NotImplementedYet, OutputError, UsageError
 from exporter.fileio import check_output
@@ -42,33 +43,9 @@ def add(sub: argparse._SubParsersAction) -> None:
         "--motion", action="append", default=[], type=Path, metavar="BVH", help="BVH to bake"
     )
     p.add_argument(
-        "--up-axis", choices=("Y", "Z"), default="Y", help="Y (default; Apple, Unity) or Z"
-    )
-    p.add_argument(
-        "--meters-per-unit",
-        type=float,
-        choices=(1.0, 0.01),
-        default=1.0,
-        metavar="1|0.01",
-        help="scene unit: metres (default) or centimetres (Unreal)",
-    )
-    p.add_argument(
-        "--influences",
-        type=int,
-        choices=(4, 8),
-        default=4,
-        metavar="4|8",
-        help="joint influences per vertex (default 4)",
-    )
-    p.add_argument(
-        "--split-clips",
-        action="store_true",
-        help="also write one .usda per clip, binding only that clip (Blender, Unreal)",
-    )
-    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
-    p.add_argument(
         "--debug-dir", type=Path, metavar="D", help="write bind-pose and clip-frame renders here"
     )
+    add_export_arguments(p)
     add_clip_options(p)
     p.set_defaults(run=run)
 
@@ -76,18 +53,12 @@ def add(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from exporter.cli.motion import options_from_args
     from exporter.pipeline import template_character
-    from exporter.usd import ExportOptions, write_character
+    from exporter.usd import write_character
 
     out = Path(args.out)
     if out.suffix.lower() not in FORMATS:
         raise UsageError(f"--out must end in one of {', '.join(FORMATS)}, not {out.name!r}")
-    options = ExportOptions(
-        up_axis=args.up_axis,
-        meters_per_unit=args.meters_per_unit,
-        max_influences=args.influences,
-        split_clips=args.split_clips,
-        overwrite=args.overwrite,
-    )
+    options = export_options(args)
     check_output(out, args.overwrite)  # fail before any work
     if args.debug_dir:
         for name in DEBUG_RENDERS:
