@@ -49,7 +49,7 @@ def sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
     maps[:n] = np.asarray(xy, np.float64) - 0.5
     maps = maps.reshape(rows, cols, 2)
     out = cv2.remap(image, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape((rows * cols,) + image.shape[2:])[:n]
+    return out.reshape((rows * cols, *image.shape[2:]))[:n]
 
 
 def bake_colour(

@@ -64,10 +64,10 @@ def split_by_chart(
 
 def orient_sides(
     grid_xy: np.ndarray, faces: np.ndarray, face_side: np.ndarray, grid_width: float
-) -> np.ndarray:
-    """Face sides (and which changed) by how each face is seen: a face folded over the silhouette (seen from
-    behind in the front view, e.g. after rim smoothing or decimation) goes to the back chart,
-    where its projection has the right orientation, and vice versa."""
+) -> tuple[np.ndarray, np.ndarray]:
+    """Face sides, and which changed, by how each face is seen: a face folded over the
+    silhouette (seen from behind in the front view, e.g. after rim smoothing or decimation)
+    goes to the back chart, where its projection has the right orientation, and vice versa."""
     side = np.asarray(face_side, np.int8).copy()
     uv_front = chart_uvs(grid_xy, np.zeros(len(grid_xy), np.int8), grid_width)
     area = _signed_area(uv_front, np.asarray(faces, np.int64))
@@ -96,7 +96,7 @@ def pack_charts(
 
     `grid_xy` (V, 2): each vertex's position in the grid image (front camera projection; a
     back vertex's position is the front pixel in front of it). xatlas places the charts
-    (rotations allowed, `padding` texels between them, brute-force placement for a tight
+    (no rotations, `padding` texels between them, brute-force placement for a tight
     atlas) at the largest uniform scale that fits one atlas. Each side x part chart is cut
     into `bands` horizontal bands of the image: near-rectangular pieces pack tighter (0.54
     utilisation instead of 0.38-0.50 on the sample photos, for ~5 % more vertices; the cuts
@@ -117,11 +117,8 @@ def pack_charts(
                 f"{int(flat.sum())} faces are edge-on to the camera; the surface is not a "
                 "height field of the photo (check the reconstruction)"
             )
-        uv01, out_faces, out_vmap, flipped = _xatlas_pack(cuv, sfaces, charts, size, padding)
-        clash, inter = overlapping_faces(uv01, out_faces, size, charts)
-        if inter:  # an un-mirrored chart runs into a neighbour: pack without rotations
-            uv01, out_faces, out_vmap, _ = _xatlas_pack(cuv, sfaces, charts, size, padding, False)
-            clash, _ = overlapping_faces(uv01, out_faces, size, charts)
+        uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
+        clash, _ = overlapping_faces(uv01, out_faces, size, charts)
         # Faces whose projection overlaps another face of their chart: their own charts.
         clash = clash[charts[clash] < 2048]
         if len(clash) == 0:
@@ -154,21 +151,17 @@ def _signed_area(uv: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def _xatlas_pack(
-    uv: np.ndarray,
-    faces: np.ndarray,
-    charts: np.ndarray,
-    size: int,
-    padding: int,
-    rotate: bool = True,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    uv: np.ndarray, faces: np.ndarray, charts: np.ndarray, size: int, padding: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pack the charts (one id per face) into one square atlas.
 
-    Returns (uv01 (V', 2) v up, faces, vmap into the input vertices, flipped (F,) faces of
-    charts that were un-mirrored). Packing runs on a coarse bitmap (1 pack texel = `padding`
-    atlas texels) with xatlas' brute-force placement, which is tight and fast at that size;
-    xatlas' chart bitmaps are conservative, so scaling the layout up keeps charts apart by at
-    least `padding` texels. xatlas "rotates" a chart by transposing it, which mirrors it;
-    such a chart is mirrored back inside its own box (the caller checks for overlaps).
+    Returns (uv01 (V', 2) v up, faces, vmap into the input vertices). Packing runs on a
+    coarse bitmap (1 pack texel = `padding` atlas texels) with xatlas' brute-force placement,
+    which is tight and fast at that size; xatlas' chart bitmaps are conservative, so scaling
+    the layout up keeps charts apart by at least `padding` texels. Charts are not rotated:
+    xatlas "rotates" by transposing, which mirrors a chart (negative UV area), and mirroring
+    it back inside its box collides with interlocked neighbours; rotation gained at most
+    0.03 utilisation on the sample photos.
     """
     extent = uv.max(0) - uv.min(0)
     norm = (uv - uv.min(0)) / max(float(extent.max()), 1e-9)
@@ -176,8 +169,8 @@ def _xatlas_pack(
     po.resolution = max(64, int(size) // max(1, padding))
     po.padding = 1
     po.bruteForce = True
-    po.rotate_charts = rotate
-    po.rotate_charts_to_axis = False  # its principal-axis alignment can mirror a chart too
+    po.rotate_charts = False
+    po.rotate_charts_to_axis = False
     atlas = xatlas.Atlas()
     atlas.add_uv_mesh(
         norm.astype(np.float32), faces.astype(np.uint32), charts.astype(np.uint32).reshape(-1, 1)
@@ -193,14 +186,4 @@ def _xatlas_pack(
     # Fill the square: the packed box's longer side becomes the atlas side (v up is kept).
     w, h = atlas.width, atlas.height
     out = np.asarray(uv01, np.float64) * [w, h] / max(w, h)
-    area = _signed_area(out, idx)
-    flipped = np.zeros(len(idx), bool)
-    order = np.argsort(charts, kind="stable")
-    bounds = np.flatnonzero(np.diff(charts[order])) + 1
-    for group in np.split(order, bounds):
-        if area[group].sum() < 0:
-            vs = np.unique(idx[group])
-            lo, hi = out[vs, 0].min(), out[vs, 0].max()
-            out[vs, 0] = lo + hi - out[vs, 0]
-            flipped[group] = True
-    return out, idx.astype(np.int32), vmap, flipped
+    return out, idx.astype(np.int32), vmap

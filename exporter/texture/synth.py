@@ -143,7 +143,7 @@ def side_images(
     covered = fr.mask | br.mask
     cos = _vertex_normal_cos(pts, faces, nrm, fr, gcam)
     good = fr.mask & pmask & (cos > GRAZING_COS)
-    ring = max(2, round(0.004 * max(frame.width, frame.height)))
+    ring = 2  # pixels beyond the silhouette that bilinear atlas samples can reach
     region = cv2.dilate(covered.astype(np.uint8), _disk(ring)).astype(bool)
     hole = region & ~good
     t1 = time.perf_counter()
