@@ -96,13 +96,13 @@ def test_completed_body_covers_the_hidden_torso(scene, layout):
     assert body.name == "body" and set(BODY) <= set(body.labels)
     visible = np.isin(layout.labels, BODY)
     hidden = scene.truth_body & (scene.truth_labels == ARM_R)
-    got, before = iou(body.mask, scene.truth_body), iou(visible, scene.truth_body)
+    got, before = iou(layout.completed, scene.truth_body), iou(visible, scene.truth_body)
     print(
         f"body IoU: visible {before:.4f} completed {got:.4f}; hidden px covered "
-        f"{body.mask[hidden].mean():.3f}"
+        f"{layout.completed[hidden].mean():.3f}"
     )
     assert got > 0.95 and got > before + 0.02
-    assert body.mask[hidden].mean() > 0.8
+    assert layout.completed[hidden].mean() > 0.9 and body.mask[hidden].mean() > 0.9
     assert not (body.mask & ~scene.mask).any()
     names = [p.name for p in layout.parts]
     assert "arm_r" in names

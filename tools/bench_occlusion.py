@@ -125,7 +125,7 @@ def run(out_dir: str | None = None) -> dict:
         "label_accuracy_in_O_init": round(float((lay.initial[o] == s.truth_labels[o]).mean()), 4),
         "label_accuracy_in_O": round(float((lay.labels[o] == s.truth_labels[o]).mean()), 4),
         "visible_body_iou": round(iou(np.isin(lay.labels, [0, 1, 4, 5]), s.truth_body), 4),
-        "completed_body_iou": round(iou(lay.parts[0].mask, s.truth_body), 4),
+        "completed_body_iou": round(iou(lay.completed, s.truth_body), 4),
         "parts": [p.name for p in lay.parts],
         "mesh_silhouette_iou": round(iou(seen.mask, m), 4),
         "arm_in_front_fraction": round(float((nearest[over] == arm_r).mean()), 4),

@@ -111,11 +111,13 @@ def complete_region(
     occlusion: np.ndarray,
     template_region: np.ndarray,
     silhouette: np.ndarray,
+    reach_fraction: float = 0.02,
 ) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
     """The completed B: (mask, new outline polygons, replacement curves).
 
     `region` is B, `occlusion` O, `template_region` B_SMPL, `silhouette` S (the completion
-    stays inside it). An arm lying right across the body can cut B in two (the paper
+    stays inside it, and within `reach_fraction` of the person's height of B_SMPL ∪ B).
+    An arm lying right across the body can cut B in two (the paper
     assumes it does not); then every sizeable piece is completed against the whole
     template outline on its own (each recovers the body behind the arm) and the pieces are
     united.
@@ -126,6 +128,11 @@ def complete_region(
     if not pieces or not template_region.any():
         raise ValueError("empty body region: nothing to complete")
     h, w = region.shape
+    # The hidden body lies where the template's body lies (within the fit's error): the
+    # completion never reaches farther than `reach` px from B_SMPL or from the visible B.
+    rows = np.flatnonzero(silhouette.any(axis=1))
+    reach = max(2, round(reach_fraction * (rows[-1] - rows[0] + 1)))
+    near = ndi.distance_transform_edt(~(template_region | region)) <= reach
     done = np.zeros_like(region)
     outlines, curves = [], []
     for b in pieces:
@@ -137,7 +144,7 @@ def complete_region(
         outlines.append(outline)
         curves += new
         if new:
-            done |= fill_polygon(outline, region.shape) & silhouette
+            done |= fill_polygon(outline, region.shape) & silhouette & near
         done |= b
-    done = ndi.binary_fill_holes(done | region) & silhouette
+    done = ndi.binary_fill_holes(done | region) & silhouette & near
     return done | region, outlines, curves

@@ -46,6 +46,7 @@ class PartLayout:
     occluded: bool
     outlines: tuple[np.ndarray, ...] = ()  # completed ∂B polygons (empty when not occluded)
     notes: tuple[str, ...] = ()  # why the stage fell back to one part, for the build report
+    completed: np.ndarray | None = None  # (H, W) bool completed B (None when not occluded)
 
 
 def render_part(
@@ -165,4 +166,14 @@ def body_layout(
         for p in (Part("body", body_mask, tuple(sorted(body_labels))), *parts)
         for piece in split_part(p)
     )
-    return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, out, True, tuple(outlines))
+    return PartLayout(
+        labels,
+        l_init,
+        l_smpl,
+        occ.mask,
+        occ.pixels,
+        out,
+        True,
+        tuple(outlines),
+        completed=completed,
+    )
