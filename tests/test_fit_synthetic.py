@@ -109,6 +109,14 @@ def test_keypoints_only_fit_without_silhouette():
     assert fit.residuals["mean_percent_height"] < 2.0
 
 
+def test_person_seen_from_behind():
+    s = ms.synthetic("walk", size=(384, 576), yaw_deg=180.0)
+    fit = fit_body(ms.subject_of(s))
+    assert fit.residuals["mean_percent_height"] < 2.0
+    back = fit.camera.world_from_camera[:3, 2]  # camera +Z: from the body towards the camera
+    assert back[2] < -0.9  # the camera stands behind the body (-Z)
+
+
 def _subject(keypoints: np.ndarray) -> Subject:
     return Subject(np.zeros((200, 100, 3), np.uint8), np.zeros((200, 100), bool), keypoints, "test")
 

@@ -78,12 +78,29 @@ def initial_camera(
     a, b = np.unravel_index(np.argmax(d2), d2.shape)
     depth = focal * d3[a, b] / max(d2[a, b], 1e-6)
     roll = 0.0
+    up_image = np.array([0.0, -1.0])
     up = [INDEX[n] for n in ("neck", "mid_hip")]
     if (keypoints[up, 2] > 0).all():
         v = keypoints[up[0], :2] - keypoints[up[1], :2]  # image up of the body (y down)
         roll = float(np.arctan2(-v[0], -v[1]))  # angle of the body's up from the image's up
+        up_image = v / max(float(np.linalg.norm(v)), 1e-9)
     r = Rotation.from_rotvec([0.0, 0.0, roll]).as_matrix()
+    if facing_away(keypoints, up_image):  # the back is seen: look at the body from behind
+        r = r @ Rotation.from_rotvec([0.0, np.pi, 0.0]).as_matrix()
     centre = np.array(
         [(c2[0] - principal[0]) * depth / focal, -(c2[1] - principal[1]) * depth / focal, -depth]
     )
-    return np.concatenate([[0.0, 0.0, roll], centre - r @ c3])
+    return np.concatenate([Rotation.from_matrix(r).as_rotvec(), centre - r @ c3])
+
+
+def facing_away(keypoints: np.ndarray, up_image: np.ndarray) -> bool:
+    """Whether the person's left shoulder / hip appear on the image's left of the right ones
+    (seen from behind, or mirrored annotations): the sign of (left - right) across the body's
+    image-up direction `up_image` (2,)."""
+    across = np.array([-up_image[1], up_image[0]])  # image right of a body standing up
+    votes = []
+    for a, b in (("left_shoulder", "right_shoulder"), ("left_hip", "right_hip")):
+        ka, kb = keypoints[INDEX[a]], keypoints[INDEX[b]]
+        if ka[2] > 0 and kb[2] > 0:
+            votes.append(float((ka[:2] - kb[:2]) @ across))
+    return bool(votes) and sum(votes) < 0
