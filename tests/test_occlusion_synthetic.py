@@ -163,3 +163,19 @@ def test_layout_is_deterministic(scene, layout):
     assert all(
         np.array_equal(a.mask, b.mask) for a, b in zip(again.parts, layout.parts, strict=True)
     )
+
+
+def test_both_arms_crossed_over_the_chest():
+    from make_synthetic import POSES
+
+    truth = dict(POSES["arms_crossed"])
+    fit = {k: tuple(0.9 * np.asarray(v)) for k, v in truth.items()}
+    s = crossed_forearm_scene(truth_pose=truth, fit_pose=fit)
+    lay = body_layout(s.image, s.mask, s.front, load_template().part_labels)
+    m, o = s.mask, lay.occlusion
+    assert (lay.labels[m] == s.truth_labels[m]).mean() > 0.97
+    assert (lay.labels[o] == s.truth_labels[o]).mean() > (
+        lay.initial[o] == s.truth_labels[o]
+    ).mean()
+    assert {p.name for p in lay.parts} >= {"body", "arm_l", "arm_r"}
+    assert iou(lay.completed, s.truth_body) > iou(np.isin(lay.labels, BODY), s.truth_body) + 0.05

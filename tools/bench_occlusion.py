@@ -61,11 +61,17 @@ class Scene:
     camera: PhotoCamera
 
 
-def crossed_forearm_scene(width: int = 256, height: int = 512, noise: float = 10.0) -> Scene:
-    """The synthetic occlusion scene (deterministic)."""
+def crossed_forearm_scene(
+    width: int = 256,
+    height: int = 512,
+    noise: float = 10.0,
+    truth_pose: dict | None = None,
+    fit_pose: dict | None = None,
+) -> Scene:
+    """The synthetic occlusion scene (deterministic); other poses can be given."""
     t = load_template()
-    _, _, _, truth = posed(ShapeParams(weight=0.8), TRUTH_POSE)
-    fit_body, _, _, fit = posed(ShapeParams(), FIT_POSE)
+    _, _, _, truth = posed(ShapeParams(weight=0.8), truth_pose or TRUTH_POSE)
+    fit_body, _, _, fit = posed(ShapeParams(), fit_pose or FIT_POSE)
     cam = camera_for(truth, width, height)
     tv = render(truth, t.faces, cam)
     labels = label_map(tv, t.part_labels)
