@@ -146,6 +146,7 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
 
 def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     """Named RGB pictures of each stage, for the preview sheet and `--debug-dir`."""
+    from exporter.body.fit_io import draw_fit_overlay
     from exporter.maps import depth_map, normal_image, normal_map
     from exporter.photo import draw_overlay
     from exporter.render import shaded
@@ -153,7 +154,7 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     ch, subj, rec = result.character, result.subject, result.recon
     pics: dict[str, np.ndarray] = {"photo": subj.image}
     pics["mask_skeleton"] = draw_overlay(subj.image, subj.mask, subj.keypoints)
-    pics["fit"] = _fit_overlay(result)
+    pics["fit"] = draw_fit_overlay(subj.image, result.fit, subj.keypoints)
     pics["template_normals_front"] = normal_image(normal_map(rec.front))
     pics["template_normals_back"] = normal_image(normal_map(rec.back))
     pics["warped_normals_front"] = normal_image(rec.warps[0].normals)
@@ -247,17 +248,6 @@ def _warp_grid(rec) -> np.ndarray:
                     img, [np.round(pts).astype(np.int32)[:, None]], False, (30, 30, 160), 1
                 )
     return img
-
-
-def _fit_overlay(result: BuildResult) -> np.ndarray:
-    from exporter.render import shaded
-
-    cam = result.fit.camera
-    tpl = shaded(result.fit.points, result.fit.body.faces, camera=cam, background=(0, 0, 0))
-    covered = tpl.any(axis=2)
-    out = result.subject.image.copy()
-    out[covered] = (0.5 * out[covered] + 0.5 * tpl[covered]).astype(np.uint8)
-    return out
 
 
 def _animated_frame(character) -> np.ndarray:
