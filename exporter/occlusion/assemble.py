@@ -148,9 +148,10 @@ def depth_offset(
         need = np.where(front_of & np.isfinite(need), np.maximum(need, 0.0), 0.0)
     if not need.any():
         return need
-    # Spread the largest need a little so the correction has no step, then fade out.
-    grown = ndi.grey_dilation(need, size=(5, 5))
-    return ndi.gaussian_filter(grown, 2.0)
+    # Spread the largest need so the correction has no step and still covers the arm's rim
+    # (rim vertices sit on pixel corners), then fade out beyond it.
+    smooth = ndi.gaussian_filter(ndi.grey_dilation(need, size=(9, 9)), 2.0)
+    return np.maximum(smooth, ndi.grey_dilation(need, size=(3, 3)))
 
 
 def push_forward(mesh: SkinnedMesh, offset: np.ndarray, camera: PhotoCamera) -> SkinnedMesh:
