@@ -320,6 +320,27 @@ def test_drag_joint_turns_its_bone_and_saves_pose(fitted):
     bad.write_text(json.dumps({**pose_doc, "joints": {"elbow": [1, 0, 0, 0]}}))
     with pytest.raises(InputError, match="unknown joint"):
         read_pose(bad, names)
+    # the photo-view drag kept every joint's depth; a side-view drag changes the hand's
+    w1 = ps.posed_world(s.fit, s.template.parents, s.delta)[:, :3, 3]
+    w0 = s.fit.posed_world[:, :3, 3]
+    np.testing.assert_allclose(s.fit.camera.depth(w1), s.fit.camera.depth(w0), atol=1e-6)
+    side = np.array(sk2["side_xy"])
+    elbow_side = side[sk2["names"].index("lowerarm_l")]
+    fitted.ok(
+        "/api/drag",
+        {"joint": "hand_l", "target": [elbow_side[0] + 80.0, elbow_side[1]], "view": "side"},
+    )
+    w2 = ps.posed_world(s.fit, s.template.parents, s.delta)[:, :3, 3]
+    hand = names.index("hand_l")
+    assert (
+        abs(s.fit.camera.depth(w2[hand : hand + 1]) - s.fit.camera.depth(w1[hand : hand + 1]))
+        > 0.05
+    )
+    np.testing.assert_allclose(
+        w2[names.index("lowerarm_l")], w1[names.index("lowerarm_l")], atol=1e-9
+    )
+    fitted.ok("/api/undo", {"target": "pose"})
+    assert fitted.post("/api/drag", {"joint": "hand_l", "target": [1, 1], "view": "top"})[0] == 400
     status, doc = fitted.post("/api/drag", {"joint": "pelvis", "target": [1, 1]})
     assert status == 400 and "draggable" in doc["error"]
     fitted.ok("/api/undo", {"target": "pose"})

@@ -60,7 +60,7 @@ def test_editor_page_edits_and_saves(node, chromium, tmp_path, debug_dir):
     edited = [
         n for n, d in zip(names, delta, strict=True) if not np.allclose(d, np.eye(3), atol=1e-5)
     ]
-    assert edited == ["upperarm_l"], edited
+    assert sorted(edited) == ["lowerarm_l", "upperarm_l"], edited
     got, want = np.array(result["joint"]["to"]["xy"]), np.array(result["joint"]["target"])
     assert np.linalg.norm(got - want) < 10  # the elbow followed the mouse
     labels = read_labels(out / "labels.png", subject.size)

@@ -2,7 +2,8 @@
 // Usage: node tools/browser_editor.mjs URL OUTDIR [CHROMIUM] [STROKE_JSON]
 // Drags the left wrist keypoint 40 photo pixels right, erases a mask stroke (STROKE_JSON), fits the
 // template, drags the left elbow joint of the rig (turning the upper arm), saves.
-// Shots: start.png, keypoints.png, labels.png, pose.png, saved.png.
+// Then, in the side view, drags the left hand (turning the forearm towards the camera).
+// Shots: start.png, keypoints.png, labels.png, pose.png, side_before.png, side.png, saved.png.
 // Prints one JSON line: {status, moved: {from, to}, joint, console: [...], shots: {...}}.
 import { chromium } from "playwright-core";
 import { mkdirSync, mkdtempSync, rmSync } from "node:fs";
@@ -93,6 +94,22 @@ try {
       }),
     };
     await shot("pose.png");
+    // the side view: swing the left forearm towards the photo's camera
+    await page.check("#side");
+    await page.waitForTimeout(300);
+    await shot("side_before.png");
+    const hand = await page.evaluate(() => {
+      const sk = window.wakeupEditor.state.skeleton;
+      return [sk.side_xy[sk.names.indexOf("lowerarm_l")], sk.side_xy[sk.names.indexOf("hand_l")]];
+    });
+    const sideTarget = [hand[0][0] + 60, hand[0][1] + 20];
+    await dragPage(await toPage(hand[1]), await toPage(sideTarget));
+    await page.waitForFunction(() => !window.wakeupEditor.busy && !window.wakeupEditor.drag);
+    await page.waitForTimeout(800);
+    result.side = { from: hand[1], target: sideTarget, edited: await page.evaluate(
+      () => window.wakeupEditor.state.skeleton.edited) };
+    await shot("side.png");
+    await page.uncheck("#side");
     await page.click("#save");
     await page.waitForFunction(() => document.getElementById("status").textContent.startsWith("saved"));
     result.saved = await page.evaluate(() => window.wakeupEditor.state.saved);

@@ -1,11 +1,15 @@
 """Pose editing for the animation (Photo Wake-Up "User interface" (1)) and `pose.json`.
 
 The user drags a joint of the fitted skeleton in the photo; the bone ending there (its
-parent joint) turns about the camera ray through the parent, in the picture plane, until the
-joint lands under the cursor. Edits are kept as per-joint rotations D relative to the fitted
-pose, applied in each joint's frame (``local = rest_local @ R_fit @ D``, the
-`posed_locals` convention), so they are also rotations relative to the character's rest
-pose (the character is bound in the fitted pose, `pipeline.skeleton_from_fit`).
+parent joint) turns about the camera's optical axis through the parent, in a plane parallel
+to the picture, until the joint lies in the direction of the cursor (the bone keeps its
+length, so it points at the cursor rather than reaching it). A side view (`side_camera`) turns
+bones towards or away from the photo's camera the same way.
+
+Edits are kept as per-joint rotations D relative to the fitted pose, applied in each joint's
+frame (``local = rest_local @ R_fit @ D``, the `posed_locals` convention), so they are also
+rotations relative to the character's rest pose (the character is bound in the fitted pose,
+`pipeline.skeleton_from_fit`).
 
 `pose.json`::
 
@@ -41,21 +45,38 @@ def posed_world(fit, parents: np.ndarray, delta: np.ndarray) -> np.ndarray:
     return forward_kinematics(parents, posed_locals(fit.body.rest_local, rot, fit.root_translation))
 
 
-def _camera_centre(camera) -> np.ndarray:
-    return np.asarray(camera.world_from_camera, dtype=np.float64)[:3, 3]
+def side_camera(fit):
+    """The photo camera swung 90 degrees about the vertical (world +Y) through the pelvis:
+    the body seen from its left, so bones can also be turned towards or away from the
+    photo's camera. Same image size and focal length as the photo."""
+    from exporter.character import PhotoCamera
+
+    cam = fit.camera
+    centre = np.asarray(fit.posed_world[1, :3, 3], dtype=np.float64)
+    swing = np.eye(4)
+    swing[:3, :3] = Rotation.from_rotvec([0.0, np.pi / 2, 0.0]).as_matrix()
+    to, back = np.eye(4), np.eye(4)
+    to[:3, 3], back[:3, 3] = -centre, centre
+    wfc = back @ swing @ to @ np.asarray(cam.world_from_camera, dtype=np.float64)
+    return PhotoCamera(cam.width, cam.height, cam.focal_px, cam.principal, wfc)
 
 
-def drag(fit, parents: np.ndarray, delta: np.ndarray, joint: int, target: np.ndarray) -> np.ndarray:
-    """New edits after dragging `joint` to pixel `target`: its parent bone turns in the
-    picture plane (about the camera ray through the parent joint). Returns (J, 3, 3)."""
+def drag(
+    fit, parents: np.ndarray, delta: np.ndarray, joint: int, target: np.ndarray, camera=None
+) -> np.ndarray:
+    """New edits after dragging `joint` to pixel `target` of `camera` (default: the photo's):
+    its parent bone turns in a plane parallel to that picture (about the camera's optical
+    axis through the parent joint). Returns (J, 3, 3)."""
     p = int(parents[joint])
     if p < 0:
         raise ValueError("the root joint has no bone to turn")
     world = posed_world(fit, parents, delta)
     pivot, tip = world[p, :3, 3], world[joint, :3, 3]
-    axis = pivot - _camera_centre(fit.camera)
-    axis /= np.linalg.norm(axis)
-    cam = fit.camera
+    cam = fit.camera if camera is None else camera
+    # the camera's optical axis: the bone swings in a plane parallel to the picture, so the
+    # joints keep their depth (turning about the ray through the pivot would tilt that plane)
+    axis = np.asarray(cam.world_from_camera, dtype=np.float64)[:3, 2]
+    axis = axis / np.linalg.norm(axis)
     p_img = cam.project(pivot[None])[0]
     want = np.arctan2(*(np.asarray(target, float) - p_img)[::-1])
 

@@ -1,7 +1,8 @@
 """The editor's local web server: the static page and a small JSON API over `EditorSession`.
 
 Binds 127.0.0.1 only. GET routes: `/` (the page), `/editor.js`, `/api/state`, `/api/photo.jpg`,
-`/api/mask.png`, `/api/labels.png`, `/api/posed.png`, `/api/preview.png` (after a build).
+`/api/mask.png`, `/api/labels.png`, `/api/posed.png`, `/api/side.png`, `/api/preview.png`
+(after a build).
 POST routes take and return JSON (the new state): `/api/keypoints`, `/api/paint`, `/api/undo`,
 `/api/fit`, `/api/drag`, `/api/pose/reset`, `/api/options`, `/api/save`, `/api/build`.
 A request the editor cannot honour gets 400 and {"error": message}. POSTs must be
@@ -70,6 +71,8 @@ class _Handler(BaseHTTPRequestHandler):
                 self._send(s.labels_overlay(), ".png")
             elif route == "/api/posed.png":
                 self._send(s.posed_overlay(), ".png")
+            elif route == "/api/side.png":
+                self._send(s.posed_overlay("side"), ".png")
             elif route == "/api/preview.png":
                 preview = s.out / "build" / "preview.png"
                 if not preview.is_file():
@@ -160,7 +163,7 @@ class EditorServer(ThreadingHTTPServer):
             "/api/undo": lambda b: session.undo(**_fields(b, ("target",))),
             "/api/fit": lambda b: session.run_fit(**_fields(b, ())),
             "/api/drag": lambda b: session.drag_joint(
-                **_fields(b, ("joint", "target"), ("begin",))
+                **_fields(b, ("joint", "target"), ("begin", "view"))
             ),
             "/api/pose/reset": lambda b: session.reset_pose(**_fields(b, ())),
             "/api/options": lambda b: session.set_options(

@@ -116,12 +116,14 @@ class EditorSession:
         t = self.template
         world = ps.posed_world(self.fit, t.parents, self.delta)
         xy = self.fit.camera.project(world[:, :3, 3])
+        side = ps.side_camera(self.fit).project(world[:, :3, 3])
         shown = ps.shown_joints(t.names)
         keep = set(shown)
         return {
             "names": [t.names[i] for i in shown],
             "index": shown,
             "xy": xy[shown].round(2).tolist(),
+            "side_xy": side[shown].round(2).tolist(),
             "parents": [int(t.parents[i]) if int(t.parents[i]) in keep else -1 for i in shown],
             "edited": [
                 t.names[i] for i in range(len(t.names)) if not np.allclose(self.delta[i], np.eye(3))
@@ -150,8 +152,9 @@ class EditorSession:
         rgba[..., 3] = np.where(small >= 0, 150, 0)
         return _png_rgba(rgba)
 
-    def posed_overlay(self) -> bytes:
-        """RGBA PNG at view size: the edited template mesh, faint, so the skeleton shows."""
+    def posed_overlay(self, view: str = "photo") -> bytes:
+        """RGBA PNG at view size: the edited template mesh, faint, so the skeleton shows;
+        `view` "photo" (through the photo's camera) or "side" (`pose.side_camera`)."""
         from exporter.maps import render
 
         with self.lock:
@@ -159,7 +162,8 @@ class EditorSession:
             world = ps.posed_world(self.fit, self.template.parents, self.delta)
             points = self._skin(world)
         s = self.view_scale
-        cam = self.fit.camera.cropped(0.0, 0.0, s, *self.view_size)
+        base = ps.side_camera(self.fit) if view == "side" else self.fit.camera
+        cam = base.cropped(0.0, 0.0, s, *self.view_size)
         view = render(points, self.template.faces, cam)
         from exporter.maps import label_map
 
@@ -284,8 +288,10 @@ class EditorSession:
         if self.fit is None:
             raise UsageError("fit the template first (Fit button): pose editing needs a fit")
 
-    def drag_joint(self, joint, target, begin=True) -> None:
-        """Turn the bone ending at rig joint `joint` (a name) so it points at pixel `target`.
+    def drag_joint(self, joint, target, begin=True, view="photo") -> None:
+        """Turn the bone ending at rig joint `joint` (a name) so it points at pixel `target`
+        of the photo view, or of the side view (`view="side"`, turning the bone towards or
+        away from the photo's camera).
 
         A mouse drag sends many of these; only the one with `begin` true is an undo step."""
         self._need_fit()
@@ -297,9 +303,12 @@ class EditorSession:
             )
         if not isinstance(begin, bool):
             raise UsageError(f"begin must be true or false, got {begin!r}")
+        if view not in ("photo", "side"):
+            raise UsageError(f"view must be 'photo' or 'side', got {view!r}")
         xy = np.array(_xy(target, "target"))
         with self.lock:
-            new = ps.drag(self.fit, self.template.parents, self.delta, names.index(joint), xy)
+            cam = ps.side_camera(self.fit) if view == "side" else None
+            new = ps.drag(self.fit, self.template.parents, self.delta, names.index(joint), xy, cam)
             if begin:
                 self._push("pose", self.delta.copy())
             self.delta = new

@@ -55,9 +55,11 @@ function draw() {
   if (!s) return;
   const k = editor.scale;
   ctx.clearRect(0, 0, canvas.width, canvas.height);
-  if (editor.images["photo.jpg"]) ctx.drawImage(editor.images["photo.jpg"], 0, 0, canvas.width, canvas.height);
   const t = tool();
-  const overlay = t === "labels" ? "labels.png" : t === "pose" ? "posed.png" : "mask.png";
+  const side = t === "pose" && $("side").checked;
+  if (side) { ctx.fillStyle = "#333"; ctx.fillRect(0, 0, canvas.width, canvas.height); }
+  else if (editor.images["photo.jpg"]) ctx.drawImage(editor.images["photo.jpg"], 0, 0, canvas.width, canvas.height);
+  const overlay = t === "labels" ? "labels.png" : t === "pose" ? (side ? "side.png" : "posed.png") : "mask.png";
   if (editor.images[overlay]) ctx.drawImage(editor.images[overlay], 0, 0, canvas.width, canvas.height);
   if (t === "pose") drawRig(s, k); else drawKeypoints(s, k);
   if (editor.stroke) {
@@ -84,16 +86,19 @@ function drawKeypoints(s, k) {
   });
 }
 
+const rigXY = (sk) => ($("side").checked ? sk.side_xy : sk.xy);
+
 function drawRig(s, k) {
   const sk = s.skeleton;
   if (!sk) return;
+  const xy = rigXY(sk);
   ctx.lineWidth = 3; ctx.strokeStyle = "rgba(255,255,0,0.9)";
-  sk.xy.forEach(([x, y], i) => {
+  xy.forEach(([x, y], i) => {
     const p = sk.index.indexOf(sk.parents[i]);
     if (p < 0) return;
-    ctx.beginPath(); ctx.moveTo(sk.xy[p][0] * k, sk.xy[p][1] * k); ctx.lineTo(x * k, y * k); ctx.stroke();
+    ctx.beginPath(); ctx.moveTo(xy[p][0] * k, xy[p][1] * k); ctx.lineTo(x * k, y * k); ctx.stroke();
   });
-  sk.xy.forEach(([x, y], i) => {
+  xy.forEach(([x, y], i) => {
     ctx.fillStyle = sk.edited.includes(sk.names[sk.parents[i] >= 0 ? sk.index.indexOf(sk.parents[i]) : i]) ? "#f0f" : "#ff0";
     ctx.beginPath(); ctx.arc(x * k, y * k, 5, 0, 2 * Math.PI); ctx.fill();
     ctx.strokeStyle = "#000"; ctx.lineWidth = 1; ctx.stroke();
@@ -172,8 +177,9 @@ canvas.addEventListener("mousedown", (e) => {
     draw();
   } else if (t === "pose" && s.skeleton) {
     const sk = s.skeleton;
-    const i = nearest(sk.xy, xy, (p, j) => sk.parents[j] >= 0 && sk.names[j] !== "pelvis");
-    if (i >= 0) editor.drag = { kind: "joint", name: sk.names[i], begin: true };
+    const i = nearest(rigXY(sk), xy, (p, j) => sk.parents[j] >= 0 && sk.names[j] !== "pelvis");
+    const view = $("side").checked ? "side" : "photo";
+    if (i >= 0) editor.drag = { kind: "joint", name: sk.names[i], begin: true, view };
   }
 });
 
@@ -194,7 +200,7 @@ async function sendDrag() {
   const d = editor.drag;
   if (!d || editor.busy) return;
   editor.busy = true;
-  const body = { joint: d.name, target: d.target, begin: d.begin };
+  const body = { joint: d.name, target: d.target, begin: d.begin, view: d.view };
   d.begin = false;
   await run(() => api("/api/drag", body));
   editor.busy = false;
@@ -220,7 +226,7 @@ window.addEventListener("mouseup", async () => {
   } else if (d.kind === "joint") {
     while (editor.busy) await new Promise((r) => setTimeout(r, 20));
     if (d.target) { editor.drag = d; await sendDrag(); editor.drag = null; }
-    await loadImage("posed.png");
+    await Promise.all([loadImage("posed.png"), loadImage("side.png")]);
     status(`turned the bone to ${d.name}`);
   }
   draw();
@@ -256,14 +262,16 @@ function controls() {
     const t = tool() === "labels" ? "labels" : "mask";
     run(async () => { await api("/api/undo", { target: t }); await loadImage(t + ".png"); }, `undid a ${t} stroke`);
   };
-  $("poseundo").onclick = () => run(async () => { await api("/api/undo", { target: "pose" }); await loadImage("posed.png"); });
-  $("posereset").onclick = () => run(async () => { await api("/api/pose/reset", {}); await loadImage("posed.png"); });
+  const posed = () => Promise.all([loadImage("posed.png"), loadImage("side.png")]);
+  $("poseundo").onclick = () => run(async () => { await api("/api/undo", { target: "pose" }); await posed(); });
+  $("posereset").onclick = () => run(async () => { await api("/api/pose/reset", {}); await posed(); });
+  $("side").onchange = draw;
   $("fit").onclick = () => {
     status("fitting the template…");
     $("fit").disabled = true;
     run(async () => {
       await api("/api/fit", {});
-      await Promise.all([loadImage("labels.png"), loadImage("posed.png")]);
+      await Promise.all([loadImage("labels.png"), loadImage("posed.png"), loadImage("side.png")]);
     }, "fitted: the Labels tool shows the body label map, the Pose tool the skeleton")
       .finally(() => { $("fit").disabled = false; });
   };
