@@ -18,51 +18,19 @@ from __future__ import annotations
 
 import numpy as np
 from scipy import ndimage as ndi
-from scipy.spatial import cKDTree
 
 from exporter.body.parts import PART_INDEX
 from exporter.character import PhotoCamera, Skin
 from exporter.maps.views import View, depth_at, locate
 from exporter.occlusion.layout import ARM_PARTS, Part, PartLayout, render_part
-from exporter.surface import SideInput, SkinnedMesh, build_surface
-from exporter.surface.adapters import warped_labels
-from exporter.warp import PartWarp, warp_part, warp_skin
+from exporter.surface import SkinnedMesh, build_surface
+from exporter.surface.adapters import side_input
+from exporter.warp import PartWarp, warp_part
 
 #: Clearance (m) kept between an arm's back surface and the body's front surface.
 DEPTH_MARGIN = 0.005
 #: Smallest triangle budget of one part.
 MIN_PART_TRIANGLES = 500
-
-
-def _skin_lookup(warp: PartWarp, view: View, skin: Skin, k: int):
-    """W(x) = W_template(f(x)) at continuous points; points just outside the part take the
-    nearest pixel of the part (rim vertices sit on pixel corners)."""
-    h, w = warp.mask.shape
-    rr, cc = np.nonzero(warp.mask)
-    tree = cKDTree(np.stack([rr, cc], 1))
-
-    def lookup(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        cols = np.clip(np.floor(xy[:, 0]).astype(np.int64), 0, w - 1)
-        rows = np.clip(np.floor(xy[:, 1]).astype(np.int64), 0, h - 1)
-        out = ~warp.mask[rows, cols]
-        if out.any():
-            idx = tree.query(np.stack([rows[out], cols[out]], 1))[1]
-            rows[out], cols[out] = rr[idx], cc[idx]
-        s = warp_skin(warp, view, skin, rows, cols, k)
-        return s.indices, s.weights
-
-    return lookup
-
-
-def _side(warp: PartWarp, view: View, skin: Skin, vertex_labels, k: int) -> SideInput:
-    return SideInput(
-        mask=warp.mask,
-        normals=warp.normals,
-        template_depth=warp.depth,
-        skin=_skin_lookup(warp, view, skin, k),
-        labels=warped_labels(warp, view, vertex_labels),
-        camera=view.camera,
-    )
 
 
 def part_surface(
@@ -90,8 +58,8 @@ def part_surface(
     wf = warp_part(front, part.mask)
     wb = warp_part(back, part.mask, reuse=wf)
     mesh = build_surface(
-        _side(wf, front, skin, vertex_labels, max_influences),
-        _side(wb, back, skin, vertex_labels, max_influences),
+        side_input(wf, front, skin, vertex_labels, max_influences),
+        side_input(wb, back, skin, vertex_labels, max_influences),
         camera,
         triangles=triangles,
         max_influences=max_influences,
