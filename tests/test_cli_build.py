@@ -125,11 +125,16 @@ def test_demo_exit_and_files(demo):
     textures = list((out / "textures").iterdir())
     assert textures and all(p.stat().st_size > 0 for p in textures)
     assert not [p for p in out.parent.iterdir() if p.name.startswith(".out")]
-    for name in ("preview.png", "background.png"):
-        img = cv2.imread(str(out / name))
-        assert img is not None and img.std() > 5, name
-    bg = cv2.imread(str(out / "background.png"))
-    assert bg.shape[:2] == cv2.imread(str(IMAGE)).shape[:2]
+    preview = cv2.imread(str(out / "preview.png"))
+    assert preview is not None and preview.std() > 5
+    # the background plate: the photo outside the person, the person removed inside
+    bg = cv2.imread(str(out / "background.png")).astype(float)
+    photo = cv2.imread(str(IMAGE)).astype(float)
+    person = cv2.imread(str(MASK), cv2.IMREAD_GRAYSCALE) > 127
+    assert bg.shape == photo.shape
+    far = cv2.dilate(person.astype(np.uint8), np.ones((25, 25), np.uint8)) == 0
+    assert np.abs(bg - photo)[far].mean() < 2.0
+    assert np.abs(bg - photo)[person].mean() > 20.0
 
 
 @pytest.mark.slow

@@ -1,0 +1,94 @@
+"""Silhouette IoU of the reconstructed bind-pose mesh against the input mask, seen through the
+fitted `PhotoCamera` at full resolution: at least 0.97 on the shipped sample and on every photo
+and drawing of the shared data (shipped annotations and masks where present, else the photo
+room's detector).
+
+Only the geometry path runs (analyze, fit, `exporter.pipeline.reconstruct`). Each item prints
+its IoU at full and at working resolution; the last test prints them all as one table
+(`pytest -s` shows them; they also go to the JUnit XML as properties).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from exporter.body.fit import fit_body
+from exporter.body.template import load_template
+from exporter.photo.analyze import analyze
+from exporter.pipeline import (
+    BuildOptions,
+    check_fit_matches_mask,
+    check_person_mask,
+    reconstruct,
+    silhouette_iou,
+)
+from exporter.progress import Progress
+
+pytestmark = pytest.mark.slow
+REPO = Path(__file__).resolve().parents[1]
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+ITEMS = {"sample/person": REPO / "samples" / "person"} | {
+    f"{kind}/{p.name}": p
+    for kind in ("photos", "drawings")
+    for p in sorted((DATA / kind).glob("*"))
+    if p.is_dir()
+}
+MIN_IOU = 0.97
+RESULTS: dict[str, dict] = {}
+
+
+def geometry(folder: Path):
+    image = next(p for p in sorted(folder.glob("image.*")))
+    ann, mask = folder / "keypoints.json", folder / "mask.png"
+    subject = analyze(
+        image, ann if ann.is_file() else None, mask if mask.is_file() else None
+    ).subject
+    template = load_template()
+    check_person_mask(subject.mask, subject.keypoints)
+    fit = fit_body(subject, template)
+    check_fit_matches_mask(fit)
+    recon = reconstruct(subject.mask, fit, template, BuildOptions(), Progress(mode="quiet"))
+    return subject, fit, recon, ann.is_file(), mask.is_file()
+
+
+def test_data_is_there():
+    assert len(ITEMS) >= 10, f"expected the sample + 9 shared photos/drawings, got {list(ITEMS)}"
+
+
+@pytest.mark.parametrize("name", list(ITEMS))
+def test_silhouette_iou(name, capsys, record_property):
+    subject, fit, recon, has_ann, has_mask = geometry(ITEMS[name])
+    s = recon.surface
+    full = silhouette_iou(s.points, s.faces, fit.camera, subject.mask)
+    work = silhouette_iou(s.points, s.faces, recon.frame.camera, recon.mask)
+    fit_iou = fit.residuals.get("silhouette_iou", float("nan"))
+    RESULTS[name] = {
+        "full": full,
+        "work": work,
+        "fit": fit_iou,
+        "size": f"{subject.mask.shape[1]}x{subject.mask.shape[0]}",
+        "inputs": ("annotations" if has_ann else "detector") + (" + mask" if has_mask else ""),
+    }
+    record_property("silhouette_iou_full", round(full, 4))
+    record_property("silhouette_iou_working", round(work, 4))
+    with capsys.disabled():
+        line = f"IoU {full:.4f} (working {work:.4f}, template fit {fit_iou:.3f})"
+        print(f"\n[silhouette] {name:40s} {line}")
+    assert full >= MIN_IOU, f"{name}: IoU {full:.4f} (working resolution {work:.4f})"
+
+
+def test_table(capsys):
+    """All IoUs in one table (runs last in this module)."""
+    if not RESULTS:
+        pytest.skip("no silhouette results collected (run the whole module)")
+    with capsys.disabled():
+        print("\n\nsilhouette IoU of the bind-pose mesh through PhotoCamera vs. the input mask")
+        print(f"{'item':42s} {'size':>9s} {'full':>7s} {'working':>8s} {'fit':>6s}  inputs")
+        for k, r in RESULTS.items():
+            print(
+                f"{k:42s} {r['size']:>9s} {r['full']:7.4f} {r['work']:8.4f} {r['fit']:6.3f}  "
+                f"{r['inputs']}"
+            )
+        print(f"minimum {min(r['full'] for r in RESULTS.values()):.4f} (bound {MIN_IOU})")
