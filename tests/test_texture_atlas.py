@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import dataclasses
 
+import cv2
 import numpy as np
 import pytest
+from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_NAMES
 from exporter.character import Skin
@@ -20,6 +22,7 @@ from exporter.surface import PixelSkin, SideInput, build_surface
 from exporter.surface.synthetic import look_camera, person_ellipsoids, render_ellipsoids
 from exporter.texture import check_texture_size, texture_mesh
 from exporter.texture.metrics import psnr, render_unlit, uv_coverage
+from exporter.texture.synth import poisson_blend
 
 HEAD, TORSO = PART_NAMES.index("head"), PART_NAMES.index("torso")
 HAIR = np.array([70, 40, 20], np.float64)
@@ -159,12 +162,37 @@ def test_back_of_head_is_hair_not_face(scene, mirror, inpaint, mode):
 
 
 def test_seam_blending_reduces_seam_difference(inpaint, mirror):
-    m = inpaint.metrics
-    assert m["seam_difference_unblended"] > 0
-    assert m["seam_difference"] <= m["seam_difference_unblended"] / 3
-    assert mirror.metrics["seam_difference"] <= max(
-        mirror.metrics["seam_difference_unblended"], 1.0
-    )
+    for t in (inpaint, mirror):
+        m = t.metrics
+        # On this scene the synthesised back already nearly matches at the rim (~1 level);
+        # blending must not add a seam and must cut what there is.
+        assert m["seam_difference"] <= max(m["seam_difference_unblended"] / 3, 0.5)
+        assert m["seam_difference_atlas"] < 2.0
+
+
+def test_poisson_blend_removes_a_real_seam():
+    """A back 40 levels brighter with its own texture: the band across the seam loses >= 2/3
+    of its colour jump; where back and front already agree nothing changes."""
+    rng = np.random.default_rng(1)
+    front = cv2.GaussianBlur(rng.integers(60, 160, (240, 160, 3), np.uint8), (0, 0), 2)
+    back = np.clip(
+        cv2.GaussianBlur(rng.integers(60, 160, (240, 160, 3), np.uint8), (0, 0), 2) + 40, 0, 255
+    ).astype(np.uint8)
+    yy, xx = np.mgrid[:240, :160]
+    person = (xx - 80) ** 2 / 60**2 + (yy - 120) ** 2 / 100**2 < 1
+    interior = cv2.erode(person.astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    depth = ndi.distance_transform_edt(person)
+    band = person & (depth >= 1) & (depth <= 4)
+    out = poisson_blend(back, front, interior)
+    before = np.abs(front[band].astype(float) - back[band]).mean()
+    after = np.abs(front[band].astype(float) - out[band]).mean()
+    assert before > 20
+    assert after <= before / 3
+    # Deep inside, the back keeps its own content; outside the interior it is the front.
+    deep = depth > 40
+    np.testing.assert_array_equal(out[deep], back[deep])
+    np.testing.assert_array_equal(out[~interior], front[~interior])
+    np.testing.assert_array_equal(poisson_blend(front, front, interior), front)
 
 
 def test_background_plate_removes_person(scene, mirror):

@@ -19,9 +19,10 @@ two images on the same grid (the working frame, at the photo's resolution capped
 * Back, ``inpaint``: every body part is synthesised from the same part's front outline band
   (a quarter of the part's half-width along the silhouette), so prints, buttons and the face
   in the middle of the front do not repeat on the back.
-* Seam: front and back meet at the silhouette. The back image is Poisson-blended
-  (`cv2.seamlessClone`, gradient domain) into the front image with the silhouette ring as the
-  boundary: the back keeps its gradients and takes the front's colours on the seam.
+* Seam: front and back meet at the silhouette. The back image is Poisson-blended (gradient
+  domain, a sparse solve) into the front image with the silhouette ring as the boundary: the
+  back keeps its gradients and takes the front's colours on the seam, the correction fading
+  harmonically over a band inside the silhouette.
 """
 
 from __future__ import annotations
@@ -47,6 +48,8 @@ MAX_GRID_SIDE = 1024
 GRAZING_COS = 0.15
 HEAD = PART_NAMES.index("head") if "head" in PART_NAMES else 1
 BACK_MODES = ("mirror", "inpaint")
+#: Width (grid pixels) of the band inside the silhouette the seam blend spreads over.
+BLEND_BAND = 24
 #: The grazing band is filled at most at this resolution (it is a few pixels wide).
 FILL_SIDE = 512
 
@@ -192,20 +195,47 @@ def side_images(
     )
 
 
-def poisson_blend(src: np.ndarray, dst: np.ndarray, interior: np.ndarray) -> np.ndarray:
-    """`src` inside `interior` with `dst`'s colours on its boundary (gradient-domain clone).
+def poisson_blend(
+    src: np.ndarray, dst: np.ndarray, interior: np.ndarray, band_px: int = BLEND_BAND
+) -> np.ndarray:
+    """`src` inside `interior`, blended in the gradient domain into `dst` on its boundary.
 
-    Outside `interior` the result is `dst`. The images are padded so the region never touches
-    the border (OpenCV's solver needs a frame of known pixels).
+    The Poisson problem with guidance = src's gradients over the band of `interior` within
+    `band_px` of its boundary: result = src + c, where c is harmonic (Δc = 0) in the band,
+    c = dst - src on the boundary and c = 0 deeper inside (src is kept as it is beyond the
+    band). One sparse LU solve (the band is thin), in floating point, so where src already
+    equals dst the result is src exactly. Outside `interior` the result is `dst`.
     """
-    if not interior.any():
-        return dst.copy()
-    pad = 4
-    s = cv2.copyMakeBorder(src, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
-    d = cv2.copyMakeBorder(dst, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
-    m = np.pad(interior, pad).astype(np.uint8) * 255
-    x, y, w, h = cv2.boundingRect(m)
-    centre = (x + w // 2, y + h // 2)
-    out = cv2.seamlessClone(s, d, m, centre, cv2.NORMAL_CLONE)
-    out = out[pad:-pad, pad:-pad]
-    return np.where(interior[..., None], out, dst)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.linalg import splu
+
+    h, w = interior.shape
+    depth = ndi.distance_transform_edt(interior)
+    unk = interior & (depth <= band_px)
+    out = np.where(interior[..., None], src, dst)
+    if not unk.any():
+        return out
+    diff = dst.astype(np.float64) - src.astype(np.float64)
+    fixed = np.where(interior[..., None], 0.0, diff)  # boundary values of c
+    idx = np.full((h, w), -1, np.int64)
+    rr, cc = np.nonzero(unk)
+    n = len(rr)
+    idx[rr, cc] = np.arange(n)
+    rows, cols, vals = [np.arange(n)], [np.arange(n)], [np.full(n, 4.0)]
+    rhs = np.zeros((n, 3))
+    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        r2 = np.clip(rr + dr, 0, h - 1)
+        c2 = np.clip(cc + dc, 0, w - 1)
+        j = idx[r2, c2]
+        inside = j >= 0
+        rows.append(np.flatnonzero(inside))
+        cols.append(j[inside])
+        vals.append(np.full(int(inside.sum()), -1.0))
+        rhs[~inside] += fixed[r2[~inside], c2[~inside]]
+    a = coo_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
+    ).tocsc()
+    c = splu(a).solve(rhs)
+    blended = src[rr, cc].astype(np.float64) + c
+    out[rr, cc] = np.clip(np.round(blended), 0, 255).astype(np.uint8)
+    return out

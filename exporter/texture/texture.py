@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage as ndi
 
 from exporter.character import Material, Mesh, PhotoCamera, Skin
 from exporter.errors import InputError, UsageError
@@ -175,16 +176,16 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
     front = packed.face_side == 0
     d_front = texel_density(mesh.points, mesh.uvs, mesh.faces, size, front)
     d_back = texel_density(mesh.points, mesh.uvs, mesh.faces, size, ~front)
-    from exporter.texture.bake import sample
 
-    blended = seam_difference(atlas_colours(colour, mesh.uvs), packed.vmap, packed.vertex_side)
-    on_back = packed.vertex_side == 1
-    raw = np.where(
-        on_back[:, None],
-        sample(sides.back_raw, packed.grid_xy),
-        sample(sides.front, packed.grid_xy),
-    )
-    unblended = seam_difference(raw, packed.vmap, packed.vertex_side)
+    # Seam: front vs back colour over the band 1-4 grid pixels inside the silhouette (the
+    # two surfaces either side of where they meet), with and without the Poisson blend.
+    depth = ndi.distance_transform_edt(sides.covered)
+    band = sides.covered & (depth >= 1) & (depth <= 4)
+    front_band = sides.front[band].astype(np.float64)
+    unblended = float(np.abs(front_band - sides.back_raw[band]).mean()) if band.any() else 0.0
+    blended = float(np.abs(front_band - sides.back[band]).mean()) if band.any() else 0.0
+    # ... and through the baked atlas: what the front and back copies of rim vertices show.
+    in_atlas = seam_difference(atlas_colours(colour, mesh.uvs), packed.vmap, packed.vertex_side)
     render, seen = render_unlit(mesh.points, mesh.faces, mesh.uvs, colour, camera)
     where = seen & np.asarray(mask, bool)
     return {
@@ -197,6 +198,7 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
         "texel_density_ratio": round(max(d_front, d_back) / max(min(d_front, d_back), 1e-9), 4),
         "seam_difference": round(blended, 3),
         "seam_difference_unblended": round(unblended, 3),
+        "seam_difference_atlas": round(in_atlas, 3),
         "psnr_db": round(psnr(render, np.asarray(image), where), 3),
         "front_filled_fraction": round(
             float((sides.front_filled & sides.covered).sum() / max(sides.covered.sum(), 1)), 4
