@@ -83,9 +83,15 @@ try {
       return sk.xy[sk.names.indexOf("lowerarm_l")];
     });
     const target = [elbow[0] + 50, elbow[1] - 70];
-    await dragPage(await toPage(elbow), await toPage(target));
-    await page.waitForFunction(() => !window.wakeupEditor.busy && !window.wakeupEditor.drag);
-    await page.waitForTimeout(800);
+    const posedDrag = async (from, to) => {
+      const version = await page.evaluate(() => window.wakeupEditor.poseVersion);
+      await dragPage(from, to);
+      // the mesh pictures of the new pose have loaded
+      await page.waitForFunction((v) => window.wakeupEditor.poseVersion > v, version,
+        { timeout: 60000 });
+      await page.waitForTimeout(100);
+    };
+    await posedDrag(await toPage(elbow), await toPage(target));
     result.joint = {
       from: elbow, target,
       to: await page.evaluate(() => {
@@ -102,10 +108,8 @@ try {
       const sk = window.wakeupEditor.state.skeleton;
       return [sk.side_xy[sk.names.indexOf("lowerarm_l")], sk.side_xy[sk.names.indexOf("hand_l")]];
     });
-    const sideTarget = [hand[0][0] + 60, hand[0][1] + 20];
-    await dragPage(await toPage(hand[1]), await toPage(sideTarget));
-    await page.waitForFunction(() => !window.wakeupEditor.busy && !window.wakeupEditor.drag);
-    await page.waitForTimeout(800);
+    const sideTarget = [hand[0][0] - 60, hand[0][1] + 20];  // the person faces screen-left
+    await posedDrag(await toPage(hand[1]), await toPage(sideTarget));
     result.side = { from: hand[1], target: sideTarget, edited: await page.evaluate(
       () => window.wakeupEditor.state.skeleton.edited) };
     await shot("side.png");

@@ -6,7 +6,7 @@ const $ = (id) => document.getElementById(id);
 const canvas = $("canvas");
 const ctx = canvas.getContext("2d");
 const editor = { state: null, scale: 1, images: {}, selected: null, drag: null, stroke: null,
-  busy: false, pending: null };
+  busy: false, poseVersion: 0 };
 window.wakeupEditor = editor;
 
 function status(text, error = false) {
@@ -227,6 +227,7 @@ window.addEventListener("mouseup", async () => {
     while (editor.busy) await new Promise((r) => setTimeout(r, 20));
     if (d.target) { editor.drag = d; await sendDrag(); editor.drag = null; }
     await Promise.all([loadImage("posed.png"), loadImage("side.png")]);
+    editor.poseVersion += 1;
     status(`turned the bone to ${d.name}`);
   }
   draw();
