@@ -1,0 +1,128 @@
+"""Benchmark section `build`: the whole `wakeup build` of the shipped sample at 512, 1024 and
+2048 px (photo long side), per-stage times and peak memory.
+
+Each size runs in a fresh subprocess (peak memory is the process's `ru_maxrss`, which counts
+numpy's and the C++ libraries' allocations, unlike tracemalloc). The subprocess first builds
+once at 512 px to pay imports and caches (template, validators), then times one build of the
+resized sample with the `wakeup build` defaults (annotations and mask given, so no detector):
+`build()` stage by stage and `save_build()` (export, validation, preview). Reports wall and
+CPU seconds and the load average, since the machine may be shared.
+
+``uv run python tools/bench_build.py [--profile SIZE]``: JSON, or a cProfile of one build.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+sys.path.insert(0, str(REPO))
+SAMPLE = REPO / "samples" / "person"
+SIZES = (512, 1024, 2048)
+
+
+def resized_sample(long_side: int, folder: Path) -> tuple[Path, Path, Path]:
+    """The sample photo, mask and keypoints scaled so the photo's long side is `long_side`."""
+    import cv2
+
+    img = cv2.imread(str(SAMPLE / "image.png"))
+    mask = cv2.imread(str(SAMPLE / "mask.png"), cv2.IMREAD_GRAYSCALE)
+    s = long_side / max(img.shape[:2])
+    size = (round(img.shape[1] * s), round(img.shape[0] * s))
+    photo, mask_path, kp_path = folder / "image.png", folder / "mask.png", folder / "kp.json"
+    cv2.imwrite(str(photo), cv2.resize(img, size, interpolation=cv2.INTER_CUBIC))
+    cv2.imwrite(str(mask_path), cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST))
+    doc = json.loads((SAMPLE / "keypoints.json").read_text())
+    for v in doc["joints"].values():
+        v[0], v[1] = v[0] * s, v[1] * s
+    kp_path.write_text(json.dumps(doc))
+    return photo, mask_path, kp_path
+
+
+def _build_once(long_side: int, folder: Path) -> dict:
+    from exporter.output import SaveOptions, save_build
+    from exporter.pipeline import BuildOptions, build
+    from exporter.progress import Progress
+
+    photo, mask, kp = resized_sample(long_side, folder)
+    progress = Progress(mode="quiet")
+    t, c = time.perf_counter(), time.process_time()
+    result = build(photo, BuildOptions(annotations=kp, mask=mask), progress)
+    t_build, c_build = time.perf_counter() - t, time.process_time() - c
+    save_build(result, folder / "out", SaveOptions(), progress)
+    return {
+        "image": f"{result.subject.image.shape[1]}x{result.subject.image.shape[0]}",
+        "seconds": round(time.perf_counter() - t, 3),
+        "cpu_seconds": round(time.process_time() - c, 3),
+        "build_seconds": round(t_build, 3),  # build() only: no export, validation, preview
+        "build_cpu_seconds": round(c_build, 3),
+        "stages_s": dict(progress.timings),
+        "silhouette_iou": result.metrics["silhouette_iou"],
+        "vertices": result.metrics["vertices"],
+    }
+
+
+def one(long_side: int) -> dict:
+    """Warm up, then measure one build at `long_side` (meant for a fresh process)."""
+    import resource
+
+    with tempfile.TemporaryDirectory() as warm:
+        _build_once(512, Path(warm))
+    with tempfile.TemporaryDirectory() as d:
+        out = _build_once(long_side, Path(d))
+    out["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
+    return out
+
+
+def run() -> dict:
+    out: dict = {"load_average_before": [round(x, 2) for x in os.getloadavg()]}
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1")}
+    for side in SIZES:
+        proc = subprocess.run(
+            [sys.executable, __file__, "--one", str(side)],
+            capture_output=True,
+            text=True,
+            env=env,
+            check=False,
+        )
+        if proc.returncode != 0:
+            out[f"{side}px"] = {"error": proc.stderr.strip().splitlines()[-1:]}
+            continue
+        out[f"{side}px"] = json.loads(proc.stdout.strip().splitlines()[-1])
+    out["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    out["cpus"] = len(os.sched_getaffinity(0))
+    return out
+
+
+def profile(long_side: int, top: int = 40) -> None:
+    """cProfile of one warm build + save at `long_side`, top functions by own time."""
+    import cProfile
+    import pstats
+
+    with tempfile.TemporaryDirectory() as warm:
+        _build_once(512, Path(warm))
+    prof = cProfile.Profile()
+    with tempfile.TemporaryDirectory() as d:
+        prof.enable()
+        _build_once(long_side, Path(d))
+        prof.disable()
+    stats = pstats.Stats(prof, stream=sys.stdout)
+    stats.sort_stats("tottime").print_stats(top)
+    stats.sort_stats("cumulative").print_stats(top)
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    if len(sys.argv) == 3 and sys.argv[1] == "--one":
+        print(json.dumps(one(int(sys.argv[2]))))
+    elif len(sys.argv) == 3 and sys.argv[1] == "--profile":
+        profile(int(sys.argv[2]))
+    else:
+        print(json.dumps(run(), indent=1))
