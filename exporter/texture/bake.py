@@ -59,8 +59,16 @@ def bake_colour(
     face_side: np.ndarray,
     front: np.ndarray,
     back: np.ndarray,
+    photo: np.ndarray | None = None,
+    kept: tuple[np.ndarray, np.ndarray] | None = None,
+    grid_to_photo: tuple[float, float, float] | None = None,
 ) -> np.ndarray:
-    """(S, S, 3) uint8 atlas: each texel's side image at its grid position, then dilated."""
+    """(S, S, 3) uint8 atlas: each texel's side image at its grid position, then dilated.
+
+    With `photo`, `kept` (front, back grids of pixels that show the photo unchanged) and
+    `grid_to_photo` (x0, y0, scale: grid = (photo - x0) * scale), those texels read the
+    full-resolution photo directly instead of the (possibly coarser) grid.
+    """
     m = raster.mask
     tri = raster.tri[m]
     b = raster.bary[m].astype(np.float64)
@@ -69,6 +77,14 @@ def bake_colour(
     col = np.empty((len(tri), 3), np.uint8)
     col[~on_back] = sample(front, xy[~on_back])
     col[on_back] = sample(back, xy[on_back])
+    if photo is not None and kept is not None and grid_to_photo is not None:
+        x0, y0, scale = grid_to_photo
+        h, w = kept[0].shape
+        cols = np.clip(xy[:, 0].astype(np.int64), 0, w - 1)
+        rows = np.clip(xy[:, 1].astype(np.int64), 0, h - 1)
+        direct = np.where(on_back, kept[1][rows, cols], kept[0][rows, cols])
+        if direct.any():
+            col[direct] = sample(photo, xy[direct] / scale + [x0, y0])
     size = m.shape[0]
     tex = np.zeros((size, size, 3), np.uint8)
     tex[m] = col

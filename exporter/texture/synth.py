@@ -68,6 +68,19 @@ class SideImages:
     front_filled: np.ndarray  # (h, w) bool front pixels synthesised
     seam: np.ndarray  # (h, w) bool the silhouette ring (seam boundary)
     timings: dict  # seconds: projection, inpainting, blending
+    frame: WorkingFrame | None = None  # grid = photo cropped at (x0, y0), scaled by .scale
+
+    def photo_kept(self) -> tuple[np.ndarray, np.ndarray]:
+        """(front, back) bool grids: where the side shows the photo itself (not synthesised,
+        not changed by the seam blend), shrunk by a pixel so bilinear taps stay inside."""
+        fk = self.covered & ~self.front_filled
+        bk = fk & np.all(self.back == self.photo, axis=2)
+        fk = fk & np.all(self.front == self.photo, axis=2)
+        k = np.ones((3, 3), np.uint8)
+        return (
+            cv2.erode(fk.astype(np.uint8), k).astype(bool),
+            cv2.erode(bk.astype(np.uint8), k).astype(bool),
+        )
 
 
 def grid_frame(camera: PhotoCamera, work_camera: PhotoCamera) -> WorkingFrame:
@@ -187,6 +200,7 @@ def side_images(
         covered=covered,
         front_filled=hole,
         seam=seam_ring,
+        frame=frame,
         timings={
             "projection_s": t1 - t0,
             "inpainting_s": t2 - t1,

@@ -125,8 +125,17 @@ def texture_mesh(
     timings["packing_s"] = t2 - t1
 
     raster = rasterize_uvs(packed.uvs, packed.faces, size)
+    fr = sides.frame
     colour = bake_colour(
-        raster, packed.faces, packed.grid_xy, packed.face_side, sides.front, sides.back
+        raster,
+        packed.faces,
+        packed.grid_xy,
+        packed.face_side,
+        sides.front,
+        sides.back,
+        photo=np.asarray(image),
+        kept=sides.photo_kept(),
+        grid_to_photo=(fr.x0, fr.y0, fr.scale),
     )
     t3 = time.perf_counter()
     timings["bake_colour_s"] = t3 - t2
