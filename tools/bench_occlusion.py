@@ -79,7 +79,7 @@ def crossed_forearm_scene(
     img = np.where((labels >= 0)[..., None], PART_COLOURS[np.maximum(labels, 0)], 235.0)
     img = np.clip(img + rng.normal(0.0, noise, img.shape), 0, 255).astype(np.uint8)
     body_ids = tuple(PART_INDEX[n] for n in BODY_PARTS)
-    truth_body = render_part(truth, t.faces, t.part_labels, body_ids, cam, "front").mask
+    truth_body = render_part(truth, t.faces, t.part_labels, body_ids, cam, "front", cull=False).mask
     return Scene(
         image=img,
         mask=tv.mask,

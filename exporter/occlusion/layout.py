@@ -50,10 +50,31 @@ class PartLayout:
 
 
 def render_part(
-    points: np.ndarray, faces: np.ndarray, vertex_labels: np.ndarray, labels, camera, side: str
+    points: np.ndarray,
+    faces: np.ndarray,
+    vertex_labels: np.ndarray,
+    labels,
+    camera,
+    side: str,
+    cull: bool = True,
 ) -> View:
-    """The template view of only the faces of part `labels` (hidden parts become visible)."""
-    return render(points, faces_of_parts(faces, vertex_labels, labels), camera, side)
+    """The template view of only the faces of part `labels` (hidden parts become visible).
+
+    A part cut out of the closed body is open where it was cut (the shoulder of the body
+    without its arms); looking into the opening would show the inside of the far wall, with
+    normals facing the wrong way. So the front view keeps only faces facing the camera and
+    the back view only faces facing away: the opening stays empty (a hole the warp fills).
+    ``cull=False`` renders every face of the part (for its silhouette).
+    """
+    sub = faces_of_parts(faces, vertex_labels, labels)
+    p = np.asarray(points, dtype=np.float64)
+    if not cull:
+        return render(p, sub, camera, side)
+    a, b, c = p[sub[:, 0]], p[sub[:, 1]], p[sub[:, 2]]
+    normal = np.cross(b - a, c - a)
+    towards = np.einsum("ij,ij->i", normal, camera.world_from_camera[:3, 3] - (a + b + c) / 3)
+    keep = towards > 0 if side == "front" else towards < 0
+    return render(p, sub[keep], camera, side)
 
 
 def split_part(part: Part, min_fraction: float = 0.01) -> list[Part]:
@@ -136,7 +157,9 @@ def body_layout(
     if not occ.mask.any():
         return PartLayout(l_init, l_init, l_smpl, occ.mask, occ.pixels, single, False)
     labels = refine_labels(image, mask, l_init, occ.mask)
-    b_smpl = render_part(view.points, view.faces, vertex_labels, body, view.camera, "front").mask
+    b_smpl = render_part(
+        view.points, view.faces, vertex_labels, body, view.camera, "front", cull=False
+    ).mask
     region = np.isin(labels, body)
     if not region.any():
         return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, single, False)
