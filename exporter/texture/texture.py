@@ -147,8 +147,12 @@ def texture_mesh(
         depth_normals(np.asarray(surface.front_depth), work_camera, outward_away=False),
         depth_normals(np.asarray(surface.back_depth), work_camera, outward_away=True),
     )
+    # The depth holds working-resolution detail (~512 px tall person): above 1024 px the
+    # normal map is half the colour atlas's size (same UVs), which loses nothing.
+    nsize = size if size <= 1024 else size // 2
+    nraster = raster if nsize == size else rasterize_uvs(packed.uvs, packed.faces, nsize)
     normal_tex = bake_normals(
-        raster, packed.faces, sp, sn, packed.uvs, work_xy, packed.face_side, side_n
+        nraster, packed.faces, sp, sn, packed.uvs, work_xy, packed.face_side, side_n
     )
     t4 = time.perf_counter()
     timings["bake_normals_s"] = t4 - t3
