@@ -219,3 +219,17 @@ def test_bad_photo_is_an_input_error(scene):
         texture_mesh(s["surface"], s["image"], s["mask"], s["camera"], s["work"], size=3000)
     with pytest.raises(UsageError):
         texture_mesh(s["surface"], s["image"], s["mask"], s["camera"], s["work"], back="tile")
+
+
+def test_debug_pictures(scene, mirror):
+    from exporter.texture import debug_pictures
+
+    pics = debug_pictures(mirror, scene["image"], scene["camera"])
+    assert set(pics) == {"texture_render", "atlas", "normal_map", "turntable"}
+    h, w = scene["image"].shape[:2]
+    assert pics["texture_render"].shape == (h, 2 * w, 3)
+    strip = pics["turntable"]
+    assert strip.shape == (512, 1536, 3)
+    # Every view shows the person (not blank).
+    for k in range(3):
+        assert (strip[:, k * 512 : (k + 1) * 512] < 250).any(axis=2).mean() > 0.05

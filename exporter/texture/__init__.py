@@ -2,9 +2,12 @@
 back, a tangent-space normal map, and the background plate.
 
 Entry: `texture_mesh(surface, image, mask, camera, work_camera, size=2048, back="mirror")
--> Textured` (`.mesh`, `.skin`, `.material`, `.background`, `.metrics`).
+-> Textured` (`.mesh`, `.skin`, `.material`, `.background`, `.metrics`);
+`debug_pictures(textured, image, camera)` for the debug folder; `check_texture_size` /
+`check_back_mode` to validate options before the long stages run.
 """
 
+from exporter.texture.debug import debug_pictures
 from exporter.texture.texture import (
     MAX_TEXTURE_SIZE,
     Textured,
@@ -18,5 +21,6 @@ __all__ = [
     "Textured",
     "check_back_mode",
     "check_texture_size",
+    "debug_pictures",
     "texture_mesh",
 ]
