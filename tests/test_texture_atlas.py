@@ -233,3 +233,24 @@ def test_debug_pictures(scene, mirror):
     # Every view shows the person (not blank).
     for k in range(3):
         assert (strip[:, k * 512 : (k + 1) * 512] < 250).any(axis=2).mean() > 0.05
+
+
+def test_normal_map_follows_the_depth_not_the_mesh(scene):
+    """Tilt the integrated front depth (surface rises towards the camera to the right, +X):
+    the baked front normals lean to -X, i.e. red below 128 in tangent space (+u = +X)."""
+    s = scene
+    surf = s["surface"]
+    h, w = surf.front_depth.shape
+    ramp = surf.front_depth - 0.004 * np.arange(w, dtype=np.float32)[None, :]
+    tilted = dataclasses.replace(surf, front_depth=ramp)
+    tx = texture_mesh(tilted, s["image"], s["mask"], s["camera"], s["work"], size=512)
+    n = tx.material.normal_texture.astype(np.float64) / 127.5 - 1.0
+    from exporter.texture.bake import rasterize_uvs
+
+    r = rasterize_uvs(tx.mesh.uvs, tx.mesh.faces, 512)
+    front = r.mask.copy()
+    front[r.mask] = tx.charts.face_side[r.tri[r.mask]] == 0
+    back = r.mask & ~front
+    # Slope 0.004 m per working pixel ~ 1.1 m/m: the normal leans ~48 degrees.
+    assert np.median(n[front][:, 0]) < -0.4
+    assert abs(np.median(n[back][:, 0])) < 0.15  # the back depth was not touched
