@@ -240,7 +240,7 @@ def test_normal_map_follows_the_depth_not_the_mesh(scene):
     the baked front normals lean to -X, i.e. red below 128 in tangent space (+u = +X)."""
     s = scene
     surf = s["surface"]
-    h, w = surf.front_depth.shape
+    w = surf.front_depth.shape[1]
     ramp = surf.front_depth - 0.004 * np.arange(w, dtype=np.float32)[None, :]
     tilted = dataclasses.replace(surf, front_depth=ramp)
     tx = texture_mesh(tilted, s["image"], s["mask"], s["camera"], s["work"], size=512)
