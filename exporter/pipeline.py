@@ -19,6 +19,7 @@ from exporter.body.template import Template, load_template
 from exporter.character import Character, Material, PhotoCamera, Provenance, Skeleton
 from exporter.maps import View, render
 from exporter.motion import MotionOptions, clips_from_options
+from exporter.occlusion import PartLayout, body_layout, reconstruct_parts
 from exporter.photo import Subject, analyze
 from exporter.progress import Progress
 from exporter.surface import SkinnedMesh, build_surface
@@ -52,8 +53,9 @@ class Reconstruction:
     mask: np.ndarray  # (h, w) bool person mask in the working frame
     front: View
     back: View
-    warps: tuple[PartWarp, PartWarp]  # front, back
+    warps: tuple[PartWarp, PartWarp] | None  # whole-body front and back (None: per part)
     surface: SkinnedMesh
+    layout: PartLayout | None = None  # body-part labels and parts, when the photo was given
 
 
 @dataclass(frozen=True)
@@ -107,15 +109,43 @@ def skeleton_from_fit(fit: BodyFit, template: Template) -> Skeleton:
 
 
 def reconstruct(
-    mask: np.ndarray, fit: BodyFit, template: Template, options: BuildOptions, progress: Progress
+    mask: np.ndarray,
+    fit: BodyFit,
+    template: Template,
+    options: BuildOptions,
+    progress: Progress,
+    image: np.ndarray | None = None,
 ) -> Reconstruction:
-    """Maps, warp and surface for the whole body as one part (arm occlusion comes later)."""
+    """Maps, body-part layout, warp and surface at the working resolution.
+
+    With the photo `image`, arms in front of the body are found and reconstructed as their
+    own parts (the paper's self-occlusion handling); without it, or when no arm crosses the
+    body, the whole body is one part.
+    """
     with progress.stage("maps"):
         frame = working_frame(mask, fit.camera, person_px=options.person_px)
         work_mask = to_working(mask, frame)
         cam = frame.camera
         front = render(fit.points, template.faces, cam, side="front")
         back = render(fit.points, template.faces, cam, side="back")
+    layout = None
+    if image is not None:
+        with progress.stage("occlusion"):
+            layout = body_layout(to_working(image, frame), work_mask, front, template.part_labels)
+    if layout is not None and layout.occluded:
+        with progress.stage("surface"):
+            surface = reconstruct_parts(
+                layout,
+                front,
+                back,
+                fit.points,
+                template.faces,
+                template.part_labels,
+                cam,
+                fit.body.skin,
+                options,
+            )
+        return Reconstruction(frame, work_mask, front, back, None, surface, layout)
     with progress.stage("warp"):
         warp_f = warp_part(front, work_mask)
         warp_b = warp_part(back, work_mask, reuse=warp_f)
@@ -131,7 +161,7 @@ def reconstruct(
             triangles=options.triangles,
             max_influences=options.max_influences,
         )
-    return Reconstruction(frame, work_mask, front, back, (warp_f, warp_b), surface)
+    return Reconstruction(frame, work_mask, front, back, (warp_f, warp_b), surface, layout)
 
 
 def silhouette_iou(
@@ -204,7 +234,11 @@ def build(
     with progress.stage("fit"):
         fit = fit_body(subject, template)
         check_fit_matches_mask(fit)
-    recon = reconstruct(subject.mask, fit, template, options, progress)
+    recon = reconstruct(subject.mask, fit, template, options, progress, subject.image)
+    if recon.layout is not None:
+        for note in recon.layout.notes:
+            notes.append(note)
+            progress.info(note)
     with progress.stage("texture"):
         textured = texture_mesh(
             recon.surface,
