@@ -34,6 +34,7 @@ class PackedCharts:
     vertex_side: np.ndarray  # (V', ) int8 0 front, 1 back (the chart side of the copy)
     face_side: np.ndarray  # (F, ) int8
     face_part: np.ndarray  # (F, ) int16 chart part label of each face
+    face_chart: np.ndarray  # (F, ) int64 chart id of each face (side x part x band, or own)
     size: int  # atlas side in texels
 
 
@@ -133,6 +134,7 @@ def pack_charts(
         vertex_side=vside[out_vmap],
         face_side=face_side,
         face_part=parts,
+        face_chart=charts,
         size=size,
     )
 

@@ -216,6 +216,6 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
         "front_filled_fraction": round(
             float((sides.front_filled & sides.covered).sum() / max(sides.covered.sum(), 1)), 4
         ),
-        "charts": len(np.unique(packed.face_side.astype(np.int64) * 1024 + packed.face_part)),
+        "charts": len(np.unique(packed.face_chart)),
         "vertices": len(mesh.points),
     }
