@@ -242,13 +242,13 @@ def _warp_grid(rec) -> np.ndarray:
     step = max(8, h // 40)
     for axis in (0, 1):
         for k in range(step // 2, (h if axis == 0 else w), step):
-            if axis == 0:
-                sel = warp.mask[k, :]
-                pts = warp.f[k, sel]
-            else:
-                sel = warp.mask[:, k]
-                pts = warp.f[sel, k]
-            if len(pts) > 1:
+            line = warp.mask[k, :] if axis == 0 else warp.mask[:, k]
+            idx = np.flatnonzero(line)
+            # one polyline per run of mask pixels, so gaps (between arm and body) stay open
+            for run in np.split(idx, np.flatnonzero(np.diff(idx) > 1) + 1):
+                if len(run) < 2:
+                    continue
+                pts = warp.f[k, run] if axis == 0 else warp.f[run, k]
                 cv2.polylines(
                     img, [np.round(pts).astype(np.int32)[:, None]], False, (30, 30, 160), 1
                 )
