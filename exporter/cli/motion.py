@@ -45,8 +45,23 @@ def add_clip_options(p: argparse.ArgumentParser) -> None:
         "--fix-joints",
         default="",
         metavar="LIST",
-        help="comma list of joints or parts kept in the bind pose "
-        "(spine, head, arm_l, arm_r, leg_l, leg_r, or joint names)",
+        help="comma list of joints or parts kept still: in the bind pose, or in the --pose "
+        "pose when given (spine, head, arm_l, arm_r, leg_l, leg_r, or joint names)",
+    )
+    g.add_argument(
+        "--pose",
+        type=Path,
+        metavar="POSE.json",
+        help="start pose from `wakeup edit` (schemas/pose.schema.json): every clip begins in "
+        "it and eases into the motion; a looping clip is also kept as NAME_loop, and a "
+        "one-frame clip 'pose' holds the pose",
+    )
+    g.add_argument(
+        "--pose-blend",
+        type=float,
+        default=0.5,
+        metavar="SECONDS",
+        help="lead-in from the --pose pose into each clip (default 0.5 s)",
     )
     g.add_argument(
         "--foot-lock", action="store_true", help="pin feet in contact and clamp them to the ground"
@@ -72,6 +87,8 @@ def options_from_args(args: argparse.Namespace):
         raise UsageError(f"--units {args.units}: metres per unit must be positive")
     if not args.fps > 0:
         raise UsageError(f"--fps {args.fps}: the frame rate must be positive")
+    if not (args.pose_blend >= 0 and np.isfinite(args.pose_blend)):
+        raise UsageError(f"--pose-blend {args.pose_blend}: use zero or more seconds")
     return MotionOptions(
         fps=args.fps,
         root=args.root,
@@ -83,6 +100,8 @@ def options_from_args(args: argparse.Namespace):
         joint_map=args.motion_map,
         meters_per_unit=args.units,
         up_axis=args.bvh_up,
+        start_pose=args.pose,
+        pose_blend=args.pose_blend,
     )
 
 
@@ -187,9 +206,17 @@ def run_preview(args: argparse.Namespace) -> int:
 
     from exporter.errors import OutputError, UsageError
     from exporter.fileio import atomic_path, check_output
-    from exporter.motion import BUILTIN_CLIPS, builtin_clip
+    from exporter.motion import BUILTIN_CLIPS
     from exporter.motion.bake import clip_world, leg_length
-    from exporter.motion.clips import finish, load_source, retarget_prepared, source_ground
+    from exporter.motion.clips import (
+        begin_in_pose,
+        finish,
+        load_source,
+        posed_builtin_clip,
+        retarget_prepared,
+        source_ground,
+        start_pose_locals,
+    )
     from exporter.motion.dialects import is_left
     from exporter.motion.preview import render_strip
 
@@ -203,7 +230,7 @@ def run_preview(args: argparse.Namespace) -> int:
     skeleton = _template_skeleton()
     tleft = np.array([n.endswith("_l") for n in skeleton.names])
     if args.bvh in BUILTIN_CLIPS and not Path(args.bvh).exists():
-        clip = builtin_clip(args.bvh, skeleton, fps=options.fps, options=options)
+        clip = posed_builtin_clip(args.bvh, skeleton, options)
         target = clip_world(clip, skeleton)[:, :, :3, 3]
         src, sparents, sleft = target, skeleton.parents, tleft
         centres = (skeleton.names.index("pelvis"),) * 2
@@ -211,9 +238,14 @@ def run_preview(args: argparse.Namespace) -> int:
         prep = load_source(Path(args.bvh), options)
         clip, _ = retarget_prepared(prep, skeleton, options, Path(args.bvh).stem)
         # No loop cutting here, so that frames stay aligned with the source.
-        clip = finish(clip, skeleton, replace(options, loop="off"))
+        pose = start_pose_locals(skeleton, options)
+        clip = finish(clip, skeleton, replace(options, loop="off"), pose)
+        lead = clip.frame_count
+        clip = begin_in_pose(clip, skeleton, options, pose)
+        lead = clip.frame_count - lead  # the source holds its first frame during a lead-in
         target = clip_world(clip, skeleton)[:, :, :3, 3]
         src = prep.world.world[:, :, :3, 3].copy()
+        src = np.concatenate([np.repeat(src[:1], lead, 0), src])
         ratio = leg_length(skeleton) / max(prep.info.leg_length_m, 1e-9)
         src[..., 1] -= source_ground(prep)
         src *= ratio

@@ -20,16 +20,12 @@ rotations relative to the character's rest pose (the character is bound in the f
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
-
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from exporter.body.skinning import forward_kinematics, posed_locals
-from exporter.errors import InputError
+from exporter.motion.pose import FORMAT, read_pose  # noqa: F401  (the reader is the motion room's)
 
-FORMAT = "wakeup.pose"
 #: finger joints are not shown or dragged (too small to grab in a photo)
 _FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 
@@ -110,31 +106,3 @@ def pose_document(names, delta: np.ndarray, extra: dict | None = None) -> dict:
     q[q[:, 0] < 0] *= -1  # one sign per rotation: deterministic files
     joints = {n: [round(float(v), 6) for v in qi] for n, qi in zip(names, q, strict=True)}
     return {"format": FORMAT, "version": 1, "relative_to": "fit", "joints": joints, **(extra or {})}
-
-
-def read_pose(path: str | Path, names: tuple[str, ...]) -> np.ndarray:
-    """(J, 3, 3) edits from a `pose.json` (joints it leaves out stay unedited)."""
-    path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: not a readable JSON file ({exc})") from exc
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise InputError(f"{path}: not a wakeup pose file (format must be {FORMAT!r})")
-    joints = doc.get("joints")
-    if not isinstance(joints, dict):
-        raise InputError(f"{path}: 'joints' must map joint names to [w, x, y, z]")
-    delta = np.repeat(np.eye(3)[None], len(names), axis=0)
-    index = {n: i for i, n in enumerate(names)}
-    for name, q in joints.items():
-        if name not in index:
-            raise InputError(
-                f"{path}: unknown joint {name!r} (the rig's joints: {', '.join(names)})"
-            )
-        q = np.asarray(q, dtype=float) if isinstance(q, list) else np.zeros(0)
-        if q.shape != (4,) or not np.isfinite(q).all() or np.linalg.norm(q) < 1e-6:
-            raise InputError(f"{path}: joint {name!r} needs a non-zero quaternion [w, x, y, z]")
-        delta[index[name]] = Rotation.from_quat(
-            q / np.linalg.norm(q), scalar_first=True
-        ).as_matrix()
-    return delta

@@ -162,11 +162,15 @@ def resolve_fixed(names: tuple[str, ...], requested: tuple[str, ...]) -> list[in
     return sorted(set(out))
 
 
-def fix_joints(clip: Clip, skeleton: Skeleton, joints: list[int]) -> Clip:
-    """Keep the given joints at their rest (bind) local rotation in every frame."""
+def fix_joints(
+    clip: Clip, skeleton: Skeleton, joints: list[int], pose: np.ndarray | None = None
+) -> Clip:
+    """Keep the given joints at one local rotation in every frame: the rest (bind) pose's,
+    or with `pose` ((J, 3, 3) local rotations, e.g. an edited start pose) that pose's."""
     if not joints:
         return clip
-    rest_q = matrix_to_quat(skeleton.rest_local[:, :3, :3]).astype(np.float32)
+    held = skeleton.rest_local[:, :3, :3] if pose is None else pose
+    rest_q = matrix_to_quat(np.asarray(held, dtype=np.float64)).astype(np.float32)
     rot = clip.rotations.copy()
     rot[:, joints] = rest_q[joints]
     return Clip(clip.name, clip.fps, rot, clip.translations, clip.scales, clip.loop)

@@ -1,7 +1,15 @@
 """BVH files to baked clips: the whole chain, plus the options that steer it.
 
 read → map joints (dialect or user map) → trim → resample → FK → units and axes → retarget
-→ place pelvis / Root → loop → foot lock → fixed joints → in-place.
+→ place pelvis / Root → loop → foot lock → fixed joints → in-place → lead-in from a start pose.
+
+With a start pose (`MotionOptions.start_pose`, the editor's `pose.json`) every clip begins in
+the edited pose and eases into the motion over `pose_blend` seconds (`pose.lead_in`); fixed
+joints are held in the edited pose instead of the rest pose. `clips_from_options` then
+returns, per motion, the lead-in clip under the motion's name (lead-in + one pass, not a
+loop), for a looping motion also the unchanged cycle as ``<name>_loop`` (still a loop, so an
+engine can play the lead-in once and then loop), and last a one-frame clip ``pose`` holding
+the edited pose.
 """
 
 from __future__ import annotations
@@ -34,6 +42,8 @@ class MotionOptions:
     meters_per_unit: float | None = None  # override the detected units
     up_axis: str | None = None  # override the detected up axis: x, y, z, -x, -y, -z
     name: str | None = None  # clip name (default: the file's stem)
+    start_pose: Path | None = None  # pose.json (schemas/pose.schema.json): clips start there
+    pose_blend: float = 0.5  # seconds of lead-in from the start pose into each clip
 
 
 @dataclass(frozen=True)
@@ -147,15 +157,31 @@ def retarget_prepared(
     return clip, path
 
 
-def finish(clip: Clip, skeleton: Skeleton, options: MotionOptions) -> Clip:
-    """Loop, foot lock, fixed joints and in-place, in that order."""
+def start_pose_locals(skeleton: Skeleton, options: MotionOptions) -> np.ndarray | None:
+    """(J, 3, 3) local rotations of the edited start pose in `skeleton`'s joint frames, or
+    None without `options.start_pose`."""
+    if options.start_pose is None:
+        return None
+    from exporter.motion.pose import edited_locals, lead_in_frames, read_pose
+
+    lead_in_frames(options.pose_blend, options.fps)  # a bad --pose-blend fails before work
+    return edited_locals(skeleton, read_pose(options.start_pose, skeleton.names))
+
+
+def finish(
+    clip: Clip, skeleton: Skeleton, options: MotionOptions, pose: np.ndarray | None = None
+) -> Clip:
+    """Loop, foot lock, fixed joints (held in the start pose when one is given, read from
+    `options` unless passed as `pose`) and in-place, in that order."""
     if options.root not in bake.ROOT_MODES:
         raise UsageError(f"--root {options.root!r}: use one of {', '.join(bake.ROOT_MODES)}")
     clip = bake.make_loop(clip, skeleton, options.loop)
     if options.foot_lock:
         clip = cyclic_foot_lock(clip, skeleton) if clip.loop else contact.foot_lock(clip, skeleton)
     fixed = bake.resolve_fixed(skeleton.names, tuple(options.fix_joints))
-    clip = bake.fix_joints(clip, skeleton, fixed)
+    if pose is None:
+        pose = start_pose_locals(skeleton, options)
+    clip = bake.fix_joints(clip, skeleton, fixed, pose)
     if options.root == "in-place":
         clip = to_in_place(clip, skeleton)
     return clip
@@ -201,15 +227,56 @@ def to_in_place(clip: Clip, skeleton: Skeleton) -> Clip:
     return Clip(clip.name, clip.fps, clip.rotations, trans, clip.scales, clip.loop)
 
 
-def bvh_clip(path: str | Path, skeleton: Skeleton, options: MotionOptions | None = None) -> Clip:
-    """A BVH file retargeted onto `skeleton` and baked at `options.fps`."""
-    options = options or MotionOptions()
+def bvh_cycle(
+    path: str | Path, skeleton: Skeleton, options: MotionOptions, pose: np.ndarray | None
+) -> Clip:
+    """A BVH retargeted and baked, fixed joints held in `pose` if given; no lead-in."""
     path = Path(path)
     if not path.is_file():
         raise InputError(f"BVH file {path} does not exist")
     prep = load_source(path, options)
     clip, _ = retarget_prepared(prep, skeleton, options, options.name or path.stem)
-    return finish(clip, skeleton, options)
+    return finish(clip, skeleton, options, pose)
+
+
+def builtin_cycle(
+    name: str, skeleton: Skeleton, options: MotionOptions, pose: np.ndarray | None
+) -> Clip:
+    """A built-in clip, fixed joints held in `pose` if given (else in the rest pose)."""
+    from exporter.motion.procedural import builtin_clip
+
+    clip = builtin_clip(name, skeleton, fps=options.fps, options=options)
+    if pose is None:
+        return clip
+    return bake.fix_joints(
+        clip, skeleton, bake.resolve_fixed(skeleton.names, options.fix_joints), pose
+    )
+
+
+def begin_in_pose(
+    clip: Clip, skeleton: Skeleton, options: MotionOptions, pose: np.ndarray | None
+) -> Clip:
+    """The clip with a lead-in from the start pose `pose` (unchanged when None)."""
+    if pose is None:
+        return clip
+    from exporter.motion.pose import lead_in
+
+    return lead_in(clip, skeleton, pose, options.pose_blend)
+
+
+def bvh_clip(path: str | Path, skeleton: Skeleton, options: MotionOptions | None = None) -> Clip:
+    """A BVH file retargeted onto `skeleton` and baked at `options.fps`; with
+    `options.start_pose` it begins in the edited pose (lead-in, not a loop)."""
+    options = options or MotionOptions()
+    pose = start_pose_locals(skeleton, options)
+    return begin_in_pose(bvh_cycle(path, skeleton, options, pose), skeleton, options, pose)
+
+
+def posed_builtin_clip(name: str, skeleton: Skeleton, options: MotionOptions | None = None) -> Clip:
+    """`builtin_clip` honouring `options.start_pose` (lead-in, fixed joints in the pose)."""
+    options = options or MotionOptions()
+    pose = start_pose_locals(skeleton, options)
+    return begin_in_pose(builtin_cycle(name, skeleton, options, pose), skeleton, options, pose)
 
 
 def clips_from_options(
@@ -221,9 +288,11 @@ def clips_from_options(
     """Clips for `--motion PATH ...` and `--clips run,walk`: BVHs first, then built-ins.
 
     With neither given, the paper's default: the built-in ``run``. Clip names stay unique
-    (a suffix is added on clashes).
+    (a suffix is added on clashes). With `options.start_pose`: per motion the lead-in clip
+    (its name) and, for a loop, the cycle as ``<name>_loop``; then the one-frame ``pose``.
     """
-    from exporter.motion.procedural import BUILTIN_CLIPS, builtin_clip
+    from exporter.motion.pose import STILL_NAME, still_clip
+    from exporter.motion.procedural import BUILTIN_CLIPS
 
     options = options or MotionOptions()
     if isinstance(clip_names, str):
@@ -248,8 +317,18 @@ def clips_from_options(
             return clip
         return Clip(name, clip.fps, clip.rotations, clip.translations, clip.scales, clip.loop)
 
-    for p in motion_paths:
-        out.append(unique(bvh_clip(p, skeleton, options)))
-    for n in names:
-        out.append(unique(builtin_clip(n, skeleton, fps=options.fps, options=options)))
+    pose = start_pose_locals(skeleton, options)  # a bad pose file fails before any baking
+    cycles = [bvh_cycle(p, skeleton, options, pose) for p in motion_paths]
+    cycles += [builtin_cycle(n, skeleton, options, pose) for n in names]
+    for cycle in cycles:
+        led = unique(begin_in_pose(cycle, skeleton, options, pose))
+        out.append(led)
+        if pose is not None and cycle.loop:
+            looped = Clip(
+                f"{led.name}_loop", cycle.fps, cycle.rotations, cycle.translations,
+                cycle.scales, True,
+            )  # fmt: skip
+            out.append(unique(looped))
+    if pose is not None:
+        out.append(unique(still_clip(skeleton, pose, options.fps, STILL_NAME)))
     return tuple(out)
