@@ -159,8 +159,10 @@ def test_demo_progress_json(demo):
     _, io_, _, _ = demo
     events = [json.loads(line) for line in io_["err"].splitlines() if line.startswith("{")]
     done = [e["stage"] for e in events if e["event"] == "done"]
-    assert done[:6] == ["analyze", "fit", "maps", "warp", "surface", "texture"], done
-    assert {"export", "validate", "preview"} <= set(done)
+    # the design's stages, in the flow's order (other stages may sit between them)
+    flow = ["analyze", "fit", "maps", "warp", "surface", "texture", "motion", "export",
+            "validate", "preview"]  # fmt: skip
+    assert [s for s in done if s in flow] == flow, done
     started = [e["stage"] for e in events if e["event"] == "start"]
     assert started == done
     assert all(e["seconds"] >= 0 for e in events if e["event"] == "done")
