@@ -119,7 +119,7 @@ def pack_charts(
                 "height field of the photo (check the reconstruction)"
             )
         uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
-        clash, _ = overlapping_faces(uv01, out_faces, size, charts)
+        clash, _ = overlapping_faces(uv01, out_faces, min(size, 4096), charts)
         # Faces whose projection overlaps another face of their chart: their own charts.
         clash = clash[charts[clash] < 2048]
         if len(clash) == 0:

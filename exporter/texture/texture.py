@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 from scipy import ndimage as ndi
 
@@ -31,6 +32,8 @@ from exporter.texture.synth import BACK_MODES, SideImages, side_images
 
 MAX_TEXTURE_SIZE = 8192
 MIN_TEXTURE_SIZE = 64
+#: Largest atlas side baked (and checked) texel by texel; larger atlases are upsampled.
+BAKE_MAX = 4096
 
 
 @dataclass(frozen=True)
@@ -124,7 +127,10 @@ def texture_mesh(
     t2 = time.perf_counter()
     timings["packing_s"] = t2 - t1
 
-    raster = rasterize_uvs(packed.uvs, packed.faces, size)
+    # Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
+    # <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
+    bake = min(size, BAKE_MAX)
+    raster = rasterize_uvs(packed.uvs, packed.faces, bake)
     fr = sides.frame
     colour = bake_colour(
         raster,
@@ -137,6 +143,8 @@ def texture_mesh(
         kept=sides.photo_kept(),
         grid_to_photo=(fr.x0, fr.y0, fr.scale),
     )
+    if bake < size:
+        colour = cv2.resize(colour, (size, size), interpolation=cv2.INTER_CUBIC)
     t3 = time.perf_counter()
     timings["bake_colour_s"] = t3 - t2
 
@@ -149,7 +157,7 @@ def texture_mesh(
     )
     # The depth holds working-resolution detail (~512 px tall person): above 1024 px the
     # normal map is half the colour atlas's size (same UVs), which loses nothing.
-    nsize = size if size <= 1024 else size // 2
+    nsize = size if size <= 1024 else min(size // 2, BAKE_MAX)
     nraster = raster if nsize == size else rasterize_uvs(packed.uvs, packed.faces, nsize)
     normal_tex = bake_normals(
         nraster, packed.faces, sp, sn, packed.uvs, work_xy, packed.face_side, side_n
@@ -185,7 +193,9 @@ def texture_mesh(
 
 
 def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
-    covered, overlap, uv_area = uv_coverage(mesh.uvs, mesh.faces, size)
+    check = min(size, BAKE_MAX)  # overlaps and utilisation at <= 4096 texels (memory)
+    covered, overlap, uv_area = uv_coverage(mesh.uvs, mesh.faces, check)
+    uv_area = uv_area * (size / check) ** 2
     front = packed.face_side == 0
     d_front = texel_density(mesh.points, mesh.uvs, mesh.faces, size, front)
     d_back = texel_density(mesh.points, mesh.uvs, mesh.faces, size, ~front)
@@ -203,7 +213,7 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
     where = seen & np.asarray(mask, bool)
     return {
         "texture_size": size,
-        "utilisation": round(covered / size**2, 4),
+        "utilisation": round(covered / check**2, 4),
         "uv_overlap_texels": overlap,
         "uv_min_area_texels": round(float(uv_area.min()), 6),
         "texel_density_front": round(d_front, 2),
