@@ -53,7 +53,14 @@ from exporter.character import PhotoCamera, Skin
 from exporter.errors import OperatingRangeError
 from exporter.photo.keypoints import INDEX, KEYPOINT_NAMES, person_height
 
-__all__ = ["BodyFit", "FitOptions", "fit_body", "keypoint_errors", "posed_keypoints"]
+__all__ = [
+    "BodyFit",
+    "FitOptions",
+    "camera_sanity",
+    "fit_body",
+    "keypoint_errors",
+    "posed_keypoints",
+]
 
 #: Fewest keypoints (with confidence > 0, derived neck / mid-hip not counted) a fit needs.
 MIN_KEYPOINTS = 8
@@ -68,7 +75,11 @@ class FitOptions:
     """Weights and switches of the fit (defaults are what the tests and pipeline use)."""
 
     focal_px: float | None = None  # fixed focal length; None: fitted around the default
-    focal_sigma: float = 0.25  # prior std of log(focal / default focal)
+    focal_sigma: float = fp.FOCAL_LOG_SIGMA  # prior std of log(focal / default focal)
+    #: weight of the camera prior (vertical field of view, camera level with the body) and of
+    #: the body's uprightness (pelvis and chest up axes near world up), `fit_prior`
+    camera_weight: float = 1.0
+    upright_weight: float = 1.0
     robust_scale: float = 2.0  # soft-L1 scale of keypoint errors, % of person height
     pose_weight: float = 0.5
     shape_weight: float = 0.6
@@ -185,6 +196,8 @@ class _Problem:
             else None
         )
         self.samples = fs.vertex_sample(template.vertex_count)
+        self.upright = np.array([template.names.index(n) for n in fp.UPRIGHT_JOINTS])
+        self.legs = fp.leg_segments(template.names)
         self.n_pose = self.layout.size
         self.n_shape = len(fp.SHAPE_NAMES)
         self.pose0 = 7
@@ -238,7 +251,13 @@ class _Problem:
         parts = [(err * w[..., None]).reshape(len(x), -1)]
         parts.append(self.o.pose_weight * pose / self.layout.sigma)
         parts.append(self.o.shape_weight * (shape - 0.5) / fp.SHAPE_SIGMA)
-        parts.append(x[:, 6:7] / self.o.focal_sigma)
+        rc = fc.rotation(cam)
+        cp = fp.camera_prior(x[:, 6], fc.camera_pitch(rc), fc.vertical_fov(focal, self.height))
+        cp[:, 0] *= fp.FOCAL_LOG_SIGMA / self.o.focal_sigma
+        parts.append(self.o.camera_weight * cp)
+        parts.append(self.o.upright_weight * fp.upright_prior(world, b.rest_world, self.upright))
+        parts.append(self.o.camera_weight * fp.tilt_prior(rc, world, b.rest_world, self.upright))
+        parts.append(self.o.camera_weight * fp.stance_prior(rc, world, self.legs))
         pen = fp.penetration(sh.caps, world) / sh.height * 100.0
         parts.append(self.o.penetration_weight * pen)
         if self.use_sil and self.sil is not None:
@@ -480,12 +499,36 @@ def _result(prob: _Problem, x, kp, mask, stages: dict, seconds: float) -> BodyFi
         "max_percent_height": float(np.nanmax(err) / prob.person_px * 100.0),
         "penetration_mm": float(fp.penetration(fp.capsules(body), world).max() * 1000.0),
         "focal_px": float(focal),
+        **camera_sanity(camera, body, world),
         "stages": stages,
         "seconds": round(seconds, 3),
     }
     if mask is not None and mask.any():
         residuals.update(silhouette_overlap(points, body.faces, camera, mask))
     return BodyFit(params, body, rotations, root, world, points, camera, residuals)
+
+
+def camera_sanity(camera: PhotoCamera, body: Body, posed_world: np.ndarray) -> dict:
+    """Plausibility numbers of a fitted camera and body (degrees).
+
+    - ``camera_fov_deg``: vertical field of view;
+    - ``camera_pitch_deg``: world up out of the image plane (a level camera: 0);
+    - ``body_tilt_deg``: the body's up axis (the chest frame's, posed) out of the image plane,
+      i.e. how far the camera looks down on (or up at) the torso;
+    - ``body_lean_deg``: the pelvis's and the chest's up axes from world up (the larger).
+    """
+    rot = np.linalg.inv(camera.world_from_camera)[:3, :3]
+    chest = body.names.index(fp.UPRIGHT_JOINTS[-1])
+    up = posed_world[chest, :3, :3] @ body.rest_world[chest, :3, :3].T @ np.array([0.0, 1, 0])
+    lean = max(
+        fp.body_lean(posed_world, body.rest_world, body.names.index(n)) for n in fp.UPRIGHT_JOINTS
+    )
+    return {
+        "camera_fov_deg": float(fc.vertical_fov(camera.focal_px, camera.height)),
+        "camera_pitch_deg": float(np.degrees(fc.camera_pitch(rot))),
+        "body_tilt_deg": float(np.degrees(abs(fc.out_of_plane(rot, up)))),
+        "body_lean_deg": lean,
+    }
 
 
 def silhouette_overlap(points, faces, camera: PhotoCamera, mask: np.ndarray) -> dict:

@@ -14,15 +14,43 @@ from scipy.spatial.transform import Rotation
 from exporter.character import PhotoCamera
 from exporter.photo.keypoints import INDEX
 
-#: Default focal length as a multiple of the image's longer side (about a 36 mm full-frame
-#: equivalent: between a phone's wide lens and a portrait lens).
-FOCAL_PER_SIDE = 1.0
+#: Preferred vertical field of view (degrees) of the focal prior: a portrait lens. People are
+#: photographed from a few metres with moderate lenses, and drawings are effectively
+#: orthographic, so the fit leans towards long focal lengths unless the keypoints need
+#: perspective (see `fit_prior.camera_prior`).
+PREFERRED_FOV_DEG = 30.0
 TORSO = ("left_shoulder", "right_shoulder", "left_hip", "right_hip", "neck", "mid_hip")
 
 
+def focal_for_fov(fov_deg, height: int):
+    """Focal length (px) whose vertical field of view over an image `height` px tall is
+    `fov_deg`."""
+    return 0.5 * height / np.tan(np.radians(np.asarray(fov_deg, dtype=np.float64)) / 2.0)
+
+
+def vertical_fov(focal, height: int):
+    """Vertical field of view (degrees) of focal length(s) `focal` (px) over `height` px."""
+    return np.degrees(2.0 * np.arctan(0.5 * height / np.asarray(focal, dtype=np.float64)))
+
+
 def default_focal(width: int, height: int) -> float:
-    """The prior focal length (px) of a photo of this size."""
-    return FOCAL_PER_SIDE * float(max(width, height))
+    """The prior focal length (px) of an image of this size (`PREFERRED_FOV_DEG` vertically)."""
+    return float(focal_for_fov(PREFERRED_FOV_DEG, height))
+
+
+def camera_pitch(rot: np.ndarray) -> np.ndarray:
+    """(…,) signed angle (radians) of world up out of the image plane for camera_from_world
+    rotations (…, 3, 3): 0 for a level camera, positive when the camera looks down (world up
+    leans towards it)."""
+    return np.arcsin(np.clip(rot[..., 2, 1], -1.0, 1.0))
+
+
+def out_of_plane(rot: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """(…,) angle (radians) of world directions (…, 3) out of the image plane of camera_from_world
+    rotations (…, 3, 3) (positive: towards the camera)."""
+    d = np.einsum("...ij,...j->...i", rot, direction)
+    n = np.maximum(np.linalg.norm(d, axis=-1), 1e-12)
+    return np.arcsin(np.clip(d[..., 2] / n, -1.0, 1.0))
 
 
 def rotation(cam: np.ndarray) -> np.ndarray:

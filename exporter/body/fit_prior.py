@@ -45,7 +45,8 @@ POSE_GROUPS: tuple[PoseGroup, ...] = (
     *_sym("clavicle", (0, 2), (-0.35, -0.35), (0.35, 0.35), 0.12),
     *_sym("upperarm", (0, 1, 2), (-2.8, -1.6, -2.8), (2.8, 1.6, 2.8), 0.9),
     *_sym("lowerarm", (0, 2), (-0.8, -0.3), (2.4, 0.3), 0.8),
-    *_sym("thigh", (0, 1, 2), (-2.0, -0.9, -1.2), (2.0, 0.9, 1.2), 0.5),
+    # hip: flexion (-X) up to about 115°, extension (+X) to about 30° as in a long stride
+    *_sym("thigh", (0, 1, 2), (-2.0, -0.9, -1.2), (0.55, 0.9, 1.2), 0.5),
     *_sym("calf", (0, 2), (-0.1, -0.15), (2.5, 0.15), 0.6),
     *_sym("foot", (0, 1, 2), (-0.8, -0.5, -0.5), (0.8, 0.5, 0.5), 0.35),
 )
@@ -221,3 +222,125 @@ def penetration(caps: Capsules, world: np.ndarray, per_pair: bool = False) -> np
     d = _point_segment(pts, a[..., j, None, :], b[..., j, None, :])
     pen = np.maximum(0.0, (caps.radius[i] + caps.radius[j])[:, None] - d)
     return pen.max(-1) if per_pair else pen.reshape(*pen.shape[:-2], -1)
+
+
+# ---------------------------------------------------------------------------- camera and body
+
+#: Soft limits of the camera prior (degrees). Inside them a weak quadratic pull (standard
+#: deviation `*_SIGMA`); beyond them a hinge that costs as much as a keypoint off by about
+#: 1 % of the person's height per `*_STEEP` degrees, so only strong keypoint evidence can
+#: push past.
+FOV_RANGE_DEG = (15.0, 55.0)
+FOV_STEEP_DEG = 2.0
+FOCAL_LOG_SIGMA = 0.5  # std of log(focal / preferred focal) inside the range
+PITCH_LIMIT_DEG = 12.0  # camera roughly level with the body (eye-height photographs)
+PITCH_SIGMA_DEG = 8.0
+PITCH_STEEP_DEG = 1.0
+#: Body uprightness: the pelvis and chest frames' up axes against world up.
+UPRIGHT_JOINTS = ("pelvis", "spine_03")
+UPRIGHT_LIMIT_DEG = (12.0, 20.0)  # pelvis, chest (the spine bends more than the hips tilt)
+UPRIGHT_STEEP_DEG = 1.0
+
+
+def _hinge(angle_deg: np.ndarray, limit: float, steep: float) -> np.ndarray:
+    return np.maximum(0.0, np.abs(angle_deg) - limit) / steep
+
+
+def camera_prior(log_focal: np.ndarray, pitch: np.ndarray, fov_deg: np.ndarray) -> np.ndarray:
+    """(…, 4) residuals of the camera prior.
+
+    `log_focal` (…,) log of focal / preferred focal, `pitch` (…,) camera pitch (radians, see
+    `fit_camera.camera_pitch`), `fov_deg` (…,) vertical field of view. Wide angles (the
+    perspective of a camera a few body-widths away) are strongly discouraged, long lenses
+    weakly preferred; the camera stays near the body's eye-height plane.
+    """
+    lo, hi = FOV_RANGE_DEG
+    pd = np.degrees(pitch)
+    return np.stack(
+        [
+            log_focal / FOCAL_LOG_SIGMA,
+            np.maximum(0.0, fov_deg - hi) / FOV_STEEP_DEG + np.maximum(0.0, lo - fov_deg) / 5.0,
+            pd / PITCH_SIGMA_DEG,
+            _hinge(pd, PITCH_LIMIT_DEG, PITCH_STEEP_DEG),
+        ],
+        axis=-1,
+    )
+
+
+def upright_prior(world: np.ndarray, rest_world: np.ndarray, joints: np.ndarray) -> np.ndarray:
+    """(…, len(joints)) hinge residuals keeping the posed frames of `joints` upright.
+
+    `world` (…, J, 4, 4) posed, `rest_world` (J, 4, 4); each joint's rest-to-posed rotation
+    carries world up to u, and u's angle from world up beyond the joint's limit costs (the
+    pose prior already pulls gently towards the upright rest pose inside the limit).
+    """
+    out = []
+    for k, j in enumerate(joints):
+        u = (world[..., j, :3, :3] @ rest_world[j, :3, :3].T)[..., :, 1]
+        angle = np.degrees(np.arctan2(np.sqrt(u[..., 0] ** 2 + u[..., 2] ** 2), u[..., 1]))
+        out.append(_hinge(angle, UPRIGHT_LIMIT_DEG[k], UPRIGHT_STEEP_DEG))
+    return np.stack(out, axis=-1)
+
+
+#: The torso's up axes (pelvis, chest) out of the image plane: beyond this the camera looks
+#: down on (or up at) the body, the view in which a front/back reconstruction turns into a
+#: slanted slab.
+TILT_LIMIT_DEG = 15.0
+TILT_STEEP_DEG = 0.5
+
+
+def tilt_prior(
+    cam_rot: np.ndarray, world: np.ndarray, rest_world: np.ndarray, joints: np.ndarray
+) -> np.ndarray:
+    """(…, len(joints)) hinge residuals on the tilt of the posed up axes of `joints` out of
+    the image plane of camera_from_world rotations `cam_rot` (…, 3, 3)."""
+    out = []
+    for j in joints:
+        u = (world[..., j, :3, :3] @ rest_world[j, :3, :3].T)[..., :, 1]
+        d = np.einsum("...ij,...j->...i", cam_rot, u)
+        tilt = np.degrees(np.arcsin(np.clip(d[..., 2], -1.0, 1.0)))
+        out.append(_hinge(tilt, TILT_LIMIT_DEG, TILT_STEEP_DEG))
+    return np.stack(out, axis=-1)
+
+
+#: Leg directions out of the image plane (from joint pair(s), to joint pair(s), limit in
+#: degrees). Folding the legs towards or away from the camera shortens them in the picture,
+#: which is how a drawing's short legs would be "explained" by an adult template; a standing
+#: or walking person's legs average to near the image plane (a stride's legs cancel), and
+#: single segments rarely point far into depth (a stride's trailing shin does most).
+LEG_SEGMENTS: tuple[tuple[tuple[str, ...], tuple[str, ...], float], ...] = (
+    (("thigh_l", "thigh_r"), ("foot_l", "foot_r"), 15.0),
+    (("thigh_l",), ("calf_l",), 40.0),
+    (("thigh_r",), ("calf_r",), 40.0),
+    (("calf_l",), ("foot_l",), 65.0),
+    (("calf_r",), ("foot_r",), 65.0),
+)
+STANCE_STEEP_DEG = 0.5
+
+
+def leg_segments(names: tuple[str, ...]) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """`LEG_SEGMENTS` as joint indices of a rig with joint `names`."""
+    return [
+        (np.array([names.index(n) for n in a]), np.array([names.index(n) for n in b]), lim)
+        for a, b, lim in LEG_SEGMENTS
+    ]
+
+
+def stance_prior(cam_rot: np.ndarray, world: np.ndarray, segments) -> np.ndarray:
+    """(…, len(segments)) hinge residuals on the out-of-image-plane angles of leg segments
+    (`leg_segments`: mean of the `from` joints → mean of the `to` joints)."""
+    pos = world[..., :3, 3]
+    out = []
+    for a, b, limit in segments:
+        d = pos[..., b, :].mean(-2) - pos[..., a, :].mean(-2)
+        d = np.einsum("...ij,...j->...i", cam_rot, d)
+        n = np.maximum(np.linalg.norm(d, axis=-1), 1e-9)
+        angle = np.degrees(np.arcsin(np.clip(d[..., 2] / n, -1.0, 1.0)))
+        out.append(_hinge(angle, limit, STANCE_STEEP_DEG))
+    return np.stack(out, axis=-1)
+
+
+def body_lean(world: np.ndarray, rest_world: np.ndarray, joint: int) -> float:
+    """Angle (degrees) of a posed joint frame's up axis from world up."""
+    u = (world[joint, :3, :3] @ rest_world[joint, :3, :3].T)[:, 1]
+    return float(np.degrees(np.arctan2(np.hypot(u[0], u[2]), u[1])))
