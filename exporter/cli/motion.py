@@ -89,6 +89,11 @@ def options_from_args(args: argparse.Namespace):
         raise UsageError(f"--fps {args.fps}: the frame rate must be positive")
     if not (args.pose_blend >= 0 and np.isfinite(args.pose_blend)):
         raise UsageError(f"--pose-blend {args.pose_blend}: use zero or more seconds")
+    if args.pose is not None:  # a bad pose file fails before any work (the rig's names)
+        from exporter.body.template import load_template
+        from exporter.motion.pose import read_pose
+
+        read_pose(args.pose, load_template().names)
     return MotionOptions(
         fps=args.fps,
         root=args.root,
