@@ -394,6 +394,8 @@ class EditorSession:
             parts += ["--fix-joints", ",".join(self.fix_joints)]
         if self.back != "mirror":
             parts += ["--back", self.back]
+        if self.fit is not None:  # save() writes the edited pose after a fit
+            parts += ["--pose", str(out / "pose.json")]
         return shlex.join([*parts, "--overwrite"])
 
 
