@@ -240,6 +240,9 @@ PITCH_STEEP_DEG = 1.0
 UPRIGHT_JOINTS = ("pelvis", "spine_03")
 UPRIGHT_LIMIT_DEG = (12.0, 20.0)  # pelvis, chest (the spine bends more than the hips tilt)
 UPRIGHT_STEEP_DEG = 1.0
+#: Soft standard deviation of each joint's lean inside its limit (None: the pose prior only):
+#: the pelvis carries the whole body, the chest's own bend is the spine group's business.
+UPRIGHT_SIGMA_DEG: tuple[float | None, ...] = (10.0, None)
 
 
 def _hinge(angle_deg: np.ndarray, limit: float, steep: float) -> np.ndarray:
@@ -279,6 +282,10 @@ def upright_prior(world: np.ndarray, rest_world: np.ndarray, joints: np.ndarray)
         u = (world[..., j, :3, :3] @ rest_world[j, :3, :3].T)[..., :, 1]
         angle = np.degrees(np.arctan2(np.sqrt(u[..., 0] ** 2 + u[..., 2] ** 2), u[..., 1]))
         out.append(_hinge(angle, UPRIGHT_LIMIT_DEG[k], UPRIGHT_STEEP_DEG))
+        sigma = UPRIGHT_SIGMA_DEG[k]
+        if sigma:  # smooth pull towards upright (horizontal components of u)
+            s = np.sin(np.radians(sigma))
+            out += [u[..., 0] / s, u[..., 2] / s]
     return np.stack(out, axis=-1)
 
 
