@@ -22,6 +22,9 @@ import xatlas
 from exporter.errors import OperatingRangeError
 from exporter.texture.metrics import overlapping_faces
 
+#: Largest side at which the layout's texels are enumerated (memory: 4096² counters).
+CHECK_MAX = 4096
+
 
 @dataclass(frozen=True)
 class PackedCharts:
@@ -36,6 +39,9 @@ class PackedCharts:
     face_part: np.ndarray  # (F, ) int16 chart part label of each face
     face_chart: np.ndarray  # (F, ) int64 chart id of each face (side x part x band, or own)
     size: int  # atlas side in texels
+    check_size: int  # side at which coverage and overlaps were counted (<= CHECK_MAX)
+    covered_texels: int  # texel centres inside some UV triangle (at check_size)
+    overlap_texels: int  # texel centres inside two or more (0 for a valid layout)
 
 
 def face_parts(part_labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -108,6 +114,7 @@ def pack_charts(
     # A folded face overlaps its neighbours in either projection: it becomes its own chart.
     charts = face_side.astype(np.int64) * 1024 + parts * 32 + _bands(grid_xy, faces, bands)
     charts[moved] = 2048 + np.arange(int(moved.sum()))
+    check = min(size, CHECK_MAX)
     for _attempt in range(3):
         vmap, sfaces, vside = split_by_chart(faces, charts, face_side)
         gxy = np.asarray(grid_xy, np.float64)[vmap]
@@ -119,7 +126,7 @@ def pack_charts(
                 "height field of the photo (check the reconstruction)"
             )
         uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
-        clash, _ = overlapping_faces(uv01, out_faces, min(size, 4096), charts)
+        clash, covered, overlap = overlapping_faces(uv01, out_faces, check)
         # Faces whose projection overlaps another face of their chart: their own charts.
         clash = clash[charts[clash] < 2048]
         if len(clash) == 0:
@@ -136,6 +143,9 @@ def pack_charts(
         face_part=parts,
         face_chart=charts,
         size=size,
+        check_size=check,
+        covered_texels=covered,
+        overlap_texels=overlap,
     )
 
 

@@ -68,30 +68,26 @@ def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int
     return int((counts > 0).sum()), int((counts > 1).sum()), -0.5 * area2
 
 
-def overlapping_faces(
-    uvs: np.ndarray, faces: np.ndarray, size: int, charts: np.ndarray | None = None
-) -> tuple[np.ndarray, bool]:
-    """(faces sharing a texel centre with another face of their own chart, whether faces of
-    two different charts share one). Without `charts`, every face is one chart."""
+def overlapping_faces(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[np.ndarray, int, int]:
+    """(faces sharing a texel centre with another face, covered texels, texels covered
+    twice or more) of the UV layout rasterised at `size`."""
     fs, ps = [], []
     for f, pix, _ in _texel_pairs(uvs, faces, size):
         fs.append(f)
         ps.append(pix)
     if not fs:
-        return np.zeros(0, np.int64), False
+        return np.zeros(0, np.int64), 0, 0
     f, pix = np.concatenate(fs), np.concatenate(ps)
     counts = np.bincount(pix, minlength=size * size)
     multi = counts[pix] > 1
-    f, pix = f[multi], pix[multi]
-    if charts is None:
-        return np.unique(f), False
-    c = np.asarray(charts)[f]
-    cmin = np.full(size * size, np.iinfo(np.int64).max)
-    cmax = np.full(size * size, np.iinfo(np.int64).min)
-    np.minimum.at(cmin, pix, c)
-    np.maximum.at(cmax, pix, c)
-    inter = cmin[pix] != cmax[pix]
-    return np.unique(f[~inter]), bool(inter.any())
+    return np.unique(f[multi]), int((counts > 0).sum()), int((counts > 1).sum())
+
+
+def uv_areas(uvs: np.ndarray, faces: np.ndarray, size: int) -> np.ndarray:
+    """Signed UV area of each face in texels² (positive = counter-clockwise in (u, v))."""
+    uv = np.asarray(uvs, np.float64) * size
+    d1, d2 = uv[faces[:, 1]] - uv[faces[:, 0]], uv[faces[:, 2]] - uv[faces[:, 0]]
+    return 0.5 * (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
 
 
 def texel_density(

@@ -26,7 +26,7 @@ from exporter.texture.metrics import (
     render_unlit,
     seam_difference,
     texel_density,
-    uv_coverage,
+    uv_areas,
 )
 from exporter.texture.synth import BACK_MODES, SideImages, side_images
 
@@ -193,9 +193,9 @@ def texture_mesh(
 
 
 def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
-    check = min(size, BAKE_MAX)  # overlaps and utilisation at <= 4096 texels (memory)
-    covered, overlap, uv_area = uv_coverage(mesh.uvs, mesh.faces, check)
-    uv_area = uv_area * (size / check) ** 2
+    check = packed.check_size  # coverage and overlaps were counted while packing
+    covered, overlap = packed.covered_texels, packed.overlap_texels
+    uv_area = uv_areas(mesh.uvs, mesh.faces, size)
     front = packed.face_side == 0
     d_front = texel_density(mesh.points, mesh.uvs, mesh.faces, size, front)
     d_back = texel_density(mesh.points, mesh.uvs, mesh.faces, size, ~front)
