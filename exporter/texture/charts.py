@@ -105,7 +105,7 @@ def pack_charts(
     back vertex's position is the front pixel in front of it). xatlas places the charts
     (no rotations, `padding` texels between them, brute-force placement for a tight
     atlas) at the largest uniform scale that fits one atlas. Each side x part chart is cut
-    into `bands` horizontal bands of the image: near-rectangular pieces pack tighter (0.54
+    into `bands` horizontal bands of the image: near-rectangular pieces pack tighter (0.56
     utilisation instead of 0.38-0.50 on the sample photos, for ~5 % more vertices; the cuts
     are invisible since every piece samples the same continuous image).
     """
@@ -168,9 +168,10 @@ def _xatlas_pack(
     """Pack the charts (one id per face) into one square atlas.
 
     Returns (uv01 (V', 2) v up, faces, vmap into the input vertices). Packing runs on a
-    coarse bitmap (1 pack texel = `padding` atlas texels) with xatlas' brute-force placement,
-    which is tight and fast at that size; xatlas' chart bitmaps are conservative, so scaling
-    the layout up keeps charts apart by at least `padding` texels. Charts are not rotated:
+    coarse bitmap (1 pack texel = `padding` / 2 atlas texels, charts 2 pack texels apart)
+    with xatlas' brute-force placement, which is tight and fast at that size; xatlas' chart
+    bitmaps are conservative, so scaling the layout up keeps charts apart by at least
+    `padding` texels. Charts are not rotated:
     xatlas "rotates" by transposing, which mirrors a chart (negative UV area), and mirroring
     it back inside its box collides with interlocked neighbours; rotation gained at most
     0.03 utilisation on the sample photos.
@@ -178,8 +179,8 @@ def _xatlas_pack(
     extent = uv.max(0) - uv.min(0)
     norm = (uv - uv.min(0)) / max(float(extent.max()), 1e-9)
     po = xatlas.PackOptions()
-    po.resolution = max(64, int(size) // max(1, padding))
-    po.padding = 1
+    po.resolution = max(64, 2 * int(size) // max(2, padding))
+    po.padding = 2
     po.bruteForce = True
     po.rotate_charts = False
     po.rotate_charts_to_axis = False
