@@ -80,6 +80,11 @@ def decimate(
             vmap = np.searchsorted(alive, root)
         else:  # collapse log and output disagree (seen rarely): nearest output vertex
             vmap = cKDTree(p_out).query(p_in)[1]
+            # every output vertex needs an input vertex (skin and labels come through it):
+            # an output vertex no input is nearest to takes its own nearest input vertex
+            orphans = np.setdiff1d(np.arange(len(p_out)), vmap)
+            if len(orphans):
+                vmap[cKDTree(p_in).query(p_out[orphans])[1]] = orphans
         f_out = remove_fins(f_out)
         closed = len(f_out) and np.all(edge_use_counts(f_out) == 2)
         if closed and len(f_out) <= triangles:
