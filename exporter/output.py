@@ -79,9 +79,10 @@ def save_build(
             with progress.stage("validate"):
                 validation = _validate(tmp, written, options.profiles)
         with progress.stage("preview"):
-            _write_rgb(tmp / "preview.png", preview_sheet(result))
+            pics = stage_pictures(result)  # rendered once for the sheet and the debug folder
+            _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
             if options.debug_dir is not None:
-                write_debug(result, Path(options.debug_dir))
+                write_debug(result, Path(options.debug_dir), pics)
         report = {
             "assets": written,
             "timings_s": dict(progress.timings),
@@ -186,9 +187,9 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     return pics
 
 
-def preview_sheet(result: BuildResult) -> np.ndarray:
+def preview_sheet(result: BuildResult, pics: dict[str, np.ndarray] | None = None) -> np.ndarray:
     """The contact sheet: photo, mask + skeleton, maps, normals, depth, mesh views, a clip frame."""
-    pics = stage_pictures(result)
+    pics = stage_pictures(result) if pics is None else pics
     order = [
         "photo",
         "mask_skeleton",
@@ -210,12 +211,15 @@ def preview_sheet(result: BuildResult) -> np.ndarray:
     return grid(cells, columns=5)
 
 
-def write_debug(result: BuildResult, folder: Path) -> None:
+def write_debug(
+    result: BuildResult, folder: Path, pics: dict[str, np.ndarray] | None = None
+) -> None:
     """Every stage picture as its own PNG in `folder` (created or refreshed)."""
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"--debug-dir {folder} is a file, not a folder")
     folder.mkdir(parents=True, exist_ok=True)
-    for i, (name, img) in enumerate(stage_pictures(result).items()):
+    pics = stage_pictures(result) if pics is None else pics
+    for i, (name, img) in enumerate(pics.items()):
         _write_rgb(folder / f"{i:02d}_{name}.png", img)
 
 
