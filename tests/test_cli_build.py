@@ -206,6 +206,33 @@ def test_deterministic(demo, quiet_build):
 
 
 @pytest.mark.slow
+def test_deterministic_across_processes(quiet_build, tmp_path):
+    """The same build in a fresh interpreter with another hash seed (set and dict order of
+    strings changes between processes): identical bytes again."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    args = build_args(out, "--clips", "run,walk,jump,idle", "--texture-size", "1024", "--quiet")
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    code = "import sys; from exporter.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *map(str, args), "--no-validate"],
+        env=env,
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+    )
+    assert proc.returncode == 0, proc.stderr
+    a, b = file_hashes(quiet_build[2]), file_hashes(out)
+    assert set(a) == set(b)
+    assert not sorted(k for k in a if k != "report.json" and a[k] != b[k])
+    ra = json.loads((quiet_build[2] / "report.json").read_text())
+    rb = json.loads((out / "report.json").read_text())
+    assert without_timings(ra) == without_timings(rb)
+
+
+@pytest.mark.slow
 def test_format_glb_only(tmp_path):
     out = tmp_path / "out"
     code, io_ = run_cli(build_args(out, *CHEAP, "--format", "glb", "--quiet"))
