@@ -1,0 +1,30 @@
+"""Texture room on real photos through the whole build (slow: analysis, fit, surface)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["pixabay_businessman_suit/image.jpg"])
+def test_texture_metrics_on_a_photo(name):
+    from exporter.pipeline import BuildOptions, build
+
+    photo = DATA / name
+    if not photo.exists():
+        pytest.skip(f"{photo} is not available")
+    r = build(photo, BuildOptions(clip_names=("idle",), texture_size=1024))
+    m = r.metrics["texture"]
+    assert m["psnr_db"] >= 28.0
+    assert m["uv_overlap_texels"] == 0
+    assert m["uv_min_area_texels"] > 0
+    assert m["texel_density_ratio"] <= 2.0
+    assert m["seam_difference"] <= m["seam_difference_unblended"] / 3
+    mat = r.character.material
+    assert mat.base_color_texture.shape == (1024, 1024, 3)
+    assert mat.normal_texture.shape == (1024, 1024, 3)
+    assert r.character.mesh.uvs.shape == (len(r.character.mesh.points), 2)
