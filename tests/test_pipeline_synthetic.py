@@ -111,9 +111,10 @@ def test_head_depth_not_flatter_than_truth(case, capsys, request):
     if name == "walk":
         request.applymarker(
             pytest.mark.xfail(
-                reason="measured 0.925: in the walk pose (body yawed 7 degrees) the integrated "
-                "head is about 7 % flatter than the truth; the torso is not. Left to the surface "
-                "room (boundary depth on the head rim)",
+                reason="measured 0.925 (0.938 at person_px=768) while the warped template "
+                "depth Z_template(f(x)) gives 1.006: in the walk pose (body yawed 7 degrees) the "
+                "normal integration itself flattens the head by ~7 %; the torso is fine. For the "
+                "surface room (integration on the turned head)",
                 strict=False,
             )
         )
