@@ -3,7 +3,8 @@ fitted `PhotoCamera` at full resolution: at least 0.97 on the shipped sample and
 and drawing of the shared data (shipped annotations and masks where present, else the photo
 room's detector).
 
-Only the geometry path runs (analyze, fit, `exporter.pipeline.reconstruct`). Each item prints
+Only the geometry path runs (analyze, fit, `exporter.pipeline.reconstruct` with the photo, so
+arms in front of the body take the occlusion path as in `build`). Each item prints
 its IoU at full and at working resolution; the last test prints them all as one table
 (`pytest -s` shows them; they also go to the JUnit XML as properties).
 """
@@ -49,7 +50,9 @@ def geometry(folder: Path):
     check_person_mask(subject.mask, subject.keypoints)
     fit = fit_body(subject, template)
     check_fit_matches_mask(fit)
-    recon = reconstruct(subject.mask, fit, template, BuildOptions(), Progress(mode="quiet"))
+    recon = reconstruct(
+        subject.mask, fit, template, BuildOptions(), Progress(mode="quiet"), subject.image
+    )
     return subject, fit, recon, ann.is_file(), mask.is_file()
 
 
@@ -70,6 +73,7 @@ def test_silhouette_iou(name, capsys, record_property):
         "fit": fit_iou,
         "size": f"{subject.mask.shape[1]}x{subject.mask.shape[0]}",
         "inputs": ("annotations" if has_ann else "detector") + (" + mask" if has_mask else ""),
+        "parts": "per part" if recon.layout is not None and recon.layout.occluded else "whole",
     }
     record_property("silhouette_iou_full", round(full, 4))
     record_property("silhouette_iou_working", round(work, 4))
@@ -85,10 +89,10 @@ def test_table(capsys):
         pytest.skip("no silhouette results collected (run the whole module)")
     with capsys.disabled():
         print("\n\nsilhouette IoU of the bind-pose mesh through PhotoCamera vs. the input mask")
-        print(f"{'item':42s} {'size':>9s} {'full':>7s} {'working':>8s} {'fit':>6s}  inputs")
+        print(f"{'item':42s} {'size':>9s} {'full':>7s} {'working':>8s} {'fit':>6s}  body  inputs")
         for k, r in RESULTS.items():
             print(
                 f"{k:42s} {r['size']:>9s} {r['full']:7.4f} {r['work']:8.4f} {r['fit']:6.3f}  "
-                f"{r['inputs']}"
+                f"{r['parts']:5s} {r['inputs']}"
             )
         print(f"minimum {min(r['full'] for r in RESULTS.values()):.4f} (bound {MIN_IOU})")
