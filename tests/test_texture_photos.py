@@ -10,7 +10,16 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["pixabay_businessman_suit/image.jpg"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "pixabay_businessman_suit/image.jpg",
+        "pifu_ryota/image.png",
+        "mpii_060754485_man_by_truck/image.jpg",
+        "coco_000000000785_skier/image.jpg",
+        "pixabay_yoga_tree_pose/image.jpg",
+    ],
+)
 def test_texture_metrics_on_a_photo(name):
     from exporter.pipeline import BuildOptions, build
 
@@ -23,7 +32,9 @@ def test_texture_metrics_on_a_photo(name):
     assert m["uv_overlap_texels"] == 0
     assert m["uv_min_area_texels"] > 0
     assert m["texel_density_ratio"] <= 2.0
-    assert m["seam_difference"] <= m["seam_difference_unblended"] / 3
+    # In the default mirror mode front and back already agree except on the head, so the
+    # unblended seam is often under 2 levels; below one level (of 255) a seam is invisible.
+    assert m["seam_difference"] <= max(m["seam_difference_unblended"] / 3, 1.0)
     mat = r.character.material
     assert mat.base_color_texture.shape == (1024, 1024, 3)
     assert mat.normal_texture.shape == (1024, 1024, 3)

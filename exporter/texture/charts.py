@@ -98,6 +98,7 @@ def pack_charts(
     size: int,
     padding: int = 4,
     bands: int = 8,
+    points: np.ndarray | None = None,
 ) -> PackedCharts:
     """Split the mesh into projection charts and pack them into a `size` x `size` atlas.
 
@@ -108,17 +109,25 @@ def pack_charts(
     into `bands` horizontal bands of the image: near-rectangular pieces pack tighter (0.56
     utilisation instead of 0.38-0.50 on the sample photos, for ~5 % more vertices; the cuts
     are invisible since every piece samples the same continuous image).
+
+    With `points` (V, 3), faces seen almost edge-on (foreshortened below `SLIVER_COS` of the
+    chart's scale, e.g. at the silhouette) get their own chart holding the face's true shape
+    at the charts' texel density, so every UV triangle has a positive, usable area.
     """
     parts = face_parts(part_labels, faces)
     face_side, moved = orient_sides(np.asarray(grid_xy, np.float64), faces, face_side, grid_width)
     # A folded face overlaps its neighbours in either projection: it becomes its own chart.
     charts = face_side.astype(np.int64) * 1024 + parts * 32 + _bands(grid_xy, faces, bands)
     charts[moved] = 2048 + np.arange(int(moved.sum()))
+    slivers, flat_uv = _slivers(points, grid_xy, faces, face_side, grid_width)
+    charts[slivers] = charts.max() + 1 + np.arange(len(slivers))
     check = min(size, CHECK_MAX)
     for _attempt in range(3):
         vmap, sfaces, vside = split_by_chart(faces, charts, face_side)
         gxy = np.asarray(grid_xy, np.float64)[vmap]
         cuv = chart_uvs(gxy, vside, grid_width)
+        if len(slivers):  # each sliver's three split vertices are its own
+            cuv[sfaces[slivers].ravel()] = flat_uv.reshape(-1, 2)
         flat = _signed_area(cuv, sfaces) <= 0
         if flat.mean() > 0.01:
             raise OperatingRangeError(
@@ -147,6 +156,44 @@ def pack_charts(
         covered_texels=covered,
         overlap_texels=overlap,
     )
+
+
+#: Faces whose projected area is below SLIVER_COS x (true area x chart scale²) get own charts.
+SLIVER_COS = 0.05
+
+
+def _slivers(
+    points: np.ndarray | None,
+    grid_xy: np.ndarray,
+    faces: np.ndarray,
+    face_side: np.ndarray,
+    grid_width: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(indices of near edge-on faces, (n, 3, 2) their flattened true-shape chart UVs)."""
+    if points is None:
+        return np.zeros(0, np.int64), np.zeros((0, 3, 2))
+    f = np.asarray(faces, np.int64)
+    p = np.asarray(points, np.float64)
+    e1, e2 = p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]
+    true_area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)
+    gxy = np.asarray(grid_xy, np.float64)
+    front = chart_uvs(gxy, np.zeros(len(gxy), np.int8), grid_width)
+    back = chart_uvs(gxy, np.ones(len(gxy), np.int8), grid_width)
+    proj = np.where(face_side == 1, _signed_area(back, f), _signed_area(front, f))
+    ok = true_area > 0
+    scale2 = float(np.median(proj[ok] / true_area[ok])) if ok.any() else 1.0
+    sliver = np.flatnonzero(ok & (proj < SLIVER_COS * scale2 * true_area))
+    s = np.sqrt(max(scale2, 1e-12))
+    a, b = e1[sliver], e2[sliver]
+    la = np.linalg.norm(a, axis=1)
+    ua = a / np.maximum(la, 1e-12)[:, None]
+    bx = np.einsum("ij,ij->i", b, ua)
+    by = np.linalg.norm(b - bx[:, None] * ua, axis=1)
+    uv = np.zeros((len(sliver), 3, 2))
+    uv[:, 1, 0] = la * s
+    uv[:, 2, 0] = bx * s
+    uv[:, 2, 1] = np.maximum(by, 1e-9) * s
+    return sliver, uv
 
 
 def _bands(grid_xy: np.ndarray, faces: np.ndarray, bands: int) -> np.ndarray:

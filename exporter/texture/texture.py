@@ -122,7 +122,14 @@ def texture_mesh(
 
     grid_xy = sides.camera.project(points)
     packed = pack_charts(
-        grid_xy, faces, surface.face_side, surface.part_labels, sides.camera.width, size, padding
+        grid_xy,
+        faces,
+        surface.face_side,
+        surface.part_labels,
+        sides.camera.width,
+        size,
+        padding,
+        points=points,
     )
     t2 = time.perf_counter()
     timings["packing_s"] = t2 - t1
@@ -215,7 +222,7 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
         "texture_size": size,
         "utilisation": round(covered / check**2, 4),
         "uv_overlap_texels": overlap,
-        "uv_min_area_texels": round(float(uv_area.min()), 6),
+        "uv_min_area_texels": float(f"{float(uv_area.min()):.4g}"),
         "texel_density_front": round(d_front, 2),
         "texel_density_back": round(d_back, 2),
         "texel_density_ratio": round(max(d_front, d_back) / max(min(d_front, d_back), 1e-9), 4),
