@@ -26,10 +26,12 @@ MAX_FOV_DEG = 60.0
 MAX_TILT_DEG = 20.0
 #: The reconstructed body's long axis (arms left out) from world up.
 MAX_MESH_LEAN_DEG = 20.0
-#: Torso depth along the body's forward axis over the shoulder joints' distance: a person's
-#: chest is about 0.6 of it, clothes and drawn bodies reach past 1; a slab seen from above or
-#: a paper-thin shell falls outside.
-DEPTH_RATIO = (0.3, 1.8)
+#: Torso depth along the body's forward axis over the torso's width across it, both measured
+#: on the reconstructed mesh in the same slices: a person's chest is about 0.6 as deep as it
+#: is wide; the drawings' round bodies come out up to about 1.6 deep (the template's depth
+#: carried out to a silhouette far wider than any body); a slab seen from above or a
+#: paper-thin shell falls below, a body stretched far along the camera's rays above.
+DEPTH_RATIO = (0.3, 2.0)
 
 
 def mesh_lean_deg(points: np.ndarray, labels: np.ndarray) -> float:
@@ -41,42 +43,27 @@ def mesh_lean_deg(points: np.ndarray, labels: np.ndarray) -> float:
 
 
 def torso_depth_ratio(points: np.ndarray, labels: np.ndarray, fit) -> float:
-    """Median torso depth (along the posed chest's forward axis, in slices between pelvis and
-    neck along its up axis, near the spine) over the shoulder joints' distance."""
+    """Median over slices between pelvis and neck (along the posed chest's up axis) of the
+    torso vertices' depth along the chest's forward axis over their width across it."""
     names = fit.body.names
     w, rest = fit.posed_world, fit.body.rest_world
     chest = names.index("spine_03")
     rel = w[chest, :3, :3] @ rest[chest, :3, :3].T
     up, fwd = rel[:, 1], rel[:, 2]
     pel, neck = w[names.index("pelvis"), :3, 3], w[names.index("neck_01"), :3, 3]
-    width = float(
-        np.linalg.norm(w[names.index("upperarm_l"), :3, 3] - w[names.index("upperarm_r"), :3, 3])
-    )
-    across = np.cross(up, fwd)
     torso = points[labels == PART_INDEX["torso"]] - pel
-    h, x, z = torso @ up, torso @ across, torso @ fwd
+    h, x, z = torso @ up, torso @ np.cross(up, fwd), torso @ fwd
     top = float((neck - pel) @ up)
-    depths = []
+    ratios = []
     for c in np.linspace(0.2, 0.8, 5) * top:
-        sel = (np.abs(h - c) < 0.03 * top) & (np.abs(x) < width / 4)
-        if sel.sum() > 5:
-            depths.append(np.ptp(z[sel]))
-    return float(np.median(depths) / width)
-
-
-#: Items whose reconstruction fails downstream of the fit (not a fit check): the surface
-#: room's skin lookup finds a vertex without weight on the candy-corn drawing's wide body.
-KNOWN_DOWNSTREAM = {"ad_char3": "surface skin lookup: a vertex has no positive skin weight"}
-
-
-def _param(folder: Path):
-    reason = KNOWN_DOWNSTREAM.get(folder.name)
-    marks = [pytest.mark.xfail(reason=reason, raises=ValueError, strict=True)] if reason else []
-    return pytest.param(folder, id=folder.name, marks=marks)
+        sel = np.abs(h - c) < 0.03 * top
+        if sel.sum() > 10:
+            ratios.append(np.ptp(z[sel]) / max(np.ptp(x[sel]), 1e-9))
+    return float(np.median(ratios))
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("folder", [_param(f) for f in FOLDERS])
+@pytest.mark.parametrize("folder", FOLDERS, ids=lambda p: p.name)
 def test_fit_camera_and_depth_are_plausible(folder: Path, tmp_path, capsys):
     from exporter.pipeline import BuildOptions, reconstruct, silhouette_iou
     from exporter.progress import Progress
@@ -106,7 +93,7 @@ def test_fit_camera_and_depth_are_plausible(folder: Path, tmp_path, capsys):
             f"\n[fit sanity {folder.name}] FOV {r['camera_fov_deg']:.1f} deg, camera pitch "
             f"{r['camera_pitch_deg']:.1f}, body tilt {r['body_tilt_deg']:.1f}, lean "
             f"{r['body_lean_deg']:.1f}; keypoint error {r['mean_percent_height']:.2f} %; mesh "
-            f"lean {lean:.1f} deg, torso depth {depth:.2f} x shoulder width, mesh IoU {iou:.3f}"
+            f"lean {lean:.1f} deg, torso depth {depth:.2f} x its width, mesh IoU {iou:.3f}"
         )
     assert r["camera_fov_deg"] <= MAX_FOV_DEG
     assert r["body_tilt_deg"] <= MAX_TILT_DEG

@@ -12,6 +12,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
 import make_synthetic as ms
 
+from exporter.body import fit_camera as fc
+from exporter.body import fit_prior as fp
 from exporter.body.fit import FitOptions, fit_body, keypoint_errors
 from exporter.body.macros import ShapeParams
 from exporter.body.template import load_template
@@ -51,10 +53,21 @@ def test_synthetic_fit_recovers_keypoints_and_limbs(fits, name, capsys):
         print(
             f"\n[fit synthetic {name}] keypoint error {mean_pct:.2f} % of height, limb angle "
             f"error {mean_angle:.1f} deg (max {max(angles.values()):.1f}), "
-            f"{fit.residuals['seconds']:.2f} s, IoU {fit.residuals['silhouette_iou']:.3f}"
+            f"{fit.residuals['seconds']:.2f} s, IoU {fit.residuals['silhouette_iou']:.3f}, "
+            f"FOV {fit.residuals['camera_fov_deg']:.1f} deg (truth "
+            f"{float(fc.vertical_fov(s.camera.focal_px, s.camera.height)):.1f}), tilt "
+            f"{fit.residuals['body_tilt_deg']:.1f} deg"
         )
     assert mean_pct < 2.0
     assert mean_angle < 15.0
+    # the synthetic camera is a moderate, level one inside the camera prior's soft range, and
+    # the fit finds a camera that is just as plausible
+    truth_fov = float(fc.vertical_fov(s.camera.focal_px, s.camera.height))
+    assert fp.FOV_RANGE_DEG[0] <= truth_fov <= fp.FOV_RANGE_DEG[1]
+    r = fit.residuals
+    assert r["camera_fov_deg"] <= 60.0
+    assert r["body_tilt_deg"] <= 20.0
+    assert abs(r["camera_pitch_deg"]) <= fp.PITCH_LIMIT_DEG + 3.0
     assert fit.residuals["silhouette_iou"] > 0.85
     assert fit.residuals["template_outside_mask"] < 0.1
 

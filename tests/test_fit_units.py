@@ -107,3 +107,61 @@ def test_silhouette_terms():
     m = fs.nearest(target, square)
     assert np.allclose(fs.matched_distance(target, square, m), d)
     assert fs.silhouette_target(np.zeros((10, 10), bool), 1.0) is None
+
+
+def test_camera_prior_terms():
+    assert fc.vertical_fov(fc.focal_for_fov(40.0, 600), 600) == pytest.approx(40.0)
+    assert fc.vertical_fov(fc.default_focal(400, 600), 600) == pytest.approx(fc.PREFERRED_FOV_DEG)
+    # a camera turned to look down by 30°: world up leans towards it by 30°
+    from scipy.spatial.transform import Rotation
+
+    down = Rotation.from_rotvec([np.radians(30.0), 0.0, 0.0]).as_matrix()
+    assert np.degrees(fc.camera_pitch(down)) == pytest.approx(30.0)
+    level = fp.camera_prior(np.zeros(1), np.zeros(1), np.array([30.0]))
+    assert np.allclose(level, 0.0)  # the preferred lens, level: free
+    wide = fp.camera_prior(np.array([-0.9]), np.zeros(1), np.array([70.0]))
+    steep = fp.camera_prior(np.zeros(1), np.radians([30.0]), np.array([30.0]))
+    assert wide[0, 1] > 5.0 and steep[0, 3] > 10.0  # past the soft limits: hinges bite
+
+
+def test_posture_priors_catch_tilt_and_folded_legs(body):
+    t = load_template()
+    legs = fp.leg_segments(t.names)
+    joints = np.array([t.joint_index(n) for n in fp.UPRIGHT_JOINTS])
+    rest = body.rest_world
+    eye = np.eye(3)
+    assert np.allclose(fp.upright_prior(rest, rest, joints)[:1], 0.0)
+    assert np.allclose(fp.tilt_prior(eye, rest, rest, joints), 0.0)
+    assert np.allclose(fp.stance_prior(eye, rest, legs), 0.0)
+    from scipy.spatial.transform import Rotation
+
+    def posed(spec):
+        rot = np.tile(np.eye(3), (len(t.names), 1, 1))
+        for name, v in spec.items():
+            rot[t.joint_index(name)] = Rotation.from_rotvec(v).as_matrix()
+        return forward_kinematics(body.parents, posed_locals(body.rest_local, rot))
+
+    bowed = posed({"pelvis": (0.6, 0.0, 0.0)})  # 34° forward: out of the image plane
+    assert fp.upright_prior(bowed, rest, joints)[0] > 5.0
+    assert fp.tilt_prior(eye, bowed, rest, joints).max() > 5.0
+    crouch = posed(
+        {f"thigh_{s}": (-1.0, 0, 0) for s in "lr"} | {f"calf_{s}": (2.0, 0, 0) for s in "lr"}
+    )
+    assert fp.stance_prior(eye, crouch, legs).max() > 5.0  # knees folded towards the camera
+    stride = posed({"thigh_l": (-0.5, 0, 0), "calf_l": (0.25, 0, 0), "thigh_r": (0.35, 0, 0)})
+    assert fp.stance_prior(eye, stride, legs).max() == 0.0  # a walking stride is free
+
+
+def test_inconsistent_neck_is_dropped():
+    from exporter.body.fit import _drop_inconsistent
+
+    kp = np.zeros((len(INDEX), 3), np.float32)
+    for name, xy in {"left_shoulder": (60, 100), "right_shoulder": (40, 100), "neck": (50, 101),
+                     "left_hip": (58, 200), "right_hip": (42, 200), "left_ankle": (58, 300),
+                     "right_ankle": (42, 300), "mid_hip": (50, 200)}.items():  # fmt: skip
+        kp[INDEX[name]] = (*xy, 1.0)
+    same, dropped = _drop_inconsistent(kp)
+    assert dropped == () and np.array_equal(same, kp)
+    kp[INDEX["neck"], 1] = 60.0  # a drawing's "neck" at the base of the head
+    out, dropped = _drop_inconsistent(kp)
+    assert dropped == ("neck",) and out[INDEX["neck"], 2] == 0 and kp[INDEX["neck"], 2] == 1

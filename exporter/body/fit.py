@@ -3,8 +3,8 @@
 SMPLify-style (Bogo et al. 2016, as Photo Wake-Up §3 uses it), with scipy's bounded
 least-squares (`least_squares`, method "trf"):
 
-    E = E_keypoints + E_pose prior + E_shape prior + E_focal prior + E_interpenetration
-        (+ E_silhouette in the last stage)
+    E = E_keypoints + E_pose prior + E_shape prior + E_camera prior + E_posture prior
+        + E_interpenetration (+ E_silhouette in the last stage)
 
 - keypoints: reprojection error of each canonical keypoint in per cent of the person's
   height, weighted by its confidence, under a robust soft-L1 loss (outliers cost linearly);
@@ -12,6 +12,15 @@ least-squares (`least_squares`, method "trf"):
   stiffness; joint limits are bounds on the same components (`fit_prior.POSE_GROUPS`);
 - shape prior: macro sliders away from the average adult, bounded to a plausible adult
   range (`fit_prior.SHAPE_BOUNDS`);
+- camera prior: vertical field of view in a soft 15°-50° range with a weak pull towards a
+  30° portrait lens, the camera level with the body (`fit_prior.camera_prior`);
+- posture prior: pelvis and chest upright and within 15° of the image plane, legs (and knee
+  folds) not turned far into depth (`fit_prior.upright_prior`, `tilt_prior`,
+  `stance_prior`). Without them a drawing's big head and short legs are "explained" by a
+  wide-angle camera looking down on a crouching template, and the front/back
+  reconstruction becomes a slanted slab; with them a drawing keeps larger keypoint
+  residuals instead. A given neck / mid-hip far from its pair's midpoint (an
+  AnimatedDrawings "neck" is the base of the head) is left out (`MIDPOINT_TOLERANCE`);
 - interpenetration: depth by which limb capsules enter the torso or each other;
 - silhouette: template vertices outside the mask, mask contour far from the template
   (`fit_silhouette`).
@@ -45,7 +54,7 @@ from scipy.spatial.transform import Rotation
 from exporter.body import fit_camera as fc
 from exporter.body import fit_prior as fp
 from exporter.body import fit_silhouette as fs
-from exporter.body.fit_landmarks import Landmarks, template_landmarks
+from exporter.body.fit_landmarks import MIDPOINT_KEYPOINTS, Landmarks, template_landmarks
 from exporter.body.macros import ShapeParams
 from exporter.body.skinning import forward_kinematics, posed_locals, skin_points
 from exporter.body.template import Body, Template, load_template
@@ -395,6 +404,33 @@ def _limb_start(prob: _Problem, x: np.ndarray, kp: np.ndarray, lo, hi) -> np.nda
     return np.clip(x, lo, hi)
 
 
+#: A neck or mid-hip keypoint further than this (% of the person's height) from the
+#: midpoint of its shoulders or hips follows another definition than the template's (an
+#: AnimatedDrawings "neck" is the base of the head) and is left out of the fit.
+MIDPOINT_TOLERANCE = 6.0
+
+
+def _drop_inconsistent(kp: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+    """`kp` without derived keypoints that disagree with their pair's midpoint, and their names.
+
+    The template places neck and mid-hip exactly at the shoulders' and hips' midpoints
+    (`fit_landmarks.MIDPOINT_KEYPOINTS`); a given point far from that midpoint cannot be met
+    by any pose and would drag the torso (or the camera) towards an implausible tilt.
+    """
+    out = kp.copy()
+    dropped = []
+    px = max(float(person_height(kp)), 1.0)
+    for name, (a, b) in MIDPOINT_KEYPOINTS.items():
+        k, ka, kb = kp[INDEX[name]], kp[INDEX[a]], kp[INDEX[b]]
+        if k[2] <= 0 or ka[2] <= 0 or kb[2] <= 0:
+            continue
+        off = np.linalg.norm(k[:2] - 0.5 * (ka[:2] + kb[:2])) / px * 100.0
+        if off > MIDPOINT_TOLERANCE:
+            out[INDEX[name], 2] = 0.0
+            dropped.append(name)
+    return out, tuple(dropped)
+
+
 def _check_keypoints(kp: np.ndarray) -> None:
     present = [i for i in range(len(KEYPOINT_NAMES)) if kp[i, 2] > 0 and i not in _DERIVED]
     upper = [n for n in _UPPER if kp[INDEX[n], 2] > 0]
@@ -420,6 +456,7 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
     template = template or load_template()
     kp = np.asarray(subject.keypoints, dtype=np.float32)
     _check_keypoints(kp)
+    kp, dropped = _drop_inconsistent(kp)
     h, w = subject.mask.shape if subject.mask is not None else subject.image.shape[:2]
     prob = _Problem(template, kp, subject.mask, (w, h), options)
 
@@ -470,7 +507,9 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
         x, res = prob.solve(x, active, lo, hi, options.max_evaluations[_STAGES.index(name)])
         report[name] = {"cost": float(res.cost), "evaluations": int(res.nfev)}
 
-    return _result(prob, x, kp, subject.mask, report, time.perf_counter() - started)
+    fit = _result(prob, x, kp, subject.mask, report, time.perf_counter() - started)
+    fit.residuals["dropped_keypoints"] = list(dropped)
+    return fit
 
 
 def _result(prob: _Problem, x, kp, mask, stages: dict, seconds: float) -> BodyFit:

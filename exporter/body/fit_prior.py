@@ -230,9 +230,9 @@ def penetration(caps: Capsules, world: np.ndarray, per_pair: bool = False) -> np
 #: deviation `*_SIGMA`); beyond them a hinge that costs as much as a keypoint off by about
 #: 1 % of the person's height per `*_STEEP` degrees, so only strong keypoint evidence can
 #: push past.
-FOV_RANGE_DEG = (15.0, 55.0)
+FOV_RANGE_DEG = (15.0, 50.0)
 FOV_STEEP_DEG = 2.0
-FOCAL_LOG_SIGMA = 0.5  # std of log(focal / preferred focal) inside the range
+FOCAL_LOG_SIGMA = 0.35  # std of log(focal / preferred focal) inside the range
 PITCH_LIMIT_DEG = 12.0  # camera roughly level with the body (eye-height photographs)
 PITCH_SIGMA_DEG = 8.0
 PITCH_STEEP_DEG = 1.0
@@ -293,7 +293,7 @@ def upright_prior(world: np.ndarray, rest_world: np.ndarray, joints: np.ndarray)
 #: down on (or up at) the body, the view in which a front/back reconstruction turns into a
 #: slanted slab.
 TILT_LIMIT_DEG = 15.0
-TILT_STEEP_DEG = 0.5
+TILT_STEEP_DEG = 2.0
 
 
 def tilt_prior(
@@ -317,33 +317,51 @@ def tilt_prior(
 #: single segments rarely point far into depth (a stride's trailing shin does most).
 LEG_SEGMENTS: tuple[tuple[tuple[str, ...], tuple[str, ...], float], ...] = (
     (("thigh_l", "thigh_r"), ("foot_l", "foot_r"), 15.0),
-    (("thigh_l",), ("calf_l",), 40.0),
-    (("thigh_r",), ("calf_r",), 40.0),
-    (("calf_l",), ("foot_l",), 65.0),
-    (("calf_r",), ("foot_r",), 65.0),
+    (("thigh_l",), ("calf_l",), 30.0),
+    (("thigh_r",), ("calf_r",), 30.0),
+    (("calf_l",), ("foot_l",), 45.0),
+    (("calf_r",), ("foot_r",), 45.0),
 )
-STANCE_STEEP_DEG = 0.5
+STANCE_STEEP_DEG = 2.0
+#: Knee folds seen in depth: the difference of the thigh's and the shin's signed angles out
+#: of the image plane (a stride's trailing leg folds about 40°, a crouch towards the
+#: camera, which shortens the legs in the picture, 70° and more).
+KNEE_FOLD_LIMIT_DEG = 45.0
+KNEE_FOLD = (("thigh_l", "calf_l", "foot_l"), ("thigh_r", "calf_r", "foot_r"))
 
 
-def leg_segments(names: tuple[str, ...]) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """`LEG_SEGMENTS` as joint indices of a rig with joint `names`."""
-    return [
+def leg_segments(names: tuple[str, ...]):
+    """`LEG_SEGMENTS` and `KNEE_FOLD` as joint indices of a rig with joint `names`:
+    ([(from (n,), to (n,), limit)], [(thigh, calf, foot)])."""
+    segments = [
         (np.array([names.index(n) for n in a]), np.array([names.index(n) for n in b]), lim)
         for a, b, lim in LEG_SEGMENTS
     ]
+    folds = [tuple(names.index(n) for n in leg) for leg in KNEE_FOLD]
+    return segments, folds
 
 
-def stance_prior(cam_rot: np.ndarray, world: np.ndarray, segments) -> np.ndarray:
-    """(…, len(segments)) hinge residuals on the out-of-image-plane angles of leg segments
-    (`leg_segments`: mean of the `from` joints → mean of the `to` joints)."""
+def _depth_angle(cam_rot: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Signed angle (degrees) of world vectors d (…, 3) out of the image plane."""
+    d = np.einsum("...ij,...j->...i", cam_rot, d)
+    n = np.maximum(np.linalg.norm(d, axis=-1), 1e-9)
+    return np.degrees(np.arcsin(np.clip(d[..., 2] / n, -1.0, 1.0)))
+
+
+def stance_prior(cam_rot: np.ndarray, world: np.ndarray, legs) -> np.ndarray:
+    """(…, segments + folds) hinge residuals on the out-of-image-plane angles of the leg
+    segments (mean of the `from` joints → mean of the `to` joints) and on the knee folds in
+    depth; `legs` from `leg_segments`."""
+    segments, folds = legs
     pos = world[..., :3, 3]
     out = []
     for a, b, limit in segments:
-        d = pos[..., b, :].mean(-2) - pos[..., a, :].mean(-2)
-        d = np.einsum("...ij,...j->...i", cam_rot, d)
-        n = np.maximum(np.linalg.norm(d, axis=-1), 1e-9)
-        angle = np.degrees(np.arcsin(np.clip(d[..., 2] / n, -1.0, 1.0)))
+        angle = _depth_angle(cam_rot, pos[..., b, :].mean(-2) - pos[..., a, :].mean(-2))
         out.append(_hinge(angle, limit, STANCE_STEEP_DEG))
+    for hip, knee, ankle in folds:
+        thigh = _depth_angle(cam_rot, pos[..., knee, :] - pos[..., hip, :])
+        shin = _depth_angle(cam_rot, pos[..., ankle, :] - pos[..., knee, :])
+        out.append(_hinge(thigh - shin, KNEE_FOLD_LIMIT_DEG, STANCE_STEEP_DEG))
     return np.stack(out, axis=-1)
 
 
