@@ -5,6 +5,10 @@ on the photo's grid (`synth.py`: projection, grazing-band fill, mirrored or synt
 hair for the back of the head, Poisson seam blending); projection charts packed by xatlas
 (`charts.py`); one power-of-two atlas baked with edge dilation, and a tangent-space normal map
 from the integrated depth (`bake.py`); metrics (`metrics.py`).
+
+Assumes the surface room's back depth map lies on the front pixel grid (back view rendered
+through the same camera, `mirrored=False`, as the pipeline builds it); colours never use the
+back pixel coordinates (every vertex is projected through the photo camera instead).
 """
 
 from __future__ import annotations
