@@ -64,6 +64,7 @@ def _build_once(long_side: int, folder: Path) -> dict:
         "build_seconds": round(t_build, 3),  # build() only: no export, validation, preview
         "build_cpu_seconds": round(c_build, 3),
         "stages_s": dict(progress.timings),
+        "texture_steps_s": {k: v for k, v in result.metrics["texture"].items() if k.endswith("_s")},
         "silhouette_iou": result.metrics["silhouette_iou"],
         "vertices": result.metrics["vertices"],
     }
