@@ -51,7 +51,7 @@ BACK_MODES = ("mirror", "inpaint")
 #: Width (grid pixels) of the band inside the silhouette the seam blend spreads over.
 BLEND_BAND = 24
 #: The grazing band is filled at most at this resolution (it is a few pixels wide).
-FILL_SIDE = 512
+FILL_SIDE = 384
 
 
 @dataclass(frozen=True)
