@@ -353,6 +353,25 @@ def test_feet_on_the_border_is_reported(tmp_path):
     assert any("bottom edge" in n for n in notes), notes
 
 
+@pytest.mark.slow
+def test_failure_while_writing_leaves_nothing(tmp_path, monkeypatch):
+    """The asset fails its own validation after the assets were written into the temporary
+    folder: exit 1, and neither the output folder nor the temporary folder remains."""
+    import exporter.output
+
+    def failing(folder, written, profiles):
+        assert written and all((folder / w).is_file() for w in written)  # really half-done
+        return {"passed": False, "failures": [{"rule": "test.rule"}], "profiles": [], "summary": {}}
+
+    monkeypatch.setattr(exporter.output, "_validate", failing)
+    out = tmp_path / "out"
+    cheap = [a for a in CHEAP if a != "--no-validate"]
+    code, io_ = run_cli(build_args(out, *cheap, "--quiet"))
+    assert code == 1, io_
+    assert "test.rule" in io_["err"] and "nothing was written" in io_["err"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
 def test_existing_output_without_overwrite(tmp_path):
     out = tmp_path / "out"
     out.mkdir()
