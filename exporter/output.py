@@ -16,6 +16,7 @@ import numpy as np
 from exporter.errors import UsageError, ValidationFailed
 from exporter.fileio import atomic_path, check_output
 from exporter.pipeline import BuildResult
+from exporter.png import encode_png
 from exporter.progress import Progress
 
 FORMATS = ("usdz", "usda", "glb")
@@ -129,8 +130,7 @@ def _jsonable(v):
 
 
 def _write_rgb(path: Path, rgb: np.ndarray) -> None:
-    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[..., :3][..., ::-1])):
-        raise OSError(f"could not write {path}")
+    path.write_bytes(encode_png(np.asarray(rgb)[..., :3]))
 
 
 def _fit_height(img: np.ndarray, height: int) -> np.ndarray:

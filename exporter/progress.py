@@ -56,9 +56,7 @@ class Progress:
         elif self.mode == "text" and event != "start":
             of = f"/{self.total_stages}" if self.total_stages else ""
             mark = "ok" if event == "done" else "FAILED"
-            print(
-                f"[{index}{of}] {name:<12} {mark} {seconds:6.2f} s", file=self.stream, flush=True
-            )
+            print(f"[{index}{of}] {name:<12} {mark} {seconds:6.2f} s", file=self.stream, flush=True)
 
     def _json(self, rec: dict) -> None:
         print(json.dumps(rec), file=self.stream, flush=True)

@@ -17,7 +17,7 @@ import pytest
 from exporter.body.fit import fit_body
 from exporter.body.fit_io import draw_fit_overlay, fit_schema, fit_to_dict
 from exporter.photo.analyze import analyze
-from exporter.photo.image import encode_png
+from exporter.png import encode_png
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 FOLDERS = sorted(

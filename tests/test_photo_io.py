@@ -17,8 +17,9 @@ from exporter.photo.annotations import (
     subject_json,
     subject_to_dict,
 )
-from exporter.photo.image import encode_png, meaningful_alpha, read_mask, read_photo
+from exporter.photo.image import meaningful_alpha, read_mask, read_photo
 from exporter.photo.subject import Subject
+from exporter.png import encode_png
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 

@@ -26,8 +26,8 @@ import make_synthetic as ms
 from exporter.body.macros import ShapeParams
 from exporter.fileio import atomic_path
 from exporter.maps.raster import rasterize
-from exporter.photo.image import encode_png
 from exporter.photo.keypoints import KEYPOINT_NAMES
+from exporter.png import encode_png
 
 SIZE = (512, 768)
 PARAMS = ShapeParams(gender=0.7, age=0.5, muscle=0.55, weight=0.55, height=0.55, proportions=0.6)

@@ -41,8 +41,8 @@ def add(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from exporter.photo.analyze import analyze
     from exporter.photo.annotations import relative_path, subject_json
-    from exporter.photo.image import encode_png
     from exporter.photo.overlay import draw_overlay
+    from exporter.png import encode_png
 
     if args.person is not None and args.person < 1:
         raise UsageError(f"--person must be 1 or more (1 = leftmost), got {args.person}")

@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     from exporter.body.fit_io import draw_fit_overlay, fit_json
     from exporter.photo.analyze import analyze
     from exporter.photo.annotations import relative_path
-    from exporter.photo.image import encode_png
+    from exporter.png import encode_png
 
     check_output(args.out, args.overwrite)
     subject = analyze(args.photo, args.annotations, args.mask).subject

@@ -24,8 +24,8 @@ from exporter.errors import UsageError
 from exporter.fileio import atomic_path
 from exporter.photo import keypoints as kpt
 from exporter.photo.annotations import relative_path, subject_json
-from exporter.photo.image import encode_png
 from exporter.photo.subject import Subject
+from exporter.png import encode_png
 
 VIEW_MAX = 1024  # longest side of the overlay pictures the page draws over the photo
 LABEL_MAX = 512  # longest side at which the template label map and its MRF are computed

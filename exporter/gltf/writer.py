@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import cv2
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -28,6 +27,7 @@ from exporter.character import Character, Clip, Material, PhotoCamera, Skin
 from exporter.errors import InputError, OutputError
 from exporter.fileio import atomic_path
 from exporter.gltf.container import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, BinaryBuilder, pack_glb
+from exporter.png import encode_png
 
 PHOTO_CAMERA_KEY = "wakeup:photoCamera"
 CLIP_KEY = "wakeup:clip"
@@ -284,18 +284,14 @@ def _indices(b: BinaryBuilder, faces: np.ndarray, n_points: int) -> int:
 
 def _png(image: np.ndarray) -> bytes:
     img = np.asarray(image)
-    if img.ndim == 2:
-        img = img[..., None]
     if img.dtype != np.uint8:
         raise InputError(f"cannot write glTF: texture dtype {img.dtype}, expected uint8")
-    if img.shape[2] == 4 and np.all(img[..., 3] == 255):
+    if img.ndim == 3 and img.shape[2] == 4 and np.all(img[..., 3] == 255):
         img = img[..., :3]
-    code = {1: None, 3: cv2.COLOR_RGB2BGR, 4: cv2.COLOR_RGBA2BGRA}[img.shape[2]]
-    bgr = img if code is None else cv2.cvtColor(img, code)
-    ok, buf = cv2.imencode(".png", bgr, [cv2.IMWRITE_PNG_COMPRESSION, 6])
-    if not ok:
-        raise OutputError("cannot encode a texture as PNG")
-    return buf.tobytes()
+    try:
+        return encode_png(img)
+    except ValueError as exc:
+        raise OutputError(f"cannot encode a texture as PNG: {exc}") from exc
 
 
 def _material(b: BinaryBuilder, mat: Material, has_uvs: bool) -> tuple[dict, dict]:

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 from pxr import Gf, Sdf, Usd, UsdShade
 
 from exporter.character import Material
+from exporter.png import encode_png
 from exporter.usd.names import prim_name
 
 TEXTURE_DIR = "textures"
@@ -34,17 +34,13 @@ class TextureFile:
 def png_bytes(image: np.ndarray) -> bytes:
     """Encode an RGB(A) uint8 image (row 0 = top) as PNG, deterministically."""
     img = np.asarray(image)
-    if img.dtype != np.uint8 or img.ndim not in (2, 3):
+    if (
+        img.dtype != np.uint8
+        or img.ndim not in (2, 3)
+        or (img.ndim == 3 and img.shape[2] not in (3, 4))
+    ):
         raise ValueError(f"texture must be (H, W[, 3|4]) uint8, got {img.dtype} {img.shape}")
-    if img.ndim == 3:
-        code = {3: cv2.COLOR_RGB2BGR, 4: cv2.COLOR_RGBA2BGRA}.get(img.shape[2])
-        if code is None:
-            raise ValueError(f"texture must have 3 or 4 channels, got {img.shape[2]}")
-        img = cv2.cvtColor(img, code)
-    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 6])
-    if not ok:
-        raise ValueError("could not encode texture as PNG")
-    return buf.tobytes()
+    return encode_png(img)
 
 
 def texture_files(material: Material, stem: str) -> list[TextureFile]:
