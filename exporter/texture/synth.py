@@ -12,10 +12,11 @@ two images on the same grid (the working frame, at the photo's resolution capped
 * Back, ``mirror`` (paper's default): the front colour at the same image position (the back
   seen through the person), except the head. Head, both modes: the back of the head is filled
   from the head's *hair band* only: the head pixels of the front within a band along the
-  person's silhouette (12 % of the head's width) in the upper 45 % of the head (above the
-  eyes). The face lies inside what that band encloses and is never a source, so the back of
-  the head shows hair (or, for a bald head or a hat, what is at its outline), never a
-  mirrored face.
+  person's silhouette (12 % of the head's width) in the upper 40 % of the head (above the
+  eyes), less any of its pixels coloured like the middle of the face (`hair_band`). The face
+  lies inside what that band encloses and is never a source, so the back of the head shows
+  hair (or, for a bald head or a hat, what is at its outline), never a mirrored face. The region filled so is every back pixel labelled head *or* lying behind a
+  front head pixel (the back of the neck behind the chin would otherwise mirror the jaw).
 * Back, ``inpaint``: every body part is synthesised from the same part's front outline band
   (a quarter of the part's half-width along the silhouette), so prints, buttons and the face
   in the middle of the front do not repeat on the back.
@@ -121,18 +122,37 @@ def _disk(r: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
 
 
-def hair_band(front_labels: np.ndarray, inside_dist: np.ndarray) -> np.ndarray:
-    """The head's outline band in the front image (the source for the back of the head)."""
+def hair_band(
+    front_labels: np.ndarray, inside_dist: np.ndarray, image: np.ndarray | None = None
+) -> np.ndarray:
+    """The head's outline band in the front image (the source for the back of the head).
+
+    Head pixels within 12 % of the head's width of the person's silhouette, in the upper
+    40 % of the head (its height taken as at most 1.3 widths: the label may include the
+    neck). With `image`, band pixels coloured like the middle of the face (skin at the
+    temples, a forehead under short hair) are dropped, unless that leaves under a quarter of
+    the band (a bald head: its back is skin too).
+    """
     head = front_labels == HEAD
     if not head.any():
         return head
     rows = np.flatnonzero(head.any(1))
     cols = np.flatnonzero(head.any(0))
     width = cols[-1] - cols[0] + 1
-    top, height = rows[0], rows[-1] - rows[0] + 1
+    # The head label can run down the neck; a head is at most ~1.3 widths tall.
+    top, height = rows[0], min(rows[-1] - rows[0] + 1, 1.3 * width)
     yy = np.arange(head.shape[0])[:, None]
-    band = head & (inside_dist <= max(2.0, 0.12 * width)) & (yy <= top + 0.45 * height)
-    return band
+    band = head & (inside_dist <= max(2.0, 0.12 * width)) & (yy <= top + 0.4 * height)
+    if image is None or not band.any():
+        return band
+    mid = head & (inside_dist > 0.2 * width) & (np.abs(yy - (top + 0.55 * height)) < 0.15 * height)
+    if mid.sum() < 10:
+        return band
+    face = np.median(image[mid].astype(np.float64), axis=0)
+    dist = np.linalg.norm(image.astype(np.float64) - face, axis=2)
+    spread = max(np.percentile(np.linalg.norm(image[mid] - face, axis=1), 75), 12.0)
+    hair = band & (dist > 2.5 * spread)
+    return hair if hair.sum() >= 0.25 * band.sum() else band
 
 
 def side_images(
@@ -175,10 +195,12 @@ def side_images(
     parts = [HEAD] if back == "mirror" else sorted(int(p) for p in np.unique(blab[blab >= 0]))
     for p in parts:
         target = back_region & (blab_ext == p)
+        if p == HEAD:  # also behind the front's head (chin, jaw): never mirror the face there
+            target |= back_region & (flab == HEAD)
         if not target.any():
             continue
         if p == HEAD:
-            src = hair_band(flab, inside)
+            src = hair_band(flab, inside, front)
         else:
             fpart = (flab == p) & good
             half_width = float(inside[fpart].max()) if fpart.any() else 0.0
