@@ -316,11 +316,12 @@ MIN_MASK_HEIGHT = 0.5
 
 
 def check_person_mask(mask: np.ndarray, keypoints: np.ndarray) -> None:
-    """The silhouette must be one region (the warp maps one boundary polygon) about as tall
-    as the person the keypoints describe."""
+    """The silhouette must be one region (the warp maps one boundary polygon), about as tall
+    as the person the keypoints describe, with the feet inside the image."""
     import cv2
 
     from exporter.errors import OperatingRangeError
+    from exporter.photo.checks import BORDER_PX
     from exporter.photo.keypoints import person_height
 
     count, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
@@ -332,6 +333,14 @@ def check_person_mask(mask: np.ndarray, keypoints: np.ndarray) -> None:
             f"{areas[1]} px, the person {areas[0]} px); Photo Wake-Up needs one person as one "
             "connected region: erase the other pieces or join them in the mask (--mask)"
         )
+    if len(order):
+        bottom = stats[order[0], cv2.CC_STAT_TOP] + stats[order[0], cv2.CC_STAT_HEIGHT]
+        if bottom >= mask.shape[0] - BORDER_PX:
+            raise OperatingRangeError(
+                "the person's silhouette runs into the bottom edge of the image, so the feet "
+                "are cut off (Photo Wake-Up needs the whole body): use a photo with some space "
+                "below the feet, or pad the image and its mask"
+            )
     tall = float(stats[order[0], cv2.CC_STAT_HEIGHT]) if len(order) else 0.0
     person = person_height(np.asarray(keypoints))
     if tall < MIN_MASK_HEIGHT * person:

@@ -301,6 +301,7 @@ def _inputs_plain(d: Path) -> list:
 BAD = {
     "no_person": pytest.param(_inputs_blank, [], 5, "no person", marks=pytest.mark.slow),
     "two_components": (_inputs_two_people, [], 5, "component"),
+    "feet_cut": (_inputs_feet_cut, [], 5, "bottom edge"),
     "thin_line": pytest.param(_inputs_thin_line, [], 5, "mask", marks=pytest.mark.slow),
     "tiny_blob": (_inputs_tiny_blob, [], 5, "mask"),
     "unknown_clip": (_inputs_plain, ["--clips", "moonwalk"], 2, "moonwalk"),
@@ -339,18 +340,6 @@ def test_bad_input(make, extra, want, words, tmp_path):
     before = {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in _input_files(argv)}
     code, io_ = run_cli(argv)
     _check_failure(code, io_, want, words, out, argv, before)
-
-
-@pytest.mark.slow
-def test_feet_on_the_border_is_reported(tmp_path):
-    """A mask running into the bottom edge: the photo room's policy is a warning (the feet
-    may be cut off), so the build goes on, but the user must see it and the report keeps it."""
-    out = tmp_path / "out"
-    code, io_ = run_cli([*_inputs_feet_cut(tmp_path), "--out", out, *CHEAP])
-    assert code == 0, io_
-    assert "bottom edge" in io_["err"] + io_["out"], io_
-    notes = json.loads((out / "report.json").read_text())["notes"]
-    assert any("bottom edge" in n for n in notes), notes
 
 
 @pytest.mark.slow
