@@ -15,8 +15,9 @@ two images on the same grid (the working frame, at the photo's resolution capped
   person's silhouette (12 % of the head's width) in the upper 40 % of the head (above the
   eyes), less any of its pixels coloured like the middle of the face (`hair_band`). The face
   lies inside what that band encloses and is never a source, so the back of the head shows
-  hair (or, for a bald head or a hat, what is at its outline), never a mirrored face. The region filled so is every back pixel labelled head *or* lying behind a
-  front head pixel (the back of the neck behind the chin would otherwise mirror the jaw).
+  hair (or, for a bald head or a hat, what is at its outline), never a mirrored face. The
+  region filled so is every back pixel labelled head *or* lying behind a front head pixel
+  (the back of the neck behind the chin would otherwise mirror the jaw).
 * Back, ``inpaint``: every body part is synthesised from the same part's front outline band
   (a quarter of the part's half-width along the silhouette), so prints, buttons and the face
   in the middle of the front do not repeat on the back.
