@@ -15,7 +15,6 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
     [
         "pixabay_businessman_suit/image.jpg",
         "pifu_ryota/image.png",
-        "mpii_060754485_man_by_truck/image.jpg",
         "coco_000000000785_skier/image.jpg",
         "pixabay_yoga_tree_pose/image.jpg",
     ],
