@@ -319,8 +319,8 @@ LEG_SEGMENTS: tuple[tuple[tuple[str, ...], tuple[str, ...], float], ...] = (
     (("thigh_l", "thigh_r"), ("foot_l", "foot_r"), 15.0),
     (("thigh_l",), ("calf_l",), 30.0),
     (("thigh_r",), ("calf_r",), 30.0),
-    (("calf_l",), ("foot_l",), 45.0),
-    (("calf_r",), ("foot_r",), 45.0),
+    (("calf_l",), ("foot_l",), 65.0),
+    (("calf_r",), ("foot_r",), 65.0),
 )
 STANCE_STEEP_DEG = 2.0
 #: Knee folds seen in depth: the difference of the thigh's and the shin's signed angles out
