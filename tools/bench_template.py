@@ -27,6 +27,8 @@ def _best_and_median(fn, repeat: int) -> tuple[float, float]:
 
 
 def run() -> dict:
+    import bench_usd
+
     from exporter.body import assets
     from exporter.body.macros import ShapeParams
     from exporter.body.skinning import forward_kinematics, posed_locals, skin_points
@@ -71,6 +73,8 @@ def run() -> dict:
         "vertices": int(body.points.shape[0]),
         "faces": int(body.faces.shape[0]),
         "joints": len(body.names),
+        # the template character with its built-in clips, written as .usda/.usdc/.usdz
+        "export": bench_usd.run(),
     }
 
 
