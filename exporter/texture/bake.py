@@ -17,13 +17,44 @@ import cv2
 import numpy as np
 
 from exporter.character import PhotoCamera
-from exporter.maps.raster import Raster, rasterize_screen
+from exporter.maps.raster import Raster
 
 
 def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
     """Texel-centre raster of the UV layout (row 0 = top = v 1)."""
-    xy = np.stack([uvs[:, 0] * size, (1.0 - uvs[:, 1]) * size], 1)
-    return rasterize_screen(xy, np.zeros(len(uvs)), faces, size, size, perspective=False)
+    from exporter.texture.metrics import uv_texels
+
+    return texel_raster(uv_texels(uvs, faces, size))
+
+
+def texel_raster(texels) -> Raster:
+    """The `Raster` (face and barycentrics per texel) of a `metrics.UVTexels` enumeration.
+
+    A texel on an edge two faces share goes to the higher face index (as the z-buffer
+    rasterizer of the maps room breaks ties); barycentrics are clipped to [0, 1] and
+    renormalised. Depth is 0 on covered texels (the layout is flat), +inf elsewhere.
+    """
+    n = texels.size * texels.size
+    tri = np.full(n, -1, np.int32)
+    # Pairs are ordered by face: of a repeated texel's pairs the last (highest face) wins.
+    order = np.arange(1, len(texels.pix) + 1)
+    last = np.zeros(n, np.int64)
+    np.maximum.at(last, texels.pix, order)
+    win = last[texels.pix] == order
+    pix = texels.pix[win]
+    b12 = texels.b12[win]
+    bary = np.empty((len(pix), 3), np.float32)
+    bary[:, 1:] = b12
+    bary[:, 0] = 1.0 - b12[:, 0] - b12[:, 1]
+    np.clip(bary, 0.0, 1.0, out=bary)
+    bary /= np.maximum(bary.sum(1, keepdims=True), 1e-30)
+    tri[pix] = texels.face[win]
+    bary_img = np.zeros((n, 3), np.float32)
+    bary_img[pix] = bary
+    depth = np.full(n, np.inf, np.float32)
+    depth[pix] = 0.0
+    s = texels.size
+    return Raster(tri=tri.reshape(s, s), bary=bary_img.reshape(s, s, 3), depth=depth.reshape(s, s))
 
 
 def dilate_into_empty(texture: np.ndarray, filled: np.ndarray) -> np.ndarray:

@@ -14,13 +14,13 @@ original vertex so positions, normals, skin and labels are carried over.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import xatlas
 
 from exporter.errors import OperatingRangeError
-from exporter.texture.metrics import overlapping_faces
+from exporter.texture.metrics import UVTexels, overlapping_faces, uv_texels
 
 #: Largest side at which the layout's texels are enumerated (memory: 4096² counters).
 CHECK_MAX = 4096
@@ -42,6 +42,8 @@ class PackedCharts:
     check_size: int  # side at which coverage and overlaps were counted (<= CHECK_MAX)
     covered_texels: int  # texel centres inside some UV triangle (at check_size)
     overlap_texels: int  # texel centres inside two or more (0 for a valid layout)
+    # The layout's (face, texel) pairs at check_size (baking reuses them at that size).
+    texels: UVTexels | None = field(default=None, repr=False, compare=False)
 
 
 def face_parts(part_labels: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -135,7 +137,8 @@ def pack_charts(
                 "height field of the photo (check the reconstruction)"
             )
         uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
-        clash, covered, overlap = overlapping_faces(uv01, out_faces, check)
+        texels = uv_texels(uv01, out_faces, check)
+        clash, covered, overlap = overlapping_faces(uv01, out_faces, check, texels)
         # Faces whose projection overlaps another face of their chart: their own charts.
         clash = clash[charts[clash] < 2048]
         if len(clash) == 0:
@@ -155,6 +158,7 @@ def pack_charts(
         check_size=check,
         covered_texels=covered,
         overlap_texels=overlap,
+        texels=texels,
     )
 
 

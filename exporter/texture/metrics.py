@@ -3,6 +3,8 @@ colour difference, and the texture PSNR of the mesh rendered back through the ph
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from exporter.character import PhotoCamera
@@ -10,11 +12,38 @@ from exporter.maps.raster import rasterize
 from exporter.texture.bake import sample
 
 _CHUNK = 1 << 22
+#: Closed inside test (texels on a shared edge belong to both faces; the baked raster keeps one).
+_EPS_CLOSED = 1e-6
+#: Strict inside test for coverage and overlap counts (shared edges are not overlaps).
+_EPS_STRICT = 1e-6
 
 
-def _texel_pairs(uvs: np.ndarray, faces: np.ndarray, size: int):
-    """(face, texel) pairs with the texel centre strictly inside the face's UV triangle, and
-    the faces' doubled signed areas in texel rows (yields chunks)."""
+@dataclass(frozen=True)
+class UVTexels:
+    """Every (face, texel) pair of a UV layout rasterised at `size` (texel centres, row 0 = top
+    = v 1): the one enumeration both the overlap check and the baking raster are read from.
+
+    Pairs are ordered by face. `strict` marks centres strictly inside the face (coverage and
+    overlap counts); the others lie on an edge within a hair (closed test, so the baked
+    raster has no cracks).
+    """
+
+    size: int
+    face: np.ndarray  # (N,) int32
+    pix: np.ndarray  # (N,) int64 flat texel index row * size + column
+    b12: np.ndarray  # (N, 2) float32 barycentrics of vertices 1 and 2 (b0 = 1 - b1 - b2)
+    strict: np.ndarray  # (N,) bool
+    area2: np.ndarray  # (F,) doubled signed face areas in texel rows (x right, y down)
+
+
+def uv_texels(uvs: np.ndarray, faces: np.ndarray, size: int) -> UVTexels:
+    """All texel centres inside (closed test) each UV triangle at `size` (see `UVTexels`).
+
+    Enumerates, per face and texel row of its box, only the span of columns the edges bound
+    (plus one texel either side for rounding), then tests those candidates exactly: about
+    half the work of testing every texel of the box.
+    """
+    faces = np.asarray(faces, np.int64)
     xy = np.stack([uvs[:, 0] * size, (1.0 - uvs[:, 1]) * size], 1).astype(np.float64)
     p0, p1, p2 = (xy[faces[:, k]] for k in range(3))
     e1, e2 = p1 - p0, p2 - p0
@@ -24,34 +53,80 @@ def _texel_pairs(uvs: np.ndarray, faces: np.ndarray, size: int):
     lo, hi = np.clip(lo, 0, size - 1), np.clip(hi, 0, size - 1)
     bw, bh = hi[:, 0] - lo[:, 0] + 1, hi[:, 1] - lo[:, 1] + 1
     idx = np.flatnonzero(np.abs(area2) > 1e-12)
-    # Barycentrics as affine functions of the offset from the box's first texel centre.
     inv = np.where(np.abs(area2) > 1e-12, 1.0 / np.where(area2 == 0, 1.0, area2), 0.0)
+    # Barycentrics as affine functions of the offset (dj, di) from the box's first texel centre.
     ox, oy = lo[:, 0] + 0.5 - p0[:, 0], lo[:, 1] + 0.5 - p0[:, 1]
     a1x, a1y = e2[:, 1] * inv, -e2[:, 0] * inv
     a2x, a2y = -e1[:, 1] * inv, e1[:, 0] * inv
     table = np.stack([a1x, a1y, a1x * ox + a1y * oy, a2x, a2y, a2x * ox + a2y * oy], 1).astype(
         np.float32
     )
-    ends = np.cumsum(bw[idx] * bh[idx])
+    # Rows: one entry per (face, box row).
+    f_row = np.repeat(idx, bh[idx])
+    di_row = np.arange(len(f_row)) - np.repeat(np.cumsum(bh[idx]) - bh[idx], bh[idx])
+    t64 = table.astype(np.float64)[f_row]
+    dif = di_row.astype(np.float64)
+    # b_k(dj) = ax * dj + (ay * di + c) >= 0 for k = 1, 2 and b0 = 1 - b1 - b2 >= 0.
+    ax = np.stack([t64[:, 0], t64[:, 3], -(t64[:, 0] + t64[:, 3])], 1)
+    cst = np.stack(
+        [
+            t64[:, 1] * dif + t64[:, 2],
+            t64[:, 4] * dif + t64[:, 5],
+            1.0 - (t64[:, 1] + t64[:, 4]) * dif - (t64[:, 2] + t64[:, 5]),
+        ],
+        1,
+    )
+    w_row = bw[f_row].astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        root = -cst / ax
+    pos, neg = ax > 1e-12, ax < -1e-12
+    lo_b = np.where(pos, root, -np.inf).max(1)
+    hi_b = np.where(neg, root, np.inf).min(1)
+    dead = ((~pos & ~neg) & (cst < -1e-3)).any(1)  # an edge parallel to the row excludes it
+    j0 = np.clip(np.floor(lo_b) - 1, 0, w_row - 1)
+    j1 = np.clip(np.ceil(hi_b) + 1, -1, w_row - 1)
+    j1 = np.where(dead | (j1 < j0), j0 - 1, j1)
+    j0, j1 = j0.astype(np.int64), j1.astype(np.int64)
+    span = j1 - j0 + 1
+    keep = span > 0
+    f_row, di_row, j0, span = f_row[keep], di_row[keep], j0[keep], span[keep]
+
+    faces_out, pix_out, b_out, strict_out = [], [], [], []
+    ends = np.cumsum(span)
     start = 0
-    while start < len(idx):
-        stop = int(np.searchsorted(ends, (ends[start - 1] if start else 0) + _CHUNK, "right"))
-        stop = max(stop, start + 1)
-        sel = idx[start:stop]
-        m = bw[sel] * bh[sel]
-        t = np.repeat(np.arange(len(sel)), m)
-        k = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m)
-        f = sel[t]
-        w = bw[f]
-        dj, di = k % w, k // w
+    while start < len(span):
+        base = ends[start - 1] if start else 0
+        stop = max(int(np.searchsorted(ends, base + _CHUNK, "right")), start + 1)
+        m = span[start:stop]
+        r = np.repeat(np.arange(start, stop), m)
+        dj = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m) + j0[r]
+        f = f_row[r]
+        di = di_row[r]
         tb = table[f]
-        djf, dif = dj.astype(np.float32), di.astype(np.float32)
-        b1 = tb[:, 0] * djf + tb[:, 1] * dif + tb[:, 2]
-        b2 = tb[:, 3] * djf + tb[:, 4] * dif + tb[:, 5]
-        inside = (b1 > 1e-6) & (b2 > 1e-6) & (1 - b1 - b2 > 1e-6)
-        pix = (lo[f, 1] + di) * size + (lo[f, 0] + dj)
-        yield f[inside], pix[inside], area2
+        djf, dif32 = dj.astype(np.float32), di.astype(np.float32)
+        b1 = tb[:, 0] * djf + tb[:, 1] * dif32 + tb[:, 2]
+        b2 = tb[:, 3] * djf + tb[:, 4] * dif32 + tb[:, 5]
+        b0 = 1 - b1 - b2
+        inside = (b0 >= -_EPS_CLOSED) & (b1 >= -_EPS_CLOSED) & (b2 >= -_EPS_CLOSED)
+        strict = (b1 > _EPS_STRICT) & (b2 > _EPS_STRICT) & (b0 > _EPS_STRICT)
+        sel = np.flatnonzero(inside)
+        faces_out.append(f[sel].astype(np.int32))
+        pix_out.append((lo[f[sel], 1] + di[sel]) * size + (lo[f[sel], 0] + dj[sel]))
+        b_out.append(np.stack([b1[sel], b2[sel]], 1))
+        strict_out.append(strict[sel])
         start = stop
+
+    def cat(parts, dtype, shape=(0,)):
+        return np.concatenate(parts) if parts else np.zeros(shape, dtype)
+
+    return UVTexels(
+        size=int(size),
+        face=cat(faces_out, np.int32),
+        pix=cat(pix_out, np.int64),
+        b12=cat(b_out, np.float32, (0, 2)),
+        strict=cat(strict_out, bool),
+        area2=area2,
+    )
 
 
 def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int, np.ndarray]:
@@ -60,27 +135,24 @@ def uv_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[int, int
     A texel belongs to a triangle when its centre is strictly inside (a hair of tolerance
     keeps shared edges from counting as overlaps).
     """
-    counts = np.zeros(size * size, np.int32)
-    area2 = np.zeros(len(faces))
-    for _, pix, area2 in _texel_pairs(uvs, faces, size):  # noqa: B007 (area2 kept)
-        counts += np.bincount(pix, minlength=size * size).astype(np.int32)
+    t = uv_texels(uvs, faces, size)
+    counts = np.bincount(t.pix[t.strict], minlength=size * size)
     # v up flips the orientation in texel rows: a counter-clockwise (u, v) face has area2 < 0.
-    return int((counts > 0).sum()), int((counts > 1).sum()), -0.5 * area2
+    return int((counts > 0).sum()), int((counts > 1).sum()), -0.5 * t.area2
 
 
-def overlapping_faces(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[np.ndarray, int, int]:
+def overlapping_faces(
+    uvs: np.ndarray, faces: np.ndarray, size: int, texels: UVTexels | None = None
+) -> tuple[np.ndarray, int, int]:
     """(faces sharing a texel centre with another face, covered texels, texels covered
-    twice or more) of the UV layout rasterised at `size`."""
-    fs, ps = [], []
-    for f, pix, _ in _texel_pairs(uvs, faces, size):
-        fs.append(f)
-        ps.append(pix)
-    if not fs:
+    twice or more) of the UV layout rasterised at `size` (or of the given `texels`)."""
+    t = uv_texels(uvs, faces, size) if texels is None else texels
+    f, pix = t.face[t.strict], t.pix[t.strict]
+    if len(f) == 0:
         return np.zeros(0, np.int64), 0, 0
-    f, pix = np.concatenate(fs), np.concatenate(ps)
     counts = np.bincount(pix, minlength=size * size)
     multi = counts[pix] > 1
-    return np.unique(f[multi]), int((counts > 0).sum()), int((counts > 1).sum())
+    return np.unique(f[multi]).astype(np.int64), int((counts > 0).sum()), int((counts > 1).sum())
 
 
 def uv_areas(uvs: np.ndarray, faces: np.ndarray, size: int) -> np.ndarray:

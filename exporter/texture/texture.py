@@ -22,7 +22,13 @@ from scipy import ndimage as ndi
 
 from exporter.character import Material, Mesh, PhotoCamera, Skin
 from exporter.errors import InputError, UsageError
-from exporter.texture.bake import bake_colour, bake_normals, depth_normals, rasterize_uvs
+from exporter.texture.bake import (
+    bake_colour,
+    bake_normals,
+    depth_normals,
+    rasterize_uvs,
+    texel_raster,
+)
 from exporter.texture.charts import PackedCharts, face_parts, pack_charts
 from exporter.texture.metrics import (
     atlas_colours,
@@ -141,7 +147,11 @@ def texture_mesh(
     # Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
     # <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
     bake = min(size, BAKE_MAX)
-    raster = rasterize_uvs(packed.uvs, packed.faces, bake)
+    texels = packed.texels
+    if texels is not None and texels.size == bake:  # the packing's overlap check enumerated them
+        raster = texel_raster(texels)
+    else:
+        raster = rasterize_uvs(packed.uvs, packed.faces, bake)
     fr = sides.frame
     colour = bake_colour(
         raster,
