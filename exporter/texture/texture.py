@@ -126,13 +126,13 @@ def texture_mesh(
     faces = np.asarray(surface.faces, np.int64)
     normals = np.asarray(surface.normals, np.float64)
     parts = face_parts(surface.part_labels, faces)
-    sides = side_images(points, faces, normals, parts, image, mask, camera, work_camera, back)
+    photo, pmask = np.asarray(image), np.asarray(mask, bool)
+    sides = side_images(points, faces, normals, parts, photo, mask, camera, work_camera, back)
     t1 = time.perf_counter()
     timings.update(sides.timings)
 
-    grid_xy = sides.camera.project(points)
     packed = pack_charts(
-        grid_xy,
+        sides.camera.project(points),
         faces,
         surface.face_side,
         surface.part_labels,
@@ -147,11 +147,7 @@ def texture_mesh(
     # Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
     # <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
     bake = min(size, BAKE_MAX)
-    texels = packed.texels
-    if texels is not None and texels.size == bake:  # the packing's overlap check enumerated them
-        raster = texel_raster(texels)
-    else:
-        raster = rasterize_uvs(packed.uvs, packed.faces, bake)
+    raster = _layout_raster(packed, bake)
     fr = sides.frame
     colour = bake_colour(
         raster,
@@ -160,7 +156,7 @@ def texture_mesh(
         packed.face_side,
         sides.front,
         sides.back,
-        photo=np.asarray(image),
+        photo=photo,
         kept=sides.photo_kept(),
         grid_to_photo=(fr.x0, fr.y0, fr.scale),
     )
@@ -179,14 +175,16 @@ def texture_mesh(
     # The depth holds working-resolution detail (~512 px tall person): above 1024 px the
     # normal map is half the colour atlas's size (same UVs), which loses nothing.
     nsize = size if size <= 1024 else min(size // 2, BAKE_MAX)
-    nraster = raster if nsize == size else rasterize_uvs(packed.uvs, packed.faces, nsize)
+    nraster = raster if nsize == bake else _layout_raster(packed, nsize)
+    del raster
     normal_tex = bake_normals(
         nraster, packed.faces, sp, sn, packed.uvs, work_xy, packed.face_side, side_n
     )
+    del nraster
     t4 = time.perf_counter()
     timings["bake_normals_s"] = t4 - t3
 
-    plate = background_plate(np.asarray(image), np.asarray(mask, bool))
+    plate = background_plate(photo, pmask)
     t5 = time.perf_counter()
     timings["background_s"] = t5 - t4
 
@@ -211,6 +209,15 @@ def texture_mesh(
     metrics.update({k: round(v, 4) for k, v in timings.items()})
     metrics["total_s"] = round(time.perf_counter() - t0, 4)
     return Textured(mesh, skin, material, plate, metrics, packed, sides)
+
+
+def _layout_raster(packed: PackedCharts, size: int):
+    """The UV layout's raster at `size`, from the packing's texel enumeration when it has
+    that size (it does at the colour atlas's size up to `CHECK_MAX`)."""
+    texels = packed.texels
+    if texels is not None and texels.size == size:
+        return texel_raster(texels)
+    return rasterize_uvs(packed.uvs, packed.faces, size)
 
 
 def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
