@@ -13,6 +13,8 @@ RGB = 0.5 n + 0.5.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -20,41 +22,75 @@ from exporter.character import PhotoCamera
 from exporter.maps.raster import Raster
 
 
-def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
-    """Texel-centre raster of the UV layout (row 0 = top = v 1)."""
-    from exporter.texture.metrics import uv_texels
+@dataclass(frozen=True)
+class Coverage:
+    """The covered texels of a UV layout, sparse: flat texel index, face and barycentrics.
 
-    return texel_raster(uv_texels(uvs, faces, size))
-
-
-def texel_raster(texels) -> Raster:
-    """The `Raster` (face and barycentrics per texel) of a `metrics.UVTexels` enumeration.
-
-    A texel on an edge two faces share goes to the higher face index (as the z-buffer
-    rasterizer of the maps room breaks ties); barycentrics are clipped to [0, 1] and
-    renormalised. Depth is 0 on covered texels (the layout is flat), +inf elsewhere.
+    One entry per covered texel (a texel on an edge two faces share goes to the higher face
+    index, as the z-buffer rasterizer of the maps room breaks ties); barycentrics are clipped
+    to [0, 1] and renormalised. Baking reads these instead of (S, S) images.
     """
+
+    size: int
+    pix: np.ndarray  # (N,) int64 flat texel index row * size + column (row 0 = top = v 1)
+    tri: np.ndarray  # (N,) int64 face
+    bary: np.ndarray  # (N, 3) float32
+
+    @property
+    def mask(self) -> np.ndarray:
+        """(S, S) bool covered texels."""
+        m = np.zeros(self.size * self.size, bool)
+        m[self.pix] = True
+        return m.reshape(self.size, self.size)
+
+    def raster(self) -> Raster:
+        """The same as a maps-room `Raster` (depth 0 on covered texels, +inf elsewhere)."""
+        n, s = self.size * self.size, self.size
+        tri = np.full(n, -1, np.int32)
+        tri[self.pix] = self.tri
+        bary = np.zeros((n, 3), np.float32)
+        bary[self.pix] = self.bary
+        depth = np.full(n, np.inf, np.float32)
+        depth[self.pix] = 0.0
+        return Raster(tri=tri.reshape(s, s), bary=bary.reshape(s, s, 3), depth=depth.reshape(s, s))
+
+
+def texel_coverage(texels) -> Coverage:
+    """The `Coverage` of a `metrics.UVTexels` enumeration (one winner per texel)."""
     n = texels.size * texels.size
-    tri = np.full(n, -1, np.int32)
     # Pairs are ordered by face: of a repeated texel's pairs the last (highest face) wins.
     order = np.arange(1, len(texels.pix) + 1)
     last = np.zeros(n, np.int64)
     np.maximum.at(last, texels.pix, order)
-    win = last[texels.pix] == order
-    pix = texels.pix[win]
+    win = np.flatnonzero(last[texels.pix] == order)
     b12 = texels.b12[win]
-    bary = np.empty((len(pix), 3), np.float32)
+    bary = np.empty((len(win), 3), np.float32)
     bary[:, 1:] = b12
     bary[:, 0] = 1.0 - b12[:, 0] - b12[:, 1]
     np.clip(bary, 0.0, 1.0, out=bary)
     bary /= np.maximum(bary.sum(1, keepdims=True), 1e-30)
-    tri[pix] = texels.face[win]
-    bary_img = np.zeros((n, 3), np.float32)
-    bary_img[pix] = bary
-    depth = np.full(n, np.inf, np.float32)
-    depth[pix] = 0.0
-    s = texels.size
-    return Raster(tri=tri.reshape(s, s), bary=bary_img.reshape(s, s, 3), depth=depth.reshape(s, s))
+    return Coverage(texels.size, texels.pix[win], texels.face[win].astype(np.int64), bary)
+
+
+def layout_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> Coverage:
+    """Texel-centre coverage of the UV layout at `size`."""
+    from exporter.texture.metrics import uv_texels
+
+    return texel_coverage(uv_texels(uvs, faces, size))
+
+
+def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
+    """Texel-centre raster of the UV layout (row 0 = top = v 1)."""
+    return layout_coverage(uvs, faces, size).raster()
+
+
+def _scatter(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(S, S, 3) uint8 image, zero except `values` at flat texels `pix`, and its mask."""
+    tex = np.zeros((size * size, 3), np.uint8)
+    tex[pix] = values
+    filled = np.zeros(size * size, bool)
+    filled[pix] = True
+    return tex.reshape(size, size, 3), filled.reshape(size, size)
 
 
 def dilate_into_empty(texture: np.ndarray, filled: np.ndarray) -> np.ndarray:
@@ -84,7 +120,7 @@ def sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
 
 
 def bake_colour(
-    raster: Raster,
+    cov: Coverage,
     faces: np.ndarray,
     grid_xy: np.ndarray,
     face_side: np.ndarray,
@@ -100,10 +136,8 @@ def bake_colour(
     `grid_to_photo` (x0, y0, scale: grid = (photo - x0) * scale), those texels read the
     full-resolution photo directly instead of the (possibly coarser) grid.
     """
-    m = raster.mask
-    tri = raster.tri[m]
-    b = raster.bary[m].astype(np.float64)
-    xy = np.einsum("nk,nkd->nd", b, grid_xy[faces[tri]])
+    tri = cov.tri
+    xy = np.einsum("nk,nkd->nd", cov.bary.astype(np.float64), grid_xy[faces[tri]])
     on_back = face_side[tri] == 1
     col = np.empty((len(tri), 3), np.uint8)
     col[~on_back] = sample(front, xy[~on_back])
@@ -116,10 +150,7 @@ def bake_colour(
         direct = np.where(on_back, kept[1][rows, cols], kept[0][rows, cols])
         if direct.any():
             col[direct] = sample(photo, xy[direct] / scale + [x0, y0])
-    size = m.shape[0]
-    tex = np.zeros((size, size, 3), np.uint8)
-    tex[m] = col
-    return dilate_into_empty(tex, m)
+    return dilate_into_empty(*_scatter(cov.size, cov.pix, col))
 
 
 def vertex_tangents(points: np.ndarray, faces: np.ndarray, normals: np.ndarray, uvs: np.ndarray):
@@ -172,7 +203,7 @@ def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):
 
 
 def bake_normals(
-    raster: Raster,
+    cov: Coverage,
     faces: np.ndarray,
     points: np.ndarray,
     normals: np.ndarray,
@@ -182,9 +213,8 @@ def bake_normals(
     side_normals: tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
 ) -> np.ndarray:
     """(S, S, 3) uint8 tangent-space normal map (OpenGL +Y) of the depth maps' normals."""
-    m = raster.mask
-    tri = raster.tri[m]
-    b = raster.bary[m]
+    tri = cov.tri
+    b = cov.bary
     fv = faces[tri]
     tv, hand = vertex_tangents(points, faces, normals, uvs)
     tv = tv.astype(np.float32)
@@ -218,7 +248,5 @@ def bake_normals(
     )
     ts[:, 2] = np.maximum(ts[:, 2], 0.05)
     ts /= np.linalg.norm(ts, axis=1, keepdims=True)
-    size = m.shape[0]
-    tex = np.zeros((size, size, 3), np.uint8)
-    tex[m] = np.clip(np.round((ts * 0.5 + 0.5) * 255), 0, 255).astype(np.uint8)
-    return dilate_into_empty(tex, m)
+    values = np.clip(np.round((ts * 0.5 + 0.5) * 255), 0, 255).astype(np.uint8)
+    return dilate_into_empty(*_scatter(cov.size, cov.pix, values))

@@ -26,8 +26,8 @@ from exporter.texture.bake import (
     bake_colour,
     bake_normals,
     depth_normals,
-    rasterize_uvs,
-    texel_raster,
+    layout_coverage,
+    texel_coverage,
 )
 from exporter.texture.charts import PackedCharts, face_parts, pack_charts
 from exporter.texture.metrics import (
@@ -147,10 +147,10 @@ def texture_mesh(
     # Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
     # <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
     bake = min(size, BAKE_MAX)
-    raster = _layout_raster(packed, bake)
+    cov = _layout_coverage(packed, bake)
     fr = sides.frame
     colour = bake_colour(
-        raster,
+        cov,
         packed.faces,
         packed.grid_xy,
         packed.face_side,
@@ -175,12 +175,12 @@ def texture_mesh(
     # The depth holds working-resolution detail (~512 px tall person): above 1024 px the
     # normal map is half the colour atlas's size (same UVs), which loses nothing.
     nsize = size if size <= 1024 else min(size // 2, BAKE_MAX)
-    nraster = raster if nsize == bake else _layout_raster(packed, nsize)
-    del raster
+    ncov = cov if nsize == bake else _layout_coverage(packed, nsize)
+    del cov
     normal_tex = bake_normals(
-        nraster, packed.faces, sp, sn, packed.uvs, work_xy, packed.face_side, side_n
+        ncov, packed.faces, sp, sn, packed.uvs, work_xy, packed.face_side, side_n
     )
-    del nraster
+    del ncov
     t4 = time.perf_counter()
     timings["bake_normals_s"] = t4 - t3
 
@@ -211,13 +211,13 @@ def texture_mesh(
     return Textured(mesh, skin, material, plate, metrics, packed, sides)
 
 
-def _layout_raster(packed: PackedCharts, size: int):
-    """The UV layout's raster at `size`, from the packing's texel enumeration when it has
-    that size (it does at the colour atlas's size up to `CHECK_MAX`)."""
+def _layout_coverage(packed: PackedCharts, size: int):
+    """The UV layout's texel coverage at `size`, from the packing's texel enumeration when it
+    has that size (it does at the colour atlas's size up to `CHECK_MAX`)."""
     texels = packed.texels
     if texels is not None and texels.size == size:
-        return texel_raster(texels)
-    return rasterize_uvs(packed.uvs, packed.faces, size)
+        return texel_coverage(texels)
+    return layout_coverage(packed.uvs, packed.faces, size)
 
 
 def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
