@@ -321,7 +321,6 @@ def check_person_mask(mask: np.ndarray, keypoints: np.ndarray) -> None:
     import cv2
 
     from exporter.errors import OperatingRangeError
-    from exporter.photo.checks import BORDER_PX
     from exporter.photo.keypoints import person_height
 
     count, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
@@ -335,7 +334,7 @@ def check_person_mask(mask: np.ndarray, keypoints: np.ndarray) -> None:
         )
     if len(order):
         bottom = stats[order[0], cv2.CC_STAT_TOP] + stats[order[0], cv2.CC_STAT_HEIGHT]
-        if bottom >= mask.shape[0] - BORDER_PX:
+        if bottom >= mask.shape[0]:
             raise OperatingRangeError(
                 "the person's silhouette runs into the bottom edge of the image, so the feet "
                 "are cut off (Photo Wake-Up needs the whole body): use a photo with some space "

@@ -17,6 +17,7 @@ import pytest
 
 from exporter.body.fit import fit_body
 from exporter.body.template import load_template
+from exporter.errors import OperatingRangeError
 from exporter.photo.analyze import analyze
 from exporter.pipeline import (
     BuildOptions,
@@ -38,16 +39,23 @@ ITEMS = {"sample/person": REPO / "samples" / "person"} | {
 }
 MIN_IOU = 0.97
 RESULTS: dict[str, dict] = {}
+#: Items whose feet the picture frame cuts (the man's shoes run into the bottom row): `build`
+#: refuses them as outside the operating range; the geometry is still measured here.
+FEET_CUT = {"photos/mpii_060754485_man_by_truck"}
 
 
-def geometry(folder: Path):
+def geometry(folder: Path, feet_cut: bool = False):
     image = next(p for p in sorted(folder.glob("image.*")))
     ann, mask = folder / "keypoints.json", folder / "mask.png"
     subject = analyze(
         image, ann if ann.is_file() else None, mask if mask.is_file() else None
     ).subject
     template = load_template()
-    check_person_mask(subject.mask, subject.keypoints)
+    if feet_cut:
+        with pytest.raises(OperatingRangeError, match="bottom edge"):
+            check_person_mask(subject.mask, subject.keypoints)
+    else:
+        check_person_mask(subject.mask, subject.keypoints)
     fit = fit_body(subject, template)
     check_fit_matches_mask(fit)
     recon = reconstruct(
@@ -62,7 +70,7 @@ def test_data_is_there():
 
 @pytest.mark.parametrize("name", list(ITEMS))
 def test_silhouette_iou(name, capsys, record_property):
-    subject, fit, recon, has_ann, has_mask = geometry(ITEMS[name])
+    subject, fit, recon, has_ann, has_mask = geometry(ITEMS[name], name in FEET_CUT)
     s = recon.surface
     full = silhouette_iou(s.points, s.faces, fit.camera, subject.mask)
     work = silhouette_iou(s.points, s.faces, recon.frame.camera, recon.mask)

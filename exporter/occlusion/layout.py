@@ -79,16 +79,16 @@ def render_part(
 
 def split_part(part: Part, min_fraction: float = 0.01) -> list[Part]:
     """A part in one piece per 8-connected region (the warp needs one region each); pieces
-    under `min_fraction` of the part stay with the largest as specks. Extra pieces are
-    named ``name.2``, ``name.3``, … largest first."""
+    under `min_fraction` of the part are dropped as specks (kept, several of them could sum
+    past what the warp tolerates outside its one region). Extra pieces are named
+    ``name.2``, ``name.3``, … largest first."""
     pieces, n = ndi.label(part.mask, structure=np.ones((3, 3)))
     if n <= 1:
         return [part]
     sizes = np.bincount(pieces.ravel())[1:]
     order = np.argsort(-sizes, kind="stable")
-    big = [k for k in order if sizes[k] >= min_fraction * sizes.sum()]
-    main = part.mask & ~np.isin(pieces, np.array(big[1:], dtype=np.int64) + 1)
-    out = [Part(part.name, main, part.labels)]
+    big = [order[0]] + [k for k in order[1:] if sizes[k] >= min_fraction * sizes.sum()]
+    out = [Part(part.name, pieces == big[0] + 1, part.labels)]
     out += [
         Part(f"{part.name}.{i + 2}", pieces == k + 1, part.labels) for i, k in enumerate(big[1:])
     ]
