@@ -59,10 +59,15 @@ def texel_coverage(texels) -> Coverage:
     """The `Coverage` of a `metrics.UVTexels` enumeration (one winner per texel)."""
     n = texels.size * texels.size
     # Pairs are ordered by face: of a repeated texel's pairs the last (highest face) wins.
-    order = np.arange(1, len(texels.pix) + 1)
-    last = np.zeros(n, np.int64)
-    np.maximum.at(last, texels.pix, order)
-    win = np.flatnonzero(last[texels.pix] == order)
+    pix = texels.pix
+    shared = np.flatnonzero(np.bincount(pix, minlength=n)[pix] > 1)  # texels on shared edges
+    keep = np.ones(len(pix), bool)
+    if len(shared):
+        order = np.arange(1, len(shared) + 1)
+        last = np.zeros(n, np.int64)
+        np.maximum.at(last, pix[shared], order)
+        keep[shared] = last[pix[shared]] == order
+    win = np.flatnonzero(keep)
     b12 = texels.b12[win]
     bary = np.empty((len(win), 3), np.float32)
     bary[:, 1:] = b12

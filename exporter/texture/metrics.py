@@ -88,8 +88,16 @@ def uv_texels(uvs: np.ndarray, faces: np.ndarray, size: int) -> UVTexels:
     j1 = np.where(dead | (j1 < j0), j0 - 1, j1)
     j0, j1 = j0.astype(np.int64), j1.astype(np.int64)
     span = j1 - j0 + 1
-    keep = span > 0
+    keep = np.flatnonzero(span > 0)
     f_row, di_row, j0, span = f_row[keep], di_row[keep], j0[keep], span[keep]
+    # Per row: b_k = ax_k * dj + c_k (float32, as the exact test below evaluates them) and
+    # the flat index of the row's first box texel.
+    tr = table[f_row]
+    dif32 = di_row.astype(np.float32)
+    row_ax1, row_c1 = tr[:, 0], tr[:, 1] * dif32 + tr[:, 2]
+    row_ax2, row_c2 = tr[:, 3], tr[:, 4] * dif32 + tr[:, 5]
+    row_base = (lo[f_row, 1] + di_row) * size + lo[f_row, 0]
+    del tr, dif32
 
     faces_out, pix_out, b_out, strict_out = [], [], [], []
     ends = np.cumsum(span)
@@ -98,22 +106,22 @@ def uv_texels(uvs: np.ndarray, faces: np.ndarray, size: int) -> UVTexels:
         base = ends[start - 1] if start else 0
         stop = max(int(np.searchsorted(ends, base + _CHUNK, "right")), start + 1)
         m = span[start:stop]
-        r = np.repeat(np.arange(start, stop), m)
-        dj = np.arange(int(m.sum())) - np.repeat(np.cumsum(m) - m, m) + j0[r]
-        f = f_row[r]
-        di = di_row[r]
-        tb = table[f]
-        djf, dif32 = dj.astype(np.float32), di.astype(np.float32)
-        b1 = tb[:, 0] * djf + tb[:, 1] * dif32 + tb[:, 2]
-        b2 = tb[:, 3] * djf + tb[:, 4] * dif32 + tb[:, 5]
+        # Column offset of each candidate: its index in the chunk minus its row's first
+        # candidate, plus the row's first column.
+        first = np.cumsum(m) - m - j0[start:stop]
+        dj = np.arange(int(m.sum())) - np.repeat(first, m)
+        djf = dj.astype(np.float32)
+        b1 = np.repeat(row_ax1[start:stop], m) * djf + np.repeat(row_c1[start:stop], m)
+        b2 = np.repeat(row_ax2[start:stop], m) * djf + np.repeat(row_c2[start:stop], m)
         b0 = 1 - b1 - b2
         inside = (b0 >= -_EPS_CLOSED) & (b1 >= -_EPS_CLOSED) & (b2 >= -_EPS_CLOSED)
-        strict = (b1 > _EPS_STRICT) & (b2 > _EPS_STRICT) & (b0 > _EPS_STRICT)
         sel = np.flatnonzero(inside)
-        faces_out.append(f[sel].astype(np.int32))
-        pix_out.append((lo[f[sel], 1] + di[sel]) * size + (lo[f[sel], 0] + dj[sel]))
-        b_out.append(np.stack([b1[sel], b2[sel]], 1))
-        strict_out.append(strict[sel])
+        b0, b1, b2 = b0[sel], b1[sel], b2[sel]
+        strict_out.append((b1 > _EPS_STRICT) & (b2 > _EPS_STRICT) & (b0 > _EPS_STRICT))
+        rows = np.repeat(np.arange(start, stop), m)[sel]
+        faces_out.append(f_row[rows].astype(np.int32))
+        pix_out.append(row_base[rows] + dj[sel])
+        b_out.append(np.stack([b1, b2], 1))
         start = stop
 
     def cat(parts, dtype, shape=(0,)):
