@@ -24,7 +24,7 @@ from exporter.photo import Subject, analyze
 from exporter.progress import Progress
 from exporter.surface import SkinnedMesh, build_surface
 from exporter.surface.adapters import side_input
-from exporter.surface.working import WorkingFrame, to_working, working_frame
+from exporter.surface.working import WorkingFrame, labels_to_working, to_working, working_frame
 from exporter.warp import PartWarp, warp_part
 
 
@@ -42,6 +42,7 @@ class BuildOptions:
     max_influences: int = 4
     texture_size: int = 2048
     back: str = "mirror"  # back texture: "mirror" or "inpaint"
+    labels: Path | None = None  # a user-corrected body label map (the editor's labels.png)
     person_px: int = 512  # person height at the working resolution
 
 
@@ -115,12 +116,14 @@ def reconstruct(
     options: BuildOptions,
     progress: Progress,
     image: np.ndarray | None = None,
+    labels: np.ndarray | None = None,
 ) -> Reconstruction:
     """Maps, body-part layout, warp and surface at the working resolution.
 
     With the photo `image`, arms in front of the body are found and reconstructed as their
     own parts (the paper's self-occlusion handling); without it, or when no arm crosses the
-    body, the whole body is one part.
+    body, the whole body is one part. `labels` (photo resolution, -1 = none) is the user's
+    corrected body label map; it replaces the computed one where given.
     """
     with progress.stage("maps"):
         frame = working_frame(mask, fit.camera, person_px=options.person_px)
@@ -131,7 +134,10 @@ def reconstruct(
     layout = None
     if image is not None:
         with progress.stage("occlusion"):
-            layout = body_layout(to_working(image, frame), work_mask, front, template.part_labels)
+            user = None if labels is None else labels_to_working(labels, frame)
+            layout = body_layout(
+                to_working(image, frame), work_mask, front, template.part_labels, labels=user
+            )
     if layout is not None and layout.occluded:
         with progress.stage("surface"):
             surface = reconstruct_parts(
@@ -231,10 +237,13 @@ def build(
             notes.append(str(w))
             progress.info(str(w))
         check_person_mask(subject.mask, subject.keypoints)
+        user_labels = _user_labels(options, subject)
     with progress.stage("fit"):
         fit = fit_body(subject, template)
         check_fit_matches_mask(fit)
-    recon = reconstruct(subject.mask, fit, template, options, progress, subject.image)
+    recon = reconstruct(
+        subject.mask, fit, template, options, progress, subject.image, labels=user_labels
+    )
     if recon.layout is not None:
         for note in recon.layout.notes:
             notes.append(note)
@@ -301,6 +310,18 @@ def check_options(options: BuildOptions) -> None:
     for path in options.motion_paths:
         if not Path(path).is_file():
             raise InputError(f"BVH file {path} does not exist (or is not a file)")
+    if options.labels is not None and not Path(options.labels).is_file():
+        raise InputError(f"--labels: {options.labels} does not exist (or is not a file)")
+
+
+def _user_labels(options: BuildOptions, subject: Subject) -> np.ndarray | None:
+    """The user's label map at photo resolution (InputError for a wrong size or colours)."""
+    if options.labels is None:
+        return None
+    from exporter.editor.labels import read_labels
+
+    h, w = subject.image.shape[:2]
+    return read_labels(options.labels, (w, h))
 
 
 #: Pieces of the person mask outside its largest region, as a fraction of the mask, that the

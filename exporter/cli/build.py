@@ -1,6 +1,6 @@
 """`wakeup build PHOTO --out DIR`: the whole job, photo to animated, validated character.
 
-    wakeup build PHOTO --out DIR [--annotations F] [--mask M] [--person N]
+    wakeup build PHOTO --out DIR [--annotations F] [--mask M] [--labels L] [--person N]
                  [--motion BVH]... [--clips run,walk,...] [--triangles N]
                  [--texture-size N] [--back mirror|inpaint] [--format usdz,usda,glb]
                  [--profile core,arkit,...] [--up-axis Y|Z] [--meters-per-unit 1|0.01]
@@ -90,6 +90,11 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.add_argument("photo", type=Path, help="photo or drawing of one whole, fairly frontal person")
     p.add_argument("--annotations", type=Path, help="corrected keypoints (subject.json, COCO, ...)")
     p.add_argument("--mask", type=Path, help="corrected person mask (white = person)")
+    p.add_argument(
+        "--labels",
+        type=Path,
+        help="corrected body-part label map (labels.png saved by `wakeup edit`, photo size)",
+    )
     p.add_argument("--person", type=int, help="which person when there are several (1 = leftmost)")
     add_build_arguments(p)
     p.set_defaults(run=run)
@@ -136,6 +141,7 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
         max_influences=args.influences,
         texture_size=size,
         back=args.back,
+        labels=getattr(args, "labels", None),
     )
     progress = Progress(mode="quiet" if args.quiet else args.progress)
     result = build(photo, options, progress)

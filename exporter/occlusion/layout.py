@@ -131,6 +131,7 @@ def body_layout(
     radius: int | None = None,
     min_overlap: float = 0.1,
     min_crossing: float = MIN_CROSSING,
+    labels: np.ndarray | None = None,
 ) -> PartLayout:
     """The `PartLayout` of a person (`image`, `mask`: working resolution) and the fitted
     template's front `view` on the same grid; `vertex_labels` = `Template.part_labels`.
@@ -139,6 +140,12 @@ def body_layout(
     the completed body region; other arms stay in the body part. When no arm of the fitted
     template itself crosses in front of its body (`template_crossings` < `min_crossing`)
     the label map stops at L_init and the layout is the single whole-body part.
+
+    `labels` (H, W) int, -1 = none: a user-corrected label map on the same grid (the
+    editor's labels.png). Inside the mask its labels replace L_init and stay in the final L
+    (pixels it leaves at -1 keep the MRF's labels), and the occlusion stage always runs:
+    an arm the user painted over the torso is rebuilt as its own part even when the fitted
+    template's arm does not cross its body.
     """
     mask = np.asarray(mask, bool)
     if mask.shape != view.shape or image.shape[:2] != mask.shape:
@@ -146,10 +153,19 @@ def body_layout(
     all_labels = tuple(range(len(PART_NAMES)))
     l_smpl = label_map(view, vertex_labels)
     l_init = initial_labels(mask, l_smpl, len(PART_NAMES))
+    given = None
+    if labels is not None:
+        user = np.asarray(labels)
+        if user.shape != mask.shape:
+            raise ValueError("user labels must be on the working grid of the mask")
+        if user.min() < -1 or user.max() >= len(PART_NAMES):
+            raise ValueError(f"user labels must be -1 or part indices < {len(PART_NAMES)}")
+        given = mask & (user >= 0)
+        l_init = np.where(given, user, l_init).astype(np.int16)
     arms, body = _ids(ARM_PARTS), _ids(BODY_PARTS)
     single = (Part("body", mask, all_labels),)
     none = np.zeros_like(mask)
-    if max(template_crossings(view, vertex_labels).values()) < min_crossing:
+    if given is None and max(template_crossings(view, vertex_labels).values()) < min_crossing:
         return PartLayout(l_init, l_init, l_smpl, none, none, single, False)
     occ = occlusion_boundary(
         view, mask, l_init, vertex_labels, arms, threshold=threshold, radius=radius
@@ -157,6 +173,8 @@ def body_layout(
     if not occ.mask.any():
         return PartLayout(l_init, l_init, l_smpl, occ.mask, occ.pixels, single, False)
     labels = refine_labels(image, mask, l_init, occ.mask)
+    if given is not None:  # the colour MRF only decides what the user left unlabelled
+        labels = np.where(given, l_init, labels).astype(np.int16)
     b_smpl = render_part(
         view.points, view.faces, vertex_labels, body, view.camera, "front", cull=False
     ).mask

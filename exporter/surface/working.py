@@ -3,7 +3,8 @@
 Mesh density must not follow the photo's pixel count, so the person is brought to a fixed
 height in pixels (default 512) with a margin; the full-resolution photo is kept for
 texturing. `working_frame` gives the crop/scale and the matching `PhotoCamera`
-(`PhotoCamera.cropped`); `to_working` resamples a full-resolution mask or image into it.
+(`PhotoCamera.cropped`); `to_working` resamples a full-resolution mask or image into it,
+`labels_to_working` a label map (nearest neighbour, so no label is blended with another).
 """
 
 from __future__ import annotations
@@ -69,8 +70,8 @@ def working_frame(
     )
 
 
-def _affine(frame: WorkingFrame) -> np.ndarray:
-    """OpenCV affine (pixel-centre indices) taking photo indices to working indices."""
+def affine(frame: WorkingFrame) -> np.ndarray:
+    """OpenCV affine (2, 3) (pixel-centre indices) taking photo indices to working indices."""
     s = frame.scale
     return np.array([[s, 0.0, (0.5 - frame.x0) * s - 0.5], [0.0, s, (0.5 - frame.y0) * s - 0.5]])
 
@@ -88,10 +89,25 @@ def to_working(array: np.ndarray, frame: WorkingFrame) -> np.ndarray:
         src = cv2.blur(src, (k, k))
     out = cv2.warpAffine(
         src,
-        _affine(frame),
+        affine(frame),
         (frame.width, frame.height),
         flags=cv2.INTER_LINEAR,
         borderMode=cv2.BORDER_CONSTANT,
         borderValue=0,
     )
     return out >= 0.5 if is_mask else out
+
+
+def labels_to_working(labels: np.ndarray, frame: WorkingFrame) -> np.ndarray:
+    """Resample a photo-resolution label map (H, W) int (-1 = none) into the frame, nearest
+    neighbour: every working pixel takes the label of the photo pixel under its centre."""
+    src = np.asarray(labels, dtype=np.int16)
+    out = cv2.warpAffine(
+        src,
+        affine(frame),
+        (frame.width, frame.height),
+        flags=cv2.INTER_NEAREST,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=-1,
+    )
+    return out.astype(np.int16)
