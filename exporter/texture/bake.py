@@ -107,9 +107,9 @@ def dilate_into_empty(texture: np.ndarray, filled: np.ndarray) -> np.ndarray:
         255 - src, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
     )
     # Labels number the zero pixels of the input (the filled texels) in row-major order.
-    rr, cc = np.nonzero(filled)
-    lab = labels - 1
-    return texture[rr[lab], cc[lab]]
+    flat = np.flatnonzero(filled)
+    src_texel = flat[labels.ravel() - 1]
+    return texture.reshape(-1, *texture.shape[2:])[src_texel].reshape(texture.shape)
 
 
 def sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -142,7 +142,8 @@ def bake_colour(
     full-resolution photo directly instead of the (possibly coarser) grid.
     """
     tri = cov.tri
-    xy = np.einsum("nk,nkd->nd", cov.bary.astype(np.float64), grid_xy[faces[tri]])
+    corners = np.asarray(grid_xy, np.float64)[faces]  # (F, 3, 2) per face, gathered once
+    xy = np.einsum("nk,nkd->nd", cov.bary.astype(np.float64), corners[tri])
     on_back = face_side[tri] == 1
     col = np.empty((len(tri), 3), np.uint8)
     col[~on_back] = sample(front, xy[~on_back])
@@ -220,17 +221,17 @@ def bake_normals(
     """(S, S, 3) uint8 tangent-space normal map (OpenGL +Y) of the depth maps' normals."""
     tri = cov.tri
     b = cov.bary
-    fv = faces[tri]
     tv, hand = vertex_tangents(points, faces, normals, uvs)
-    tv = tv.astype(np.float32)
-    work_xy = np.asarray(work_xy, np.float32)
-    nn = np.einsum("nk,nkd->nd", b, np.asarray(normals, np.float32)[fv])
+    # Corner attributes gathered per face once (F is small), then per texel by face.
+    f = np.asarray(faces, np.int64)
+    nn = np.einsum("nk,nkd->nd", b, np.asarray(normals, np.float32)[f][tri])
     nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
-    tt = np.einsum("nk,nkd->nd", b, tv[fv])
+    tt = np.einsum("nk,nkd->nd", b, tv.astype(np.float32)[f][tri])
     tt -= nn * np.einsum("ij,ij->i", nn, tt)[:, None]
     tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
-    bb = np.cross(nn, tt) * np.where(hand[fv].sum(1) < 0, -1.0, 1.0)[:, None]
-    xy = np.einsum("nk,nkd->nd", b, work_xy[fv])
+    flip = np.where(hand[f].sum(1) < 0, -1.0, 1.0)[tri]
+    bb = np.cross(nn, tt) * flip[:, None]
+    xy = np.einsum("nk,nkd->nd", b, np.asarray(work_xy, np.float32)[f][tri])
     target = nn.copy()
     side = face_side[tri]
     for s in (0, 1):
