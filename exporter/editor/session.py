@@ -396,6 +396,8 @@ class EditorSession:
             parts += ["--back", self.back]
         if self.fit is not None:  # save() writes the edited pose after a fit
             parts += ["--pose", str(out / "pose.json")]
+        if self.labels is not None:  # and the body-label map
+            parts += ["--labels", str(out / "labels.png")]
         return shlex.join([*parts, "--overwrite"])
 
 
