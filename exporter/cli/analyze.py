@@ -12,7 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from exporter.errors import UsageError
+from exporter.cli.common import add_photo_arguments, check_person_option
 from exporter.fileio import atomic_path, check_output
 
 
@@ -22,18 +22,8 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="person mask and 2D pose of a photo",
         description=__doc__.splitlines()[0],
     )
-    p.add_argument("photo", type=Path, help="photo or drawing (PNG, JPEG, TIFF, EXR)")
+    add_photo_arguments(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument(
-        "--annotations",
-        type=Path,
-        help="keypoints to use instead of detection: subject.json, COCO, OpenPose BODY_25, "
-        "MediaPipe-33, MPII or keypoints.json / char_cfg.yaml",
-    )
-    p.add_argument("--mask", type=Path, help="person mask image to use (white = person)")
-    p.add_argument(
-        "--person", type=int, help="which person to analyse when there are several (1 = leftmost)"
-    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out folder")
     p.set_defaults(run=run)
 
@@ -44,8 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from exporter.photo.overlay import draw_overlay
     from exporter.png import encode_png
 
-    if args.person is not None and args.person < 1:
-        raise UsageError(f"--person must be 1 or more (1 = leftmost), got {args.person}")
+    check_person_option(args)
     check_output(args.out, args.overwrite)
     result = analyze(args.photo, args.annotations, args.mask, args.person)
     subject = result.subject

@@ -17,6 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from exporter.cli.common import add_photo_arguments, check_person_option
 from exporter.errors import UsageError
 
 
@@ -87,15 +88,12 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="photo to rigged, textured, animated character",
         description=__doc__.split("\n\n")[0],
     )
-    p.add_argument("photo", type=Path, help="photo or drawing of one whole, fairly frontal person")
-    p.add_argument("--annotations", type=Path, help="corrected keypoints (subject.json, COCO, ...)")
-    p.add_argument("--mask", type=Path, help="corrected person mask (white = person)")
+    add_photo_arguments(p)
     p.add_argument(
         "--labels",
         type=Path,
         help="corrected body-part label map (labels.png saved by `wakeup edit`, photo size)",
     )
-    p.add_argument("--person", type=int, help="which person when there are several (1 = leftmost)")
     add_build_arguments(p)
     p.set_defaults(run=run)
 
@@ -112,6 +110,7 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
 
     if args.out is None:
         raise UsageError("--out DIR is required")
+    check_person_option(args)
     if args.triangles < 500:
         raise UsageError(f"--triangles must be at least 500, got {args.triangles}")
     size = args.texture_size

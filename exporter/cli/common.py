@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def add_export_arguments(p: argparse.ArgumentParser, usd_only_note: str = "") -> None:
@@ -50,3 +51,24 @@ def export_options(args: argparse.Namespace):
         split_clips=args.split_clips,
         overwrite=args.overwrite,
     )
+
+
+def add_photo_arguments(p: argparse.ArgumentParser) -> None:
+    """The photo and the user's corrections of its automatic analysis."""
+    p.add_argument("photo", type=Path, help="photo or drawing of one whole, fairly frontal person")
+    p.add_argument(
+        "--annotations",
+        type=Path,
+        help="keypoints to use instead of detection: subject.json, COCO, OpenPose BODY_25, "
+        "MediaPipe-33, MPII or keypoints.json / char_cfg.yaml",
+    )
+    p.add_argument("--mask", type=Path, help="person mask image to use (white = person)")
+    p.add_argument("--person", type=int, help="which person when there are several (1 = leftmost)")
+
+
+def check_person_option(args: argparse.Namespace) -> None:
+    """`--person` counts from 1."""
+    from exporter.errors import UsageError
+
+    if args.person is not None and args.person < 1:
+        raise UsageError(f"--person must be 1 or more (1 = leftmost), got {args.person}")

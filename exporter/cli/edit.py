@@ -13,6 +13,7 @@ import argparse
 import webbrowser
 from pathlib import Path
 
+from exporter.cli.common import add_photo_arguments, check_person_option
 from exporter.errors import UsageError
 
 
@@ -21,13 +22,8 @@ def add(sub: argparse._SubParsersAction) -> None:
         "edit", help="web editor to correct keypoints, mask, labels and pose",
         description=__doc__.splitlines()[0],
     )  # fmt: skip
-    p.add_argument("photo", type=Path, help="photo or drawing (PNG, JPEG, TIFF, EXR)")
+    add_photo_arguments(p)
     p.add_argument("--out", type=Path, required=True, help="folder the corrections are saved in")
-    p.add_argument(
-        "--annotations", type=Path, help="keypoints to start from (any layout analyze reads)"
-    )
-    p.add_argument("--mask", type=Path, help="person mask to start from (white = person)")
-    p.add_argument("--person", type=int, help="which person when there are several (1 = leftmost)")
     p.add_argument("--port", type=int, default=0, help="port on 127.0.0.1 (default: any free one)")
     p.add_argument("--no-open", action="store_true", help="do not open a browser")
     p.add_argument("--verbose", action="store_true", help="log every request")
@@ -39,8 +35,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not 0 <= args.port <= 65535:
         raise UsageError(f"--port must be 0 to 65535, got {args.port}")
-    if args.person is not None and args.person < 1:
-        raise UsageError(f"--person must be 1 or more (1 = leftmost), got {args.person}")
+    check_person_option(args)
     if args.out.exists() and not args.out.is_dir():
         raise UsageError(f"--out {args.out} is a file; give a folder")
     session = open_session(args.photo, args.out, args.annotations, args.mask, args.person)

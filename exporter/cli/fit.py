@@ -12,6 +12,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from exporter.cli.common import add_photo_arguments, check_person_option
 from exporter.fileio import atomic_path, check_output
 
 
@@ -21,15 +22,8 @@ def add(sub: argparse._SubParsersAction) -> None:
         help="fit the template's shape, pose and camera to a photo",
         description=__doc__.splitlines()[0],
     )
-    p.add_argument("photo", type=Path, help="photo or drawing (PNG, JPEG, TIFF, EXR)")
+    add_photo_arguments(p)
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument(
-        "--annotations",
-        type=Path,
-        help="keypoints to use instead of detection: subject.json, COCO, OpenPose BODY_25, "
-        "MediaPipe-33, MPII or keypoints.json / char_cfg.yaml",
-    )
-    p.add_argument("--mask", type=Path, help="person mask image to use (white = person)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out folder")
     p.set_defaults(run=run)
 
@@ -41,8 +35,9 @@ def run(args: argparse.Namespace) -> int:
     from exporter.photo.annotations import relative_path
     from exporter.png import encode_png
 
+    check_person_option(args)
     check_output(args.out, args.overwrite)
-    subject = analyze(args.photo, args.annotations, args.mask).subject
+    subject = analyze(args.photo, args.annotations, args.mask, args.person).subject
     fit = fit_body(subject)
     with atomic_path(args.out, args.overwrite) as tmp:
         tmp.mkdir()
