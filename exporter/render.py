@@ -25,8 +25,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from exporter.body.template import vertex_normals
 from exporter.character import PhotoCamera
+from exporter.geometry import vertex_normals
 from exporter.maps.raster import Raster, rasterize, rasterize_screen
 
 _VIEWS = {"front": 0.0, "side": 90.0, "left": 90.0, "back": 180.0, "right": -90.0}

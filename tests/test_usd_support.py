@@ -11,8 +11,8 @@ from pxr import Usd, UsdValidation
 from scipy.spatial.transform import Rotation
 
 from exporter.body.skinning import forward_kinematics, skin_points
-from exporter.body.template import vertex_normals
 from exporter.character import Character, Clip, Material, Mesh, PhotoCamera, Skeleton, Skin
+from exporter.geometry import vertex_normals
 from exporter.usd.options import ExportOptions, WorldConversion
 from exporter.usd.preview import usd_skinned_points  # noqa: F401  (re-exported for tests)
 

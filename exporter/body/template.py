@@ -27,8 +27,9 @@ from exporter.body.rig import (
 )
 from exporter.character import Mesh, Skeleton, Skin
 from exporter.errors import UsageError
+from exporter.geometry import vertex_normals
 
-__all__ = ["Body", "ShapeParams", "Template", "load_template", "vertex_normals"]
+__all__ = ["Body", "ShapeParams", "Template", "load_template"]
 
 OBJ_TO_METRES = 0.1  # hm08 is modelled in decimetres
 ALLOWED_INFLUENCES = (1, 2, 3, 4, 5, 6, 7, 8)
@@ -39,17 +40,6 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.ascontiguousarray(a)
     a.setflags(write=False)
     return a
-
-
-def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted unit vertex normals (V, 3) float32 of a CCW triangle mesh."""
-    p = np.asarray(points, dtype=np.float64)
-    fn = np.cross(p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]])
-    n = np.zeros_like(p)
-    for k in range(3):
-        np.add.at(n, faces[:, k], fn)
-    length = np.linalg.norm(n, axis=1, keepdims=True)
-    return (n / np.where(length > 0, length, 1.0)).astype(np.float32)
 
 
 def _without_cross_side(

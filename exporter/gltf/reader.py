@@ -16,7 +16,6 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from exporter.body.skinning import forward_kinematics
-from exporter.body.template import vertex_normals
 from exporter.character import (
     Character,
     Clip,
@@ -28,6 +27,7 @@ from exporter.character import (
     Skin,
 )
 from exporter.errors import InputError
+from exporter.geometry import vertex_normals
 from exporter.gltf.container import read_accessor, unpack_glb
 from exporter.gltf.writer import CLIP_KEY, PHOTO_CAMERA_KEY
 

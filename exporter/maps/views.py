@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from exporter.body.template import vertex_normals
 from exporter.character import PhotoCamera, Skin
+from exporter.geometry import vertex_normals
 from exporter.maps.geometry import face_normals
 from exporter.maps.raster import rasterize
 

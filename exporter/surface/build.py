@@ -26,6 +26,7 @@ from scipy.spatial import cKDTree
 
 from exporter.character import Mesh, PhotoCamera, Skin
 from exporter.errors import OperatingRangeError, UsageError
+from exporter.geometry import face_normals, vertex_normals
 from exporter.surface.decimate import decimate
 from exporter.surface.grid import GridDomain, meshable_cells, stitch_grid
 from exporter.surface.integrate import DepthSolver, edge_log_depth_steps
@@ -340,7 +341,7 @@ def build_surface(
     back_frac /= np.maximum(np.bincount(vmap, minlength=n_out), 1)
     v_side = np.where(has_rim, 2, np.where(back_frac > 0.5, 1, 0)).astype(np.int8)
     score = np.select([v_side == 0, v_side == 1], [-1, 1], 0)[f_out].sum(1)
-    fn = _face_normals(p_out, f_out)
+    fn = face_normals(p_out, f_out)
     view = _face_centers(p_out, f_out) - cam_f.world_from_camera[:3, 3]
     faces_cam = np.einsum("ij,ij->i", fn, view) < 0
     face_side = np.where(score > 0, 1, np.where(score < 0, 0, np.where(faces_cam, 0, 1)))
@@ -393,25 +394,8 @@ def _signed_volume(points: np.ndarray, faces: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
-def _face_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted (unnormalised) face normals."""
-    a, b, c = (points[faces[:, k]] for k in range(3))
-    return np.cross(b - a, c - a)
-
-
 def _face_centers(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return points[faces].mean(1)
-
-
-def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Unit vertex normals: area-weighted mean of the incident face normals."""
-    fn = _face_normals(points, faces)
-    idx = np.asarray(faces, np.int64).ravel()
-    vn = np.stack(
-        [np.bincount(idx, np.repeat(fn[:, c], 3), minlength=len(points)) for c in range(3)], 1
-    )
-    length = np.linalg.norm(vn, axis=1, keepdims=True)
-    return vn / np.where(length > 0, length, 1.0)
 
 
 def _drop_unused(faces: np.ndarray, points: np.ndarray, vmap: np.ndarray):

@@ -19,6 +19,7 @@ from scipy.spatial.transform import Rotation
 
 from exporter.character import Character, Clip, Material, Mesh, Provenance, Skeleton, Skin
 from exporter.errors import InputError
+from exporter.geometry import vertex_normals
 from exporter.usd.camera import read_camera
 from exporter.usd.options import WorldConversion
 from exporter.usd.preview import stage_conversion
@@ -134,7 +135,7 @@ def _mesh(prim: Usd.Prim, skinning: UsdSkel.SkinningQuery, back: WorldConversion
     if normals is not None and geom.GetNormalsInterpolation() in ("vertex", "varying"):
         n = np.array(normals, np.float64) @ np.linalg.inv(geom_bind[:3, :3])
     else:
-        n = _vertex_normals(points, indices.reshape(-1, 3))
+        n = vertex_normals(points, indices.reshape(-1, 3))
     n = back.vectors(n)
     n /= np.linalg.norm(n, axis=1, keepdims=True) + 1e-30
     uvs = None
@@ -155,15 +156,6 @@ def _mesh(prim: Usd.Prim, skinning: UsdSkel.SkinningQuery, back: WorldConversion
         uvs=uvs,
         part_labels=part_labels,
     )
-
-
-def _vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    tri = points[faces]
-    fn = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n = np.zeros_like(points)
-    for k in range(3):
-        np.add.at(n, faces[:, k], fn)
-    return n
 
 
 def _skin(
