@@ -193,8 +193,8 @@ def render_unlit(
     """The textured mesh seen through `camera` without lighting: (image uint8, covered mask)."""
     r = rasterize(np.asarray(points, np.float64), faces, camera)
     m = r.mask
-    tri = faces[r.tri[m]]
-    uv = np.einsum("nk,nkd->nd", r.bary[m].astype(np.float64), np.asarray(uvs, np.float64)[tri])
+    corners = np.asarray(uvs, np.float64)[faces]  # (F, 3, 2), gathered per face once
+    uv = np.einsum("nk,nkd->nd", r.bary[m].astype(np.float64), corners[r.tri[m]])
     size_y, size_x = texture.shape[:2]
     xy = np.stack([uv[:, 0] * size_x, (1.0 - uv[:, 1]) * size_y], 1)
     out = np.zeros((camera.height, camera.width, 3), np.uint8)
