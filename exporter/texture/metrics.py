@@ -125,6 +125,8 @@ def uv_texels(uvs: np.ndarray, faces: np.ndarray, size: int) -> UVTexels:
         start = stop
 
     def cat(parts, dtype, shape=(0,)):
+        if len(parts) == 1:  # one chunk (up to 2048² atlases): no copy
+            return parts[0]
         return np.concatenate(parts) if parts else np.zeros(shape, dtype)
 
     return UVTexels(
