@@ -2,11 +2,14 @@
 
 Scene: the analytic ellipsoid person of `exporter.surface.synthetic`, meshed by the surface
 room at the working resolution (20k triangles), photographed at 1024 and 2048 px tall with a
-procedural albedo (noise + stripes), textured into a 2048 px atlas (mirror back).
+procedural albedo (noise + stripes), textured into a 2048 px atlas (mirror back). One untimed
+run on a 256 px atlas first pays the first-call costs (lazy imports, library set-up), as the
+build benchmark does; the load average is reported since the machine may be shared.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -49,8 +52,9 @@ def run() -> dict:
     from exporter.texture import texture_mesh
 
     out: dict = {}
-    for px in (1024, 2048):
-        surface, image, mask, cam, work = _scene(px)
+    scenes = {px: _scene(px) for px in (1024, 2048)}
+    texture_mesh(*scenes[1024], size=256)  # warm-up, untimed
+    for px, (surface, image, mask, cam, work) in scenes.items():
         t = time.perf_counter()
         tx = texture_mesh(surface, image, mask, cam, work, size=2048)
         total = time.perf_counter() - t
@@ -67,6 +71,7 @@ def run() -> dict:
             "utilisation": m["utilisation"],
             "psnr_db": m["psnr_db"],
         }
+    out["load_average_1min"] = round(os.getloadavg()[0], 2)
     return out
 
 

@@ -144,18 +144,22 @@ def bake_colour(
     tri = cov.tri
     corners = np.asarray(grid_xy, np.float64)[faces]  # (F, 3, 2) per face, gathered once
     xy = np.einsum("nk,nkd->nd", cov.bary.astype(np.float64), corners[tri])
-    on_back = face_side[tri] == 1
+    side = face_side[tri].astype(np.intp)  # 0 front, 1 back
     col = np.empty((len(tri), 3), np.uint8)
-    col[~on_back] = sample(front, xy[~on_back])
-    col[on_back] = sample(back, xy[on_back])
+    direct = np.zeros(len(tri), bool)
     if photo is not None and kept is not None and grid_to_photo is not None:
         x0, y0, scale = grid_to_photo
         h, w = kept[0].shape
         cols = np.clip(xy[:, 0].astype(np.int64), 0, w - 1)
         rows = np.clip(xy[:, 1].astype(np.int64), 0, h - 1)
-        direct = np.where(on_back, kept[1][rows, cols], kept[0][rows, cols])
+        direct = np.stack(kept)[side, rows, cols]
         if direct.any():
             col[direct] = sample(photo, xy[direct] / scale + [x0, y0])
+    # The rest read their side's grid image (only those: most texels read the photo).
+    for s, image in ((0, front), (1, back)):
+        sel = (side == s) & ~direct
+        if sel.any():
+            col[sel] = sample(image, xy[sel])
     return dilate_into_empty(*_scatter(cov.size, cov.pix, col))
 
 
