@@ -1,4 +1,4 @@
-"""Small mesh geometry every room needs: face and vertex normals of triangle meshes."""
+"""Small mesh geometry every room needs: face and vertex normals, and tangent frames."""
 
 from __future__ import annotations
 
@@ -22,3 +22,47 @@ def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     vn = np.stack([np.bincount(idx, np.repeat(fn[:, c], 3), minlength=n) for c in range(3)], 1)
     length = np.linalg.norm(vn, axis=1, keepdims=True)
     return (vn / np.where(length > 0, length, 1.0)).astype(np.float32)
+
+
+def vertex_tangents(
+    points: np.ndarray, faces: np.ndarray, normals: np.ndarray, uvs: np.ndarray
+) -> np.ndarray:
+    """Per-vertex tangents (V, 4) float32 for an OpenGL-convention (+Y = +v) normal map.
+
+    xyz follows +u, orthogonalised against the normal; w = ±1 so that
+    cross(normal, tangent) * w follows +v (v up, as `Mesh.uvs`). Area-weighted face
+    tangents are accumulated per vertex (Lengyel); vertices with degenerate UVs get any
+    unit vector orthogonal to the normal. The texture room bakes its normal maps in this
+    frame and the glTF writer exports it as TANGENT, so engines decode what was baked.
+    """
+    p = points.astype(np.float64)
+    uv = uvs.astype(np.float64)
+    n = _unit(normals)
+    e1, e2 = p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]]
+    d1, d2 = uv[faces[:, 1]] - uv[faces[:, 0]], uv[faces[:, 2]] - uv[faces[:, 0]]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1.0, det), 0.0)[:, None]
+    ft = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r
+    fb = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r
+    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)[:, None]
+    ft = _unit(ft) * area
+    fb = _unit(fb) * area
+    t = np.zeros_like(p)
+    bt = np.zeros_like(p)
+    for k in range(3):
+        np.add.at(t, faces[:, k], ft)
+        np.add.at(bt, faces[:, k], fb)
+    t -= n * np.sum(n * t, axis=1, keepdims=True)
+    norm = np.linalg.norm(t, axis=1)
+    bad = norm < 1e-12
+    if np.any(bad):  # any direction orthogonal to the normal
+        helper = np.where(np.abs(n[bad, 0:1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+        t[bad] = np.cross(n[bad], helper)
+    t = _unit(t)
+    w = np.where(np.sum(np.cross(n, t) * bt, axis=1) < 0, -1.0, 1.0)
+    return np.hstack([t, w[:, None]]).astype(np.float32)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)

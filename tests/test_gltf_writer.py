@@ -8,9 +8,10 @@ from characters import posed_points, synthetic_character
 
 from exporter.character import Skin
 from exporter.errors import InputError, OutputError
+from exporter.geometry import vertex_tangents
 from exporter.gltf import glb_bytes, read_glb, write_glb
 from exporter.gltf.container import read_accessor, unpack_glb
-from exporter.gltf.writer import normalized_influences, vertex_tangents
+from exporter.gltf.writer import normalized_influences
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +101,7 @@ def test_influences_normalised_and_merged():
 
 def test_tangents_follow_uv_axes():
     c = synthetic_character()
-    t = vertex_tangents(c.mesh.points, c.mesh.normals, c.mesh.uvs, c.mesh.faces)
+    t = vertex_tangents(c.mesh.points, c.mesh.faces, c.mesh.normals, c.mesh.uvs)
     assert np.allclose(np.linalg.norm(t[:, :3], axis=1), 1, atol=1e-6)
     assert set(np.unique(t[:, 3])) <= {-1.0, 1.0}
     assert np.abs(np.sum(t[:, :3] * c.mesh.normals, axis=1)).max() < 1e-5

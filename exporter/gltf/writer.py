@@ -26,6 +26,7 @@ from exporter import __version__
 from exporter.character import Character, Clip, Material, PhotoCamera, Skin
 from exporter.errors import InputError, OutputError
 from exporter.fileio import atomic_path
+from exporter.geometry import vertex_tangents
 from exporter.gltf.container import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, BinaryBuilder, pack_glb
 from exporter.png import encode_png
 
@@ -227,7 +228,7 @@ def _attributes(b: BinaryBuilder, character: Character, max_influences: int) -> 
         st = np.stack([st[:, 0], 1.0 - st[:, 1]], axis=1)  # glTF t runs down the image
         attrs["TEXCOORD_0"] = b.accessor(st.astype(np.float32), "VEC2", ARRAY_BUFFER)
         if character.material.normal_texture is not None:
-            tangents = vertex_tangents(mesh.points, mesh.normals, mesh.uvs, mesh.faces)
+            tangents = vertex_tangents(mesh.points, mesh.faces, mesh.normals, mesh.uvs)
             attrs["TANGENT"] = b.accessor(tangents, "VEC4", ARRAY_BUFFER)
     joints, weights = normalized_influences(character.skin, max_influences)
     jtype = np.uint8 if len(character.skeleton.names) <= 256 else np.uint16
@@ -236,44 +237,6 @@ def _attributes(b: BinaryBuilder, character: Character, max_influences: int) -> 
         attrs[f"JOINTS_{s}"] = b.accessor(joints[:, cols].astype(jtype), "VEC4", ARRAY_BUFFER)
         attrs[f"WEIGHTS_{s}"] = b.accessor(weights[:, cols], "VEC4", ARRAY_BUFFER)
     return attrs
-
-
-def vertex_tangents(
-    points: np.ndarray, normals: np.ndarray, uvs: np.ndarray, faces: np.ndarray
-) -> np.ndarray:
-    """Per-vertex tangents (V, 4) float32 for an OpenGL-convention (+Y = +v) normal map.
-
-    xyz follows +u, orthogonalised against the normal; w = ±1 so that
-    cross(normal, tangent) * w follows +v (v up, as `Mesh.uvs`). Area-weighted face
-    tangents are accumulated per vertex (Lengyel); vertices with degenerate UVs get any
-    unit vector orthogonal to the normal.
-    """
-    p = points.astype(np.float64)
-    uv = uvs.astype(np.float64)
-    n = _unit(normals)
-    e1, e2 = p[faces[:, 1]] - p[faces[:, 0]], p[faces[:, 2]] - p[faces[:, 0]]
-    d1, d2 = uv[faces[:, 1]] - uv[faces[:, 0]], uv[faces[:, 2]] - uv[faces[:, 0]]
-    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
-    r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1.0, det), 0.0)[:, None]
-    ft = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r
-    fb = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r
-    area = 0.5 * np.linalg.norm(np.cross(e1, e2), axis=1)[:, None]
-    ft = _unit(ft) * area
-    fb = _unit(fb) * area
-    t = np.zeros_like(p)
-    bt = np.zeros_like(p)
-    for k in range(3):
-        np.add.at(t, faces[:, k], ft)
-        np.add.at(bt, faces[:, k], fb)
-    t -= n * np.sum(n * t, axis=1, keepdims=True)
-    norm = np.linalg.norm(t, axis=1)
-    bad = norm < 1e-12
-    if np.any(bad):  # any direction orthogonal to the normal
-        helper = np.where(np.abs(n[bad, 0:1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-        t[bad] = np.cross(n[bad], helper)
-    t = _unit(t)
-    w = np.where(np.sum(np.cross(n, t) * bt, axis=1) < 0, -1.0, 1.0)
-    return np.hstack([t, w[:, None]]).astype(np.float32)
 
 
 def _indices(b: BinaryBuilder, faces: np.ndarray, n_points: int) -> int:

@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 from exporter.character import PhotoCamera
+from exporter.geometry import vertex_tangents
 from exporter.maps.raster import Raster
 
 
@@ -163,29 +164,6 @@ def bake_colour(
     return dilate_into_empty(*_scatter(cov.size, cov.pix, col))
 
 
-def vertex_tangents(points: np.ndarray, faces: np.ndarray, normals: np.ndarray, uvs: np.ndarray):
-    """Per-vertex unit tangents (V, 3) along +u, orthogonal to the normal, and handedness (V,)."""
-    p = np.asarray(points, np.float64)
-    uv = np.asarray(uvs, np.float64)
-    f = np.asarray(faces, np.int64)
-    e1, e2 = p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]]
-    d1, d2 = uv[f[:, 1]] - uv[f[:, 0]], uv[f[:, 2]] - uv[f[:, 0]]
-    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
-    r = np.where(np.abs(det) > 1e-20, 1.0 / np.where(det == 0, 1.0, det), 0.0)[:, None]
-    t = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * r
-    bt = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * r
-    tv = np.zeros_like(p)
-    bv = np.zeros_like(p)
-    for k in range(3):
-        np.add.at(tv, f[:, k], t)
-        np.add.at(bv, f[:, k], bt)
-    n = np.asarray(normals, np.float64)
-    tv -= n * np.einsum("ij,ij->i", n, tv)[:, None]
-    tv /= np.maximum(np.linalg.norm(tv, axis=1, keepdims=True), 1e-12)
-    hand = np.where(np.einsum("ij,ij->i", np.cross(n, tv), bv) < 0, -1.0, 1.0)
-    return tv, hand
-
-
 def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):
     """World unit normals (H, W, 3) of an integrated depth map and a 0..1 trust weight."""
     h, w = depth.shape
@@ -225,7 +203,8 @@ def bake_normals(
     """(S, S, 3) uint8 tangent-space normal map (OpenGL +Y) of the depth maps' normals."""
     tri = cov.tri
     b = cov.bary
-    tv, hand = vertex_tangents(points, faces, normals, uvs)
+    frame = vertex_tangents(points, faces, normals, uvs)
+    tv, hand = frame[:, :3], frame[:, 3]
     # Corner attributes gathered per face once (F is small), then per texel by face.
     f = np.asarray(faces, np.int64)
     nn = np.einsum("nk,nkd->nd", b, np.asarray(normals, np.float32)[f][tri])
