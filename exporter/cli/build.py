@@ -110,7 +110,6 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
 
     if args.out is None:
         raise UsageError("--out DIR is required")
-    check_person_option(args)
     if args.triangles < 500:
         raise UsageError(f"--triangles must be at least 500, got {args.triangles}")
     size = args.texture_size
@@ -156,4 +155,5 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_person_option(args)
     return run_build(args, args.photo, args.annotations, args.mask)
