@@ -319,6 +319,17 @@ class IndicesInRange(Rule):
                 yield Finding(why, prim=str(prim.GetPath()), hint=self.hint)
 
 
+def _influence_primvars(stage):
+    """(indices, weights) primvars of every prim authoring both, for the weight fixers."""
+    from pxr import UsdSkel
+
+    for prim in stage.Traverse():
+        api = UsdSkel.BindingAPI(prim)
+        ip, wp = api.GetJointIndicesPrimvar(), api.GetJointWeightsPrimvar()
+        if ip and wp and ip.HasAuthoredValue() and wp.HasAuthoredValue():
+            yield ip, wp
+
+
 class _WeightRule(Rule):
     """Base for rules reading well-shaped influences."""
 
@@ -360,14 +371,11 @@ class Normalized(_WeightRule):
         from pxr import UsdSkel, Vt
 
         n = 0
-        for prim in stage.Traverse():
-            api = UsdSkel.BindingAPI(prim)
-            wp = api.GetJointWeightsPrimvar()
-            if wp and wp.HasAuthoredValue():
-                w = Vt.FloatArray(wp.Get())
-                if UsdSkel.NormalizeWeights(w, wp.GetElementSize()):
-                    wp.Set(w)
-                    n += 1
+        for _ip, wp in _influence_primvars(stage):
+            w = Vt.FloatArray(wp.Get())
+            if UsdSkel.NormalizeWeights(w, wp.GetElementSize()):
+                wp.Set(w)
+                n += 1
         return n
 
 
@@ -399,15 +407,12 @@ class Sorted(_WeightRule):
         from pxr import UsdSkel, Vt
 
         n = 0
-        for prim in stage.Traverse():
-            api = UsdSkel.BindingAPI(prim)
-            ip, wp = api.GetJointIndicesPrimvar(), api.GetJointWeightsPrimvar()
-            if ip and wp and ip.HasAuthoredValue() and wp.HasAuthoredValue():
-                i, w = Vt.IntArray(ip.Get()), Vt.FloatArray(wp.Get())
-                if UsdSkel.SortInfluences(i, w, ip.GetElementSize()):
-                    ip.Set(i)
-                    wp.Set(w)
-                    n += 1
+        for ip, wp in _influence_primvars(stage):
+            i, w = Vt.IntArray(ip.Get()), Vt.FloatArray(wp.Get())
+            if UsdSkel.SortInfluences(i, w, ip.GetElementSize()):
+                ip.Set(i)
+                wp.Set(w)
+                n += 1
         return n
 
 
@@ -462,20 +467,19 @@ class MaxInfluences(_WeightRule):
         from pxr import UsdSkel, Vt
 
         limit, n = int(params["max"]), 0
-        for prim in stage.Traverse():
-            api = UsdSkel.BindingAPI(prim)
-            ip, wp = api.GetJointIndicesPrimvar(), api.GetJointWeightsPrimvar()
-            if ip and wp and ip.HasAuthoredValue() and ip.GetElementSize() > limit:
-                k = ip.GetElementSize()
-                i, w = Vt.IntArray(ip.Get()), Vt.FloatArray(wp.Get())
-                UsdSkel.SortInfluences(i, w, k)
-                UsdSkel.ResizeInfluences(i, k, limit)
-                UsdSkel.ResizeInfluences(w, k, limit)  # resizing weights renormalises
-                ip.Set(i)
-                wp.Set(w)
-                ip.SetElementSize(limit)
-                wp.SetElementSize(limit)
-                n += 1
+        for ip, wp in _influence_primvars(stage):
+            k = ip.GetElementSize()
+            if k <= limit:
+                continue
+            i, w = Vt.IntArray(ip.Get()), Vt.FloatArray(wp.Get())
+            UsdSkel.SortInfluences(i, w, k)
+            UsdSkel.ResizeInfluences(i, k, limit)
+            UsdSkel.ResizeInfluences(w, k, limit)  # resizing weights renormalises
+            ip.Set(i)
+            wp.Set(w)
+            ip.SetElementSize(limit)
+            wp.SetElementSize(limit)
+            n += 1
         return n
 
 
