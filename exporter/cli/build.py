@@ -17,7 +17,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from exporter.cli.common import add_photo_arguments, check_person_option
+from exporter.cli.common import add_photo_arguments, check_person_option, csv_list
 from exporter.errors import UsageError
 
 
@@ -98,10 +98,6 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def _csv(text: str | None) -> tuple[str, ...]:
-    return tuple(s.strip() for s in (text or "").split(",") if s.strip())
-
-
 def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
     from exporter.cli.motion import options_from_args
     from exporter.output import SaveOptions, save_build
@@ -116,8 +112,8 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
     if size < 64 or size > 8192 or size & (size - 1):
         raise UsageError(f"--texture-size must be a power of two from 64 to 8192, got {size}")
     save = SaveOptions(
-        formats=_csv(args.format),
-        profiles=_csv(args.profile) or None,
+        formats=csv_list(args.format),
+        profiles=csv_list(args.profile) or None,
         up_axis=args.up_axis,
         meters_per_unit=args.meters_per_unit,
         split_clips=args.split_clips,
@@ -133,7 +129,7 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
         mask=mask,
         person=getattr(args, "person", None),
         motion_paths=tuple(args.motion),
-        clip_names=_csv(args.clips),
+        clip_names=csv_list(args.clips),
         motion=options_from_args(args),
         triangles=args.triangles,
         max_influences=args.influences,

@@ -72,3 +72,8 @@ def check_person_option(args: argparse.Namespace) -> None:
 
     if args.person is not None and args.person < 1:
         raise UsageError(f"--person must be 1 or more (1 = leftmost), got {args.person}")
+
+
+def csv_list(text: str | None) -> tuple[str, ...]:
+    """`a, b,c` -> ("a", "b", "c"): the comma lists of --clips, --format, --fix-joints, ..."""
+    return tuple(s.strip() for s in (text or "").split(",") if s.strip())

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from exporter.cli.common import csv_list
+
 
 def add_clip_options(p: argparse.ArgumentParser) -> None:
     """The options turning BVH files into clips (see `exporter.motion.MotionOptions`)."""
@@ -100,7 +102,7 @@ def options_from_args(args: argparse.Namespace):
         start=args.start,
         end=args.end,
         loop=args.loop,
-        fix_joints=tuple(s.strip() for s in args.fix_joints.split(",") if s.strip()),
+        fix_joints=csv_list(args.fix_joints),
         foot_lock=args.foot_lock,
         joint_map=args.motion_map,
         meters_per_unit=args.units,
