@@ -45,6 +45,19 @@ def test_matches_brute_force_nearest_and_farthest():
     assert np.all(far.depth[near.mask] >= near.depth[near.mask] - 1e-6)
 
 
+def test_closed_mesh_culling_changes_nothing_but_the_work():
+    pts, faces = _two_spheres()  # two closed, outward meshes, one partly in front of the other
+    cam = _camera()
+    for farthest in (False, True):
+        full = rasterize(pts, faces, cam, farthest=farthest)
+        culled = rasterize(pts, faces, cam, farthest=farthest, closed=True)
+        assert np.array_equal(full.tri, culled.tri)  # ids index the caller's faces
+        assert np.array_equal(full.depth, culled.depth)
+        assert np.array_equal(full.bary, culled.bary)
+    # Culling is real: a mesh turned inside out (clockwise faces) vanishes.
+    assert not rasterize(pts, faces[:, ::-1], cam, closed=True).mask.any()
+
+
 def test_sphere_depth_is_analytic():
     r = 0.5
     s = trimesh.creation.icosphere(subdivisions=5, radius=r)

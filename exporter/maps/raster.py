@@ -61,19 +61,38 @@ def rasterize(
     camera: PhotoCamera,
     *,
     farthest: bool = False,
+    closed: bool = False,
 ) -> Raster:
     """Rasterize world-space ``points`` (V, 3) / ``faces`` (F, 3) through a pinhole camera.
 
     The image is ``camera.height × camera.width`` (use ``camera.cropped`` for another size).
     With ``farthest=True`` each pixel keeps the surface farthest from the camera along its
     ray instead of the nearest (the back view of `exporter.maps.render`).
+
+    ``closed=True`` declares the mesh closed with outward (counter-clockwise) faces: a ray
+    then enters through a face turned towards the camera and leaves through one turned
+    away, so only those faces can be the nearest (farthest) hit and the others are culled
+    before rasterizing (about half the work).
     """
     points = np.asarray(points, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    kept = None
+    if closed:
+        a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
+        eye = camera.world_from_camera[:3, 3]
+        towards = np.einsum("ij,ij->i", np.cross(b - a, c - a), eye - a)
+        kept = np.flatnonzero(towards < 0 if farthest else towards > 0)
+        faces = faces[kept]
     xy = camera.project(points)
     z = camera.depth(points)
-    return rasterize_screen(
+    r = rasterize_screen(
         xy, z, faces, camera.width, camera.height, perspective=True, farthest=farthest
     )
+    if kept is None:
+        return r
+    # Triangle ids back into the caller's face array.
+    tri = np.where(r.tri >= 0, kept.astype(np.int32)[np.maximum(r.tri, 0)], -1)
+    return Raster(tri=tri.astype(np.int32), bary=r.bary, depth=r.depth)
 
 
 def rasterize_screen(

@@ -125,6 +125,21 @@ def sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
     return out.reshape((rows * cols, *image.shape[2:]))[:n]
 
 
+def interpolate(
+    tri: np.ndarray, bary: np.ndarray, faces: np.ndarray, values: np.ndarray
+) -> np.ndarray:
+    """(N, D) float32 per-vertex `values` (V, D) interpolated at N samples (face, barycentrics).
+
+    Per face: the first corner's value and the two edge differences (F is small), gathered
+    once per sample; b1, b2 weight the edges.
+    """
+    v = np.asarray(values, np.float32)[np.asarray(faces, np.int64)]  # (F, 3, D)
+    table = np.concatenate([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]], axis=1)[tri]
+    d = v.shape[2]
+    b = bary
+    return table[:, :d] + b[:, 1:2] * table[:, d : 2 * d] + b[:, 2:3] * table[:, 2 * d :]
+
+
 def bake_colour(
     cov: Coverage,
     faces: np.ndarray,
@@ -143,8 +158,7 @@ def bake_colour(
     full-resolution photo directly instead of the (possibly coarser) grid.
     """
     tri = cov.tri
-    corners = np.asarray(grid_xy, np.float64)[faces]  # (F, 3, 2) per face, gathered once
-    xy = np.einsum("nk,nkd->nd", cov.bary.astype(np.float64), corners[tri])
+    xy = interpolate(tri, cov.bary, faces, grid_xy)
     side = face_side[tri].astype(np.intp)  # 0 front, 1 back
     col = np.empty((len(tri), 3), np.uint8)
     direct = np.zeros(len(tri), bool)
@@ -205,16 +219,15 @@ def bake_normals(
     b = cov.bary
     frame = vertex_tangents(points, faces, normals, uvs)
     tv, hand = frame[:, :3], frame[:, 3]
-    # Corner attributes gathered per face once (F is small), then per texel by face.
     f = np.asarray(faces, np.int64)
-    nn = np.einsum("nk,nkd->nd", b, np.asarray(normals, np.float32)[f][tri])
+    attrs = np.concatenate([np.asarray(normals, np.float32), tv, np.asarray(work_xy)], axis=1)
+    at = interpolate(tri, b, f, attrs)
+    nn, tt, xy = at[:, :3], at[:, 3:6], at[:, 6:8]
     nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
-    tt = np.einsum("nk,nkd->nd", b, tv.astype(np.float32)[f][tri])
     tt -= nn * np.einsum("ij,ij->i", nn, tt)[:, None]
     tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
     flip = np.where(hand[f].sum(1) < 0, -1.0, 1.0)[tri]
     bb = np.cross(nn, tt) * flip[:, None]
-    xy = np.einsum("nk,nkd->nd", b, np.asarray(work_xy, np.float32)[f][tri])
     target = nn.copy()
     side = face_side[tri]
     for s in (0, 1):

@@ -9,7 +9,7 @@ import numpy as np
 
 from exporter.character import PhotoCamera
 from exporter.maps.raster import rasterize
-from exporter.texture.bake import sample
+from exporter.texture.bake import interpolate, sample
 
 _CHUNK = 1 << 22
 #: Closed inside test (texels on a shared edge belong to both faces; the baked raster keeps one).
@@ -193,10 +193,9 @@ def render_unlit(
     camera: PhotoCamera,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The textured mesh seen through `camera` without lighting: (image uint8, covered mask)."""
-    r = rasterize(np.asarray(points, np.float64), faces, camera)
+    r = rasterize(np.asarray(points, np.float64), faces, camera, closed=True)
     m = r.mask
-    corners = np.asarray(uvs, np.float64)[faces]  # (F, 3, 2), gathered per face once
-    uv = np.einsum("nk,nkd->nd", r.bary[m].astype(np.float64), corners[r.tri[m]])
+    uv = interpolate(r.tri[m], r.bary[m], faces, uvs)
     size_y, size_x = texture.shape[:2]
     xy = np.stack([uv[:, 0] * size_x, (1.0 - uv[:, 1]) * size_y], 1)
     out = np.zeros((camera.height, camera.width, 3), np.uint8)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -54,6 +55,8 @@ BACK_MODES = ("mirror", "inpaint")
 BLEND_BAND = 24
 #: The grazing band is filled at most at this resolution (it is a few pixels wide).
 FILL_SIDE = 384
+#: Pixels beyond the silhouette that bilinear atlas samples can reach (filled too).
+SAMPLE_RING = 2
 
 
 @dataclass(frozen=True)
@@ -175,40 +178,25 @@ def side_images(
     pmask = to_working(np.asarray(mask, bool), frame)
     pts = np.asarray(points, np.float64)
     nrm = np.asarray(normals, np.float64)
-    fr = rasterize(pts, faces, gcam)
-    br = rasterize(pts, faces, gcam, farthest=True)
+    fr = rasterize(pts, faces, gcam, closed=True)
+    br = rasterize(pts, faces, gcam, farthest=True, closed=True)
     covered = fr.mask | br.mask
     cos = _vertex_normal_cos(pts, faces, nrm, fr, gcam)
     good = fr.mask & pmask & (cos > GRAZING_COS)
-    ring = 2  # pixels beyond the silhouette that bilinear atlas samples can reach
-    region = cv2.dilate(covered.astype(np.uint8), _disk(ring)).astype(bool)
+    region = cv2.dilate(covered.astype(np.uint8), _disk(SAMPLE_RING)).astype(bool)
     hole = region & ~good
     t1 = time.perf_counter()
-    front = fill_region(photo, hole, known=good, max_side=FILL_SIDE)
-
-    inside = ndi.distance_transform_edt(covered)
-    flab = _labels(fr, face_part)
-    blab = _labels(br, face_part)
+    # The back's fills read only well-seen photo pixels (`good`), which the front's fill does
+    # not change: both run at once (OpenCV releases the GIL).
+    with ThreadPoolExecutor(1) as pool:
+        front_job = pool.submit(fill_region, photo, hole, known=good, max_side=FILL_SIDE)
+        inside = ndi.distance_transform_edt(covered)
+        flab = _labels(fr, face_part)
+        back_fills = _back_fills(photo, good, inside, flab, _labels(br, face_part), br.mask, back)
+        front = front_job.result()
     back_img = front.copy()
-    back_region = cv2.dilate(br.mask.astype(np.uint8), _disk(ring)).astype(bool)
-    near = ndi.distance_transform_edt(blab < 0, return_indices=True)[1]
-    blab_ext = blab[near[0], near[1]]  # every pixel: the nearest back label
-    parts = [HEAD] if back == "mirror" else sorted(int(p) for p in np.unique(blab[blab >= 0]))
-    for p in parts:
-        target = back_region & (blab_ext == p)
-        if p == HEAD:  # also behind the front's head (chin, jaw): never mirror the face there
-            target |= back_region & (flab == HEAD)
-        if not target.any():
-            continue
-        if p == HEAD:
-            src = hair_band(flab, inside, front)
-        else:
-            fpart = (flab == p) & good
-            half_width = float(inside[fpart].max()) if fpart.any() else 0.0
-            src = fpart & (inside <= max(2.0, 0.25 * half_width))
-        if not src.any():
-            continue
-        back_img = fill_region(back_img, target & ~src, known=src, max_side=160)
+    for target, filled in back_fills:
+        back_img[target] = filled[target]
 
     t2 = time.perf_counter()
     seam_ring = covered & ~cv2.erode(covered.astype(np.uint8), _disk(2)).astype(bool)
@@ -230,6 +218,40 @@ def side_images(
             "blending_s": time.perf_counter() - t2,
         },
     )
+
+
+def _back_fills(
+    photo: np.ndarray,
+    good: np.ndarray,
+    inside: np.ndarray,
+    flab: np.ndarray,
+    blab: np.ndarray,
+    back_mask: np.ndarray,
+    back: str,
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(target, filled image) per synthesised back region: the head (both modes: from its
+    hair band) and, for ``inpaint``, every other part from its own front outline band.
+
+    Sources are well-seen photo pixels only, so regions never feed each other."""
+    region = cv2.dilate(back_mask.astype(np.uint8), _disk(SAMPLE_RING)).astype(bool)
+    near = ndi.distance_transform_edt(blab < 0, return_indices=True)[1]
+    blab_ext = blab[near[0], near[1]]  # every pixel: the nearest back label
+    parts = [HEAD] if back == "mirror" else sorted(int(p) for p in np.unique(blab[blab >= 0]))
+    fills = []
+    for p in parts:
+        target = region & (blab_ext == p)
+        if p == HEAD:  # also behind the front's head (chin, jaw): never mirror the face there
+            target |= region & (flab == HEAD)
+        if p == HEAD:
+            src = hair_band(flab, inside, photo) & good
+        else:
+            fpart = (flab == p) & good
+            half_width = float(inside[fpart].max()) if fpart.any() else 0.0
+            src = fpart & (inside <= max(2.0, 0.25 * half_width))
+        hole = target & ~src
+        if hole.any() and src.any():
+            fills.append((hole, fill_region(photo, hole, known=src, max_side=160)))
+    return fills
 
 
 def poisson_blend(

@@ -14,6 +14,7 @@ back pixel coordinates (every vertex is projected through the photo camera inste
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -119,74 +120,37 @@ def texture_mesh(
     size = check_texture_size(size)
     back = check_back_mode(back)
     _check_photo(image, mask, camera)
-    timings: dict[str, float] = {}
     t0 = time.perf_counter()
-
-    points = np.asarray(surface.points, np.float64)
-    faces = np.asarray(surface.faces, np.int64)
-    normals = np.asarray(surface.normals, np.float64)
-    parts = face_parts(surface.part_labels, faces)
     photo, pmask = np.asarray(image), np.asarray(mask, bool)
-    sides = side_images(points, faces, normals, parts, photo, mask, camera, work_camera, back)
-    t1 = time.perf_counter()
-    timings.update(sides.timings)
-
-    packed = pack_charts(
-        sides.camera.project(points),
-        faces,
-        surface.face_side,
-        surface.part_labels,
-        sides.camera.width,
-        size,
-        padding,
-        points=points,
-    )
-    t2 = time.perf_counter()
-    timings["packing_s"] = t2 - t1
-
-    # Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
-    # <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
-    bake = min(size, BAKE_MAX)
-    cov = _layout_coverage(packed, bake)
-    fr = sides.frame
-    colour = bake_colour(
-        cov,
-        packed.faces,
-        packed.grid_xy,
-        packed.face_side,
-        sides.front,
-        sides.back,
-        photo=photo,
-        kept=sides.photo_kept(),
-        grid_to_photo=(fr.x0, fr.y0, fr.scale),
-    )
-    if bake < size:
-        colour = cv2.resize(colour, (size, size), interpolation=cv2.INTER_CUBIC)
-    t3 = time.perf_counter()
-    timings["bake_colour_s"] = t3 - t2
-
-    sp = points[packed.vmap]
-    sn = normals[packed.vmap]
-    work_xy = work_camera.project(sp)
-    side_n = (
-        depth_normals(np.asarray(surface.front_depth), work_camera, outward_away=False),
-        depth_normals(np.asarray(surface.back_depth), work_camera, outward_away=True),
-    )
-    # The depth holds working-resolution detail (~512 px tall person): above 1024 px the
-    # normal map is half the colour atlas's size (same UVs), which loses nothing.
-    nsize = size if size <= 1024 else min(size // 2, BAKE_MAX)
-    ncov = cov if nsize == bake else _layout_coverage(packed, nsize)
-    del cov
-    normal_tex = bake_normals(
-        ncov, packed.faces, sp, sn, packed.uvs, work_xy, packed.face_side, side_n
-    )
-    del ncov
-    t4 = time.perf_counter()
-    timings["bake_normals_s"] = t4 - t3
-
-    plate = background_plate(photo, pmask)
-    t5 = time.perf_counter()
-    timings["background_s"] = t5 - t4
+    # Independent jobs run beside the main chain (numpy and OpenCV release the GIL): the
+    # background plate from the start, the normal map once the layout is packed.
+    with ThreadPoolExecutor(1) as pool:
+        plate_job = pool.submit(_timed, background_plate, photo, pmask)
+        points = np.asarray(surface.points, np.float64)
+        faces = np.asarray(surface.faces, np.int64)
+        normals = np.asarray(surface.normals, np.float64)
+        parts = face_parts(surface.part_labels, faces)
+        sides = side_images(points, faces, normals, parts, photo, mask, camera, work_camera, back)
+        timings: dict[str, float] = dict(sides.timings)
+        t1 = time.perf_counter()
+        packed = pack_charts(
+            sides.camera.project(points),
+            faces,
+            surface.face_side,
+            surface.part_labels,
+            sides.camera.width,
+            size,
+            padding,
+            points=points,
+        )
+        t2 = time.perf_counter()
+        timings["packing_s"] = t2 - t1
+        sp, sn = points[packed.vmap], normals[packed.vmap]
+        normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
+        colour = _colour_atlas(packed, sides, photo, size)
+        timings["bake_colour_s"] = time.perf_counter() - t2
+        normal_tex, timings["bake_normals_s"] = normal_job.result()
+        plate, timings["background_s"] = plate_job.result()
 
     mesh = Mesh(
         points=sp.astype(np.float32),
@@ -209,6 +173,59 @@ def texture_mesh(
     metrics.update({k: round(v, 4) for k, v in timings.items()})
     metrics["total_s"] = round(time.perf_counter() - t0, 4)
     return Textured(mesh, skin, material, plate, metrics, packed, sides)
+
+
+def _timed(fn, *args):
+    """(fn(*args), seconds it took): the time of a job run in a worker thread."""
+    t = time.perf_counter()
+    return fn(*args), time.perf_counter() - t
+
+
+def _colour_atlas(packed: PackedCharts, sides: SideImages, photo: np.ndarray, size: int):
+    """The (size, size, 3) base colour atlas.
+
+    Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
+    <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
+    """
+    bake = min(size, BAKE_MAX)
+    fr = sides.frame
+    colour = bake_colour(
+        _layout_coverage(packed, bake),
+        packed.faces,
+        packed.grid_xy,
+        packed.face_side,
+        sides.front,
+        sides.back,
+        photo=photo,
+        kept=sides.photo_kept(),
+        grid_to_photo=(fr.x0, fr.y0, fr.scale),
+    )
+    if bake < size:
+        colour = cv2.resize(colour, (size, size), interpolation=cv2.INTER_CUBIC)
+    return colour
+
+
+def _normal_map(surface, packed: PackedCharts, sp, sn, work_camera: PhotoCamera, size: int):
+    """The tangent-space normal map of the integrated depth maps on the split mesh.
+
+    The depth holds working-resolution detail (~512 px tall person): above 1024 px the map
+    is half the colour atlas's size (same UVs), which loses nothing.
+    """
+    side_n = (
+        depth_normals(np.asarray(surface.front_depth), work_camera, outward_away=False),
+        depth_normals(np.asarray(surface.back_depth), work_camera, outward_away=True),
+    )
+    nsize = size if size <= 1024 else min(size // 2, BAKE_MAX)
+    return bake_normals(
+        _layout_coverage(packed, nsize),
+        packed.faces,
+        sp,
+        sn,
+        packed.uvs,
+        work_camera.project(sp),
+        packed.face_side,
+        side_n,
+    )
 
 
 def _layout_coverage(packed: PackedCharts, size: int):
