@@ -54,8 +54,12 @@ def test_closed_mesh_culling_changes_nothing_but_the_work():
         assert np.array_equal(full.tri, culled.tri)  # ids index the caller's faces
         assert np.array_equal(full.depth, culled.depth)
         assert np.array_equal(full.bary, culled.bary)
-    # Culling is real: a mesh turned inside out (clockwise faces) vanishes.
-    assert not rasterize(pts, faces[:, ::-1], cam, closed=True).mask.any()
+    # Culling is real: with the faces turned inside out, only the far sides are drawn.
+    near = rasterize(pts, faces, cam)
+    inverted = rasterize(pts, faces[:, ::-1], cam, closed=True)
+    m = near.mask
+    assert np.array_equal(inverted.mask, m)
+    assert (inverted.depth[m] > near.depth[m] + 0.05).mean() > 0.9
 
 
 def test_sphere_depth_is_analytic():
