@@ -123,7 +123,8 @@ def texture_mesh(
     t0 = time.perf_counter()
     photo, pmask = np.asarray(image), np.asarray(mask, bool)
     # Independent jobs run beside the main chain (numpy and OpenCV release the GIL): the
-    # background plate from the start, the normal map once the layout is packed.
+    # background plate from the start, the normal map once the layout is packed (beside the
+    # colour atlas and the metrics).
     with ThreadPoolExecutor(1) as pool:
         plate_job = pool.submit(_timed, background_plate, photo, pmask)
         points = np.asarray(surface.points, np.float64)
@@ -149,27 +150,26 @@ def texture_mesh(
         normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
         colour = _colour_atlas(packed, sides, photo, size)
         timings["bake_colour_s"] = time.perf_counter() - t2
+        mesh = Mesh(
+            points=sp.astype(np.float32),
+            faces=packed.faces.astype(np.int32),
+            normals=sn.astype(np.float32),
+            uvs=packed.uvs.astype(np.float32),
+            part_labels=np.asarray(surface.part_labels, np.int16)[packed.vmap],
+        )
+        skin = Skin(
+            indices=np.asarray(surface.skin.indices)[packed.vmap],
+            weights=np.asarray(surface.skin.weights)[packed.vmap],
+        )
+        metrics = _metrics(mesh, packed, sides, colour, image, mask, camera, size)
         normal_tex, timings["bake_normals_s"] = normal_job.result()
         plate, timings["background_s"] = plate_job.result()
-
-    mesh = Mesh(
-        points=sp.astype(np.float32),
-        faces=packed.faces.astype(np.int32),
-        normals=sn.astype(np.float32),
-        uvs=packed.uvs.astype(np.float32),
-        part_labels=np.asarray(surface.part_labels, np.int16)[packed.vmap],
-    )
-    skin = Skin(
-        indices=np.asarray(surface.skin.indices)[packed.vmap],
-        weights=np.asarray(surface.skin.weights)[packed.vmap],
-    )
     material = Material(
         name="Skin",
         base_color=(1.0, 1.0, 1.0),
         base_color_texture=colour,
         normal_texture=normal_tex,
     )
-    metrics = _metrics(mesh, packed, sides, colour, image, mask, camera, size)
     metrics.update({k: round(v, 4) for k, v in timings.items()})
     metrics["total_s"] = round(time.perf_counter() - t0, 4)
     return Textured(mesh, skin, material, plate, metrics, packed, sides)
