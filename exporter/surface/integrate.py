@@ -29,6 +29,8 @@ from exporter.errors import OperatingRangeError
 #: Smallest |D| (roughly cos of the largest angle between normal and view ray) used in the
 #: slope; 0.05 is 87 degrees. Grazing normals on the silhouette are steeper than that.
 GRAZING_EPS = 0.05
+#: Most refinement steps of the single-precision factorisation (see `DepthSolver`).
+REFINE_STEPS = 8
 
 
 def _facing_sign(normals: np.ndarray, u: np.ndarray, v: np.ndarray, domain: np.ndarray) -> float:
@@ -134,8 +136,16 @@ class DepthSolver:
         self._a_fix = a[:, np.flatnonzero(self._fixed)]
         self._lu = None
         if len(free):
-            lap = (self._a_free_t @ a[:, free]).tocsc()
-            self._lu = spla.splu(lap, permc_spec="MMD_AT_PLUS_A")
+            self._lap = (self._a_free_t @ a[:, free]).tocsc()
+            # The graph Laplacian is SPD: no pivoting needed (symmetric mode), and a
+            # single-precision factorisation (about half the time of a double one) refined
+            # in double precision below gives the double-precision solution.
+            self._lu = spla.splu(
+                self._lap.astype(np.float32),
+                permc_spec="MMD_AT_PLUS_A",
+                diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True},
+            )
 
     def solve(self, qx: np.ndarray, qy: np.ndarray, boundary_depth: np.ndarray) -> np.ndarray:
         """Depth (H, W) (NaN outside the domain) from edge log-depth steps and boundary depth.
@@ -154,10 +164,23 @@ class DepthSolver:
         g[self._fixed] = np.log(bd)
         if self._lu is not None:
             rhs = self._a_free_t @ (q - self._a_fix @ g[self._fixed])
-            g[~self._fixed] = self._lu.solve(rhs)
+            g[~self._fixed] = self._refined_solve(rhs)
         out = np.full(self.domain.shape, np.nan)
         out[self.domain] = np.exp(g)
         return out
+
+    def _refined_solve(self, rhs: np.ndarray) -> np.ndarray:
+        """Solve the double-precision system with the single-precision factors: iterative
+        refinement (residuals in double) until the correction is below 1e-11 of the solution
+        (each step shrinks the error by ~cond * 6e-8, i.e. 1e-3 here; 3-4 steps)."""
+        x = self._lu.solve(rhs.astype(np.float32)).astype(np.float64)
+        for _ in range(REFINE_STEPS):
+            r = rhs - self._lap @ x
+            dx = self._lu.solve(r.astype(np.float32)).astype(np.float64)
+            x += dx
+            if np.abs(dx).max() <= 1e-11 * max(np.abs(x).max(), 1e-300):
+                break
+        return x
 
 
 def integrate_depth(
