@@ -245,9 +245,11 @@ def skin_at(
         verts = view.faces[tri[q]]  # (c, 3)
         joints = skin.indices[verts].reshape(len(q), -1)  # (c, 3K')
         weights = (skin.weights[verts] * bary[q][:, :, None]).reshape(len(q), -1)
-        dense = np.zeros((len(q), joint_count), dtype=np.float64)
-        rows = np.repeat(np.arange(len(q)), joints.shape[1])
-        np.add.at(dense, (rows, joints.reshape(-1)), weights.reshape(-1))
+        # Duplicates summed in input order, like np.add.at, but much faster.
+        flat = (np.arange(len(q))[:, None] * joint_count + joints).reshape(-1)
+        dense = np.bincount(
+            flat, weights=weights.reshape(-1).astype(np.float64), minlength=len(q) * joint_count
+        ).reshape(len(q), joint_count)
         order = np.argsort(-dense, axis=1, kind="stable")[:, :kk]  # ties: lower joint first
         top = np.take_along_axis(dense, order, 1)
         idx_out[q, :kk] = order
