@@ -79,6 +79,7 @@ def warp_part(
     max_points: int = MAX_POINTS,
     theta: float = 0.1,
     reuse: PartWarp | None = None,
+    offset: np.ndarray | None = None,
 ) -> PartWarp:
     """Warp the template `view` (front or back) onto `person_mask` for one part.
 
@@ -91,7 +92,8 @@ def warp_part(
     apart it becomes ``max(1, round(kappa / h))`` samples. ``theta`` is the MVC fast path's
     far-field accuracy (0 = exact everywhere, see `mvc_warp_mask`). ``reuse``: a warp of the
     same part and mask for the other side, whose boundary matching and f are reused (they
-    are identical by construction).
+    are identical by construction). ``offset`` (H, W, 2) is added to f before the template is
+    sampled (the face alignment of `exporter.warp.fiducials`).
     Raises ValueError for empty, mismatched or many-piece masks, OperatingRangeError when
     the person's silhouette and the template do not overlap at all.
     """
@@ -123,6 +125,8 @@ def warp_part(
         poly, tpoly, phi, ks = match_parts(mask, tmask, kappa=kappa, max_points=max_points)
         f = mvc_warp_mask(mask, poly, tpoly[phi], theta=theta)
 
+    if offset is not None:
+        f = (f + offset).astype(np.float32)
     rows, cols = np.nonzero(mask)
     fx = f[rows, cols].astype(np.float64)
     tri_q, bary_q = locate(view, fx)
