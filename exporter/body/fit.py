@@ -46,19 +46,21 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from exporter.body import fit_camera as fc
+from exporter.body import fit_model as fm
 from exporter.body import fit_prior as fp
 from exporter.body import fit_silhouette as fs
 from exporter.body.fit_landmarks import MIDPOINT_KEYPOINTS, Landmarks, template_landmarks
 from exporter.body.macros import ShapeParams
 from exporter.body.skinning import forward_kinematics, posed_locals, skin_points
 from exporter.body.template import Body, Template, load_template
-from exporter.character import PhotoCamera, Skin
+from exporter.character import PhotoCamera
 from exporter.errors import OperatingRangeError
 from exporter.photo.keypoints import INDEX, KEYPOINT_NAMES, person_height
 
@@ -141,46 +143,6 @@ def _soft_l1_factor(norm: np.ndarray, scale: float) -> np.ndarray:
     return np.sqrt(rho / np.maximum(z, 1e-18))
 
 
-@dataclass(frozen=True)
-class _Shaped:
-    """What the residuals need of one shape: rest frames, capsules, sample vertices."""
-
-    body: Body
-    caps: fp.Capsules
-    sample_points: np.ndarray
-    sample_skin: Skin
-    height: float
-
-
-class _ShapeModel:
-    """Shaped points, linear in the sliders around a point `s0` (rebuilt per stage).
-
-    MakeHuman's targets mix piecewise-linearly per slider, so a central-difference slope is
-    exact inside a piece and a chord across a breakpoint; mixing the full target set per
-    Jacobian column would cost ten times more. The final body is always shaped exactly.
-    """
-
-    STEP = 0.05
-
-    def __init__(self, template: Template, s0: np.ndarray):
-        self.t = template
-        self.s0 = s0.copy()
-        self.p0 = template.shaped_points(fp.shape_params(s0))
-        grads = []
-        for i in range(len(s0)):
-            lo, hi = s0.copy(), s0.copy()
-            lo[i] = max(0.0, s0[i] - self.STEP)
-            hi[i] = min(1.0, s0[i] + self.STEP)
-            plo = template.shaped_points(fp.shape_params(lo))
-            phi = template.shaped_points(fp.shape_params(hi))
-            grads.append((phi - plo) / (hi[i] - lo[i]))
-        self.grad = np.stack(grads, -1).reshape(-1, len(s0))  # (N * 3, S)
-        self.caps = fp.capsules(template.body_from_points(fp.shape_params(s0), self.p0))
-
-    def points(self, s: np.ndarray) -> np.ndarray:
-        return self.p0 + (self.grad @ (s - self.s0)).reshape(self.p0.shape)
-
-
 class _Problem:
     """Residuals of one subject for packed vectors x = [camera 6 | log focal | pose | shape]."""
 
@@ -204,7 +166,8 @@ class _Problem:
             if mask is not None and options.use_silhouette
             else None
         )
-        self.samples = fs.vertex_sample(template.vertex_count)
+        self.lm_rows = self.lm.vertex_rows
+        self.verts = _fit_vertices(template)
         self.upright = np.array([template.names.index(n) for n in fp.UPRIGHT_JOINTS])
         self.legs = fp.leg_segments(template.names)
         self.n_pose = self.layout.size
@@ -214,44 +177,56 @@ class _Problem:
         self.size = self.shape0 + self.n_shape
         self.use_sil = False
         self.kp_rows = self.present
-        self.model: _ShapeModel | None = None
-        self._last = None
-        self.match: np.ndarray | None = None  # contour point → sample vertex, during a Jacobian
+        self.model: fm.ShapeModel | None = None
+        self.caps: fp.Capsules | None = None
+        self._exact: tuple[bytes, Body, fp.Capsules] | None = None
+        self._last: tuple[tuple, fm.Rest] | None = None
+        #: during a Jacobian: the contour point → sample vertex matching, and the samples
+        #: near or outside the mask boundary (the others' inside terms are 0 and stay 0)
+        self.match: np.ndarray | None = None
+        self.near: np.ndarray | None = None
 
     # ---------------------------------------------------------------- model evaluation
-    def shaped(self, s: np.ndarray) -> _Shaped:
-        """The body at sliders `s` (exact without a linear model, else interpolated)."""
+    def exact(self, s: np.ndarray) -> tuple[Body, fp.Capsules]:
+        """The exactly shaped rest body at sliders `s` and its capsules (last one cached)."""
+        key = s.tobytes()
+        if self._exact is None or self._exact[0] != key:
+            body = self.t.shape(fp.shape_params(s))
+            self._exact = (key, body, fp.capsules(body))
+        return self._exact[1], self._exact[2]
+
+    def start_stage(self, s: np.ndarray, uses_shape: bool) -> None:
+        """Shape model and capsules of a stage starting at sliders `s`."""
+        self.caps = self.exact(s)[1]
+        self.model = fm.ShapeModel(self.verts, s) if uses_shape else None
+        self._last = None
+
+    def rest(self, s: np.ndarray) -> fm.Rest:
+        """Rest frames and subset points of slider vectors `s` (S, n): exact without a linear
+        model (then every row must be the same shape), else interpolated."""
         key = (id(self.model), s.tobytes())
         if self._last is not None and self._last[0] == key:
             return self._last[1]
-        params = fp.shape_params(s)
         if self.model is None:
-            body = self.t.shape(params)
-            caps = fp.capsules(body)
+            shaped = self.verts.shaped(s[0])[None]
         else:
-            body = self.t.body_from_points(params, self.model.points(s))
-            caps = self.model.caps
-        ids = self.samples
-        sk = body.skin
-        out = _Shaped(
-            body,
-            caps,
-            body.points[ids],
-            Skin(indices=sk.indices[ids], weights=sk.weights[ids]),
-            float(body.points[:, 1].max()),
-        )
+            shaped = self.model.points(s)
+        out = self.verts.rest(shaped)
         self._last = (key, out)
         return out
 
-    def residuals(self, x: np.ndarray, sh: _Shaped) -> np.ndarray:
-        """Residual vectors (B, R) of parameter vectors x (B, n) that share the shape `sh`."""
+    def residuals(self, x: np.ndarray, rest: fm.Rest, which: np.ndarray) -> np.ndarray:
+        """Residual vectors (B, R) of parameter vectors x (B, n); row b has shape `which[b]`
+        of `rest`."""
         cam, focal = x[:, :6], self.f0 * np.exp(x[:, 6])
         pose = x[:, self.pose0 : self.shape0]
         shape = x[:, self.shape0 :]
-        b = sh.body
         rot = self.layout.rotations(pose)
-        world = forward_kinematics(b.parents, posed_locals(b.rest_local, rot))
-        kp3 = self.lm.positions(b.points, b.skin, b.rest_world, world)
+        rest_world = rest.rest_world[which]
+        world = forward_kinematics(self.t.parents, posed_locals(rest.rest_local[which], rot))
+        mats = fm.skinning_matrices(rest, world, which)
+        kp3 = np.einsum("kj,bjc->bkc", self.lm.joint_weights, world[..., :3, 3])
+        kp3[:, self.lm_rows] += self.verts.skin("landmark", rest, mats, which)
         rows = self.kp_rows
         err = fc.project(kp3[:, rows], cam, focal, self.principal) - self.kp[rows, :2]
         err /= self.person_px / 100.0
@@ -264,44 +239,55 @@ class _Problem:
         cp = fp.camera_prior(x[:, 6], fc.camera_pitch(rc), fc.vertical_fov(focal, self.height))
         cp[:, 0] *= fp.FOCAL_LOG_SIGMA / self.o.focal_sigma
         parts.append(self.o.camera_weight * cp)
-        parts.append(self.o.upright_weight * fp.upright_prior(world, b.rest_world, self.upright))
-        parts.append(self.o.camera_weight * fp.tilt_prior(rc, world, b.rest_world, self.upright))
+        parts.append(self.o.upright_weight * fp.upright_prior(world, rest_world, self.upright))
+        parts.append(self.o.camera_weight * fp.tilt_prior(rc, world, rest_world, self.upright))
         parts.append(self.o.camera_weight * fp.stance_prior(rc, world, self.legs))
-        pen = fp.penetration(sh.caps, world) / sh.height * 100.0
+        pen = fp.penetration(self.caps, world) / rest.height[which][:, None] * 100.0
         parts.append(self.o.penetration_weight * pen)
         if self.use_sil and self.sil is not None:
-            pts = skin_points(sh.sample_points, sh.sample_skin, b.rest_world, world)
+            pts = self.verts.skin("sample", rest, mats, which, self.near)
             xy = fc.project(pts, cam, focal, self.principal)
             k = len(rows)
             out = fs.outside_distance(self.sil, xy)
             out = out * _soft_l1_factor(out, self.o.contour_scale)
+            if self.near is not None:
+                full = np.zeros((len(x), len(self.verts.sample)))
+                full[:, self.near] = out
+                out = full
             parts.append(self.o.silhouette_weight * np.sqrt(k / out.shape[-1]) * out)
             if self.match is None:  # the chamfer distance itself
                 d = np.stack([fs.contour_distance(self.sil, q)[0] for q in xy])
             else:  # fixed nearest points: the chamfer's derivative (envelope theorem)
-                d = fs.matched_distance(self.sil, xy, self.match)
+                m = self.match if self.near is None else np.searchsorted(self.near, self.match)
+                d = fs.matched_distance(self.sil, xy, m)
             d = d * _soft_l1_factor(d, self.o.contour_scale)
             parts.append(self.o.contour_weight * np.sqrt(k / d.shape[-1]) * d)
         return np.concatenate(parts, axis=1)
 
-    def contour_match(self, x: np.ndarray, sh: _Shaped) -> np.ndarray:
-        """Index of the projected sample vertex nearest to each contour point at `x`."""
-        b = sh.body
-        world = forward_kinematics(
-            b.parents,
-            posed_locals(b.rest_local, self.layout.rotations(x[self.pose0 : self.shape0])),
-        )
-        pts = skin_points(sh.sample_points, sh.sample_skin, b.rest_world, world)
-        xy = fc.project(pts, x[:6], self.f0 * np.exp(x[6]), self.principal)
-        return fs.nearest(self.sil, xy)
+    def posed_world(self, x: np.ndarray, rest: fm.Rest) -> np.ndarray:
+        """(J, 4, 4) posed frames of parameter vector `x` (n,) on the first shape of `rest`."""
+        rot = self.layout.rotations(x[self.pose0 : self.shape0])
+        return forward_kinematics(self.t.parents, posed_locals(rest.rest_local[0], rot))
+
+    def contour_match(self, x: np.ndarray, rest: fm.Rest) -> tuple[np.ndarray, np.ndarray]:
+        """At `x` (first shape of `rest`): the index of the projected sample vertex nearest to
+        each contour point, and the sorted indices of the samples a Jacobian needs (those
+        near or outside the mask boundary, and the matched ones)."""
+        which = np.zeros(1, dtype=np.int64)
+        world = self.posed_world(x, rest)[None]
+        pts = self.verts.skin("sample", rest, fm.skinning_matrices(rest, world, which), which)
+        xy = fc.project(pts[0], x[:6], self.f0 * np.exp(x[6]), self.principal)
+        match = fs.nearest(self.sil, xy)
+        near = np.union1d(np.flatnonzero(fs.near_boundary(self.sil, xy)), match)
+        return match, near
 
     # ---------------------------------------------------------------- solving
     def solve(self, x: np.ndarray, active: np.ndarray, lo: np.ndarray, hi: np.ndarray, max_nfev):
         """Minimise over the components `active` of x (others fixed); returns (x, result).
 
-        The Jacobian is a forward difference; every non-shape column is evaluated in one
-        batched call (poses and cameras batch through FK and skinning), shape columns one
-        by one on the linear shape model.
+        The Jacobian is a forward difference evaluated in one batched call: poses and
+        cameras batch through FK and skinning, shape columns bring their own rest frames
+        (from the stage's linear shape model).
         """
         x = x.copy()
         act = np.flatnonzero(active)
@@ -316,26 +302,22 @@ class _Problem:
 
         def fun(z):
             y = full(z[None])
-            return self.residuals(y, self.shaped(y[0, self.shape0 :]))[0]
+            return self.residuals(y, self.rest(y[:, self.shape0 :]), np.zeros(1, np.int64))[0]
 
         def jac(z):
             h = np.where(z + steps <= hi_a, steps, -steps)
             probes = np.repeat(z[None], len(z) + 1, axis=0)
             probes[1:][np.diag_indices(len(z))] += h
             y = full(probes)
-            sh = self.shaped(y[0, self.shape0 :])
+            # one shape per shape column (and the base); every other probe has the base's
+            shape_rows = 1 + np.flatnonzero(is_shape)
+            rest = self.rest(y[np.concatenate([[0], shape_rows]), self.shape0 :])
+            which = np.zeros(len(y), dtype=np.int64)
+            which[shape_rows] = 1 + np.arange(len(shape_rows))
             if self.use_sil and self.sil is not None:
-                self.match = self.contour_match(y[0], sh)
-            plain = np.concatenate([[0], 1 + np.flatnonzero(~is_shape)])
-            f = np.empty((len(probes), 0))
-            rows = {}
-            r = self.residuals(y[plain], sh)
-            for i, row in zip(plain, r, strict=True):
-                rows[i] = row
-            for i in 1 + np.flatnonzero(is_shape):
-                rows[i] = self.residuals(y[i : i + 1], self.shaped(y[i, self.shape0 :]))[0]
-            f = np.stack([rows[i] for i in range(len(probes))])
-            self.match = None
+                self.match, self.near = self.contour_match(y[0], rest)
+            f = self.residuals(y, rest, which)
+            self.match = self.near = None
             return ((f[1:] - f[0]) / h[:, None]).T
 
         z0 = np.clip(x[act], lo_a, hi_a)
@@ -365,6 +347,15 @@ _LIMB_STARTS = (
 )
 
 
+@cache
+def _fit_vertices(template: Template) -> fm.FitVertices:
+    """The vertex subset the residuals read: landmark vertices and silhouette samples."""
+    lm = template_landmarks()
+    return fm.FitVertices(
+        template, lm.vertex[lm.vertex_rows], fs.vertex_sample(template.vertex_count)
+    )
+
+
 def _limb_start(prob: _Problem, x: np.ndarray, kp: np.ndarray, lo, hi) -> np.ndarray:
     """Start each upper limb turned about the camera's view axis onto its 2D bone direction.
 
@@ -374,21 +365,18 @@ def _limb_start(prob: _Problem, x: np.ndarray, kp: np.ndarray, lo, hi) -> np.nda
     rest frame Rw; components outside the group's axes are dropped, bounds are kept.
     """
     x = x.copy()
-    sh = prob.shaped(x[prob.shape0 :])
-    b = sh.body
+    parents = prob.t.parents
     cam, focal = x[:6], prob.f0 * np.exp(x[6])
     rc = fc.rotation(cam)
     view = rc.T @ np.array([0.0, 0.0, 1.0])  # towards the camera, world
-    world = forward_kinematics(
-        b.parents, posed_locals(b.rest_local, prob.layout.rotations(x[7 : prob.shape0]))
-    )
+    world = prob.posed_world(x, prob.rest(x[None, prob.shape0 :]))
     names = prob.t.names
     for joint, a, c in _LIMB_STARTS:
         ka, kc = kp[INDEX[a]], kp[INDEX[c]]
         if ka[2] <= 0 or kc[2] <= 0:
             continue
         j = names.index(joint)
-        child = int(np.flatnonzero(b.parents == j)[0])
+        child = int(np.flatnonzero(parents == j)[0])
         ends = fc.project(world[[j, child], :3, 3], cam, focal, prob.principal)
         d0, d1 = ends[1] - ends[0], kc[:2] - ka[:2]
         angle = np.arctan2(d1[1], d1[0]) - np.arctan2(d0[1], d0[0])  # image (y down)
@@ -472,7 +460,7 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
     gi = prob.shape0 + fp.SHAPE_NAMES.index("gender")
     if options.gender is not None:
         x[gi] = float(np.clip(options.gender, 0.0, 1.0))
-    rb = prob.shaped(x[prob.shape0 :]).body
+    rb = prob.exact(x[prob.shape0 :])[0]
     rest_kp = prob.lm.positions(rb.points, rb.skin, rb.rest_world, rb.rest_world)
     x[:6] = fc.initial_camera(kp, rest_kp, prob.f0, prob.principal)
 
@@ -502,8 +490,7 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
         )
         if name == "pose":
             x = _limb_start(prob, x, kp, lo, hi)
-        uses_shape = bool(active[prob.shape0 :].any())
-        prob.model = _ShapeModel(template, x[prob.shape0 :]) if uses_shape else None
+        prob.start_stage(x[prob.shape0 :], bool(active[prob.shape0 :].any()))
         x, res = prob.solve(x, active, lo, hi, options.max_evaluations[_STAGES.index(name)])
         report[name] = {"cost": float(res.cost), "evaluations": int(res.nfev)}
 

@@ -273,13 +273,14 @@ def camera_prior(log_focal: np.ndarray, pitch: np.ndarray, fov_deg: np.ndarray) 
 def upright_prior(world: np.ndarray, rest_world: np.ndarray, joints: np.ndarray) -> np.ndarray:
     """(…, len(joints)) hinge residuals keeping the posed frames of `joints` upright.
 
-    `world` (…, J, 4, 4) posed, `rest_world` (J, 4, 4); each joint's rest-to-posed rotation
-    carries world up to u, and u's angle from world up beyond the joint's limit costs (the
-    pose prior already pulls gently towards the upright rest pose inside the limit).
+    `world` (…, J, 4, 4) posed, `rest_world` (J, 4, 4) or (…, J, 4, 4); each joint's
+    rest-to-posed rotation carries world up to u, and u's angle from world up beyond the
+    joint's limit costs (the pose prior already pulls gently towards the upright rest pose
+    inside the limit).
     """
     out = []
     for k, j in enumerate(joints):
-        u = (world[..., j, :3, :3] @ rest_world[j, :3, :3].T)[..., :, 1]
+        u = (world[..., j, :3, :3] @ np.swapaxes(rest_world[..., j, :3, :3], -1, -2))[..., :, 1]
         angle = np.degrees(np.arctan2(np.sqrt(u[..., 0] ** 2 + u[..., 2] ** 2), u[..., 1]))
         out.append(_hinge(angle, UPRIGHT_LIMIT_DEG[k], UPRIGHT_STEEP_DEG))
         sigma = UPRIGHT_SIGMA_DEG[k]
@@ -303,7 +304,7 @@ def tilt_prior(
     the image plane of camera_from_world rotations `cam_rot` (…, 3, 3)."""
     out = []
     for j in joints:
-        u = (world[..., j, :3, :3] @ rest_world[j, :3, :3].T)[..., :, 1]
+        u = (world[..., j, :3, :3] @ np.swapaxes(rest_world[..., j, :3, :3], -1, -2))[..., :, 1]
         d = np.einsum("...ij,...j->...i", cam_rot, u)
         tilt = np.degrees(np.arcsin(np.clip(d[..., 2], -1.0, 1.0)))
         out.append(_hinge(tilt, TILT_LIMIT_DEG, TILT_STEEP_DEG))

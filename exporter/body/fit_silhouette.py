@@ -34,6 +34,7 @@ class SilhouetteTarget:
 
     scale: float  # working pixels per full-resolution pixel
     outside: np.ndarray  # (h, w) float32 distance (working px) to the mask; 0 inside
+    inside: np.ndarray  # (h, w) float32 distance (working px) to the background; 0 outside
     contour: np.ndarray  # (M, 2) float64 points along the mask's outer contour
     person_px: float  # person height (full-resolution px) the distances are relative to
 
@@ -49,6 +50,7 @@ def silhouette_target(mask: np.ndarray, person_px: float) -> SilhouetteTarget | 
     size = (max(1, round(w * scale)), max(1, round(h * scale)))
     small = cv2.resize(mask.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA) >= 128
     outside = cv2.distanceTransform((~small).astype(np.uint8), cv2.DIST_L2, 5)
+    inside = cv2.distanceTransform(small.astype(np.uint8), cv2.DIST_L2, 5)
     contours, _ = cv2.findContours(small.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     c = max(contours, key=cv2.contourArea)[:, 0].astype(np.float64) + 0.5
     # resample evenly by arc length
@@ -57,7 +59,9 @@ def silhouette_target(mask: np.ndarray, person_px: float) -> SilhouetteTarget | 
     at = np.linspace(0.0, arc[-1], CONTOUR_POINTS, endpoint=False)
     closed = np.vstack([c, c[:1]])
     pts = np.stack([np.interp(at, arc, closed[:, 0]), np.interp(at, arc, closed[:, 1])], 1)
-    return SilhouetteTarget(scale, outside.astype(np.float32), pts / scale, float(person_px))
+    return SilhouetteTarget(
+        scale, outside.astype(np.float32), inside.astype(np.float32), pts / scale, float(person_px)
+    )
 
 
 def vertex_sample(vertex_count: int) -> np.ndarray:
@@ -77,6 +81,22 @@ def outside_distance(target: SilhouetteTarget, xy: np.ndarray) -> np.ndarray:
         0.0, np.maximum(-coords[0], coords[0] - (h - 1))
     )
     return ((d + over) / s / target.person_px * 100.0).reshape(xy.shape[:-1])
+
+
+#: Image points this far (working px) inside the mask have an inside term of exactly 0, and
+#: keep it under the Jacobian's probe steps (which move points by well under a pixel).
+INSIDE_MARGIN = 3.0
+
+
+def near_boundary(target: SilhouetteTarget, xy: np.ndarray) -> np.ndarray:
+    """(N,) whether image points (N, 2) are outside the mask or within `INSIDE_MARGIN` of its
+    boundary (the others pay no inside term, nor do they under small moves)."""
+    s = target.scale
+    h, w = target.inside.shape
+    c = np.clip(np.floor(xy[:, 0] * s).astype(np.int64), 0, w - 1)
+    r = np.clip(np.floor(xy[:, 1] * s).astype(np.int64), 0, h - 1)
+    inside = (xy[:, 0] * s >= 0) & (xy[:, 0] * s < w) & (xy[:, 1] * s >= 0) & (xy[:, 1] * s < h)
+    return ~inside | (target.inside[r, c] < INSIDE_MARGIN)
 
 
 def contour_distance(target: SilhouetteTarget, xy: np.ndarray) -> np.ndarray:

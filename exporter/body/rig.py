@@ -20,9 +20,9 @@ BLENDER_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]
 def bone_ends(
     points: np.ndarray, end_vertices: np.ndarray, end_weights: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Heads and tails (J, 3): weighted means of `points` (N, 3) over each end's vertices."""
-    ends = np.einsum("jkm,jkmc->jkc", end_weights, points[end_vertices])
-    return ends[:, 0], ends[:, 1]
+    """Heads and tails (…, J, 3): weighted means of `points` (…, N, 3) over each end's vertices."""
+    ends = np.einsum("jkm,...jkmc->...jkc", end_weights, points[..., end_vertices, :])
+    return ends[..., 0, :], ends[..., 1, :]
 
 
 def blender_bone_rotation(direction: np.ndarray, roll: np.ndarray) -> np.ndarray:

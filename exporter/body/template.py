@@ -129,6 +129,9 @@ class Template:
             assets.default_heads, assets.default_tails, assets.roll
         )
         self._roots = np.flatnonzero(self.parents < 0)
+        #: kept-vertex ids the bone heads and tails are averaged from (`rest_frames`)
+        self.bone_end_ids: np.ndarray = _frozen(np.unique(assets.end_vertices).astype(np.int64))
+        self._subsets: dict[bytes, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
 
     def joint_index(self, name: str) -> int:
         """Index of joint `name`; KeyError when the rig has no such joint."""
@@ -175,6 +178,53 @@ class Template:
             pts[vidx] += w * delta.astype(np.float64)
         return pts
 
+    def shaped_subset(self, params: ShapeParams, ids: np.ndarray) -> np.ndarray:
+        """`shaped_points(params)[ids]` (same values), mixing the targets on those vertices only.
+
+        The fit shapes a couple of thousand vertices many times; each target is restricted to
+        the sorted, unique kept-vertex `ids` once per id set, which makes a shape ~10x cheaper.
+        """
+        ids = np.asarray(ids, dtype=np.int64)
+        key = ids.tobytes()
+        restricted = self._subsets.get(key)
+        if restricted is None:
+            where = np.full(len(self._a.points), -1, dtype=np.int64)
+            where[ids] = np.arange(len(ids))
+            restricted = {}
+            for name, (vidx, delta) in self._targets.items():
+                pos = where[vidx]
+                keep = pos >= 0
+                restricted[name] = (pos[keep], delta[keep].astype(np.float64))
+            self._subsets[key] = restricted
+        pts = self._a.points[ids].copy()
+        for name, w in sorted(target_weights(params, self._sliders).items()):
+            target = restricted.get(name)
+            if target is None or w == 0.0:
+                continue
+            pos, delta = target
+            pts[pos] += w * delta
+        return pts
+
+    def rest_frames(
+        self, points: np.ndarray, ids: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Bone heads, tails (…, J, 3) and world rest frames (…, J, 4, 4) of shaped points.
+
+        `points` (…, N, 3) are in world convention (metres, floor at y = 0): every kept
+        vertex (`shaped_points` layout), or the sorted kept vertices `ids`, which must
+        include `bone_end_ids`. Leading dimensions batch several shapes.
+        """
+        ends = self._a.end_vertices
+        if ids is not None:
+            ends = np.searchsorted(np.asarray(ids), ends)
+        heads, tails = bone_ends(points, ends, self._a.end_weights)
+        # The root lies on the ground pointing forward as recorded; its tail strategy averages
+        # two asymmetric helper vertices, so only the length is taken from the shaped mesh.
+        r = self._roots
+        length = np.linalg.norm(tails[..., r, :] - heads[..., r, :], axis=-1, keepdims=True)
+        tails[..., r, :] = heads[..., r, :] + length * self._reference[r, :, 1]
+        return heads, tails, joint_frames(heads, tails, self._reference)
+
     def shape(self, params: ShapeParams = DEFAULT_SHAPE, max_influences: int = 4) -> Body:
         """The template shaped by `params`, in its rest pose, in world convention."""
         if not isinstance(params, ShapeParams):
@@ -192,13 +242,7 @@ class Template:
         pts = shaped * OBJ_TO_METRES  # OBJ axes already +Y up, +Z front
         floor = pts[: self.vertex_count, 1].min()
         pts[:, 1] -= floor
-        heads, tails = bone_ends(pts, self._a.end_vertices, self._a.end_weights)
-        # The root lies on the ground pointing forward as recorded; its tail strategy averages
-        # two asymmetric helper vertices, so only the length is taken from the shaped mesh.
-        r = self._roots
-        length = np.linalg.norm(tails[r] - heads[r], axis=-1, keepdims=True)
-        tails[r] = heads[r] + length * self._reference[r, :, 1]
-        rest_world = joint_frames(heads, tails, self._reference)
+        heads, tails, rest_world = self.rest_frames(pts)
         return Body(
             params=params,
             names=self.names,

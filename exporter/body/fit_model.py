@@ -1,0 +1,129 @@
+"""The fit's view of the template: only the vertices its residuals read, batched over shapes.
+
+The fit's residuals need the joint frames, the landmark vertices and the silhouette sample
+vertices, not the whole 13k-vertex mesh. `FitVertices` is that subset (plus the bone-end
+vertices the heads and tails are averaged from, and floor / crown candidates for the floor
+offset and the body's height), shaped exactly with `Template.shaped_subset` or through a
+linear model around a point (`ShapeModel`). `Rest` carries S shapes' rest frames at once, so
+a forward-difference Jacobian's shape columns are evaluated in the same batched call as its
+pose and camera columns. Values equal `Template.shape(...)` restricted to the subset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from exporter.body import fit_prior as fp
+from exporter.body.rig import rigid_inverse
+from exporter.body.template import OBJ_TO_METRES, Template
+
+#: Floor and crown candidates: body vertices within this height (m) of the default body's
+#: lowest / highest point (the soles and the top of the skull, whatever the shape).
+EXTREME_BAND = 0.03
+
+
+@dataclass(frozen=True)
+class Rest:
+    """Rest-pose rig and subset vertices of S shapes (leading axis S)."""
+
+    points: np.ndarray  # (S, U, 3) rest positions of the subset, world convention
+    rest_world: np.ndarray  # (S, J, 4, 4)
+    rest_local: np.ndarray  # (S, J, 4, 4)
+    bind_inverse: np.ndarray  # (S, J, 4, 4) inverse rest frames (for skinning)
+    height: np.ndarray  # (S,) top of the body (m above the floor)
+
+
+def skinning_matrices(rest: Rest, world: np.ndarray, which: np.ndarray) -> np.ndarray:
+    """(B, J, 3, 4) LBS matrices of posed frames `world` (B, J, 4, 4) of shapes `which` (B,)."""
+    return (world @ rest.bind_inverse[which])[..., :3, :]
+
+
+class FitVertices:
+    """The subset of kept vertices the fit evaluates, with their skin weights."""
+
+    def __init__(self, template: Template, landmark_ids: np.ndarray, sample_ids: np.ndarray):
+        default = template.shape()
+        y = default.points[:, 1]
+        floor = np.flatnonzero(y < y.min() + EXTREME_BAND)
+        top = np.flatnonzero(y > y.max() - EXTREME_BAND)
+        self.ids = np.unique(
+            np.concatenate([landmark_ids, sample_ids, template.bone_end_ids, floor, top])
+        ).astype(np.int64)
+        self.template = template
+        self.landmark = np.searchsorted(self.ids, landmark_ids)
+        self.sample = np.searchsorted(self.ids, sample_ids)
+        self.floor = np.searchsorted(self.ids, floor)
+        self.top = np.searchsorted(self.ids, top)
+        skin = template.skin(4)
+        self._skin = {}
+        for name, pos in (("landmark", self.landmark), ("sample", self.sample)):
+            vid = self.ids[pos]
+            w = np.asarray(skin.weights[vid], dtype=np.float64)
+            # the exact float64 partition of unity, as `skinning.skin_points` uses
+            self._skin[name] = (np.asarray(skin.indices[vid]), w / w.sum(axis=1, keepdims=True))
+        parents = np.asarray(template.parents)
+        self._child = np.flatnonzero(parents >= 0)
+        self._parent = parents[self._child]
+
+    def shaped(self, s: np.ndarray) -> np.ndarray:
+        """(U, 3) subset of the shaped points (OBJ units) at slider vector `s`."""
+        return self.template.shaped_subset(fp.shape_params(s), self.ids)
+
+    def rest(self, shaped: np.ndarray) -> Rest:
+        """`Rest` of subset points (S, U, 3) in OBJ units, as `Template.body_from_points`."""
+        pts = shaped * OBJ_TO_METRES
+        pts[..., 1] -= pts[:, self.floor, 1].min(axis=-1)[:, None]
+        _, _, world = self.template.rest_frames(pts, self.ids)
+        local = world.copy()
+        local[:, self._child] = rigid_inverse(world[:, self._parent]) @ world[:, self._child]
+        return Rest(pts, world, local, rigid_inverse(world), pts[:, self.top, 1].max(axis=-1))
+
+    def skin(
+        self,
+        which_set: str,
+        rest: Rest,
+        mats: np.ndarray,
+        which: np.ndarray,
+        subset: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(B, P, 3) posed positions of the "landmark" or "sample" vertices (or the `subset`
+        of them: indices into that set).
+
+        `mats` (B, J, 3, 4) from `skinning_matrices`, `which` (B,) the shape of each pose.
+        """
+        idx, w = self._skin[which_set]
+        pos = self.landmark if which_set == "landmark" else self.sample
+        if subset is not None:
+            idx, w, pos = idx[subset], w[subset], pos[subset]
+        blended = np.einsum("pk,bpkij->bpij", w, mats[:, idx])  # (B, P, 3, 4)
+        p = rest.points[:, pos][which]  # (B, P, 3)
+        return (blended[..., :3] @ p[..., None])[..., 0] + blended[..., 3]
+
+
+class ShapeModel:
+    """Subset points linear in the sliders around a point `s0` (rebuilt per stage).
+
+    MakeHuman's targets mix piecewise-linearly per slider, so a central-difference slope is
+    exact inside a piece and a chord across a breakpoint. The final body is always shaped
+    exactly.
+    """
+
+    STEP = 0.05
+
+    def __init__(self, verts: FitVertices, s0: np.ndarray):
+        self.s0 = s0.copy()
+        self.p0 = verts.shaped(s0)
+        grads = []
+        for i in range(len(s0)):
+            lo, hi = s0.copy(), s0.copy()
+            lo[i] = max(0.0, s0[i] - self.STEP)
+            hi[i] = min(1.0, s0[i] + self.STEP)
+            grads.append((verts.shaped(hi) - verts.shaped(lo)) / (hi[i] - lo[i]))
+        self.grad = np.stack(grads, -1).reshape(-1, len(s0))  # (U * 3, S)
+
+    def points(self, s: np.ndarray) -> np.ndarray:
+        """(S, U, 3) subset points at slider vectors `s` (S, n)."""
+        d = (s - self.s0) @ self.grad.T
+        return self.p0 + d.reshape(len(s), *self.p0.shape)
