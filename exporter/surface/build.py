@@ -108,6 +108,38 @@ def _nearest_fill(values: np.ndarray, valid: np.ndarray, where: np.ndarray) -> n
     return out
 
 
+def _rep_skin(
+    front: SideInput,
+    back: SideInput,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    bcols: np.ndarray,
+    on_back: np.ndarray,
+    points: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Skin influences (N, K) of vertices from the side lookups at their pixel centres (back
+    vertices in the back image); vertices without weights take the nearest vertex's."""
+    centre_f = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
+    centre_b = np.stack([bcols + 0.5, rows + 0.5], 1).astype(np.float64)
+    si_f, sw_f = front.skin(centre_f[~on_back])
+    si_b, sw_b = back.skin(centre_b[on_back])
+    kin = max(si_f.shape[1], si_b.shape[1])
+    s_idx = np.zeros((len(rows), kin), np.int64)
+    s_w = np.zeros((len(rows), kin), np.float64)
+    s_idx[~on_back, : si_f.shape[1]] = si_f
+    s_w[~on_back, : sw_f.shape[1]] = sw_f
+    s_idx[on_back, : si_b.shape[1]] = si_b
+    s_w[on_back, : sw_b.shape[1]] = sw_b
+    empty = ~(np.nan_to_num(s_w).sum(1) > 0)
+    if empty.all():
+        raise OperatingRangeError("the skin lookup gave no weights inside the silhouette")
+    if empty.any():  # e.g. unfilled warp holes: take the nearest vertex that has weights
+        _, nn = cKDTree(points[~empty]).query(points[empty])
+        s_idx[empty] = s_idx[~empty][nn]
+        s_w[empty] = s_w[~empty][nn]
+    return s_idx, np.nan_to_num(s_w)
+
+
 def _side_depth(
     side: SideInput,
     camera: PhotoCamera,
@@ -295,25 +327,6 @@ def build_surface(
 
     # Per dense-vertex attributes.
     is_back = side == 1
-    # Lookups at the pixel centres the depths came from (not the smoothed positions).
-    centre_f = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
-    centre_b = np.stack([bcols + 0.5, rows + 0.5], 1).astype(np.float64)
-    si_f, sw_f = front.skin(centre_f[~is_back])
-    si_b, sw_b = back.skin(centre_b[is_back])
-    kin = max(si_f.shape[1], si_b.shape[1])
-    s_idx = np.zeros((len(points), kin), np.int64)
-    s_w = np.zeros((len(points), kin), np.float64)
-    s_idx[~is_back, : si_f.shape[1]] = si_f
-    s_w[~is_back, : sw_f.shape[1]] = sw_f
-    s_idx[is_back, : si_b.shape[1]] = si_b
-    s_w[is_back, : sw_b.shape[1]] = sw_b
-    empty = ~(np.nan_to_num(s_w).sum(1) > 0)
-    if empty.all():
-        raise OperatingRangeError("the skin lookup gave no weights inside the silhouette")
-    if empty.any():  # e.g. unfilled warp holes: take the nearest vertex that has weights
-        _, nn = cKDTree(points[~empty]).query(points[empty])
-        s_idx[empty] = s_idx[~empty][nn]
-        s_w[empty] = s_w[~empty][nn]
     labels = np.full(len(points), -1, np.int16)
     if front.labels is not None:
         labels[~is_back] = np.asarray(front.labels)[rows[~is_back], cols[~is_back]]
@@ -325,9 +338,10 @@ def build_surface(
     f_out, p_out, vmap = _drop_unused(f_out, p_out, vmap)
     clock.lap("decimate")
     n_out = len(p_out)
-    skin = merged_skin(s_idx, s_w, vmap, n_out, max_influences)
 
-    # Representative input vertex per output vertex: the nearest one.
+    # Representative input vertex per output vertex: the nearest one. Labels and skin weights
+    # are those of its pixel (skin looked up there only: ~10x fewer lookups than per dense
+    # vertex, and the weights are a smooth field sampled where the output vertex sits).
     dist = np.linalg.norm(points - p_out[vmap], axis=1)
     order = np.lexsort((dist, vmap))
     first = np.ones(len(order), bool)
@@ -335,6 +349,8 @@ def build_surface(
     rep = np.empty(n_out, np.int64)
     rep[vmap[order][first]] = order[first]
     out_labels = labels[rep]
+    skin = _rep_skin(front, back, rows[rep], cols[rep], bcols[rep], is_back[rep], p_out)
+    skin = merged_skin(skin[0], skin[1], np.arange(n_out), n_out, max_influences)
 
     has_rim = np.bincount(vmap, weights=rim_v.astype(float), minlength=n_out) > 0
     back_frac = np.bincount(vmap, weights=is_back.astype(float), minlength=n_out)

@@ -106,7 +106,7 @@ class DepthSolver:
 
     The normal equations ``A^T A g = A^T (q - A_fixed g_fixed)`` depend only on the domain
     and its boundary, not on the normals, so the front and back of a part (same pixel grid)
-    share one sparse LU factorisation.
+    share one sparse factorisation (of the red-black Schur complement, see `__init__`).
     """
 
     def __init__(self, domain: np.ndarray, boundary: np.ndarray) -> None:
@@ -136,16 +136,30 @@ class DepthSolver:
         self._a_fix = a[:, np.flatnonzero(self._fixed)]
         self._lu = None
         if len(free):
-            self._lap = (self._a_free_t @ a[:, free]).tocsc()
-            # The graph Laplacian is SPD: no pivoting needed (symmetric mode), and a
-            # single-precision factorisation (about half the time of a double one) refined
-            # in double precision below gives the double-precision solution.
-            self._lu = spla.splu(
-                self._lap.astype(np.float32),
-                permc_spec="MMD_AT_PLUS_A",
-                diag_pivot_thresh=0.0,
-                options={"SymmetricMode": True},
-            )
+            lap = (self._a_free_t @ a[:, free]).tocsr()
+            # Red-black split: 4-neighbours have opposite parity (row + column), so the
+            # red-red block of the Laplacian is diagonal and eliminating the red pixels leaves
+            # the Schur complement on the black ones: half the unknowns, a 9-point stencil,
+            # about half the factorisation time. It is SPD: no pivoting (symmetric mode),
+            # and factorised in single precision (again about half the time), refined in
+            # double precision in `_refined_solve`.
+            rr, cc = np.nonzero(domain)
+            red = ((rr + cc) % 2 == 0)[free]
+            self._red, self._black = np.flatnonzero(red), np.flatnonzero(~red)
+            lap_red = lap[self._red]
+            self._d_red = lap_red[:, self._red].diagonal()
+            self._b = lap_red[:, self._black].tocsr()  # red x black coupling
+            self._bt = self._b.T.tocsr()
+            if len(self._black):
+                couple = self._bt @ sp.diags(1.0 / self._d_red) @ self._b
+                self._schur = (lap[self._black][:, self._black] - couple).tocsc()
+                self._lu = spla.splu(
+                    self._schur.astype(np.float32),
+                    permc_spec="MMD_AT_PLUS_A",
+                    diag_pivot_thresh=0.0,
+                    options={"SymmetricMode": True},
+                )
+        self._has_free = len(free) > 0
 
     def solve(self, qx: np.ndarray, qy: np.ndarray, boundary_depth: np.ndarray) -> np.ndarray:
         """Depth (H, W) (NaN outside the domain) from edge log-depth steps and boundary depth.
@@ -162,20 +176,31 @@ class DepthSolver:
             raise ValueError("normals must be finite inside the domain (fill holes first)")
         g = np.empty(len(self._fixed))
         g[self._fixed] = np.log(bd)
-        if self._lu is not None:
+        if self._has_free:
             rhs = self._a_free_t @ (q - self._a_fix @ g[self._fixed])
-            g[~self._fixed] = self._refined_solve(rhs)
+            g[~self._fixed] = self._solve_free(rhs)
         out = np.full(self.domain.shape, np.nan)
         out[self.domain] = np.exp(g)
         return out
 
+    def _solve_free(self, rhs: np.ndarray) -> np.ndarray:
+        """The Laplacian system on the free pixels, through the black Schur complement."""
+        f_red = rhs[self._red]
+        x = np.empty_like(rhs)
+        if len(self._black):
+            xb = self._refined_solve(rhs[self._black] - self._bt @ (f_red / self._d_red))
+            x[self._black] = xb
+            f_red = f_red - self._b @ xb
+        x[self._red] = f_red / self._d_red
+        return x
+
     def _refined_solve(self, rhs: np.ndarray) -> np.ndarray:
-        """Solve the double-precision system with the single-precision factors: iterative
-        refinement (residuals in double) until the correction is below 1e-11 of the solution
-        (each step shrinks the error by ~cond * 6e-8, i.e. 1e-3 here; 3-4 steps)."""
+        """Solve the double-precision Schur system with the single-precision factors:
+        iterative refinement (residuals in double) until the correction is below 1e-11 of
+        the solution (each step shrinks the error by ~cond * 6e-8, i.e. 1e-3 here)."""
         x = self._lu.solve(rhs.astype(np.float32)).astype(np.float64)
         for _ in range(REFINE_STEPS):
-            r = rhs - self._lap @ x
+            r = rhs - self._schur @ x
             dx = self._lu.solve(r.astype(np.float32)).astype(np.float64)
             x += dx
             if np.abs(dx).max() <= 1e-11 * max(np.abs(x).max(), 1e-300):
