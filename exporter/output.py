@@ -162,6 +162,11 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
         pics["warped_normals_front"] = normal_image(rec.warps[0].normals)
         pics["warped_normals_back"] = normal_image(rec.warps[1].normals)
         pics["warp_grid"] = _warp_grid(rec)
+    if rec.face is not None:
+        from exporter.surface.working import to_working
+        from exporter.warp.fiducials import face_picture
+
+        pics["face_alignment"] = face_picture(to_working(subj.image, rec.frame), rec.face)
     if rec.layout is not None:
         from exporter.occlusion.pictures import layout_images
 

@@ -26,6 +26,7 @@ from exporter.surface import SkinnedMesh, build_surface
 from exporter.surface.adapters import side_input
 from exporter.surface.working import WorkingFrame, labels_to_working, to_working, working_frame
 from exporter.warp import PartWarp, warp_part
+from exporter.warp.fiducials import FIDUCIALS, MIN_CONFIDENCE, FaceAlignment, align_face
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,7 @@ class Reconstruction:
     warps: tuple[PartWarp, PartWarp] | None  # whole-body front and back (None: per part)
     surface: SkinnedMesh
     layout: PartLayout | None = None  # body-part labels and parts, when the photo was given
+    face: FaceAlignment | None = None  # the head pose correction, when keypoints were given
 
 
 @dataclass(frozen=True)
@@ -117,13 +119,16 @@ def reconstruct(
     progress: Progress,
     image: np.ndarray | None = None,
     labels: np.ndarray | None = None,
+    keypoints: np.ndarray | None = None,
 ) -> Reconstruction:
     """Maps, body-part layout, warp and surface at the working resolution.
 
     With the photo `image`, arms in front of the body are found and reconstructed as their
     own parts (the paper's self-occlusion handling); without it, or when no arm crosses the
     body, the whole body is one part. `labels` (photo resolution, -1 = none) is the user's
-    corrected body label map; it replaces the computed one where given.
+    corrected body label map; it replaces the computed one where given. With the photo's
+    `keypoints` (K, 3), the head's warp is corrected so the facial fiducials line up (the
+    paper's head pose correction, `exporter.warp.fiducials`).
     """
     with progress.stage("maps"):
         frame = working_frame(mask, fit.camera, person_px=options.person_px)
@@ -151,10 +156,20 @@ def reconstruct(
                 fit.body.skin,
                 options,
             )
-        return Reconstruction(frame, work_mask, front, back, None, surface, layout)
+        face = None
+        if keypoints is not None:
+            none = np.zeros(0)
+            why = "arms cross the body and the per-part reconstruction does not correct the head"
+            face = FaceAlignment((), none, none, none, none, None, why)
+        return Reconstruction(frame, work_mask, front, back, None, surface, layout, face)
+    face = None
     with progress.stage("warp"):
         warp_f = warp_part(front, work_mask)
         warp_b = warp_part(back, work_mask, reuse=warp_f)
+        if keypoints is not None:
+            face = face_alignment(warp_f, keypoints, fit, template, frame)
+            if face.offset is not None:
+                warp_f = warp_part(front, work_mask, reuse=warp_f, offset=face.offset)
     with progress.stage("surface"):
         sides = [
             side_input(warp, view, fit.body.skin, template.part_labels, options.max_influences)
@@ -167,7 +182,45 @@ def reconstruct(
             triangles=options.triangles,
             max_influences=options.max_influences,
         )
-    return Reconstruction(frame, work_mask, front, back, (warp_f, warp_b), surface, layout)
+    return Reconstruction(frame, work_mask, front, back, (warp_f, warp_b), surface, layout, face)
+
+
+def face_alignment(
+    warp: PartWarp,
+    keypoints: np.ndarray,
+    fit: BodyFit,
+    template: Template,
+    frame: WorkingFrame,
+) -> FaceAlignment:
+    """The head pose correction of the front `warp` from the photo's facial keypoints.
+
+    The head region is the person's pixels whose warped template point lies on the head
+    (holes take the nearest label); the template fiducials are the fitted body's landmark
+    vertices projected through the working camera.
+    """
+    from scipy import ndimage as ndi
+
+    from exporter.body.fit import posed_keypoints
+    from exporter.body.parts import PART_INDEX
+    from exporter.photo.keypoints import KEYPOINT_NAMES
+
+    rows = [KEYPOINT_NAMES.index(n) for n in FIDUCIALS]
+    seen = [k for k in rows if keypoints[k, 2] >= MIN_CONFIDENCE]
+    names = tuple(KEYPOINT_NAMES[k] for k in seen)
+    image_pts = frame.to_working(keypoints[seen, :2])
+    template_pts = frame.camera.project(posed_keypoints(fit)[seen])
+    known = warp.tri >= 0
+    lab = np.full(warp.tri.shape, -1, np.int64)
+    lab[known] = template.part_labels[template.faces[warp.tri[known], 0]]
+    if known.any() and not known.all():
+        near = ndi.distance_transform_edt(~known, return_indices=True)[1]
+        lab = lab[near[0], near[1]]
+    head = warp.mask & (lab == PART_INDEX["head"])
+    comps, n = ndi.label(head)
+    if n > 1:  # the largest piece (a hand raised to the face can be a second one)
+        head = comps == 1 + int(np.argmax(ndi.sum(head, comps, range(1, n + 1))))
+    head = ndi.binary_fill_holes(head) & warp.mask
+    return align_face(warp.f, head, names, image_pts, template_pts)
 
 
 def silhouette_iou(
@@ -242,8 +295,19 @@ def build(
         fit = fit_body(subject, template)
         check_fit_matches_mask(fit)
     recon = reconstruct(
-        subject.mask, fit, template, options, progress, subject.image, labels=user_labels
+        subject.mask,
+        fit,
+        template,
+        options,
+        progress,
+        subject.image,
+        labels=user_labels,
+        keypoints=subject.keypoints,
     )
+    if recon.face is not None and recon.face.skipped:
+        note = f"head pose correction skipped: {recon.face.skipped}"
+        notes.append(note)
+        progress.info(note)
     if recon.layout is not None:
         for note in recon.layout.notes:
             notes.append(note)
@@ -287,6 +351,7 @@ def build(
                 4,
             ),
             "fit": {k: v for k, v in fit.residuals.items() if np.isscalar(v)},
+            "face": None if recon.face is None else recon.face.report(),
             "texture": dict(textured.metrics),
             "clip_max_deviation_m": clip_stretch(character),
             "triangles": len(character.mesh.faces),

@@ -122,3 +122,48 @@ def test_head_depth_not_flatter_than_truth(case, capsys, request):
     with capsys.disabled():
         print(f"\n[synthetic {name}] head depth range per row, ours / truth: {ratio:.3f}")
     assert ratio >= MIN_RANGE_RATIO
+
+
+def nose_tip_error_px(recon, keypoints: np.ndarray) -> float:
+    """Pixel distance from the photo's nose to the frontmost point of the integrated front
+    depth within 12 working pixels of it (the geometry's nose tip in a frontal view)."""
+    from exporter.photo.keypoints import KEYPOINT_NAMES
+
+    depth = np.asarray(recon.surface.front_depth, np.float64)
+    p = recon.frame.to_working(keypoints[[KEYPOINT_NAMES.index("nose")], :2])[0]
+    yy, xx = np.mgrid[: depth.shape[0], : depth.shape[1]]
+    near = (np.hypot(xx + 0.5 - p[0], yy + 0.5 - p[1]) < 12) & np.isfinite(depth)
+    i, j = np.unravel_index(np.argmin(np.where(near, depth, np.inf)), depth.shape)
+    return float(np.hypot(j + 0.5 - p[0], i + 0.5 - p[1]))
+
+
+@pytest.mark.parametrize("tilt", [(0.2, 0.0, 0.0), (0.0, -0.25, 0.0)], ids=["pitch", "yaw"])
+def test_head_pose_correction_puts_the_nose_under_the_photo_nose(tilt, capsys):
+    """A fit whose head is turned away from the photo's (by 11-14 degrees): without the
+    correction the geometry's nose tip lands 6-11 px from the photo's nose, with it where the
+    true pose puts it (0.6 px: the pixel grid)."""
+    template = load_template()
+    s = ms.synthetic("natural", ShapeParams(), size=(768, 1152))
+    pose = dict(ms.POSES["natural"])
+    pose["head"] = tilt
+    body, rot, world, points = ms.posed(ShapeParams(), pose)
+    wrong = BodyFit(
+        params=s.params,
+        body=body,
+        rotations=rot,
+        root_translation=np.zeros(3),
+        posed_world=world,
+        points=points,
+        camera=s.camera,
+    )
+    plain = reconstruct(s.mask, wrong, template, BuildOptions(), Progress(mode="quiet"))
+    fixed = reconstruct(
+        s.mask, wrong, template, BuildOptions(), Progress(mode="quiet"), keypoints=s.keypoints
+    )
+    before, after = nose_tip_error_px(plain, s.keypoints), nose_tip_error_px(fixed, s.keypoints)
+    report = fixed.face.report()
+    with capsys.disabled():
+        print(f"\n[head pose {tilt}] nose tip error {before:.2f} px -> {after:.2f} px; {report}")
+    assert report["applied"] and max(report["after_px"]) < 0.05
+    assert before > 4.0  # the test can fail: the turned head really misplaces the nose
+    assert after < 1.5

@@ -21,6 +21,7 @@ import numpy as np
 from exporter.character import PhotoCamera
 from exporter.geometry import vertex_tangents
 from exporter.maps.raster import Raster
+from exporter.sampling import sample_bilinear as sample
 
 
 @dataclass(frozen=True)
@@ -111,18 +112,6 @@ def dilate_into_empty(texture: np.ndarray, filled: np.ndarray) -> np.ndarray:
     flat = np.flatnonzero(filled)
     src_texel = flat[labels.ravel() - 1]
     return texture.reshape(-1, *texture.shape[2:])[src_texel].reshape(texture.shape)
-
-
-def sample(image: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Bilinear samples of `image` at continuous pixel coordinates (N, 2) (corner origin)."""
-    n = len(xy)
-    cols = 1024
-    rows = max(1, -(-n // cols))
-    maps = np.zeros((rows * cols, 2), np.float32)
-    maps[:n] = np.asarray(xy, np.float64) - 0.5
-    maps = maps.reshape(rows, cols, 2)
-    out = cv2.remap(image, maps, None, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return out.reshape((rows * cols, *image.shape[2:]))[:n]
 
 
 def interpolate(

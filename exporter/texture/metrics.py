@@ -9,7 +9,8 @@ import numpy as np
 
 from exporter.character import PhotoCamera
 from exporter.maps.raster import rasterize
-from exporter.texture.bake import interpolate, sample
+from exporter.sampling import sample_bilinear as sample
+from exporter.texture.bake import interpolate
 
 _CHUNK = 1 << 22
 #: Closed inside test (texels on a shared edge belong to both faces; the baked raster keeps one).
