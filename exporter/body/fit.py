@@ -208,7 +208,7 @@ class _Problem:
         if self._last is not None and self._last[0] == key:
             return self._last[1]
         if self.model is None:
-            shaped = self.verts.shaped(s[0])[None]
+            shaped = self.verts.shaped(s[:1])
         else:
             shaped = self.model.points(s)
         out = self.verts.rest(shaped)
@@ -327,7 +327,9 @@ class _Problem:
             jac=jac,
             bounds=(lo_a, hi_a),
             method="trf",
-            tr_solver="lsmr",  # no SVD: threaded LAPACK crawls on a busy 2-core machine
+            # LSMR, not "exact" SVD steps: those are 25 % faster on one BLAS thread but end in
+            # worse drawing fits (ad_char2/3) at these evaluation budgets
+            tr_solver="lsmr",
             x_scale="jac",
             max_nfev=max_nfev,
             ftol=1e-5,
@@ -434,11 +436,30 @@ def _check_keypoints(kp: np.ndarray) -> None:
         )
 
 
+@cache
+def _blas_controller():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _one_blas_thread():
+    """Context limiting BLAS/LAPACK to one thread: the fit's matrices are small, threaded
+    OpenBLAS spins on a busy 2-core machine, and the result must not depend on the thread
+    count (the CLI sets OPENBLAS_NUM_THREADS=1, a library caller may not)."""
+    return _blas_controller().limit(limits=1, user_api="blas")
+
+
 def fit_body(subject, template: Template | None = None, options: FitOptions | None = None):
     """Fit the template to a `Subject` (image size, mask and keypoints are used): `BodyFit`.
 
     Raises OperatingRangeError when too few keypoints are present to constrain the body.
     """
+    with _one_blas_thread():
+        return _fit_body(subject, template, options)
+
+
+def _fit_body(subject, template: Template | None, options: FitOptions | None) -> BodyFit:
     started = time.perf_counter()
     options = options or FitOptions()
     template = template or load_template()

@@ -68,8 +68,8 @@ class FitVertices:
         self._parent = parents[self._child]
 
     def shaped(self, s: np.ndarray) -> np.ndarray:
-        """(U, 3) subset of the shaped points (OBJ units) at slider vector `s`."""
-        return self.template.shaped_subset(fp.shape_params(s), self.ids)
+        """(S, U, 3) subset of the shaped points (OBJ units) at slider vectors `s` (S, n)."""
+        return self.template.shaped_subset([fp.shape_params(v) for v in s], self.ids)
 
     def rest(self, shaped: np.ndarray) -> Rest:
         """`Rest` of subset points (S, U, 3) in OBJ units, as `Template.body_from_points`."""
@@ -114,14 +114,16 @@ class ShapeModel:
 
     def __init__(self, verts: FitVertices, s0: np.ndarray):
         self.s0 = s0.copy()
-        self.p0 = verts.shaped(s0)
-        grads = []
-        for i in range(len(s0)):
-            lo, hi = s0.copy(), s0.copy()
-            lo[i] = max(0.0, s0[i] - self.STEP)
-            hi[i] = min(1.0, s0[i] + self.STEP)
-            grads.append((verts.shaped(hi) - verts.shaped(lo)) / (hi[i] - lo[i]))
-        self.grad = np.stack(grads, -1).reshape(-1, len(s0))  # (U * 3, S)
+        n = len(s0)
+        lo = np.repeat(s0[None], n, axis=0)
+        hi = lo.copy()
+        i = np.arange(n)
+        lo[i, i] = np.maximum(0.0, s0 - self.STEP)
+        hi[i, i] = np.minimum(1.0, s0 + self.STEP)
+        shaped = verts.shaped(np.concatenate([s0[None], lo, hi]))
+        self.p0 = shaped[0]
+        grads = (shaped[1 + n :] - shaped[1 : 1 + n]) / (hi[i, i] - lo[i, i])[:, None, None]
+        self.grad = np.moveaxis(grads, 0, -1).reshape(-1, n)  # (U * 3, n)
 
     def points(self, s: np.ndarray) -> np.ndarray:
         """(S, U, 3) subset points at slider vectors `s` (S, n)."""

@@ -9,6 +9,7 @@ mesh, giving a `Body` in its rest pose, ready for skinning and export.
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 
@@ -131,7 +132,8 @@ class Template:
         self._roots = np.flatnonzero(self.parents < 0)
         #: kept-vertex ids the bone heads and tails are averaged from (`rest_frames`)
         self.bone_end_ids: np.ndarray = _frozen(np.unique(assets.end_vertices).astype(np.int64))
-        self._subsets: dict[bytes, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+        self._subsets: dict[bytes, np.ndarray] = {}
+        self._target_column = {n: t for t, n in enumerate(assets.target_names)}
 
     def joint_index(self, name: str) -> int:
         """Index of joint `name`; KeyError when the rig has no such joint."""
@@ -178,32 +180,37 @@ class Template:
             pts[vidx] += w * delta.astype(np.float64)
         return pts
 
-    def shaped_subset(self, params: ShapeParams, ids: np.ndarray) -> np.ndarray:
-        """`shaped_points(params)[ids]` (same values), mixing the targets on those vertices only.
+    def shaped_subset(self, params: Sequence[ShapeParams], ids: np.ndarray) -> np.ndarray:
+        """(S, len(ids), 3) `shaped_points(p)[ids]` of every `p` in `params` (equal up to
+        float rounding), mixing the targets on the kept vertices `ids` only.
 
-        The fit shapes a couple of thousand vertices many times; each target is restricted to
-        the sorted, unique kept-vertex `ids` once per id set, which makes a shape ~10x cheaper.
+        The fit shapes a couple of thousand vertices many times: per id set the targets
+        become one dense (targets, len(ids) * 3) matrix, so S shapes are one small product.
         """
         ids = np.asarray(ids, dtype=np.int64)
         key = ids.tobytes()
-        restricted = self._subsets.get(key)
-        if restricted is None:
-            where = np.full(len(self._a.points), -1, dtype=np.int64)
+        matrix = self._subsets.get(key)
+        a = self._a
+        if matrix is None:
+            where = np.full(len(a.points), -1, dtype=np.int64)
             where[ids] = np.arange(len(ids))
-            restricted = {}
-            for name, (vidx, delta) in self._targets.items():
-                pos = where[vidx]
-                keep = pos >= 0
-                restricted[name] = (pos[keep], delta[keep].astype(np.float64))
-            self._subsets[key] = restricted
-        pts = self._a.points[ids].copy()
-        for name, w in sorted(target_weights(params, self._sliders).items()):
-            target = restricted.get(name)
-            if target is None or w == 0.0:
-                continue
-            pos, delta = target
-            pts[pos] += w * delta
-        return pts
+            pos = where[a.target_vertex]
+            keep = np.flatnonzero(pos >= 0)
+            target = np.repeat(np.arange(len(a.target_names)), np.diff(a.target_offsets))
+            matrix = np.zeros((len(a.target_names), len(ids), 3))
+            matrix[target[keep], pos[keep]] = a.target_delta[keep]
+            matrix = matrix.reshape(len(a.target_names), -1)
+            matrix.setflags(write=False)
+            self._subsets[key] = matrix
+        weights = np.zeros((len(params), len(a.target_names)))
+        for i, p in enumerate(params):
+            for name, w in target_weights(p, self._sliders).items():
+                t = self._target_column.get(name)
+                if t is not None:  # else a combination MakeHuman has no file for
+                    weights[i, t] = w
+        used = np.flatnonzero(weights.any(axis=0))
+        offsets = (weights[:, used] @ matrix[used]).reshape(len(params), len(ids), 3)
+        return a.points[ids] + offsets
 
     def rest_frames(
         self, points: np.ndarray, ids: np.ndarray | None = None
