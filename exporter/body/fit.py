@@ -168,6 +168,7 @@ class _Problem:
         )
         self.lm_rows = self.lm.vertex_rows
         self.verts = _fit_vertices(template)
+        self.kin = _kinematics(template)
         self.upright = np.array([template.names.index(n) for n in fp.UPRIGHT_JOINTS])
         self.legs = fp.leg_segments(template.names)
         self.n_pose = self.layout.size
@@ -221,10 +222,9 @@ class _Problem:
         cam, focal = x[:, :6], self.f0 * np.exp(x[:, 6])
         pose = x[:, self.pose0 : self.shape0]
         shape = x[:, self.shape0 :]
-        rot = self.layout.rotations(pose)
         rest_world = rest.rest_world[which]
-        world = forward_kinematics(self.t.parents, posed_locals(rest.rest_local[which], rot))
-        mats = fm.skinning_matrices(rest, world, which)
+        world = self.kin.world(rest, which, pose)
+        mats = self.kin.skinning_matrices(rest, world, which)
         kp3 = np.einsum("kj,bjc->bkc", self.lm.joint_weights, world[..., :3, 3])
         kp3[:, self.lm_rows] += self.verts.skin("landmark", rest, mats, which)
         rows = self.kp_rows
@@ -265,9 +265,9 @@ class _Problem:
         return np.concatenate(parts, axis=1)
 
     def posed_world(self, x: np.ndarray, rest: fm.Rest) -> np.ndarray:
-        """(J, 4, 4) posed frames of parameter vector `x` (n,) on the first shape of `rest`."""
-        rot = self.layout.rotations(x[self.pose0 : self.shape0])
-        return forward_kinematics(self.t.parents, posed_locals(rest.rest_local[0], rot))
+        """(J, 4, 4) posed frames of parameter vector `x` (n,) on the first shape of `rest`
+        (the joints of `fit_model.Kinematics`; others are 0)."""
+        return self.kin.world(rest, np.zeros(1, np.int64), x[None, self.pose0 : self.shape0])[0]
 
     def contour_match(self, x: np.ndarray, rest: fm.Rest) -> tuple[np.ndarray, np.ndarray]:
         """At `x` (first shape of `rest`): the index of the projected sample vertex nearest to
@@ -275,7 +275,7 @@ class _Problem:
         near or outside the mask boundary, and the matched ones)."""
         which = np.zeros(1, dtype=np.int64)
         world = self.posed_world(x, rest)[None]
-        pts = self.verts.skin("sample", rest, fm.skinning_matrices(rest, world, which), which)
+        pts = self.verts.skin("sample", rest, self.kin.skinning_matrices(rest, world, which), which)
         xy = fc.project(pts[0], x[:6], self.f0 * np.exp(x[6]), self.principal)
         match = fs.nearest(self.sil, xy)
         near = np.union1d(np.flatnonzero(fs.near_boundary(self.sil, xy)), match)
@@ -354,8 +354,24 @@ def _fit_vertices(template: Template) -> fm.FitVertices:
     """The vertex subset the residuals read: landmark vertices and silhouette samples."""
     lm = template_landmarks()
     return fm.FitVertices(
-        template, lm.vertex[lm.vertex_rows], fs.vertex_sample(template.vertex_count)
+        template,
+        lm.vertex[lm.vertex_rows],
+        fs.vertex_sample(template.vertex_count),
+        _kinematics(template),
     )
+
+
+@cache
+def _kinematics(template: Template) -> fm.Kinematics:
+    """FK over the joints the residuals read: posed ones, landmark joints, capsule ends,
+    upright and leg joints."""
+    names = template.names
+    lm = template_landmarks()
+    caps = [j for pair in fp.LIMBS.values() for j in pair[:2]] + list(fp.TORSO_CAPSULE)
+    legs = [j for a, b, _ in fp.LEG_SEGMENTS for j in (*a, *b)]
+    extra = [names.index(j) for j in (*caps, *fp.UPRIGHT_JOINTS, *legs)]
+    extra += np.flatnonzero(lm.joint_weights.any(axis=0)).tolist()
+    return fm.Kinematics(template.parents, fp.pose_layout(names), np.array(extra))
 
 
 def _limb_start(prob: _Problem, x: np.ndarray, kp: np.ndarray, lo, hi) -> np.ndarray:

@@ -35,15 +35,97 @@ class Rest:
     height: np.ndarray  # (S,) top of the body (m above the floor)
 
 
-def skinning_matrices(rest: Rest, world: np.ndarray, which: np.ndarray) -> np.ndarray:
-    """(B, J, 3, 4) LBS matrices of posed frames `world` (B, J, 4, 4) of shapes `which` (B,)."""
-    return (world @ rest.bind_inverse[which])[..., :3, :]
+def rodrigues(v: np.ndarray) -> np.ndarray:
+    """(…, 3, 3) rotation matrices of rotation vectors (…, 3)."""
+    theta2 = (v * v).sum(-1)
+    theta = np.sqrt(theta2)
+    small = theta2 < 1e-12
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta2 / 24.0, (1.0 - np.cos(safe)) / (safe * safe))
+    k = np.zeros((*v.shape, 3))
+    k[..., 0, 1], k[..., 0, 2] = -v[..., 2], v[..., 1]
+    k[..., 1, 0], k[..., 1, 2] = v[..., 2], -v[..., 0]
+    k[..., 2, 0], k[..., 2, 1] = -v[..., 1], v[..., 0]
+    return np.eye(3) + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+class Kinematics:
+    """Forward kinematics of the joints the fit reads, and their skinning matrices.
+
+    Only the posed joints (`fit_prior.POSE_GROUPS`), the `extra` joints the residuals read
+    and their ancestors are evaluated. A joint that is never rotated (hands, fingers, toes)
+    moves its vertices exactly as its nearest rotated ancestor does (its skinning matrix
+    ``world_parent @ rest_local @ inv(rest_world_parent @ rest_local)`` is the parent's), so
+    skin indices are mapped onto that ancestor and its matrix is used.
+    """
+
+    def __init__(self, parents: np.ndarray, layout: fp.PoseLayout, extra: np.ndarray):
+        parents = np.asarray(parents)
+        self.parents = parents
+        posed = np.unique(np.concatenate(layout.joints))
+        need = set(posed.tolist()) | set(np.asarray(extra).tolist())
+        for j in list(need):
+            while parents[j] >= 0:
+                j = int(parents[j])
+                need.add(j)
+        self.joints = np.array(sorted(need))  # parents come first
+        self.is_posed = np.isin(self.joints, posed)
+        # pose vector → rotation vectors of the posed joints (a group's share is equal)
+        self.posed = self.joints[self.is_posed]
+        self.map = np.zeros((len(self.posed) * 3, layout.size))
+        for (a, _), joints, axes in zip(layout.slots, layout.joints, layout.axes, strict=True):
+            for j in joints:
+                row = 3 * int(np.searchsorted(self.posed, j))
+                for col, axis in enumerate(axes):
+                    self.map[row + axis, a + col] = 1.0 / len(joints)
+        # skinning: every joint stands for its nearest posed ancestor (or the root)
+        effective = np.arange(len(parents))
+        rotated = set(posed.tolist())
+        for j in range(len(parents)):
+            if j not in rotated and parents[j] >= 0:
+                effective[j] = effective[parents[j]]
+        self.movers = np.unique(effective)  # joints whose skinning matrices are computed
+        self.mover_of = np.searchsorted(self.movers, effective)  # joint → index in movers
+        self._parent_slot = [
+            -1 if parents[j] < 0 else int(np.searchsorted(self.joints, parents[j]))
+            for j in self.joints
+        ]
+
+    def rotations(self, pose: np.ndarray) -> np.ndarray:
+        """(B, P, 3, 3) rotations of the posed joints `self.posed` for pose vectors (B, n)."""
+        rv = (pose @ self.map.T).reshape(len(pose), len(self.posed), 3)
+        return rodrigues(rv)
+
+    def world(self, rest: Rest, which: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """(B, J, 4, 4) posed frames (only `self.joints` are filled, others are 0) of pose
+        vectors `pose` (B, n) on shapes `which` (B,)."""
+        rot = self.rotations(pose)
+        local = rest.rest_local[:, self.joints][which]  # (B, N, 4, 4)
+        local[:, self.is_posed, :3, :3] = local[:, self.is_posed, :3, :3] @ rot
+        world = np.zeros((len(pose), len(self.parents), 4, 4))
+        done = np.empty_like(local)
+        for k, p in enumerate(self._parent_slot):
+            done[:, k] = local[:, k] if p < 0 else done[:, p] @ local[:, k]
+        world[:, self.joints] = done
+        return world
+
+    def skinning_matrices(self, rest: Rest, world: np.ndarray, which: np.ndarray) -> np.ndarray:
+        """(B, M, 3, 4) LBS matrices of the movers (index joints with `mover_of`)."""
+        m = self.movers
+        return (world[:, m] @ rest.bind_inverse[:, m][which])[..., :3, :]
 
 
 class FitVertices:
     """The subset of kept vertices the fit evaluates, with their skin weights."""
 
-    def __init__(self, template: Template, landmark_ids: np.ndarray, sample_ids: np.ndarray):
+    def __init__(
+        self,
+        template: Template,
+        landmark_ids: np.ndarray,
+        sample_ids: np.ndarray,
+        kinematics: Kinematics,
+    ):
         default = template.shape()
         y = default.points[:, 1]
         floor = np.flatnonzero(y < y.min() + EXTREME_BAND)
@@ -62,7 +144,8 @@ class FitVertices:
             vid = self.ids[pos]
             w = np.asarray(skin.weights[vid], dtype=np.float64)
             # the exact float64 partition of unity, as `skinning.skin_points` uses
-            self._skin[name] = (np.asarray(skin.indices[vid]), w / w.sum(axis=1, keepdims=True))
+            mover = kinematics.mover_of[np.asarray(skin.indices[vid])]
+            self._skin[name] = (mover, w / w.sum(axis=1, keepdims=True))
         parents = np.asarray(template.parents)
         self._child = np.flatnonzero(parents >= 0)
         self._parent = parents[self._child]
@@ -91,7 +174,8 @@ class FitVertices:
         """(B, P, 3) posed positions of the "landmark" or "sample" vertices (or the `subset`
         of them: indices into that set).
 
-        `mats` (B, J, 3, 4) from `skinning_matrices`, `which` (B,) the shape of each pose.
+        `mats` (B, M, 3, 4) from `Kinematics.skinning_matrices`, `which` (B,) the shape of
+        each pose.
         """
         idx, w = self._skin[which_set]
         pos = self.landmark if which_set == "landmark" else self.sample
