@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from functools import cache
+from functools import cache, lru_cache
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -176,6 +176,7 @@ class _Problem:
         self.pose0 = 7
         self.shape0 = 7 + self.n_pose
         self.size = self.shape0 + self.n_shape
+        self.gender_slot = fp.SHAPE_NAMES.index("gender")
         self.use_sil = False
         self.kp_rows = self.present
         self.model: fm.ShapeModel | None = None
@@ -189,11 +190,13 @@ class _Problem:
 
     # ---------------------------------------------------------------- model evaluation
     def exact(self, s: np.ndarray) -> tuple[Body, fp.Capsules]:
-        """The exactly shaped rest body at sliders `s` and its capsules (last one cached)."""
+        """The exactly shaped rest body at sliders `s` and its capsules (last one cached;
+        the start shapes are cached across fits)."""
         key = s.tobytes()
         if self._exact is None or self._exact[0] != key:
-            body = self.t.shape(fp.shape_params(s))
-            self._exact = (key, body, fp.capsules(body))
+            start = bool(np.all((s == 0.5) | (np.arange(len(s)) == self.gender_slot)))
+            body, caps = (_start_body if start else _shaped_body)(self.t, key)
+            self._exact = (key, body, caps)
         return self._exact[1], self._exact[2]
 
     def start_stage(self, s: np.ndarray, uses_shape: bool) -> None:
@@ -347,6 +350,16 @@ _LIMB_STARTS = (
     ("thigh_l", "left_hip", "left_knee"),
     ("thigh_r", "right_hip", "right_knee"),
 )
+
+
+def _shaped_body(template: Template, key: bytes) -> tuple[Body, fp.Capsules]:
+    """The rest body at the slider vector with bytes `key`, and its capsules."""
+    body = template.shape(fp.shape_params(np.frombuffer(key, dtype=np.float64)))
+    return body, fp.capsules(body)
+
+
+#: the fit's start shapes (every slider 0.5 but a given gender) recur in every fit
+_start_body = lru_cache(maxsize=4)(_shaped_body)
 
 
 @cache

@@ -64,7 +64,7 @@ def project(
 ) -> np.ndarray:
     """World points (…, N, 3) → pixels (…, N, 2) through camera parameters `cam` (…, 6) and
     focal lengths (scalar or (…,))."""
-    p = np.einsum("...ij,...nj->...ni", rotation(cam), points) + cam[..., None, 3:6]
+    p = points @ np.swapaxes(rotation(cam), -1, -2) + cam[..., None, 3:6]
     z = np.maximum(-p[..., 2], 1e-6)
     f = np.asarray(focal, dtype=np.float64)[..., None]
     return np.stack([principal[0] + f * p[..., 0] / z, principal[1] - f * p[..., 1] / z], -1)

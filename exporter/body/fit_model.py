@@ -145,7 +145,9 @@ class FitVertices:
             w = np.asarray(skin.weights[vid], dtype=np.float64)
             # the exact float64 partition of unity, as `skinning.skin_points` uses
             mover = kinematics.mover_of[np.asarray(skin.indices[vid])]
-            self._skin[name] = (mover, w / w.sum(axis=1, keepdims=True))
+            dense = np.zeros((len(vid), len(kinematics.movers)))  # (P, movers) weights
+            np.add.at(dense, (np.arange(len(vid))[:, None], mover), w / w.sum(1, keepdims=True))
+            self._skin[name] = dense
         parents = np.asarray(template.parents)
         self._child = np.flatnonzero(parents >= 0)
         self._parent = parents[self._child]
@@ -177,13 +179,14 @@ class FitVertices:
         `mats` (B, M, 3, 4) from `Kinematics.skinning_matrices`, `which` (B,) the shape of
         each pose.
         """
-        idx, w = self._skin[which_set]
+        w = self._skin[which_set]
         pos = self.landmark if which_set == "landmark" else self.sample
         if subset is not None:
-            idx, w, pos = idx[subset], w[subset], pos[subset]
-        blended = np.einsum("pk,bpkij->bpij", w, mats[:, idx])  # (B, P, 3, 4)
+            w, pos = w[subset], pos[subset]
+        b, m = mats.shape[:2]
+        blended = (w @ mats.reshape(b, m, 12)).reshape(b, len(pos), 3, 4)
         p = rest.points[:, pos][which]  # (B, P, 3)
-        return (blended[..., :3] @ p[..., None])[..., 0] + blended[..., 3]
+        return np.einsum("bpij,bpj->bpi", blended[..., :3], p) + blended[..., 3]
 
 
 class ShapeModel:

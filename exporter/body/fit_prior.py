@@ -302,13 +302,11 @@ def tilt_prior(
 ) -> np.ndarray:
     """(…, len(joints)) hinge residuals on the tilt of the posed up axes of `joints` out of
     the image plane of camera_from_world rotations `cam_rot` (…, 3, 3)."""
-    out = []
-    for j in joints:
-        u = (world[..., j, :3, :3] @ np.swapaxes(rest_world[..., j, :3, :3], -1, -2))[..., :, 1]
-        d = np.einsum("...ij,...j->...i", cam_rot, u)
-        tilt = np.degrees(np.arcsin(np.clip(d[..., 2], -1.0, 1.0)))
-        out.append(_hinge(tilt, TILT_LIMIT_DEG, TILT_STEEP_DEG))
-    return np.stack(out, axis=-1)
+    r = world[..., joints, :3, :3] @ np.swapaxes(rest_world[..., joints, :3, :3], -1, -2)
+    u = r[..., :, 1]  # (…, n, 3) posed up axes
+    d = (u @ cam_rot[..., 2, :, None])[..., 0]
+    tilt = np.degrees(np.arcsin(np.clip(d, -1.0, 1.0)))
+    return _hinge(tilt, TILT_LIMIT_DEG, TILT_STEEP_DEG)
 
 
 #: Leg directions out of the image plane (from joint pair(s), to joint pair(s), limit in
@@ -331,39 +329,51 @@ KNEE_FOLD_LIMIT_DEG = 45.0
 KNEE_FOLD = (("thigh_l", "calf_l", "foot_l"), ("thigh_r", "calf_r", "foot_r"))
 
 
-def leg_segments(names: tuple[str, ...]):
-    """`LEG_SEGMENTS` and `KNEE_FOLD` as joint indices of a rig with joint `names`:
-    ([(from (n,), to (n,), limit)], [(thigh, calf, foot)])."""
-    segments = [
-        (np.array([names.index(n) for n in a]), np.array([names.index(n) for n in b]), lim)
-        for a, b, lim in LEG_SEGMENTS
-    ]
-    folds = [tuple(names.index(n) for n in leg) for leg in KNEE_FOLD]
-    return segments, folds
+@dataclass(frozen=True)
+class Legs:
+    """`LEG_SEGMENTS` and `KNEE_FOLD` of a rig as one linear map from joint positions to
+    the leg directions: rows of `mix` (D, J) give the segments (mean of the `from` joints →
+    mean of the `to` joints), then each fold's thigh and shin."""
+
+    mix: np.ndarray  # (segments + 2 * folds, J)
+    limits: np.ndarray  # (segments,) degrees
+
+
+def leg_segments(names: tuple[str, ...]) -> Legs:
+    """`LEG_SEGMENTS` and `KNEE_FOLD` as a `Legs` map of a rig with joint `names`."""
+    rows = []
+
+    def row(frm, to):
+        r = np.zeros(len(names))
+        for n in to:
+            r[names.index(n)] += 1.0 / len(to)
+        for n in frm:
+            r[names.index(n)] -= 1.0 / len(frm)
+        return r
+
+    rows = [row(a, b) for a, b, _ in LEG_SEGMENTS]
+    for hip, knee, ankle in KNEE_FOLD:
+        rows += [row((hip,), (knee,)), row((knee,), (ankle,))]
+    return Legs(np.array(rows), np.array([lim for _, _, lim in LEG_SEGMENTS]))
 
 
 def _depth_angle(cam_rot: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """Signed angle (degrees) of world vectors d (…, 3) out of the image plane."""
-    d = np.einsum("...ij,...j->...i", cam_rot, d)
-    n = np.maximum(np.linalg.norm(d, axis=-1), 1e-9)
-    return np.degrees(np.arcsin(np.clip(d[..., 2] / n, -1.0, 1.0)))
+    """Signed angles (degrees) of world vectors d (…, D, 3) out of the image plane of
+    camera_from_world rotations (…, 3, 3)."""
+    z = (d @ cam_rot[..., 2, :, None])[..., 0]  # camera z of each direction
+    n = np.maximum(np.linalg.norm(d, axis=-1), 1e-9)  # rotations keep lengths
+    return np.degrees(np.arcsin(np.clip(z / n, -1.0, 1.0)))
 
 
-def stance_prior(cam_rot: np.ndarray, world: np.ndarray, legs) -> np.ndarray:
+def stance_prior(cam_rot: np.ndarray, world: np.ndarray, legs: Legs) -> np.ndarray:
     """(…, segments + folds) hinge residuals on the out-of-image-plane angles of the leg
     segments (mean of the `from` joints → mean of the `to` joints) and on the knee folds in
     depth; `legs` from `leg_segments`."""
-    segments, folds = legs
-    pos = world[..., :3, 3]
-    out = []
-    for a, b, limit in segments:
-        angle = _depth_angle(cam_rot, pos[..., b, :].mean(-2) - pos[..., a, :].mean(-2))
-        out.append(_hinge(angle, limit, STANCE_STEEP_DEG))
-    for hip, knee, ankle in folds:
-        thigh = _depth_angle(cam_rot, pos[..., knee, :] - pos[..., hip, :])
-        shin = _depth_angle(cam_rot, pos[..., ankle, :] - pos[..., knee, :])
-        out.append(_hinge(thigh - shin, KNEE_FOLD_LIMIT_DEG, STANCE_STEEP_DEG))
-    return np.stack(out, axis=-1)
+    angle = _depth_angle(cam_rot, legs.mix @ world[..., :3, 3])
+    k = len(legs.limits)
+    seg = np.maximum(0.0, np.abs(angle[..., :k]) - legs.limits) / STANCE_STEEP_DEG
+    fold = angle[..., k::2] - angle[..., k + 1 :: 2]
+    return np.concatenate([seg, _hinge(fold, KNEE_FOLD_LIMIT_DEG, STANCE_STEEP_DEG)], axis=-1)
 
 
 def body_lean(world: np.ndarray, rest_world: np.ndarray, joint: int) -> float:
