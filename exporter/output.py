@@ -175,15 +175,15 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     pics["depth_template"] = _depth_image(depth_map(rec.front))
     m = ch.mesh
     tex = ch.material.base_color_texture
-    for view in ("front", "side", "back"):
-        pics[f"mesh_{view}"] = shaded(m.points, m.faces, view=view, size=512)
+    for view in ("front", "side", "back"):  # the character's mesh is closed: cull back faces
+        pics[f"mesh_{view}"] = shaded(m.points, m.faces, view=view, size=512, closed=True)
         if tex is not None and m.uvs is not None:
             pics[f"textured_{view}"] = shaded(
-                m.points, m.faces, view=view, size=512, uvs=m.uvs, texture=tex
+                m.points, m.faces, view=view, size=512, uvs=m.uvs, texture=tex, closed=True
             )
     if ch.camera is not None and tex is not None and m.uvs is not None:
         pics["textured_photo_view"] = shaded(
-            m.points, m.faces, camera=ch.camera, uvs=m.uvs, texture=tex
+            m.points, m.faces, camera=ch.camera, uvs=m.uvs, texture=tex, closed=True
         )
     if tex is not None:
         pics["atlas"] = np.asarray(tex)[..., :3]
@@ -275,4 +275,4 @@ def _animated_frame(character) -> np.ndarray:
     pts = skin_points(character.mesh.points, character.skin, character.skeleton.bind_world, world)
     m = character.mesh
     tex = character.material.base_color_texture
-    return shaded(pts, m.faces, view=30.0, size=512, uvs=m.uvs, texture=tex)
+    return shaded(pts, m.faces, view=30.0, size=512, uvs=m.uvs, texture=tex, closed=True)

@@ -15,6 +15,8 @@ import numpy as np
 
 _CACHE: OrderedDict[bytes, bytes] = OrderedDict()
 _CACHE_SIZE = 4
+#: zlib level: 4 encodes a 2048² atlas in half the time of 6 for ~10 % larger files.
+PNG_LEVEL = 4
 
 
 def encode_png(image: np.ndarray) -> bytes:
@@ -37,7 +39,7 @@ def encode_png(image: np.ndarray) -> bytes:
         return _CACHE[key]
     if img.ndim == 3 and img.shape[2] in (3, 4):
         img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR if img.shape[2] == 3 else cv2.COLOR_RGBA2BGRA)
-    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
     if not ok:
         raise ValueError("PNG encoding failed")
     data = buf.tobytes()

@@ -22,12 +22,12 @@ Returns RGB (convert with ``[..., ::-1]`` for ``cv2.imwrite``).
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from exporter.character import PhotoCamera
 from exporter.geometry import vertex_normals
 from exporter.maps.raster import Raster, rasterize, rasterize_screen
+from exporter.sampling import sample_bilinear
 
 _VIEWS = {"front": 0.0, "side": 90.0, "left": 90.0, "back": 180.0, "right": -90.0}
 
@@ -47,9 +47,17 @@ def view_rotation(view: str | float) -> np.ndarray:
 
 
 def rasterize_view(
-    points: np.ndarray, faces: np.ndarray, view: str | float = "front", size: int | tuple = 512
+    points: np.ndarray,
+    faces: np.ndarray,
+    view: str | float = "front",
+    size: int | tuple = 512,
+    closed: bool = False,
 ) -> tuple[Raster, np.ndarray]:
-    """Orthographic raster of the mesh from `view`, framed on its bounds; returns (raster, R)."""
+    """Orthographic raster of the mesh from `view`, framed on its bounds; returns (raster, R).
+
+    ``closed=True``: the mesh is closed with outward faces, so faces turned away from the
+    viewer are culled (as `exporter.maps.raster.rasterize` does).
+    """
     w, h = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
     rot = view_rotation(view)
     q = np.asarray(points, dtype=np.float64) @ rot.T
@@ -59,8 +67,14 @@ def rasterize_view(
     xy = np.stack(
         [(q[:, 0] - centre[0]) / extent + w / 2, (centre[1] - q[:, 1]) / extent + h / 2], 1
     )
-    raster = rasterize_screen(xy, hi[2] - q[:, 2], faces, w, h, perspective=False)
-    return raster, rot
+    faces = np.asarray(faces, dtype=np.int64)
+    if not closed:
+        return rasterize_screen(xy, hi[2] - q[:, 2], faces, w, h, perspective=False), rot
+    a, b, c = q[faces[:, 0]], q[faces[:, 1]], q[faces[:, 2]]
+    kept = np.flatnonzero(np.cross(b - a, c - a)[:, 2] > 0)  # facing the viewer at +Z
+    r = rasterize_screen(xy, hi[2] - q[:, 2], faces[kept], w, h, perspective=False)
+    tri = np.where(r.tri >= 0, kept.astype(np.int32)[np.maximum(r.tri, 0)], -1)
+    return Raster(tri=tri.astype(np.int32), bary=r.bary, depth=r.depth), rot
 
 
 def view_camera(
@@ -93,17 +107,21 @@ def shaded(
     camera: PhotoCamera | None = None,
     fov_deg: float | None = None,
     background: tuple[int, int, int] = (255, 255, 255),
+    closed: bool = False,
 ) -> np.ndarray:
-    """A Lambert-shaded RGB uint8 render of the mesh (see the module docstring)."""
+    """A Lambert-shaded RGB uint8 render of the mesh (see the module docstring).
+
+    ``closed=True`` declares the mesh closed with outward faces: back faces are culled.
+    """
     points = np.asarray(points, dtype=np.float64)
     faces = np.asarray(faces, dtype=np.int64)
     if camera is None and fov_deg is not None:
         camera = view_camera(points, view, size, fov_deg)
     if camera is not None:
-        raster = rasterize(points, faces, camera)
+        raster = rasterize(points, faces, camera, closed=closed)
         rot = np.linalg.inv(camera.world_from_camera)[:3, :3]
     else:
-        raster, rot = rasterize_view(points, faces, view, size)
+        raster, rot = rasterize_view(points, faces, view, size, closed=closed)
     h, w = raster.tri.shape
     img = np.empty((h, w, 3), dtype=np.float32)
     img[:] = np.asarray(background, dtype=np.float32) / 255.0
@@ -120,16 +138,8 @@ def shaded(
     if uvs is not None and texture is not None:
         uv = (np.asarray(uvs, dtype=np.float64)[tri] * b).sum(1)
         tex = np.asarray(texture)[..., :3]
-        mapx = (uv[:, 0] * tex.shape[1] - 0.5).astype(np.float32)
-        mapy = ((1.0 - uv[:, 1]) * tex.shape[0] - 0.5).astype(np.float32)
-        # cv2.remap maps must be under 32767 on each side: sample in rows of 4096.
-        cols = 4096
-        pad = -len(mapx) % cols
-        mx = np.pad(mapx, (0, pad)).reshape(-1, cols)
-        my = np.pad(mapy, (0, pad)).reshape(-1, cols)
-        albedo = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        albedo = albedo.reshape(-1, albedo.shape[-1])[: len(mapx)].astype(np.float32)
-        albedo /= 255.0
+        xy = np.stack([uv[:, 0] * tex.shape[1], (1.0 - uv[:, 1]) * tex.shape[0]], 1)
+        albedo = sample_bilinear(tex, xy).astype(np.float32) / 255.0
     elif colors is not None:
         c = np.asarray(colors)
         c = c.astype(np.float32) / 255.0 if c.dtype == np.uint8 else c.astype(np.float32)
