@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from scipy.ndimage import map_coordinates
 from scipy.spatial import cKDTree
 
 #: The working copy of the mask is scaled so the person is about this many pixels tall.
@@ -72,15 +71,26 @@ def vertex_sample(vertex_count: int) -> np.ndarray:
 def outside_distance(target: SilhouetteTarget, xy: np.ndarray) -> np.ndarray:
     """(…, N) distance (% of person height) of image points (…, N, 2) outside the mask."""
     s = target.scale
-    flat = xy.reshape(-1, 2)
-    coords = np.stack([flat[:, 1] * s - 0.5, flat[:, 0] * s - 0.5])
-    d = map_coordinates(target.outside, coords, order=1, mode="nearest")
+    field = target.outside
+    h, w = field.shape
+    c = xy[..., 0] * s - 0.5  # field coordinates: pixel centres at integers
+    r = xy[..., 1] * s - 0.5
+    # bilinear with edge values continued (map_coordinates order 1, mode "nearest")
+    c0, r0 = np.floor(c), np.floor(r)
+    fc, fr = c - c0, r - r0
+    c0 = c0.astype(np.int64)
+    r0 = r0.astype(np.int64)
+    ca, cb = np.clip(c0, 0, w - 1), np.clip(c0 + 1, 0, w - 1)
+    ra, rb = np.clip(r0, 0, h - 1) * w, np.clip(r0 + 1, 0, h - 1) * w
+    flat = field.reshape(-1)
+    top = flat[ra + ca] * (1.0 - fc) + flat[ra + cb] * fc
+    bottom = flat[rb + ca] * (1.0 - fc) + flat[rb + cb] * fc
+    d = top * (1.0 - fr) + bottom * fr
     # beyond the image border the field is continued linearly by the distance to the border
-    h, w = target.outside.shape
-    over = np.maximum(0.0, np.maximum(-coords[1], coords[1] - (w - 1))) + np.maximum(
-        0.0, np.maximum(-coords[0], coords[0] - (h - 1))
+    over = np.maximum(0.0, np.maximum(-c, c - (w - 1))) + np.maximum(
+        0.0, np.maximum(-r, r - (h - 1))
     )
-    return ((d + over) / s / target.person_px * 100.0).reshape(xy.shape[:-1])
+    return (d + over) / s / target.person_px * 100.0
 
 
 #: Image points this far (working px) inside the mask have an inside term of exactly 0, and
