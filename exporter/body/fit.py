@@ -30,10 +30,14 @@ the image plane onto their 2D bones, then camera, focal length and pose; (3) sha
 (4) shape (but gender), camera and pose refined with the silhouette. Everything is
 deterministic (no random starts; forward-difference Jacobians with fixed steps).
 
-Speed: a Jacobian is one batched evaluation (FK and skinning take a batch of poses), shape
-columns use a per-stage linear model of the shaped points, and the trust-region steps use
-LSMR instead of an SVD. About 1 s of CPU per fit whatever the image size (the mask is
-worked on at about 320 px of person height).
+Speed: the residuals read only what they need (`fit_model`): about 1,600 template
+vertices (landmarks, 1,000 silhouette samples, bone ends, floor and crown) shaped through
+per-subset target matrices, forward kinematics over the 21 joints the terms use, and a
+Jacobian is one batched evaluation of all its columns (shape columns bring their own rest
+frames from a per-stage linear model of the shaped vertices; silhouette samples deep inside
+the mask, whose inside term is exactly 0, are skipped). The trust-region steps use LSMR on
+one BLAS thread. About 0.3 s of CPU per fit on a quiet machine whatever the image size (the
+mask is worked on at about 320 px of person height).
 
 Height and camera distance trade off in one image: the absolute height comes mostly from
 the shape prior and the proportions, not from the photo.
