@@ -145,12 +145,11 @@ def _solve(
         t = _range_min_table(prev, levels, np.empty((levels, len(prev)))).reshape(-1)
         e0, e1 = row_start[i] - row_start[1], row_start[i + 1] - row_start[1]
         cost[row_start[i] : row_start[i + 1]] = unary[e0:e1] + np.minimum(
-            t[left[e0:e1]], t[right[e0:e1]]
+            t.take(left[e0:e1]), t.take(right[e0:e1])
         )
-    rows = [cost[row_start[i] : row_start[i + 1]] for i in range(m)]
-    offsets = [np.concatenate([seg[:, i] - row_start[i], [row_len[i]]]) for i in range(m)]
-    # Backtrack all K paths together.
-    last, off = rows[-1], offsets[-1]
+    # Backtrack all K paths together in the flat layout: (k, i, φ) sits at base[k, i] + φ;
+    # candidates outside the band read the +inf appended at the end.
+    last = cost[row_start[m - 1] :]
     kk = np.repeat(np.arange(k_count), width[:, -1])
     order = np.lexsort((np.arange(len(last)), last, kk))  # per k: smallest cost, then index
     first = np.searchsorted(kk[order], np.arange(k_count))
@@ -159,13 +158,13 @@ def _solve(
     if not np.all(np.isfinite(best_val)):
         raise ValueError("no valid boundary matching within the bounds")
     path = np.zeros((k_count, m), dtype=np.int64)
-    path[:, -1] = lo[:, -1] + (best_pos - off[:-1])
+    path[:, -1] = lo[:, -1] + (best_pos - (seg[:, -1] - row_start[m - 1]))
+    cost_ext = np.append(cost, np.inf)
+    base = seg - lo  # (K, m)
     steps = np.arange(kappa + 1)
     for i in range(m - 1, 0, -1):
-        prev, poff = rows[i - 1], offsets[i - 1]
         cand = path[:, i, None] - steps[None, :]  # (K, kappa + 1) candidate φ[i − 1]
-        col = cand - lo[:, i - 1, None]
-        ok = (col >= 0) & (col < width[:, i - 1, None])
-        vals = np.where(ok, prev[np.clip(poff[:-1, None] + col, 0, len(prev) - 1)], np.inf)
-        path[:, i - 1] = cand[np.arange(k_count), np.argmin(vals, axis=1)]
+        inband = (cand >= lo[:, i - 1, None]) & (cand <= hi[:, i - 1, None])
+        flat = np.where(inband, base[:, i - 1, None] + cand, total)
+        path[:, i - 1] = path[:, i] - np.argmin(cost_ext.take(flat), axis=1)
     return path, best_val

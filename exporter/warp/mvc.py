@@ -17,6 +17,7 @@ tests/test_warp_mvc.py and tools/bench_warp.py.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 _BLOCK = 1 << 20  # point × vertex pairs per block
@@ -80,24 +81,36 @@ def _block(x: np.ndarray, poly: np.ndarray, vals: np.ndarray) -> np.ndarray:
 
 def _careful(x: np.ndarray, poly: np.ndarray, vals: np.ndarray) -> np.ndarray:
     """Points on (or numerically at) a vertex or an edge: the boundary's own values there."""
-    out = np.empty((len(x), vals.shape[1]))
     nxt = np.roll(poly, -1, axis=0)
     vnext = np.roll(vals, -1, axis=0)
-    for k, p in enumerate(x):
-        d, dn = poly - p, nxt - p
-        r, rn = np.hypot(d[:, 0], d[:, 1]), np.hypot(dn[:, 0], dn[:, 1])
-        v = int(np.argmin(r))
-        if r[v] <= 1e-12 * (1.0 + np.abs(poly).max()):
-            out[k] = vals[v]
-            continue
-        # The edge whose segment passes closest to the point: interpolate linearly along it.
-        seg = nxt - poly
-        s = np.clip(((p - poly) * seg).sum(1) / np.maximum((seg * seg).sum(1), 1e-300), 0, 1)
-        gap = np.hypot(*(poly + s[:, None] * seg - p).T)
-        e = int(np.argmin(gap))
-        tt = r[e] / (r[e] + rn[e])
-        out[k] = (1 - tt) * vals[e] + tt * vnext[e]
+    d = poly[None, :, :] - x[:, None, :]  # (B, N, 2)
+    dn = nxt[None, :, :] - x[:, None, :]
+    r = np.hypot(d[..., 0], d[..., 1])
+    rn = np.hypot(dn[..., 0], dn[..., 1])
+    k = np.arange(len(x))
+    v = np.argmin(r, axis=1)
+    on_vertex = r[k, v] <= 1e-12 * (1.0 + np.abs(poly).max())
+    # Else the edge whose segment passes closest to the point: interpolate linearly along it.
+    seg = nxt - poly
+    s = ((-d) * seg[None]).sum(-1) / np.maximum((seg * seg).sum(1), 1e-300)[None]
+    s = np.minimum(np.maximum(s, 0.0), 1.0)
+    foot = d + s[..., None] * seg[None]  # edge point minus x
+    e = np.argmin(np.hypot(foot[..., 0], foot[..., 1]), axis=1)
+    tt = (r[k, e] / (r[k, e] + rn[k, e]))[:, None]
+    out = (1 - tt) * vals[e] + tt * vnext[e]
+    out[on_vertex] = vals[v[on_vertex]]
     return out
+
+
+#: Pixels at least this far (pixels, Euclidean) from outside the mask are interpolated from
+#: the fast-path values on the lattice of every second pixel (see `mvc_warp_mask`).
+INTERIOR_PX = 8.0
+#: 4-point cubic interpolation weights halfway between two lattice nodes (exact for cubics).
+_HALF = np.array([-1.0, 9.0, 9.0, -1.0]) / 16.0
+_HALF_OFFSETS = (-3, -1, 1, 3)
+#: The lattice nodes are evaluated with this fraction of θ: the cubics mix the far-field
+#: errors of nodes in neighbouring tiles, which tighter nodes keep below the θ error.
+NODE_THETA = 0.5
 
 
 def mvc_warp_mask(
@@ -107,15 +120,24 @@ def mvc_warp_mask(
     *,
     theta: float = 0.1,
     tile: int = 16,
+    interior_px: float = INTERIOR_PX,
 ) -> np.ndarray:
     """MVC interpolant at the centre of every pixel of `mask`: (H, W, C) float32, NaN outside.
 
-    Fast path with error control (``theta > 0``): pixels are taken tile by tile
-    (`tile` × `tile`); for each tile, polygon vertices at distance δ from it are thinned to
-    every 2^ℓ-th one with 2^ℓ · h ≤ θ · δ (h = mean edge length), so edges near the tile
-    are exact and far ones are chords no longer than θ times their distance (a Barnes–Hut
-    style far field). Error against the exact evaluation (``theta=0``) is about 0.1 px max
-    at θ = 0.1 on a body outline (tests/test_warp_mvc.py, tools/bench_warp.py).
+    Fast path with error control (``theta > 0``), two parts. Far field: pixels are taken
+    tile by tile (`tile` × `tile`); for each tile, polygon vertices at distance δ from it
+    are thinned to every 2^ℓ-th one with 2^ℓ · h ≤ θ · δ (h = mean edge length), so edges
+    near the tile are exact and far ones are chords no longer than θ times their distance
+    (a Barnes–Hut style far field). Interior: the interpolant is smooth (harmonic-like)
+    away from the boundary, so pixels at least `interior_px` from outside the mask are not
+    evaluated but interpolated, with 4-point cubics (tensor products on odd/odd pixels),
+    from the pixels of even row and column around them, which are evaluated with the
+    tighter far field θ · `NODE_THETA` (the cubics mix the errors of nodes from
+    neighbouring tiles; tighter nodes keep the result below the plain θ error). On a body
+    outline at θ = 0.1 the error against the exact evaluation (``theta=0``) is about
+    0.06 px max, 0.005 px mean, at three quarters of the time of evaluating every pixel
+    at θ (which gives 0.10 px max, 0.02 px mean; tests/test_warp_mvc.py,
+    tools/bench_warp.py). ``interior_px=inf`` evaluates every pixel at θ.
     """
     mask = np.asarray(mask, dtype=bool)
     poly = np.asarray(poly, dtype=np.float64)
@@ -123,12 +145,34 @@ def mvc_warp_mask(
     vals = vals[:, None] if vals.ndim == 1 else vals
     h, w = mask.shape
     out = np.full((h, w, vals.shape[1]), np.nan, dtype=np.float32)
-    rows, cols = np.nonzero(mask)
-    if len(rows) == 0:
+    if not mask.any():
         return out
     if theta <= 0:
+        rows, cols = np.nonzero(mask)
         out[rows, cols] = mvc_interpolate(np.stack([cols + 0.5, rows + 0.5], 1), poly, vals)
         return out
+    m8 = mask.astype(np.uint8)
+    interior = cv2.distanceTransform(m8, cv2.DIST_L2, cv2.DIST_MASK_PRECISE) >= interior_px
+    lattice = np.zeros((h, w), dtype=bool)
+    lattice[::2, ::2] = True
+    # Lattice pixels within the stencils (±3 pixels) of the interior pixels are evaluated.
+    stencil = cv2.dilate(interior.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    nodes = mask & lattice & stencil
+    _far_field(out, np.nonzero(mask & ~interior & ~nodes), poly, vals, theta, tile)
+    _far_field(out, np.nonzero(nodes), poly, vals, theta * NODE_THETA, tile)
+    _interpolate_interior(out, interior & ~lattice)
+    missing = mask & np.isnan(out[..., 0])
+    if missing.any():  # cannot happen for a mask; kept as a guard for odd inputs
+        _far_field(out, np.nonzero(missing), poly, vals, theta, tile)
+    return out
+
+
+def _far_field(out, pixels, poly, vals, theta: float, tile: int) -> None:
+    """The tiled far-field fast path at `pixels` (rows, cols), written into `out`."""
+    rows, cols = pixels
+    if len(rows) == 0:
+        return
+    w = out.shape[1]
     spacing = float(np.linalg.norm(np.roll(poly, -1, axis=0) - poly, axis=1).mean())
     index = np.arange(len(poly))
     tiles_x = -(-w // tile)
@@ -145,4 +189,23 @@ def mvc_warp_mask(
         level = np.floor(np.log2(np.maximum(theta * delta / spacing, 1.0))).astype(np.int64)
         keep = (index & ((1 << np.minimum(level, 30)) - 1)) == 0
         out[r, c] = _block(np.stack([c + 0.5, r + 0.5], 1), poly[keep], vals[keep])
-    return out
+
+
+def _interpolate_interior(out: np.ndarray, where: np.ndarray) -> None:
+    """Fill `where` pixels (none on the even/even lattice) from the lattice values in `out`:
+    4-point cubics halfway between nodes along rows, columns, or both."""
+    rows, cols = np.nonzero(where)
+    odd_r, odd_c = rows % 2 == 1, cols % 2 == 1
+    for sel, dr, dc in (
+        (odd_r & ~odd_c, _HALF_OFFSETS, (0,)),
+        (~odd_r & odd_c, (0,), _HALF_OFFSETS),
+        (odd_r & odd_c, _HALF_OFFSETS, _HALF_OFFSETS),
+    ):
+        r, c = rows[sel], cols[sel]
+        wr = _HALF if len(dr) == 4 else np.ones(1)
+        wc = _HALF if len(dc) == 4 else np.ones(1)
+        acc = np.zeros((len(r), out.shape[2]))
+        for a, oa in zip(wr, dr, strict=True):
+            for b, ob in zip(wc, dc, strict=True):
+                acc += (a * b) * out[r + oa, c + ob]
+        out[r, c] = acc
