@@ -27,8 +27,8 @@ from scipy.spatial import cKDTree
 from exporter.character import Mesh, PhotoCamera, Skin
 from exporter.errors import OperatingRangeError, UsageError
 from exporter.geometry import face_normals, vertex_normals
-from exporter.surface.decimate import decimate
-from exporter.surface.grid import GridDomain, meshable_cells, stitch_grid
+from exporter.surface.decimate import decimate, edge_use_counts
+from exporter.surface.grid import GridDomain, merge_interior_blocks, meshable_cells, stitch_grid
 from exporter.surface.integrate import DepthSolver, edge_log_depth_steps
 from exporter.surface.skin import SkinLookup, merged_skin
 from exporter.surface.smooth import boundary_edges, smooth_pixels, taubin
@@ -108,6 +108,21 @@ def _nearest_fill(values: np.ndarray, valid: np.ndarray, where: np.ndarray) -> n
     return out
 
 
+#: The 2x2 interior pre-merge runs when it leaves at least this many times the triangle
+#: budget for the quadric decimator (otherwise it would take away detail the budget allows).
+PREMERGE_HEADROOM = 3.0
+
+
+def _premerged(g, dom: GridDomain, points: np.ndarray, faces: np.ndarray, triangles: int):
+    """The dense mesh with its interior 2x2 blocks merged (`merge_interior_blocks`) when the
+    budget leaves room and the result is closed; else the dense mesh itself. Returns
+    ``(points, faces, vertex_map)``."""
+    p_m, f_m, v_m = merge_interior_blocks(g, dom, points, faces)
+    if len(f_m) >= PREMERGE_HEADROOM * triangles and np.all(edge_use_counts(f_m) == 2):
+        return p_m, f_m, v_m
+    return points, faces, np.arange(len(points))
+
+
 def _rep_skin(
     front: SideInput,
     back: SideInput,
@@ -171,7 +186,8 @@ def _side_depth(
 
 
 def _unit_normals(normals: np.ndarray, where: np.ndarray, sigma: float = 0.0) -> np.ndarray:
-    """Unit normals over `where`: missing ones from the nearest valid, then smoothed.
+    """Unit normals over `where` (elsewhere they may be 0): missing ones from the nearest
+    valid, then smoothed.
 
     `sigma` > 0 (pixels) applies a Gaussian normalised convolution inside `where` only
     (no bleeding across the silhouette): the warped maps carry pixel-scale steps where
@@ -179,6 +195,14 @@ def _unit_normals(normals: np.ndarray, where: np.ndarray, sigma: float = 0.0) ->
     row-by-row ridges beside the silhouette.
     """
     n = np.asarray(normals, np.float64)
+    if sigma <= 0:  # only the pixels of `where` matter: normalise just those when all valid
+        rr, cc = np.nonzero(where)
+        nw = n[rr, cc]
+        lw = np.sqrt(np.einsum("ij,ij->i", nw, nw))
+        if np.all(np.isfinite(lw) & (lw > 0.5)):
+            out = np.zeros_like(n)
+            out[rr, cc] = nw / lw[:, None]
+            return out
     length = np.linalg.norm(n, axis=-1)
     good = np.isfinite(length) & (length > 0.5)
     n = np.where(good[..., None], n / np.where(good, length, 1.0)[..., None], 0.0)
@@ -334,7 +358,9 @@ def build_surface(
         labels[is_back] = np.asarray(back.labels)[rows[is_back], bcols[is_back]]
 
     clock.lap("mesh")
-    p_out, f_out, vmap = decimate(points, faces, triangles)
+    p_dec, f_dec, v_dec = _premerged(g, dom, points, faces, triangles)
+    p_out, f_out, vmap = decimate(p_dec, f_dec, triangles)
+    vmap = vmap[v_dec]
     f_out, p_out, vmap = _drop_unused(f_out, p_out, vmap)
     clock.lap("decimate")
     n_out = len(p_out)

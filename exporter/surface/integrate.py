@@ -34,8 +34,10 @@ REFINE_STEPS = 8
 
 
 def _facing_sign(normals: np.ndarray, u: np.ndarray, v: np.ndarray, domain: np.ndarray) -> float:
-    d = normals[..., 0] * u[None, :] + normals[..., 1] * v[:, None] - normals[..., 2]
-    return -1.0 if np.nanmedian(d[domain]) < 0 else 1.0  # normals towards the camera: D < 0
+    rr, cc = np.nonzero(domain)
+    n = normals[rr, cc]
+    d = n[:, 0] * u[cc] + n[:, 1] * v[rr] - n[:, 2]
+    return -1.0 if np.nanmedian(d) < 0 else 1.0  # normals towards the camera: D < 0
 
 
 def _slope(n: np.ndarray, u: np.ndarray, v: np.ndarray, f: float, s: float, eps: float):
@@ -85,20 +87,27 @@ def edge_log_depth_steps(
     midpoint. For a circular arc between the pixels this is exact (the chord's slope is the
     tangent of the mean angle), which matters at the silhouette where the slope of single
     pixels diverges while the mean normal of a pixel pair stays well away from grazing.
+    Only edges with both pixels in `domain` are computed (the integration uses no other);
+    the others are 0.
     """
     h, w = normals.shape[:2]
-    n = normals.astype(np.float64)
+    n = np.asarray(normals, dtype=np.float64)
     u, v = _rays(h, w, focal_px, principal)
     s = _facing_sign(n, u, v, domain)
-    nh = n[:, :-1] + n[:, 1:]
-    nh /= np.maximum(np.linalg.norm(nh, axis=-1, keepdims=True), 1e-12)
-    uh = 0.5 * (u[:-1] + u[1:])
-    qx, _ = _slope(nh, uh[None, :], v[:, None], focal_px, s, eps)
-    nv = n[:-1, :] + n[1:, :]
-    nv /= np.maximum(np.linalg.norm(nv, axis=-1, keepdims=True), 1e-12)
-    vv = 0.5 * (v[:-1] + v[1:])
-    _, qy = _slope(nv, u[None, :], vv[:, None], focal_px, s, eps)
-    return qx, qy
+    domain = np.asarray(domain, bool)
+    out = []
+    for axis, shape in ((1, (h, w - 1)), (0, (h - 1, w))):
+        both = domain[:, :-1] & domain[:, 1:] if axis == 1 else domain[:-1, :] & domain[1:, :]
+        r, c = np.nonzero(both)
+        r1, c1 = (r, c + 1) if axis == 1 else (r + 1, c)
+        ne = n[r, c] + n[r1, c1]
+        ne /= np.maximum(np.sqrt(np.einsum("ij,ij->i", ne, ne)), 1e-12)[:, None]
+        ue = 0.5 * (u[c] + u[c1])
+        ve = 0.5 * (v[r] + v[r1])
+        q = np.zeros(shape)
+        q[r, c] = _slope(ne, ue, ve, focal_px, s, eps)[1 - axis]
+        out.append(q)
+    return out[0], out[1]
 
 
 class DepthSolver:
