@@ -73,8 +73,8 @@ def rasterize_view(
     a, b, c = q[faces[:, 0]], q[faces[:, 1]], q[faces[:, 2]]
     kept = np.flatnonzero(np.cross(b - a, c - a)[:, 2] > 0)  # facing the viewer at +Z
     r = rasterize_screen(xy, hi[2] - q[:, 2], faces[kept], w, h, perspective=False)
-    tri = np.where(r.tri >= 0, kept.astype(np.int32)[np.maximum(r.tri, 0)], -1)
-    return Raster(tri=tri.astype(np.int32), bary=r.bary, depth=r.depth), rot
+    tri = np.append(kept, -1).astype(np.int32)[r.tri]  # r.tri = -1 reads the appended -1
+    return Raster(tri=tri, bary=r.bary, depth=r.depth), rot
 
 
 def view_camera(

@@ -91,8 +91,9 @@ def rasterize(
     if kept is None:
         return r
     # Triangle ids back into the caller's face array.
-    tri = np.where(r.tri >= 0, kept.astype(np.int32)[np.maximum(r.tri, 0)], -1)
-    return Raster(tri=tri.astype(np.int32), bary=r.bary, depth=r.depth)
+    ids = np.append(kept, -1).astype(np.int32)  # r.tri = -1 reads the appended -1
+    tri = ids[r.tri]
+    return Raster(tri=tri, bary=r.bary, depth=r.depth)
 
 
 def rasterize_screen(

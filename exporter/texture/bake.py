@@ -139,29 +139,39 @@ def bake_colour(
     photo: np.ndarray | None = None,
     kept: tuple[np.ndarray, np.ndarray] | None = None,
     grid_to_photo: tuple[float, float, float] | None = None,
+    hidden: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """(S, S, 3) uint8 atlas: each texel's side image at its grid position, then dilated.
 
     With `photo`, `kept` (front, back grids of pixels that show the photo unchanged) and
     `grid_to_photo` (x0, y0, scale: grid = (photo - x0) * scale), those texels read the
-    full-resolution photo directly instead of the (possibly coarser) grid.
+    full-resolution photo directly instead of the (possibly coarser) grid. With `hidden`
+    (owner (h, w): part seen at each pixel, face_owner (F,), image (h, w, 3)), texels of a
+    part where another part is seen in front read `image` (that part's own colours there).
     """
     tri = cov.tri
     xy = interpolate(tri, cov.bary, faces, grid_xy)
     side = face_side[tri].astype(np.intp)  # 0 front, 1 back
+    h, w = front.shape[:2]
+    cols = np.clip(xy[:, 0].astype(np.int64), 0, w - 1)
+    rows = np.clip(xy[:, 1].astype(np.int64), 0, h - 1)
     col = np.empty((len(tri), 3), np.uint8)
+    behind = np.zeros(len(tri), bool)
+    if hidden is not None:
+        owner, face_owner, image = hidden
+        seen = owner[rows, cols]
+        behind = (seen >= 0) & (seen != face_owner[tri])
+        if behind.any():
+            col[behind] = sample(image, xy[behind])
     direct = np.zeros(len(tri), bool)
     if photo is not None and kept is not None and grid_to_photo is not None:
         x0, y0, scale = grid_to_photo
-        h, w = kept[0].shape
-        cols = np.clip(xy[:, 0].astype(np.int64), 0, w - 1)
-        rows = np.clip(xy[:, 1].astype(np.int64), 0, h - 1)
-        direct = np.stack(kept)[side, rows, cols]
+        direct = np.stack(kept)[side, rows, cols] & ~behind
         if direct.any():
             col[direct] = sample(photo, xy[direct] / scale + [x0, y0])
     # The rest read their side's grid image (only those: most texels read the photo).
     for s, image in ((0, front), (1, back)):
-        sel = (side == s) & ~direct
+        sel = (side == s) & ~direct & ~behind
         if sel.any():
             col[sel] = sample(image, xy[sel])
     return dilate_into_empty(*_scatter(cov.size, cov.pix, col))

@@ -57,6 +57,8 @@ BLEND_BAND = 24
 FILL_SIDE = 384
 #: Pixels beyond the silhouette that bilinear atlas samples can reach (filled too).
 SAMPLE_RING = 2
+#: A hidden part region is filled from the part's visible pixels within this many grid pixels.
+HIDDEN_SOURCE_PX = 48
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,12 @@ class SideImages:
     seam: np.ndarray  # (h, w) bool the silhouette ring (seam boundary)
     timings: dict  # seconds: projection, inpainting, blending
     frame: WorkingFrame | None = None  # grid = photo cropped at (x0, y0), scaled by .scale
+    # Part meshes in front of others (an arm over the body): which part is seen at each pixel
+    # (-1 none), the part of each face, and the colours of the parts hidden behind (None:
+    # the surface is one part, nothing is hidden).
+    owner: np.ndarray | None = None  # (h, w) int32
+    face_owner: np.ndarray | None = None  # (F,) int32
+    hidden: np.ndarray | None = None  # (h, w, 3) uint8
 
     def photo_kept(self) -> tuple[np.ndarray, np.ndarray]:
         """(front, back) bool grids: where the side shows the photo itself (not synthesised,
@@ -193,10 +201,19 @@ def side_images(
         inside = ndi.distance_transform_edt(covered)
         flab = _labels(fr, face_part)
         back_fills = _back_fills(photo, good, inside, flab, _labels(br, face_part), br.mask, back)
+        face_owner = part_meshes(faces, len(pts))
+        owner, hidden_fills = None, []
+        if face_owner.max() > 0:
+            owner, hidden_fills = _hidden_fills(pts, faces, face_owner, gcam, fr, good, photo)
         front = front_job.result()
     back_img = front.copy()
     for target, filled in back_fills:
         back_img[target] = filled[target]
+    hidden = None
+    if owner is not None:
+        hidden = front.copy()
+        for target, filled in hidden_fills:
+            hidden[target] = filled[target]
 
     t2 = time.perf_counter()
     seam_ring = covered & ~cv2.erode(covered.astype(np.uint8), _disk(2)).astype(bool)
@@ -212,12 +229,65 @@ def side_images(
         front_filled=hole,
         seam=seam_ring,
         frame=frame,
+        owner=owner,
+        face_owner=face_owner if owner is not None else None,
+        hidden=hidden,
         timings={
             "projection_s": t1 - t0,
             "inpainting_s": t2 - t1,
             "blending_s": time.perf_counter() - t2,
         },
     )
+
+
+def part_meshes(faces: np.ndarray, n_points: int) -> np.ndarray:
+    """(F,) int32 connected part mesh of each face (0 for a one-piece surface)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    f = np.asarray(faces, np.int64)
+    rows = np.concatenate([f[:, 0], f[:, 1]])
+    cols = np.concatenate([f[:, 1], f[:, 2]])
+    graph = coo_matrix((np.ones(len(rows), np.int8), (rows, cols)), shape=(n_points, n_points))
+    _, comp = connected_components(graph, directed=False)
+    _, face_comp = np.unique(comp[f[:, 0]], return_inverse=True)
+    return face_comp.astype(np.int32)
+
+
+def _hidden_fills(
+    points: np.ndarray,
+    faces: np.ndarray,
+    face_owner: np.ndarray,
+    camera: PhotoCamera,
+    near: Raster,
+    good: np.ndarray,
+    photo: np.ndarray,
+) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray]]]:
+    """Which part mesh the front view sees at each pixel, and (target, filled image) for each
+    part's front hidden behind another one (the body behind a crossing arm).
+
+    The deepest front-facing surface at each pixel is found by a second raster; where its
+    part differs from the nearest one's, that part's front is hidden, and is filled by FSR
+    from the same part's well-seen pixels around it (the photo shows the arm there)."""
+    f = np.asarray(faces, np.int64)
+    a, b, c = points[f[:, 0]], points[f[:, 1]], points[f[:, 2]]
+    eye = camera.world_from_camera[:3, 3]
+    towards = np.flatnonzero(np.einsum("ij,ij->i", np.cross(b - a, c - a), eye - a) > 0)
+    far = rasterize(points, f[towards], camera, farthest=True)
+    owner = np.full(near.tri.shape, -1, np.int32)
+    owner[near.mask] = face_owner[near.tri[near.mask]]
+    deep = np.full(near.tri.shape, -1, np.int32)
+    deep[far.mask] = face_owner[towards[far.tri[far.mask]]]
+    hidden = far.mask & near.mask & (deep != owner)
+    fills = []
+    for part in np.unique(deep[hidden]):
+        target = cv2.dilate((hidden & (deep == part)).astype(np.uint8), _disk(SAMPLE_RING)) > 0
+        # Sources: the part's own well-seen pixels near the hidden region.
+        near_target = cv2.dilate(target.astype(np.uint8), _disk(HIDDEN_SOURCE_PX)) > 0
+        src = good & (owner == part) & near_target & ~target
+        if src.any():
+            fills.append((target, fill_region(photo, target, known=src, max_side=FILL_SIDE)))
+    return owner, fills
 
 
 def _back_fills(

@@ -199,6 +199,7 @@ def _colour_atlas(packed: PackedCharts, sides: SideImages, photo: np.ndarray, si
         photo=photo,
         kept=sides.photo_kept(),
         grid_to_photo=(fr.x0, fr.y0, fr.scale),
+        hidden=None if sides.owner is None else (sides.owner, sides.face_owner, sides.hidden),
     )
     if bake < size:
         colour = cv2.resize(colour, (size, size), interpolation=cv2.INTER_CUBIC)
