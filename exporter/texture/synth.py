@@ -9,6 +9,11 @@ two images on the same grid (the working frame, at the photo's resolution capped
   the silhouette (surface normal more than ~81° from the view ray) and mesh pixels outside
   the person mask, whose colours are the background's — are filled by FSR from the well-seen
   person pixels (`fill.fill_region`).
+* Hidden parts: when the surface has several part meshes (an arm rebuilt in front of the
+  body by the occlusion stage), the body's front continues behind the arm where the photo
+  shows the arm. Those pixels get a third image, filled by FSR from the hidden part's own
+  well-seen pixels around them; the bake reads it for every texel of a part lying behind
+  another part (front and back), so the arm's colours never appear on the body.
 * Back, ``mirror`` (paper's default): the front colour at the same image position (the back
   seen through the person), except the head. Head, both modes: the back of the head is filled
   from the head's *hair band* only: the head pixels of the front within a band along the
