@@ -2,11 +2,17 @@
 
 The front and back of the reconstructed mesh are height fields over the photo's image plane,
 so projecting them through the camera is already a distortion-free parametrisation (up to the
-grazing band at the silhouette). Each face goes to the chart of its side (front / back) and
-its body part; the front chart uses the image position as (u, v) = (x, -y), the back chart
-the mirror (-x, -y), so every chart keeps a positive (counter-clockwise) orientation. xatlas
-only packs these charts (`Atlas.add_uv_mesh`): no re-parametrisation, uniform scale for all
-charts (so texel density is the same on front and back), padding between charts.
+grazing band at the silhouette). Each face goes to the chart of its side (front / back); the
+front chart uses the image position as (u, v) = (x, -y), the back chart the mirror (-x, -y),
+so every chart keeps a positive (counter-clockwise) orientation. Each side is cut into
+horizontal bands (near-rectangular pieces pack tighter), and every connected piece is one
+chart. xatlas only packs these charts (`Atlas.add_uv_mesh`): no re-parametrisation, one
+uniform scale for all charts (so texel density is the same on front and back), padding
+between charts.
+
+Faces that would overlap another face of their chart (folded over the silhouette, or a layer
+lying over another one of the same piece) are found geometrically before packing and get
+their own charts, so xatlas runs once; the packed layout is still checked texel by texel.
 
 Vertices are split where charts meet; `PackedCharts.vmap` maps each new vertex to its
 original vertex so positions, normals, skin and labels are carried over.
@@ -18,9 +24,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import xatlas
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from exporter.errors import OperatingRangeError
-from exporter.texture.metrics import UVTexels, overlapping_faces, uv_texels
+from exporter.texture.metrics import (
+    UVTexels,
+    overlapping_faces,
+    overlapping_triangles,
+    uv_texels,
+)
 
 #: Largest side at which the layout's texels are enumerated (memory: 4096² counters).
 CHECK_MAX = 4096
@@ -37,7 +50,7 @@ class PackedCharts:
     vertex_side: np.ndarray  # (V', ) int8 0 front, 1 back (the chart side of the copy)
     face_side: np.ndarray  # (F, ) int8
     face_part: np.ndarray  # (F, ) int16 chart part label of each face
-    face_chart: np.ndarray  # (F, ) int64 chart id of each face (side x part x band, or own)
+    face_chart: np.ndarray  # (F, ) int64 chart id of each face (a connected band piece, or own)
     size: int  # atlas side in texels
     check_size: int  # side at which coverage and overlaps were counted (<= CHECK_MAX)
     covered_texels: int  # texel centres inside some UV triangle (at check_size)
@@ -99,34 +112,53 @@ def pack_charts(
     grid_width: int,
     size: int,
     padding: int = 4,
-    bands: int = 8,
+    bands: int = 10,
     points: np.ndarray | None = None,
 ) -> PackedCharts:
     """Split the mesh into projection charts and pack them into a `size` x `size` atlas.
 
     `grid_xy` (V, 2): each vertex's position in the grid image (front camera projection; a
-    back vertex's position is the front pixel in front of it). xatlas places the charts
-    (no rotations, `padding` texels between them, brute-force placement for a tight
-    atlas) at the largest uniform scale that fits one atlas. Each side x part chart is cut
-    into `bands` horizontal bands of the image: near-rectangular pieces pack tighter (0.56
-    utilisation instead of 0.38-0.50 on the sample photos, for ~5 % more vertices; the cuts
-    are invisible since every piece samples the same continuous image).
+    back vertex's position is the front pixel in front of it). Each side is cut into about
+    `bands` horizontal bands of its own height, each cut moved (by up to a third of a band)
+    to the line crossing the fewest faces, so the cut edges are as clean as the mesh allows;
+    each connected piece is a chart. xatlas places the charts (no rotations, at least
+    `padding` texels between them, brute-force placement) at the largest uniform scale that
+    fits one atlas. On the sample build and the shared photos this covers 0.60-0.65 of the
+    atlas at 2048 px (0.44-0.59 with per-part charts cut into bands of the whole mesh's
+    height), for ~17 % more vertices than the unsplit mesh.
 
     With `points` (V, 3), faces seen almost edge-on (foreshortened below `SLIVER_COS` of the
     chart's scale, e.g. at the silhouette) get their own chart holding the face's true shape
     at the charts' texel density, so every UV triangle has a positive, usable area.
+    Part labels only label the faces (`face_part`); charts cross part borders.
     """
+    faces = np.asarray(faces, np.int64)
+    gxy0 = np.asarray(grid_xy, np.float64)
     parts = face_parts(part_labels, faces)
-    face_side, moved = orient_sides(np.asarray(grid_xy, np.float64), faces, face_side, grid_width)
-    # A folded face overlaps its neighbours in either projection: it becomes its own chart.
-    charts = face_side.astype(np.int64) * 1024 + parts * 32 + _bands(grid_xy, faces, bands)
-    charts[moved] = 2048 + np.arange(int(moved.sum()))
-    slivers, flat_uv = _slivers(points, grid_xy, faces, face_side, grid_width)
-    charts[slivers] = charts.max() + 1 + np.arange(len(slivers))
+    face_side, moved = orient_sides(gxy0, faces, face_side, grid_width)
+    slivers, flat_uv = _slivers(points, gxy0, faces, face_side, grid_width)
+    # Faces packed alone: folded faces (they overlap their neighbours in either projection)
+    # and slivers (their own true-shape UVs).
+    own = moved.copy()
+    own[slivers] = True
+    corners = _corner_uvs(gxy0, faces, face_side, grid_width)
+    free = np.flatnonzero(~own)
+    piece = np.zeros(len(faces), np.int64)
+    height = float(np.ptp(corners[free][..., 1])) if len(free) else 1.0
+    piece[free] = side_bands(
+        corners[free], face_side[free], height / max(int(bands), 1), MAX_ASPECT
+    )
+    # One chart per connected piece; faces overlapping another face of their chart (layers
+    # over layers of one band) are found before packing and go to own charts.
+    charts = _charts(faces, piece, own)
+    clash = free[overlapping_triangles(corners[free], charts[free], faces[free])]
+    if len(clash):
+        own[clash] = True
+        charts = _charts(faces, piece, own)
     check = min(size, CHECK_MAX)
     for _attempt in range(3):
         vmap, sfaces, vside = split_by_chart(faces, charts, face_side)
-        gxy = np.asarray(grid_xy, np.float64)[vmap]
+        gxy = gxy0[vmap]
         cuv = chart_uvs(gxy, vside, grid_width)
         if len(slivers):  # each sliver's three split vertices are its own
             cuv[sfaces[slivers].ravel()] = flat_uv.reshape(-1, 2)
@@ -139,11 +171,16 @@ def pack_charts(
         uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
         texels = uv_texels(uv01, out_faces, check)
         clash, covered, overlap = overlapping_faces(uv01, out_faces, check, texels)
-        # Faces whose projection overlaps another face of their chart: their own charts.
-        clash = clash[charts[clash] < 2048]
-        if len(clash) == 0:
+        # Safety net: faces the layout check still finds overlapping get their own charts.
+        clash = clash[~own[clash]]
+        if overlap == 0:
             break
-        charts[clash] = charts.max() + 1 + np.arange(len(clash))
+        if len(clash) == 0:
+            raise RuntimeError("xatlas packed charts over each other")  # not a user's error
+        own[clash] = True
+        charts = _charts(faces, piece, own)
+    else:
+        raise RuntimeError(f"UV charts still overlap ({overlap} texels) after repacking")
     # xatlas may split vertices again (its own seams) and keeps faces in order.
     return PackedCharts(
         vmap=vmap[out_vmap],
@@ -160,6 +197,67 @@ def pack_charts(
         overlap_texels=overlap,
         texels=texels,
     )
+
+
+def side_bands(
+    corners: np.ndarray, side: np.ndarray, band_height: float, max_aspect: float = 2.0
+) -> np.ndarray:
+    """Piece id of each face (F, 3, 2 chart corners): each side's extent in v is cut into
+    bands of about `band_height`, and a band wider than `max_aspect` band heights into
+    columns. Each cut is moved within a third of a piece to the line crossing the least
+    face-box area (the faces a cut crosses make its ragged edge; the mesh's faces are mostly
+    taller than wide, so columns have cleaner edges than bands)."""
+    lo, hi = corners.min(1), corners.max(1)
+    box = np.prod(hi - lo, 1)
+    centre = corners.mean(1)
+    out = np.zeros(len(corners), np.int64)
+    first = 0
+    for s in np.unique(side):
+        idx = np.flatnonzero(side == s)
+        band = _cut(lo[idx, 1], hi[idx, 1], centre[idx, 1], box[idx], band_height)
+        for b in np.unique(band):
+            sub = idx[band == b]
+            col = _cut(lo[sub, 0], hi[sub, 0], centre[sub, 0], box[sub], max_aspect * band_height)
+            out[sub] = first + col
+            first += int(col.max()) + 1
+    return out
+
+
+def _cut(lo: np.ndarray, hi: np.ndarray, centre: np.ndarray, box: np.ndarray, step: float):
+    """Index of the piece each face's `centre` falls in when [lo.min(), hi.max()] is cut into
+    pieces of about `step`, each cut snapped to the least crossed box area nearby."""
+    v0, v1 = float(lo.min()), float(hi.max())
+    k = max(1, int(np.rint((v1 - v0) / max(step, 1e-9))))
+    offsets = np.linspace(-1.0, 1.0, 21) * (v1 - v0) / k / 3
+    cuts = np.empty(k - 1)
+    for j in range(1, k):
+        t = v0 + (v1 - v0) * j / k + offsets
+        crossed = (lo[None] < t[:, None]) & (hi[None] > t[:, None])
+        cuts[j - 1] = t[int(np.argmin(crossed @ box))]
+    return np.searchsorted(np.sort(cuts), centre)
+
+
+def _charts(faces: np.ndarray, piece: np.ndarray, own: np.ndarray) -> np.ndarray:
+    """Chart id per face: the connected components of each piece, and one per `own` face."""
+    key = piece.copy()
+    key[own] = piece.max() + 1 + np.arange(int(own.sum()))
+    _vmap, sfaces, _side = split_by_chart(faces, key, np.zeros(len(faces), np.int8))
+    n_faces, n_verts = len(sfaces), int(sfaces.max()) + 1
+    incidence = coo_matrix(
+        (np.ones(3 * n_faces), (np.repeat(np.arange(n_faces), 3), n_faces + sfaces.ravel())),
+        shape=(n_faces + n_verts, n_faces + n_verts),
+    )
+    _n, label = connected_components(incidence, directed=False)
+    return np.unique(label[:n_faces], return_inverse=True)[1].astype(np.int64)
+
+
+def _corner_uvs(
+    grid_xy: np.ndarray, faces: np.ndarray, face_side: np.ndarray, grid_width: float
+) -> np.ndarray:
+    """(F, 3, 2) chart coordinates of each face's corners on the face's side."""
+    g = grid_xy[faces]
+    x = np.where(face_side[:, None] == 1, grid_width - g[..., 0], g[..., 0])
+    return np.stack([x, -g[..., 1]], -1)
 
 
 #: Faces whose projected area is below SLIVER_COS x (true area x chart scale²) get own charts.
@@ -200,17 +298,20 @@ def _slivers(
     return sliver, uv
 
 
-def _bands(grid_xy: np.ndarray, faces: np.ndarray, bands: int) -> np.ndarray:
-    """Horizontal band (0..bands-1) of each face's centre over the mesh's image extent."""
-    y = np.asarray(grid_xy, np.float64)[np.asarray(faces, np.int64), 1].mean(1)
-    lo, hi = y.min(), y.max()
-    return np.clip(((y - lo) / max(hi - lo, 1e-9) * bands).astype(np.int64), 0, bands - 1)
-
-
 def _signed_area(uv: np.ndarray, faces: np.ndarray) -> np.ndarray:
     a, b, c = uv[faces[:, 0]], uv[faces[:, 1]], uv[faces[:, 2]]
     e1, e2 = b - a, c - a
     return 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+
+#: Bands wider than this many band heights are cut into columns too.
+MAX_ASPECT = 2.0
+#: Largest aspect ratio of xatlas' packed box that is stretched to fill the square atlas.
+MAX_STRETCH = 1.15
+#: Utilisation below which the packing is tried again on a slightly different bitmap.
+TARGET_UTILISATION = 0.6
+#: Pack bitmap sides tried (x `2 * size / padding`) until one reaches the target.
+PACK_RESOLUTIONS = (1.0, 0.94, 1.06)
 
 
 def _xatlas_pack(
@@ -218,36 +319,66 @@ def _xatlas_pack(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Pack the charts (one id per face) into one square atlas.
 
-    Returns (uv01 (V', 2) v up, faces, vmap into the input vertices). Packing runs on a
-    coarse bitmap (1 pack texel = `padding` / 2 atlas texels, charts 2 pack texels apart)
-    with xatlas' brute-force placement, which is tight and fast at that size; xatlas' chart
-    bitmaps are conservative, so scaling the layout up keeps charts apart by at least
-    `padding` texels. Charts are not rotated:
-    xatlas "rotates" by transposing, which mirrors a chart (negative UV area), and mirroring
-    it back inside its box collides with interlocked neighbours; rotation gained at most
-    0.03 utilisation on the sample photos.
+    Returns (uv01 (V', 2) v up, faces, vmap into the input vertices). xatlas packs on a
+    bitmap of about `2 * size / padding` pack texels (brute-force placement, tight and still
+    fast at that size), each chart's bitmap holding every pack texel its triangles touch,
+    the texels a bilinear lookup reads, and a ring of 1 texel of padding; bitmaps do not
+    overlap, so triangles of two charts are at least 2 pack texels apart, which is checked
+    to be >= `padding` atlas texels (the box is ~0.75 of the bitmap side, a pack texel ~2.7
+    atlas texels). xatlas' box is rarely square: when its sides differ by at most
+    `MAX_STRETCH`, u and v are scaled separately to fill the atlas (texels up to that much
+    longer one way than the other; the same on every chart, so front / back density keep
+    their ratio), otherwise uniformly. Charts are not rotated: xatlas "rotates" by
+    transposing, which mirrors a chart (negative UV area), and a proper rotation to each
+    chart's smallest box packed worse (interlocking band edges no longer match).
+
+    Greedy placement is chaotic (a few % of bitmap size moves the result by +-0.04), so
+    when the layout's UV area covers less than `TARGET_UTILISATION` of the atlas, the
+    charts are packed again on the next bitmap size of `PACK_RESOLUTIONS` and the best
+    layout is kept (most layouts need one run).
     """
     extent = uv.max(0) - uv.min(0)
-    norm = (uv - uv.min(0)) / max(float(extent.max()), 1e-9)
-    po = xatlas.PackOptions()
-    po.resolution = max(64, 2 * int(size) // max(2, padding))
-    po.padding = 2
-    po.bruteForce = True
-    po.rotate_charts = False
-    po.rotate_charts_to_axis = False
-    atlas = xatlas.Atlas()
-    atlas.add_uv_mesh(
-        norm.astype(np.float32), faces.astype(np.uint32), charts.astype(np.uint32).reshape(-1, 1)
-    )
-    atlas.generate(pack_options=po)
-    if atlas.atlas_count != 1:
-        raise OperatingRangeError("the UV charts do not fit one atlas; use a larger texture size")
+    norm = ((uv - uv.min(0)) / max(float(extent.max()), 1e-9)).astype(np.float32)
+    base = 2 * int(size) / max(2, padding)
+    best = None
+    for factor in PACK_RESOLUTIONS:
+        packed = _xatlas_run(norm, faces, charts, size, padding, max(64, int(base * factor)))
+        fill = float(np.abs(_signed_area(packed[0], packed[1])).sum())
+        if best is None or fill > best[0]:
+            best = (fill, packed)
+        if fill >= TARGET_UTILISATION:
+            break
+    return best[1]
+
+
+def _xatlas_run(
+    norm: np.ndarray, faces: np.ndarray, charts: np.ndarray, size: int, padding: int, res: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One xatlas packing on a `res` bitmap (see `_xatlas_pack`); the chart padding grows
+    when the packed box came out so large that 1 pack texel of it is < `padding` / 2."""
+    for pad in (1, 2, 3):
+        po = xatlas.PackOptions()
+        po.resolution = res
+        po.padding = pad
+        po.bruteForce = True
+        po.rotate_charts = False
+        po.rotate_charts_to_axis = False
+        atlas = xatlas.Atlas()
+        atlas.add_uv_mesh(norm, faces.astype(np.uint32), charts.astype(np.uint32).reshape(-1, 1))
+        atlas.generate(pack_options=po)
+        if atlas.atlas_count != 1:
+            raise OperatingRangeError(
+                "the UV charts do not fit one atlas; use a larger texture size"
+            )
+        w, h = atlas.width, atlas.height
+        if 2 * pad * size / max(w, h) >= padding:
+            break
     vmap, idx, uv01 = atlas.get_mesh(0)
     idx = np.asarray(idx, np.int64).reshape(-1, 3)
     vmap = np.asarray(vmap, np.int64)
     if not np.array_equal(vmap[idx], faces):
         raise RuntimeError("xatlas reordered faces")  # a programming error, not a user's
-    # Fill the square: the packed box's longer side becomes the atlas side (v up is kept).
-    w, h = atlas.width, atlas.height
-    out = np.asarray(uv01, np.float64) * [w, h] / max(w, h)
+    out = np.asarray(uv01, np.float64)  # in [0, 1] over xatlas' box, each axis on its own
+    if max(w, h) > MAX_STRETCH * min(w, h):
+        out = out * [w, h] / max(w, h)
     return out, idx.astype(np.int32), vmap

@@ -166,6 +166,70 @@ def overlapping_faces(
     return np.unique(f[multi]).astype(np.int64), int((counts > 0).sum()), int((counts > 1).sum())
 
 
+def overlapping_triangles(
+    corners: np.ndarray, key: np.ndarray, faces: np.ndarray | None = None
+) -> np.ndarray:
+    """Faces whose interior overlaps that of another face with the same `key`, exactly.
+
+    `corners` (F, 3, 2): each triangle's 2D corners (any layout, e.g. chart coordinates
+    before packing). Candidate pairs are the faces whose boxes overlap (found on a grid of
+    the median face size); each pair is tested on the six edge normals (separating axes),
+    touching along an edge or at a corner is not an overlap. With `faces` (F, 3) vertex ids,
+    pairs sharing an edge are skipped: counter-clockwise triangles on either side of their
+    common edge cannot overlap.
+    """
+    tri = np.asarray(corners, np.float64)
+    a, b = _box_pairs(tri.min(1), tri.max(1), np.asarray(key, np.int64))
+    if faces is not None and len(a):
+        fa, fb = np.asarray(faces)[a], np.asarray(faces)[b]
+        shared = (fa[:, :, None] == fb[:, None, :]).any(2).sum(1)
+        a, b = a[shared < 2], b[shared < 2]
+    if len(a) == 0:
+        return np.zeros(0, np.int64)
+    tol = 1e-7 * (float(np.abs(tri).max()) + 1.0)
+    ta, tb = tri[a], tri[b]
+    hit = np.ones(len(a), bool)
+    for t in (ta, tb):
+        edge = np.roll(t, -1, axis=1) - t
+        for j in range(3):
+            nx, ny = -edge[:, j, 1:2], edge[:, j, 0:1]
+            norm = np.maximum(np.hypot(nx, ny), 1e-300)
+            pa = (ta[..., 0] * nx + ta[..., 1] * ny) / norm
+            pb = (tb[..., 0] * nx + tb[..., 1] * ny) / norm
+            hit &= (pa.max(1) > pb.min(1) + tol) & (pb.max(1) > pa.min(1) + tol)
+    return np.unique(np.concatenate([a[hit], b[hit]]))
+
+
+def _box_pairs(lo: np.ndarray, hi: np.ndarray, key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs (a, b) of boxes with the same key that overlap, each pair once: the grid cell
+    holding the larger of the two lower corners reports it."""
+    n = len(lo)
+    cell = max(float(np.median((hi - lo).max(1))), 1e-12)
+    org = lo.min(0)
+    i0 = ((lo - org) / cell).astype(np.int64)
+    i1 = ((hi - org) / cell).astype(np.int64)
+    nx, ny = i1[:, 0] - i0[:, 0] + 1, i1[:, 1] - i0[:, 1] + 1
+    cnt = nx * ny
+    f = np.repeat(np.arange(n), cnt)
+    k = np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    cx, cy = i0[f, 0] + k % nx[f], i0[f, 1] + k // nx[f]
+    span = int(max(cx.max(), cy.max())) + 1
+    order = np.argsort((key[f] * span + cy) * span + cx, kind="stable")
+    f, cx, cy = f[order], cx[order], cy[order]
+    ck = (key[f] * span + cy) * span + cx
+    start = np.flatnonzero(np.r_[True, ck[1:] != ck[:-1]])
+    run = np.diff(np.r_[start, len(ck)])
+    m = np.repeat(start + run, run) - np.arange(len(ck)) - 1  # later entries in the cell
+    a = np.repeat(np.arange(len(ck)), m)
+    b = a + 1 + (np.arange(len(a)) - np.repeat(np.cumsum(m) - m, m))
+    fa, fb = f[a], f[b]
+    keep = (np.maximum(i0[fa, 0], i0[fb, 0]) == cx[a]) & (np.maximum(i0[fa, 1], i0[fb, 1]) == cy[a])
+    fa, fb = fa[keep], fb[keep]
+    keep = (lo[fa, 0] < hi[fb, 0]) & (lo[fb, 0] < hi[fa, 0])
+    keep &= (lo[fa, 1] < hi[fb, 1]) & (lo[fb, 1] < hi[fa, 1])
+    return fa[keep], fb[keep]
+
+
 def uv_areas(uvs: np.ndarray, faces: np.ndarray, size: int) -> np.ndarray:
     """Signed UV area of each face in texels² (positive = counter-clockwise in (u, v))."""
     uv = np.asarray(uvs, np.float64) * size
