@@ -144,6 +144,12 @@ def reconstruct(
                 to_working(image, frame), work_mask, front, template.part_labels, labels=user
             )
     if layout is not None and layout.occluded:
+        aligned: list[FaceAlignment] = []
+
+        def align(warp: PartWarp, view: View):
+            aligned.append(face_alignment(warp, view, keypoints, fit, template, frame))
+            return aligned[-1].offset
+
         with progress.stage("surface"):
             surface = reconstruct_parts(
                 layout,
@@ -155,19 +161,16 @@ def reconstruct(
                 cam,
                 fit.body.skin,
                 options,
+                align=None if keypoints is None else align,
             )
-        face = None
-        if keypoints is not None:
-            none = np.zeros(0)
-            why = "arms cross the body and the per-part reconstruction does not correct the head"
-            face = FaceAlignment((), none, none, none, none, None, why)
+        face = aligned[0] if aligned else None
         return Reconstruction(frame, work_mask, front, back, None, surface, layout, face)
     face = None
     with progress.stage("warp"):
         warp_f = warp_part(front, work_mask)
         warp_b = warp_part(back, work_mask, reuse=warp_f)
         if keypoints is not None:
-            face = face_alignment(warp_f, keypoints, fit, template, frame)
+            face = face_alignment(warp_f, front, keypoints, fit, template, frame)
             if face.offset is not None:
                 warp_f = warp_part(front, work_mask, reuse=warp_f, offset=face.offset)
     with progress.stage("surface"):
@@ -187,12 +190,14 @@ def reconstruct(
 
 def face_alignment(
     warp: PartWarp,
+    view: View,
     keypoints: np.ndarray,
     fit: BodyFit,
     template: Template,
     frame: WorkingFrame,
 ) -> FaceAlignment:
-    """The head pose correction of the front `warp` from the photo's facial keypoints.
+    """The head pose correction of the front `warp` (of the template `view`) from the photo's
+    facial keypoints.
 
     The head region is the person's pixels whose warped template point lies on the head
     (holes take the nearest label); the template fiducials are the fitted body's landmark
@@ -211,7 +216,7 @@ def face_alignment(
     template_pts = frame.camera.project(posed_keypoints(fit)[seen])
     known = warp.tri >= 0
     lab = np.full(warp.tri.shape, -1, np.int64)
-    lab[known] = template.part_labels[template.faces[warp.tri[known], 0]]
+    lab[known] = template.part_labels[view.faces[warp.tri[known], 0]]
     if known.any() and not known.all():
         near = ndi.distance_transform_edt(~known, return_indices=True)[1]
         lab = lab[near[0], near[1]]

@@ -43,11 +43,14 @@ def part_surface(
     triangles: int,
     max_influences: int = 4,
     views: tuple[View, View] | None = None,
+    align=None,
 ) -> tuple[SkinnedMesh, tuple[View, View], tuple[PartWarp, PartWarp]]:
     """One part's closed skinned mesh: its own template views, warp, integration, mesh.
 
     Returns (mesh, (front view, back view), (front warp, back warp)). `views` override the
     part renders (the single-part path passes the whole-body views it already has).
+    `align(front_warp, front_view)` may return an offset for the front warp's f (the head
+    pose correction) or None.
     """
     if views is None:
         views = tuple(
@@ -57,6 +60,9 @@ def part_surface(
     front, back = views
     wf = warp_part(front, part.mask)
     wb = warp_part(back, part.mask, reuse=wf)
+    offset = None if align is None else align(wf, front)
+    if offset is not None:
+        wf = warp_part(front, part.mask, reuse=wf, offset=offset)
     mesh = build_surface(
         side_input(wf, front, skin, vertex_labels, max_influences),
         side_input(wb, back, skin, vertex_labels, max_influences),
@@ -189,6 +195,7 @@ def reconstruct_parts(
     camera: PhotoCamera,
     skin: Skin,
     options=None,
+    align=None,
 ) -> SkinnedMesh:
     """The body's skinned mesh from a `PartLayout`, part by part (see module docstring).
 
@@ -197,6 +204,7 @@ def reconstruct_parts(
     template mesh; `part_labels`: `Template.part_labels`; `camera`: the working camera;
     `skin`: the template's skin (`BodyFit.body.skin`). `options` supplies ``triangles``
     (total budget, shared by area) and ``max_influences`` (a `BuildOptions` does).
+    `align`: see `part_surface`; applied to the part holding the head.
     """
     triangles = int(getattr(options, "triangles", 20_000))
     k = int(getattr(options, "max_influences", 4))
@@ -212,11 +220,23 @@ def reconstruct_parts(
             triangles,
             k,
             views=(front_view, back_view),
+            align=align,
         )[0]
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.maximum(MIN_PART_TRIANGLES, np.round(triangles * areas / areas.sum()))
+    head = PART_INDEX["head"]
     built = [
-        part_surface(p, fit_points, faces, part_labels, camera, skin, int(b), k)
+        part_surface(
+            p,
+            fit_points,
+            faces,
+            part_labels,
+            camera,
+            skin,
+            int(b),
+            k,
+            align=align if head in p.labels else None,
+        )
         for p, b in zip(layout.parts, budgets, strict=True)
     ]
     body, (body_front, _), _ = built[0]
