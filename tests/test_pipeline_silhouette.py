@@ -4,7 +4,8 @@ and drawing of the shared data (shipped annotations and masks where present, els
 room's detector).
 
 Only the geometry path runs (analyze, fit, `exporter.pipeline.reconstruct` with the photo, so
-arms in front of the body take the occlusion path as in `build`). Each item prints
+arms in front of the body take the occlusion path, and the head pose correction runs, as in
+`build`). Each item prints
 its IoU at full and at working resolution; the last test prints them all as one table
 (`pytest -s` shows them; they also go to the JUnit XML as properties).
 """
@@ -59,7 +60,13 @@ def geometry(folder: Path, feet_cut: bool = False):
     fit = fit_body(subject, template)
     check_fit_matches_mask(fit)
     recon = reconstruct(
-        subject.mask, fit, template, BuildOptions(), Progress(mode="quiet"), subject.image
+        subject.mask,
+        fit,
+        template,
+        BuildOptions(),
+        Progress(mode="quiet"),
+        subject.image,
+        keypoints=subject.keypoints,
     )
     return subject, fit, recon, ann.is_file(), mask.is_file()
 
@@ -89,6 +96,12 @@ def test_silhouette_iou(name, capsys, record_property):
         line = f"IoU {full:.4f} (working {work:.4f}, template fit {fit_iou:.3f})"
         print(f"\n[silhouette] {name:40s} {line}")
     assert full >= MIN_IOU, f"{name}: IoU {full:.4f} (working resolution {work:.4f})"
+    # The head pose correction ran (or said why not) and, when it ran, met the fiducials.
+    face = recon.face.report()
+    record_property("face_alignment", face)
+    assert face["applied"] or face["skipped"]
+    if face["applied"]:
+        assert max(face["after_px"]) < 0.05, face
 
 
 def test_table(capsys):
