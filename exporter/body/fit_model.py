@@ -192,9 +192,9 @@ class FitVertices:
 class ShapeModel:
     """Subset points linear in the sliders around a point `s0` (rebuilt per stage).
 
-    MakeHuman's targets mix piecewise-linearly per slider, so a central-difference slope is
-    exact inside a piece and a chord across a breakpoint. The final body is always shaped
-    exactly.
+    MakeHuman's targets mix piecewise-linearly per slider (and multilinearly across them), so a
+    central-difference slope is exact inside a piece and a chord across a breakpoint. The
+    final body is always shaped exactly.
     """
 
     STEP = 0.05
