@@ -321,11 +321,11 @@ def _xatlas_pack(
 
     Returns (uv01 (V', 2) v up, faces, vmap into the input vertices). xatlas packs on a
     bitmap of about `2 * size / padding` pack texels (brute-force placement, tight and still
-    fast at that size), each chart's bitmap holding every pack texel its triangles touch,
-    the texels a bilinear lookup reads, and a ring of 1 texel of padding; bitmaps do not
-    overlap, so triangles of two charts are at least 2 pack texels apart, which is checked
-    to be >= `padding` atlas texels (the box is ~0.75 of the bitmap side, a pack texel ~2.7
-    atlas texels). xatlas' box is rarely square: when its sides differ by at most
+    fast at that size), each chart's bitmap holding every pack texel its triangles touch
+    and a ring of 1 texel of padding; bitmaps do not overlap, so triangles of two charts
+    are at least 2 pack texels apart, which is checked to be >= `padding` atlas texels (the
+    box is ~0.75 of the bitmap side, a pack texel ~2.7 atlas texels; measured gaps are
+    >= 7 texels at 2048). xatlas' box is rarely square: when its sides differ by at most
     `MAX_STRETCH`, u and v are scaled separately to fill the atlas (texels up to that much
     longer one way than the other; the same on every chart, so front / back density keep
     their ratio), otherwise uniformly. Charts are not rotated: xatlas "rotates" by
@@ -361,6 +361,7 @@ def _xatlas_run(
         po.resolution = res
         po.padding = pad
         po.bruteForce = True
+        po.bilinear = False  # the padding ring already keeps bilinear lookups apart
         po.rotate_charts = False
         po.rotate_charts_to_axis = False
         atlas = xatlas.Atlas()
