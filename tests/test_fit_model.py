@@ -36,9 +36,13 @@ def test_shaped_subset_equals_shaped_points(t):
 
 
 def test_rest_of_the_subset_equals_the_shaped_body(t):
+    """Also at the corners of the fit's slider bounds (floor and crown candidates hold)."""
     verts = _fit_vertices(t)
-    rest = verts.rest(verts.shaped(np.stack([_s(p) for p in SHAPES])))
-    for k, p in enumerate(SHAPES):
+    bounds = np.array([fp.SHAPE_BOUNDS[n] for n in fp.SHAPE_NAMES])
+    corners = np.random.default_rng(5).integers(0, 2, (6, len(bounds)))
+    shapes = list(SHAPES) + [fp.shape_params(bounds[np.arange(len(bounds)), c]) for c in corners]
+    rest = verts.rest(verts.shaped(np.stack([_s(p) for p in shapes])))
+    for k, p in enumerate(shapes):
         body = t.shape(p)
         assert np.abs(rest.rest_world[k] - body.rest_world).max() < 1e-12
         assert np.abs(rest.rest_local[k] - body.rest_local).max() < 1e-12

@@ -30,7 +30,7 @@ the image plane onto their 2D bones, then camera, focal length and pose; (3) sha
 (4) shape (but gender), camera and pose refined with the silhouette. Everything is
 deterministic (no random starts; forward-difference Jacobians with fixed steps).
 
-Speed: the residuals read only what they need (`fit_model`): about 3,300 template
+Speed: the residuals read only what they need (`fit_model`): about 2,100 template
 vertices (landmarks, 1,000 silhouette samples, bone ends, floor and crown) shaped through
 per-subset target matrices, forward kinematics over the 21 joints the terms use, and a
 Jacobian is one batched evaluation of all its columns (shape columns bring their own rest

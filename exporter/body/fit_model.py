@@ -21,7 +21,7 @@ from exporter.body.template import OBJ_TO_METRES, Template
 
 #: Floor and crown candidates: body vertices within this height (m) of the default body's
 #: lowest / highest point (the soles and the top of the skull, whatever the shape).
-EXTREME_BAND = 0.03
+EXTREME_BAND = 0.01
 
 
 @dataclass(frozen=True)
