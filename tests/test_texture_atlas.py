@@ -21,9 +21,12 @@ from exporter.errors import InputError, UsageError
 from exporter.surface import PixelSkin, SideInput, build_surface
 from exporter.surface.synthetic import look_camera, person_ellipsoids, render_ellipsoids
 from exporter.texture import check_texture_size, texture_mesh
-from exporter.texture.metrics import psnr, render_unlit, uv_coverage
+from exporter.texture.charts import pack_charts
+from exporter.texture.metrics import overlapping_triangles, psnr, render_unlit, uv_coverage
 from exporter.texture.synth import poisson_blend
 
+#: Utilisation floor of the layout on this scene at 1024 px (0.6 is the target at 2048).
+UTILISATION_1024 = 0.5
 HEAD, TORSO = PART_NAMES.index("head"), PART_NAMES.index("torso")
 HAIR = np.array([70, 40, 20], np.float64)
 FACE = np.array([230, 180, 150], np.float64)
@@ -118,7 +121,97 @@ def test_uv_layout_no_overlap_positive_area_density(mirror):
     ratio = mirror.metrics["texel_density_ratio"]
     assert 1.0 <= ratio <= 2.0
     assert mirror.metrics["utilisation"] == pytest.approx(covered / size**2, abs=1e-3)
-    assert mirror.metrics["utilisation"] > 0.3
+    assert mirror.metrics["utilisation"] > UTILISATION_1024
+
+
+def _chart_gaps(packed) -> float:
+    """Smallest distance (texels) between texels of two different charts of the layout:
+    nearest-chart regions of the empty texels, summed distances across their borders."""
+    t = packed.texels
+    s = t.size
+    label = np.full(s * s, -1, np.int64)
+    label[t.pix[t.strict]] = packed.face_chart[t.face[t.strict]]
+    label = label.reshape(s, s)
+    dist, (iy, ix) = ndi.distance_transform_edt(label < 0, return_indices=True)
+    near = label[iy, ix]
+    gaps = []
+    for axis in (0, 1):
+        a = [slice(None)] * 2
+        b = [slice(None)] * 2
+        a[axis], b[axis] = slice(None, -1), slice(1, None)
+        border = near[tuple(a)] != near[tuple(b)]
+        gaps.append((dist[tuple(a)] + dist[tuple(b)])[border].min() + 1)
+    return float(min(gaps))
+
+
+@pytest.fixture(scope="module")
+def packed_2048(scene, mirror):
+    cam = mirror.sides.camera
+    s = scene["surface"]
+    return pack_charts(
+        cam.project(s.points),
+        s.faces,
+        s.face_side,
+        s.part_labels,
+        cam.width,
+        2048,
+        points=s.points,
+    )
+
+
+def test_atlas_2048_utilisation_padding_and_one_pass(packed_2048):
+    """At the default size the charts cover >= 0.6 of the atlas, >= 4 texels apart."""
+    p = packed_2048
+    assert p.overlap_texels == 0
+    assert p.covered_texels / p.check_size**2 >= 0.6
+    assert _chart_gaps(p) >= 4.0
+    assert len(p.vmap) < 1.35 * (p.vmap.max() + 1)  # splitting adds ~26 % vertices here
+
+
+def test_overlapping_triangles_exact():
+    tri = np.array(
+        [
+            [[0, 0], [2, 0], [0, 2]],
+            [[0.2, 0.2], [1.2, 0.2], [0.2, 1.2]],  # inside 0
+            [[2, 0], [2, 2], [0, 2]],  # shares the edge (2,0)-(0,2) with 0: touching only
+            [[2, 0], [4, 0], [3, -1]],  # touches 0 at a corner
+            [[0.2, 0.2], [1, 0.2], [0.2, 1]],  # inside 0, but another key
+        ],
+        np.float64,
+    )
+    key = np.array([0, 0, 0, 0, 1])
+    np.testing.assert_array_equal(overlapping_triangles(tri, key), [0, 1])
+    assert len(overlapping_triangles(tri[[0, 2, 3]], key[[0, 2, 3]])) == 0
+
+
+def _winding_fan(turns: float = 1.4, n: int = 10):
+    """A counter-clockwise fan around one vertex winding `turns` times: its last faces lie
+    over its first ones, every face positively oriented (a layer over a layer)."""
+    ang = np.linspace(0, 2 * np.pi * turns, n + 1)
+    ring = np.stack([np.cos(ang), np.sin(ang)], 1) * [60, -60] + 100
+    grid_xy = np.vstack([[[100.0, 100.0]], ring])
+    faces = np.stack([np.zeros(n, int), np.arange(1, n + 1), np.arange(2, n + 2)], 1)
+    return grid_xy, faces
+
+
+def test_layers_are_separated_before_packing(monkeypatch):
+    """Overlapping faces of a chart get own charts before xatlas runs: one layout pass;
+    with the geometric pre-check disabled the texel check still repairs the layout."""
+    import exporter.texture.charts as charts
+
+    grid_xy, faces = _winding_fan()
+    n = len(faces)
+    args = (grid_xy, faces, np.zeros(n, np.int8), np.zeros(len(grid_xy), np.int16), 200, 256)
+    calls = []
+    real = charts.uv_texels
+    monkeypatch.setattr(charts, "uv_texels", lambda *a: calls.append(1) or real(*a))
+    p = charts.pack_charts(*args)
+    assert p.overlap_texels == 0 and len(calls) == 1
+    assert len(np.unique(p.face_chart)) > 1
+    calls.clear()
+    monkeypatch.setattr(charts, "overlapping_triangles", lambda *a: np.zeros(0, np.int64))
+    p = charts.pack_charts(*args)
+    assert p.overlap_texels == 0 and len(calls) == 2  # the safety net re-packed once
 
 
 def test_split_mesh_carries_skin_and_labels(scene, mirror):
