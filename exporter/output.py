@@ -20,6 +20,7 @@ from exporter.png import encode_png
 from exporter.progress import Progress
 
 FORMATS = ("usdz", "usda", "glb")
+SCENE = "scene.usdz"
 
 
 @dataclass(frozen=True)
@@ -34,6 +35,7 @@ class SaveOptions:
     overwrite: bool = False
     debug_dir: Path | None = None
     validate: bool = True
+    ar_scene: bool = False  # also scene.usdz (`exporter.usd.scene`)
 
     def __post_init__(self) -> None:
         bad = [f for f in self.formats if f not in FORMATS]
@@ -75,17 +77,23 @@ def save_build(
                 written.append(path.name)
             if result.character.background is not None:
                 _write_rgb(tmp / "background.png", result.character.background)
+            if options.ar_scene:
+                from exporter.usd.scene import write_ar_scene
+
+                write_ar_scene(result.character, tmp / SCENE)
         validation = None
         if options.validate:
             with progress.stage("validate"):
                 validation = _validate(tmp, written, options.profiles)
+                if options.ar_scene:  # the scene is for AR viewers: Apple's rules
+                    _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
         with progress.stage("preview"):
             pics = stage_pictures(result)  # rendered once for the sheet and the debug folder
             _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
             if options.debug_dir is not None:
                 write_debug(result, Path(options.debug_dir), pics)
         report = {
-            "assets": written,
+            "assets": written + ([SCENE] if options.ar_scene else []),
             "timings_s": dict(progress.timings),
             "metrics": result.metrics,
             "notes": list(result.notes),
@@ -117,6 +125,13 @@ def _validate(folder: Path, written: list[str], profiles) -> dict:
         "failures": failures,
         "summary": data.get("summary"),
     }
+
+
+def _merge(validation: dict, other: dict) -> None:
+    """Fold the validation of another asset into `validation` (passed, failures, summary)."""
+    validation["passed"] = validation["passed"] and other["passed"]
+    validation["failures"] += other["failures"]
+    validation.setdefault("scene", {"profiles": other["profiles"], "summary": other["summary"]})
 
 
 def _jsonable(v):

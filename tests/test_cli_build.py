@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from pxr import Usd, UsdGeom
 
 from exporter.cli import main
 
@@ -241,6 +242,19 @@ def test_format_glb_only(tmp_path):
     assert "character.glb" in names
     assert not {"character.usdz", "character.usda", "textures"} & names, names
     assert json.loads((out / "report.json").read_text())["assets"] == ["character.glb"]
+
+
+def test_ar_scene(tmp_path):
+    """--ar-scene adds scene.usdz (the character before its photo), validated for ARKit."""
+    out = tmp_path / "out"
+    cheap = [a for a in CHEAP if a != "--no-validate"]
+    code, io_ = run_cli(build_args(out, *cheap, "--format", "usdz", "--ar-scene", "--quiet"))
+    assert code == 0, io_
+    report = json.loads((out / "report.json").read_text())
+    assert report["assets"] == ["character.usdz", "scene.usdz"]
+    assert report["validation"]["passed"] and report["validation"]["scene"]["profiles"] == ["arkit"]
+    stage = Usd.Stage.Open(str(out / "scene.usdz"))
+    assert stage.GetPrimAtPath("/Character/Backdrop").IsA(UsdGeom.Mesh)
 
 
 # ---------------------------------------------------------------------------- bad input

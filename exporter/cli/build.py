@@ -4,11 +4,12 @@
                  [--motion BVH]... [--clips run,walk,...] [--triangles N]
                  [--texture-size N] [--back mirror|inpaint] [--format usdz,usda,glb]
                  [--profile core,arkit,...] [--up-axis Y|Z] [--meters-per-unit 1|0.01]
-                 [--influences 4|8] [--split-clips] [--debug-dir D] [--overwrite]
-                 [--quiet | --progress text|json]
+                 [--influences 4|8] [--split-clips] [--ar-scene] [--debug-dir D]
+                 [--overwrite] [--quiet | --progress text|json]
 
 Writes DIR/character.usdz, character.usda (+ textures/), character.glb, report.json,
-preview.png and background.png. DIR appears complete or not at all.
+preview.png and background.png (with --ar-scene also scene.usdz: the character in front of
+its photo, for AR viewers). DIR appears complete or not at all.
 """
 
 from __future__ import annotations
@@ -69,6 +70,12 @@ def add_build_arguments(p: argparse.ArgumentParser) -> None:
         "(default core,arkit,unreal,unity,blender,gltf)",
     )
     p.add_argument("--no-validate", action="store_true", help="skip validating the output")
+    p.add_argument(
+        "--ar-scene",
+        action="store_true",
+        help="also write scene.usdz: the character standing in front of its photo (the person "
+        "removed), anchored to the floor, for AR Quick Look and other AR viewers",
+    )
     p.add_argument("--debug-dir", type=Path, metavar="D", help="write every stage's pictures here")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument(
@@ -120,6 +127,7 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
         overwrite=args.overwrite,
         debug_dir=args.debug_dir,
         validate=not args.no_validate,
+        ar_scene=args.ar_scene,
     )
     from exporter.fileio import check_output
 

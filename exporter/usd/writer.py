@@ -65,7 +65,7 @@ def write_character(
                 _write_clip_layer(character, options, path.name, clip_name, clip_path.name, tmp)
             tmp = stack.enter_context(atomic_path(path, options.overwrite))
             if ext == ".usdz":
-                _write_usdz(stage, textures, tmp)
+                write_usdz(stage, textures, tmp)
             elif not stage.GetRootLayer().Export(str(tmp)):
                 raise OutputError(f"USD could not write {path}")
     except BaseException:
@@ -91,7 +91,7 @@ def split_clip_paths(character: Character, path: Path) -> dict[str, Path]:
     return {n: path.with_name(f"{path.stem}_{n}.usda") for n in clip_prim_names(character)}
 
 
-def _write_usdz(stage: Usd.Stage, textures: list[TextureFile], target: Path) -> None:
+def write_usdz(stage: Usd.Stage, textures: list[TextureFile], target: Path) -> None:
     """Package the stage and its textures with USD's packager into `target`."""
     work = target.parent / "usdz"
     (work / TEXTURE_DIR).mkdir(parents=True)
