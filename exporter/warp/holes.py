@@ -9,6 +9,8 @@ Unknown pixels in a connected piece with no known pixel get the mean of all know
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.csgraph as csgraph
@@ -21,22 +23,40 @@ def harmonic_fill(values: np.ndarray, known: np.ndarray, region: np.ndarray) -> 
     Returns a float64 copy where every unknown region pixel holds the harmonic interpolant of
     the known ones; pixels outside `region` are returned unchanged.
     """
-    region = np.asarray(region, dtype=bool)
-    known = np.asarray(known, dtype=bool) & region
     vals = np.asarray(values, dtype=np.float64)
     flat = vals.reshape(vals.shape[0], vals.shape[1], -1).copy()
+    ur, uc, sol = harmonic_values(known, region, lambda r, c: flat[r, c], flat.shape[2])
+    flat[ur, uc] = sol
+    return flat.reshape(vals.shape)
+
+
+def harmonic_values(
+    known: np.ndarray,
+    region: np.ndarray,
+    value_at: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    channels: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The harmonic fill of `harmonic_fill` at the unknown pixels only.
+
+    `value_at(rows, cols)` gives the (N, `channels`) values of known pixels (only those
+    next to unknown ones are asked for, and all of them when a piece is isolated), so the
+    known values need not be an image. Returns ``(rows, cols, values (N, channels))`` of the
+    unknown region pixels, in row-major order.
+    """
+    region = np.asarray(region, dtype=bool)
+    known = np.asarray(known, dtype=bool) & region
     unknown = region & ~known
-    if not unknown.any():
-        return flat.reshape(vals.shape)
+    ur, uc = np.nonzero(unknown)
+    if len(ur) == 0:
+        return ur, uc, np.zeros((0, channels))
     if not known.any():
         raise ValueError("harmonic_fill needs at least one known pixel in the region")
     h, w = region.shape
-    ur, uc = np.nonzero(unknown)
     index = np.full((h, w), -1, dtype=np.int64)
     index[ur, uc] = np.arange(len(ur))
     n = len(ur)
     diag = np.zeros(n)
-    rhs = np.zeros((n, flat.shape[2]))
+    rhs = np.zeros((n, channels))
     ai, aj = [], []
     for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
         rr, cc = ur + dr, uc + dc
@@ -45,7 +65,8 @@ def harmonic_fill(values: np.ndarray, known: np.ndarray, region: np.ndarray) -> 
         nb = inside & region[rr_c, cc_c]
         diag += nb
         nk = nb & known[rr_c, cc_c]
-        np.add.at(rhs, np.flatnonzero(nk), flat[rr_c[nk], cc_c[nk]])
+        if nk.any():  # one neighbour per direction: the rows are distinct
+            rhs[np.flatnonzero(nk)] += value_at(rr_c[nk], cc_c[nk])
         nu = nb & unknown[rr_c, cc_c]
         ai.append(np.flatnonzero(nu))
         aj.append(index[rr_c[nu], cc_c[nu]])
@@ -60,8 +81,7 @@ def harmonic_fill(values: np.ndarray, known: np.ndarray, region: np.ndarray) -> 
     if isolated.any():
         keep = sp.diags((~isolated).astype(np.float64))
         lap = keep @ lap + sp.diags(isolated.astype(np.float64))
-        rhs[isolated] = flat[known].mean(0)
+        rhs[isolated] = value_at(*np.nonzero(known)).mean(0)
     solve = spla.factorized(lap.tocsc())
     sol = np.stack([solve(rhs[:, k]) for k in range(rhs.shape[1])], 1)
-    flat[ur, uc] = sol
-    return flat.reshape(vals.shape)
+    return ur, uc, sol

@@ -44,35 +44,39 @@ def mvc_interpolate(x: np.ndarray, poly: np.ndarray, values: np.ndarray) -> np.n
 
 
 def _block(x: np.ndarray, poly: np.ndarray, vals: np.ndarray) -> np.ndarray:
-    """MVC interpolation for a block of points, summed edge by edge.
+    """MVC interpolation for a block of points.
 
-    Σ_i w_i v_i = Σ_i tan(α_i/2) (v_i / r_i + v_{i+1} / r_{i+1}), so per (point, edge) pair only
-    a few elementwise array passes are needed (no BLAS: its threads crawl on a busy machine).
-    Points where this
-    is not finite (on a vertex or exactly on an edge) are redone by `_careful`.
+    w_i = (tan(α_{i−1}/2) + tan(α_i/2)) / r_i per (point, vertex) pair, in a few in-place
+    elementwise passes; Σ_i w_i [v_i, 1] by einsum (no BLAS: its threads crawl on a busy
+    machine). Points where this is not finite (on a vertex or exactly on an edge) are
+    redone by `_careful`.
     """
     ext = np.vstack([poly, poly[:1]])
     dx = ext[None, :, 0] - x[:, None, 0]  # (P, N + 1)
     dy = ext[None, :, 1] - x[:, None, 1]
-    r = np.sqrt(dx * dx + dy * dy)
+    r = dx * dx
+    r += dy * dy
+    np.sqrt(r, out=r)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        det = dx[:, :-1] * dy[:, 1:] - dy[:, :-1] * dx[:, 1:]
-        dot = dx[:, :-1] * dx[:, 1:] + dy[:, :-1] * dy[:, 1:]
+        det = dx[:, :-1] * dy[:, 1:]
+        det -= dy[:, :-1] * dx[:, 1:]
+        dot = dx[:, :-1] * dx[:, 1:]
+        dot += dy[:, :-1] * dy[:, 1:]
         rr = r[:, :-1] * r[:, 1:]
         # tan(α/2) = det / (rr + dot) = (rr − dot) / det: the first has no cancellation when
         # dot >= 0, the second when dot < 0 (the rare pairs of an edge right next to x).
-        t = det / (rr + dot)
         back = dot < 0
+        t = rr + dot
+        np.divide(det, t, out=t)
         if back.any():
             t[back] = (rr[back] - dot[back]) / det[back]
-        g = 1.0 / r
-        den = (t * (g[:, :-1] + g[:, 1:])).sum(1)
-        res = np.empty((len(x), vals.shape[1]))
-        vext = np.vstack([vals, vals[:1]])
-        for c in range(vals.shape[1]):
-            h = g * vext[None, :, c]
-            res[:, c] = (t * (h[:, :-1] + h[:, 1:])).sum(1)
-        res /= den[:, None]
+        w = np.empty_like(t)  # tan(α_{i−1}/2) + tan(α_i/2), over the N vertices
+        w[:, 1:] = t[:, :-1]
+        w[:, 0] = t[:, -1]
+        w += t
+        w /= r[:, :-1]
+        sums = np.einsum("pn,nc->pc", w, np.hstack([vals, np.ones((len(vals), 1))]))
+        res = sums[:, :-1] / sums[:, -1:]
     bad = ~np.all(np.isfinite(res), axis=1)
     if bad.any():
         res[bad] = _careful(x[bad], poly, vals)

@@ -26,7 +26,7 @@ from exporter.character import Skin
 from exporter.errors import OperatingRangeError
 from exporter.maps.views import View, depth_at, locate, normals_at, part_mask, skin_at
 from exporter.warp.contour import boundary_pixels, outer_boundary, perimeter, resample
-from exporter.warp.holes import harmonic_fill
+from exporter.warp.holes import harmonic_fill, harmonic_values
 from exporter.warp.matching import KAPPA, match_boundaries
 from exporter.warp.mvc import mvc_warp_mask
 
@@ -250,12 +250,15 @@ def warp_skin(
     ok = (cidx >= 0) & (ring_skin.weights > 0)
     ring_rows = np.nonzero(ok)[0]
     np.add.at(dense_ring, (ring_rows, cidx[ok]), ring_skin.weights[ok])
-    local = np.zeros((*region.shape, len(joints)))
-    local[rr, rc] = dense_ring
-    known = ring
-    filled = harmonic_fill(local, known, ring | holes).reshape(*region.shape, len(joints))
+    ring_id = np.full(region.shape, -1, dtype=np.int64)
+    ring_id[rr, rc] = np.arange(len(rr))
+    ur, uc, sol = harmonic_values(
+        ring, ring | holes, lambda r, c: dense_ring[ring_id[r, c]], len(joints)
+    )
+    hole_id = np.full(region.shape, -1, dtype=np.int64)
+    hole_id[ur, uc] = np.arange(len(ur))
     q = np.flatnonzero(in_hole)
-    wq = filled[rows[q] - r0, cols[q] - c0]  # (Q, J')
+    wq = sol[hole_id[rows[q] - r0, cols[q] - c0]]  # (Q, J')
     order = np.argsort(-wq, axis=1, kind="stable")[:, :max_influences]
     top = np.take_along_axis(wq, order, 1)
     top = np.clip(top, 0, None)
