@@ -24,6 +24,7 @@ from scipy.spatial.distance import cdist
 
 KAPPA = 32  # the paper's maximum index step
 _SPLIT = 4  # starts solved per open interval and level
+_SLACK = 1.0 + 1e-9  # bound comparison margin against rounding (sums in another order)
 
 
 def match_boundaries(p: np.ndarray, q: np.ndarray, kappa: int = KAPPA) -> tuple[np.ndarray, float]:
@@ -47,14 +48,26 @@ def match_boundaries(p: np.ndarray, q: np.ndarray, kappa: int = KAPPA) -> tuple[
     path0, cost0 = _solve(dist, np.array([0]), full_lo, full_hi, kappa)
     paths = {0: path0[0], n: path0[0] + n}
     costs = {0: float(cost0[0])}
+    bound = _BandBound(dist)
+    best = costs[0]
     intervals = [(0, n)]
     while intervals:
+        # Branch and bound: no start inside (a, b) can cost less than the sum over rows of
+        # the smallest distance within the band [paths[a], paths[b]]; intervals whose bound
+        # exceeds the best cost so far are dropped (exact: a start with the optimal cost is
+        # never inside a dropped interval, so the optimum and its tie-break are kept).
+        lower = bound(
+            np.stack([paths[a] for a, _ in intervals]), np.stack([paths[b] for _, b in intervals])
+        )
+        intervals = [iv for iv, lb in zip(intervals, lower, strict=True) if lb <= best * _SLACK]
         # Split every open interval (a, b) at up to `_SPLIT - 1` starts, all bounded by the
         # paths of a and b; this cuts the number of levels (each a Python loop over rows).
-        subs = []
+        subs, pieces = [], []
         for a, b in intervals:
             inner = np.unique(np.linspace(a, b, _SPLIT + 1).round().astype(np.int64))[1:-1]
             subs += [(a, b, int(s)) for s in inner]
+            ends = [a, *(int(s) for s in inner), b]
+            pieces += [(x, y) for x, y in itertools.pairwise(ends) if y - x > 1]
         if not subs:
             break
         mids = np.array([s for _, _, s in subs], dtype=np.int64)
@@ -64,11 +77,46 @@ def match_boundaries(p: np.ndarray, q: np.ndarray, kappa: int = KAPPA) -> tuple[
         for k, (_, _, s) in enumerate(subs):
             paths[s] = level_paths[k]
             costs[s] = float(level_costs[k])
-        # Bounds must be the paths of *adjacent* solved starts: re-split by sorted starts.
-        solved = sorted(paths)
-        intervals = [(a, b) for a, b in itertools.pairwise(solved) if b - a > 1]
-    best = min(range(n), key=lambda s: (costs[s], s))
-    return paths[best] % n, costs[best]
+        best = min(best, float(level_costs.min()))
+        # Bounds must be the paths of *adjacent* solved starts: the pieces between them.
+        intervals = pieces
+    start = min(costs, key=lambda s: (costs[s], s))
+    return paths[start] % n, costs[start]
+
+
+class _BandBound:
+    """Lower bounds of the matching cost of any start between two solved ones: per row, the
+    smallest distance inside the band of unwrapped template indices, summed (a sparse table
+    of range minima over each row of the distances, unwrapped twice around)."""
+
+    def __init__(self, dist: np.ndarray) -> None:
+        m = dist.shape[0]
+        ext = np.concatenate([dist, dist, dist[:, :1]], axis=1)  # φ in [0, 2n]
+        width = ext.shape[1]
+        levels = int(np.floor(np.log2(width))) + 1
+        table = np.empty((levels, m, width))
+        table[0] = ext
+        span = 1
+        for j in range(1, levels):
+            np.minimum(
+                table[j - 1, :, : width - span],
+                table[j - 1, :, span:],
+                out=table[j, :, : width - span],
+            )
+            table[j, :, width - span :] = table[j - 1, :, width - span :]
+            span *= 2
+        self._flat = table.reshape(-1)
+        self._m, self._width = m, width
+        self._log2 = np.zeros(width + 1, dtype=np.int64)
+        self._log2[2:] = np.floor(np.log2(np.arange(2, width + 1))).astype(np.int64)
+
+    def __call__(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(I,) bounds for bands lo, hi (I, m) of unwrapped indices, lo <= hi."""
+        j = self._log2[hi - lo + 1]
+        row = (j * self._m + np.arange(self._m)) * self._width
+        left = self._flat[row + lo]
+        right = self._flat[row + hi - (1 << j) + 1]
+        return np.minimum(left, right).sum(axis=1)
 
 
 def _range_min_table(x: np.ndarray, levels: int, out: np.ndarray) -> np.ndarray:
