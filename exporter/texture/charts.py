@@ -112,20 +112,23 @@ def pack_charts(
     grid_width: int,
     size: int,
     padding: int = 4,
-    bands: int = 10,
+    bands: int = 11,
     points: np.ndarray | None = None,
 ) -> PackedCharts:
     """Split the mesh into projection charts and pack them into a `size` x `size` atlas.
 
     `grid_xy` (V, 2): each vertex's position in the grid image (front camera projection; a
     back vertex's position is the front pixel in front of it). Each side is cut into about
-    `bands` horizontal bands of its own height, each cut moved (by up to a third of a band)
-    to the line crossing the fewest faces, so the cut edges are as clean as the mesh allows;
-    each connected piece is a chart. xatlas places the charts (no rotations, at least
-    `padding` texels between them, brute-force placement) at the largest uniform scale that
-    fits one atlas. On the sample build and the shared photos this covers 0.60-0.65 of the
-    atlas at 2048 px (0.44-0.59 with per-part charts cut into bands of the whole mesh's
-    height), for ~17 % more vertices than the unsplit mesh.
+    `bands` horizontal bands of its own height (wide bands into columns too), each cut
+    moved to the nearby line crossing the fewest faces, so cut edges are as clean as the
+    mesh allows; each connected piece is a chart. xatlas places the charts (no rotations,
+    at least `padding` texels between them, brute-force placement) at the largest uniform
+    scale that fits one atlas. Greedy placement is chaotic (a different cut moves the
+    result by +-0.04), so a layout whose UV area covers less than `TARGET_UTILISATION` of
+    the atlas is cut again with the band counts of `BAND_TRIES` and the best one kept. On
+    the sample build and the shared photos this covers 0.60-0.67 of the atlas at 2048 px,
+    mostly in one xatlas run (0.44-0.59 with the earlier per-part charts in bands of the
+    whole mesh's height), for ~17-20 % more vertices than the unsplit mesh.
 
     With `points` (V, 3), faces seen almost edge-on (foreshortened below `SLIVER_COS` of the
     chart's scale, e.g. at the silhouette) get their own chart holding the face's true shape
@@ -139,36 +142,40 @@ def pack_charts(
     slivers, flat_uv = _slivers(points, gxy0, faces, face_side, grid_width)
     # Faces packed alone: folded faces (they overlap their neighbours in either projection)
     # and slivers (their own true-shape UVs).
-    own = moved.copy()
-    own[slivers] = True
+    alone = moved.copy()
+    alone[slivers] = True
     corners = _corner_uvs(gxy0, faces, face_side, grid_width)
-    free = np.flatnonzero(~own)
-    piece = np.zeros(len(faces), np.int64)
+    free = np.flatnonzero(~alone)
     height = float(np.ptp(corners[free][..., 1])) if len(free) else 1.0
-    piece[free] = side_bands(
-        corners[free], face_side[free], height / max(int(bands), 1), MAX_ASPECT
-    )
-    # One chart per connected piece; faces overlapping another face of their chart (layers
-    # over layers of one band) are found before packing and go to own charts.
-    charts = _charts(faces, piece, own)
-    clash = free[overlapping_triangles(corners[free], charts[free], faces[free])]
-    if len(clash):
-        own[clash] = True
+
+    def layout(charts):
+        return _pack_layout(
+            faces, charts, face_side, gxy0, grid_width, slivers, flat_uv, size, padding
+        )
+
+    best = None
+    for extra in BAND_TRIES:
+        own = alone.copy()
+        piece = np.zeros(len(faces), np.int64)
+        band_height = height / max(int(bands) + extra, 1)
+        piece[free] = side_bands(corners[free], face_side[free], band_height, MAX_ASPECT)
+        # One chart per connected piece; faces overlapping another face of their chart
+        # (a layer over another one of the same band) are found before packing: own charts.
         charts = _charts(faces, piece, own)
+        clash = free[overlapping_triangles(corners[free], charts[free], faces[free])]
+        if len(clash):
+            own[clash] = True
+            charts = _charts(faces, piece, own)
+        packed = layout(charts)
+        fill = float(np.abs(_signed_area(packed[3], packed[4])).sum())  # UV area / atlas
+        if best is None or fill > best[0]:
+            best = (fill, piece, own, charts, packed)
+        if fill >= TARGET_UTILISATION:
+            break
+    _fill, piece, own, charts, packed = best
     check = min(size, CHECK_MAX)
     for _attempt in range(3):
-        vmap, sfaces, vside = split_by_chart(faces, charts, face_side)
-        gxy = gxy0[vmap]
-        cuv = chart_uvs(gxy, vside, grid_width)
-        if len(slivers):  # each sliver's three split vertices are its own
-            cuv[sfaces[slivers].ravel()] = flat_uv.reshape(-1, 2)
-        flat = _signed_area(cuv, sfaces) <= 0
-        if flat.mean() > 0.01:
-            raise OperatingRangeError(
-                f"{int(flat.sum())} faces are edge-on to the camera; the surface is not a "
-                "height field of the photo (check the reconstruction)"
-            )
-        uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
+        vmap, gxy, vside, uv01, out_faces, out_vmap = packed
         texels = uv_texels(uv01, out_faces, check)
         clash, covered, overlap = overlapping_faces(uv01, out_faces, check, texels)
         # Safety net: faces the layout check still finds overlapping get their own charts.
@@ -179,6 +186,7 @@ def pack_charts(
             raise RuntimeError("xatlas packed charts over each other")  # not a user's error
         own[clash] = True
         charts = _charts(faces, piece, own)
+        packed = layout(charts)
     else:
         raise RuntimeError(f"UV charts still overlap ({overlap} texels) after repacking")
     # xatlas may split vertices again (its own seams) and keeps faces in order.
@@ -197,6 +205,37 @@ def pack_charts(
         overlap_texels=overlap,
         texels=texels,
     )
+
+
+def _pack_layout(
+    faces: np.ndarray,
+    charts: np.ndarray,
+    face_side: np.ndarray,
+    grid_xy: np.ndarray,
+    grid_width: float,
+    slivers: np.ndarray,
+    flat_uv: np.ndarray,
+    size: int,
+    padding: int,
+) -> tuple[np.ndarray, ...]:
+    """Split the vertices by chart, lay each chart out in its projection, pack with xatlas.
+
+    Returns (vmap, grid_xy, side of the split vertices, uv01, faces over xatlas' vertices,
+    xatlas' vmap into the split vertices).
+    """
+    vmap, sfaces, vside = split_by_chart(faces, charts, face_side)
+    gxy = grid_xy[vmap]
+    cuv = chart_uvs(gxy, vside, grid_width)
+    if len(slivers):  # each sliver's three split vertices are its own
+        cuv[sfaces[slivers].ravel()] = flat_uv.reshape(-1, 2)
+    flat = _signed_area(cuv, sfaces) <= 0
+    if flat.mean() > 0.01:
+        raise OperatingRangeError(
+            f"{int(flat.sum())} faces are edge-on to the camera; the surface is not a "
+            "height field of the photo (check the reconstruction)"
+        )
+    uv01, out_faces, out_vmap = _xatlas_pack(cuv, sfaces, charts, size, padding)
+    return vmap, gxy, vside, uv01, out_faces, out_vmap
 
 
 def side_bands(
@@ -308,10 +347,10 @@ def _signed_area(uv: np.ndarray, faces: np.ndarray) -> np.ndarray:
 MAX_ASPECT = 2.0
 #: Largest aspect ratio of xatlas' packed box that is stretched to fill the square atlas.
 MAX_STRETCH = 1.15
-#: Utilisation below which the packing is tried again on a slightly different bitmap.
+#: Layouts covering less of the atlas are cut again with these band counts (added to
+#: `bands`, in order) and packed again; the best is kept.
 TARGET_UTILISATION = 0.6
-#: Pack bitmap sides tried (x `2 * size / padding`) until one reaches the target.
-PACK_RESOLUTIONS = (1.0, 0.94, 1.06)
+BAND_TRIES = (0, -2, 1, -3)
 
 
 def _xatlas_pack(
@@ -332,30 +371,10 @@ def _xatlas_pack(
     transposing, which mirrors a chart (negative UV area), and a proper rotation to each
     chart's smallest box packed worse (interlocking band edges no longer match).
 
-    Greedy placement is chaotic (a few % of bitmap size moves the result by +-0.04), so
-    when the layout's UV area covers less than `TARGET_UTILISATION` of the atlas, the
-    charts are packed again on the next bitmap size of `PACK_RESOLUTIONS` and the best
-    layout is kept (most layouts need one run).
     """
     extent = uv.max(0) - uv.min(0)
     norm = ((uv - uv.min(0)) / max(float(extent.max()), 1e-9)).astype(np.float32)
-    base = 2 * int(size) / max(2, padding)
-    best = None
-    for factor in PACK_RESOLUTIONS:
-        packed = _xatlas_run(norm, faces, charts, size, padding, max(64, int(base * factor)))
-        fill = float(np.abs(_signed_area(packed[0], packed[1])).sum())
-        if best is None or fill > best[0]:
-            best = (fill, packed)
-        if fill >= TARGET_UTILISATION:
-            break
-    return best[1]
-
-
-def _xatlas_run(
-    norm: np.ndarray, faces: np.ndarray, charts: np.ndarray, size: int, padding: int, res: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One xatlas packing on a `res` bitmap (see `_xatlas_pack`); the chart padding grows
-    when the packed box came out so large that 1 pack texel of it is < `padding` / 2."""
+    res = max(64, 2 * int(size) // max(2, padding))
     for pad in (1, 2, 3):
         po = xatlas.PackOptions()
         po.resolution = res
