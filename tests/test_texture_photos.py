@@ -25,8 +25,9 @@ def test_texture_metrics_on_a_photo(name):
     photo = DATA / name
     if not photo.exists():
         pytest.skip(f"{photo} is not available")
-    r = build(photo, BuildOptions(clip_names=("idle",), texture_size=1024))
+    r = build(photo, BuildOptions(clip_names=("idle",), texture_size=2048))
     m = r.metrics["texture"]
+    assert m["utilisation"] >= 0.6  # issue 6's target, at the default 2048 px
     assert m["psnr_db"] >= 28.0
     assert m["uv_overlap_texels"] == 0
     assert m["uv_min_area_texels"] > 0
@@ -35,6 +36,6 @@ def test_texture_metrics_on_a_photo(name):
     # unblended seam is often under 2 levels; below one level (of 255) a seam is invisible.
     assert m["seam_difference"] <= max(m["seam_difference_unblended"] / 3, 1.0)
     mat = r.character.material
-    assert mat.base_color_texture.shape == (1024, 1024, 3)
-    assert mat.normal_texture.shape == (1024, 1024, 3)
+    assert mat.base_color_texture.shape == (2048, 2048, 3)
+    assert mat.normal_texture.shape == (1024, 1024, 3)  # half size above 1024 px
     assert r.character.mesh.uvs.shape == (len(r.character.mesh.points), 2)
