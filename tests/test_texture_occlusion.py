@@ -67,3 +67,34 @@ def test_the_body_behind_the_arm_is_not_arm_coloured(textured):
     # Measured 0.82 (the rest: the body's rim tucked under the upper arm and the hand);
     # 0.015 when the hidden region reads the photo, as it did before.
     assert share > 0.75
+
+
+def test_mirrored_back_does_not_repeat_the_arm_on_the_body():
+    """The same scene built as one part (no occlusion handling: the forearm is part of the
+    body's height field). The back mirrors the front, but not where the front shows the arm
+    and the back behind it is the torso: there the back is the torso's own colours."""
+    from exporter.surface import build_surface
+    from exporter.surface.adapters import side_input
+    from exporter.warp import warp_part
+
+    s = crossed_forearm_scene()
+    t = load_template()
+    wf = warp_part(s.front, s.mask)
+    wb = warp_part(s.back, s.mask, reuse=wf)
+    mesh = build_surface(
+        side_input(wf, s.front, s.skin, t.part_labels, 4),
+        side_input(wb, s.back, s.skin, t.part_labels, 4),
+        s.camera,
+        triangles=12_000,
+    )
+    tx = texture_mesh(mesh, s.image, s.mask, s.camera, s.camera, size=512)
+    assert tx.sides.hidden is None  # one part mesh
+    over = s.truth_body & (s.truth_labels == ARM_R)  # the forearm over the torso
+    inner = over & (np.abs(np.gradient(over.astype(float))[0]) == 0)  # off its outline
+    px = tx.sides.back[inner].astype(np.float64)
+    to_torso = np.linalg.norm(px - PART_COLOURS[TORSO], axis=1)
+    to_arm = np.linalg.norm(px - PART_COLOURS[ARM_R], axis=1)
+    share = float((to_torso < to_arm).mean())
+    print(f"back behind the forearm: {share:.1%} of {int(inner.sum())} pixels torso-coloured")
+    assert inner.sum() > 200
+    assert share > 0.8  # measured 0.87 (0.29 with sources up to the label border)

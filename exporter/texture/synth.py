@@ -15,14 +15,17 @@ two images on the same grid (the working frame, at the photo's resolution capped
   well-seen pixels around them; the bake reads it for every texel of a part lying behind
   another part (front and back), so the arm's colours never appear on the body.
 * Back, ``mirror`` (paper's default): the front colour at the same image position (the back
-  seen through the person), except the head. Head, both modes: the back of the head is filled
-  from the head's *hair band* only: the head pixels of the front within a band along the
-  person's silhouette (12 % of the head's width) in the upper 40 % of the head (above the
-  eyes), less any of its pixels coloured like the middle of the face (`hair_band`). The face
-  lies inside what that band encloses and is never a source, so the back of the head shows
-  hair (or, for a bald head or a hat, what is at its outline), never a mirrored face. The
-  region filled so is every back pixel labelled head *or* lying behind a front head pixel
-  (the back of the neck behind the chin would otherwise mirror the jaw).
+  seen through the person), except the head, and except where the front shows another body
+  part than the back has behind it (hands over the chest): there the back part is filled
+  from its own front pixels nearby, so no hand is mirrored onto the back. Head, both modes:
+  the back of the head is filled from the head's *hair band* only: the head pixels of the
+  front within a band along the person's silhouette (12 % of the head's width) in the upper
+  40 % of the head (above the eyes), less any of its pixels coloured like the middle of the
+  face (`hair_band`). The face lies inside what that band encloses and is never a source, so
+  the back of the head shows hair (or, for a bald head or a hat, what is at its outline),
+  never a mirrored face. The region filled so is every back pixel labelled head *or* lying
+  behind a front head pixel (the back of the neck behind the chin would otherwise mirror the
+  jaw).
 * Back, ``inpaint``: every body part is synthesised from the same part's front outline band
   (a quarter of the part's half-width along the silhouette), so prints, buttons and the face
   in the middle of the front do not repeat on the back.
@@ -64,6 +67,10 @@ FILL_SIDE = 384
 SAMPLE_RING = 2
 #: A hidden part region is filled from the part's visible pixels within this many grid pixels.
 HIDDEN_SOURCE_PX = 48
+#: Back regions behind another part smaller than this (grid pixels) keep the mirrored colour.
+MIN_BEHIND_PX = 50
+#: Sources for those regions stay this many grid pixels inside their part's label.
+LABEL_MARGIN_PX = 4
 
 
 @dataclass(frozen=True)
@@ -326,6 +333,30 @@ def _back_fills(
         hole = target & ~src
         if hole.any() and src.any():
             fills.append((hole, fill_region(photo, hole, known=src, max_side=160)))
+    if back == "mirror":
+        fills += _behind_fills(photo, good, flab, blab, blab_ext, region)
+    return fills
+
+
+def _behind_fills(photo, good, flab, blab, blab_ext, region) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Mirror mode: where the front shows another body part than the back has behind it
+    (hands held over the chest, a foot against the other knee), the back is that part's
+    own colours, filled from its well-seen front pixels nearby, not the mirrored hand."""
+    fills = []
+    for p in sorted(int(v) for v in np.unique(blab[blab >= 0])):
+        if p == HEAD:  # the head's back has its own fill
+            continue
+        target = region & (blab_ext == p) & (flab >= 0) & (flab != p) & (flab != HEAD)
+        # Slivers along part borders are noise of the label maps: only real regions.
+        target = cv2.morphologyEx(target.astype(np.uint8), cv2.MORPH_OPEN, _disk(1)) > 0
+        if target.sum() < MIN_BEHIND_PX:
+            continue
+        near = cv2.dilate(target.astype(np.uint8), _disk(HIDDEN_SOURCE_PX)) > 0
+        # The label map's part borders are a few pixels off the photo's: sources keep away.
+        own = cv2.erode((flab == p).astype(np.uint8), _disk(LABEL_MARGIN_PX)) > 0
+        src = own & good & near & ~target
+        if src.any():
+            fills.append((target, fill_region(photo, target, known=src, max_side=FILL_SIDE)))
     return fills
 
 
