@@ -231,10 +231,10 @@ def face_alignment(
 def silhouette_iou(
     points: np.ndarray, faces: np.ndarray, camera: PhotoCamera, mask: np.ndarray
 ) -> float:
-    """IoU of the mesh seen through `camera` and the person mask (same image size)."""
+    """IoU of the closed mesh seen through `camera` and the person mask (same image size)."""
     from exporter.maps import rasterize
 
-    seen = rasterize(points, faces, camera).mask
+    seen = rasterize(points, faces, camera, closed=True).mask
     union = np.count_nonzero(seen | mask)
     return float(np.count_nonzero(seen & mask) / union) if union else 0.0
 
