@@ -37,6 +37,7 @@ two images on the same grid (the working frame, at the photo's resolution capped
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -82,7 +83,7 @@ class SideImages:
     photo: np.ndarray  # (h, w, 3) uint8 the photo resampled onto the grid
     front: np.ndarray  # (h, w, 3) uint8 front colours (grazing band refilled)
     back_raw: np.ndarray  # (h, w, 3) uint8 back colours before seam blending
-    back: np.ndarray  # (h, w, 3) uint8 back colours after seam blending
+    back: np.ndarray  # (h, w, 3) uint8 back colours after seam blending (see `seam_blended`)
     covered: np.ndarray  # (h, w) bool pixels the mesh covers
     front_filled: np.ndarray  # (h, w) bool front pixels synthesised
     seam: np.ndarray  # (h, w) bool the silhouette ring (seam boundary)
@@ -189,8 +190,12 @@ def side_images(
     camera: PhotoCamera,
     work_camera: PhotoCamera,
     back: str = "mirror",
+    blend: bool = True,
 ) -> SideImages:
-    """Front and back colour images of the mesh on the grid (see the module docstring)."""
+    """Front and back colour images of the mesh on the grid (see the module docstring).
+
+    ``blend=False`` leaves the seam blend to `seam_blended` (so it can run beside packing).
+    """
     t0 = time.perf_counter()
     frame = grid_frame(camera, work_camera)
     gcam = frame.camera
@@ -228,28 +233,31 @@ def side_images(
             hidden[target] = filled[target]
 
     t2 = time.perf_counter()
-    seam_ring = covered & ~cv2.erode(covered.astype(np.uint8), _disk(2)).astype(bool)
-    blended = poisson_blend(back_img, front, covered & ~seam_ring)
-    return SideImages(
+    sides = SideImages(
         camera=gcam,
         scale=frame.scale / (work_camera.focal_px / camera.focal_px),
         photo=photo,
         front=front,
         back_raw=back_img,
-        back=blended,
+        back=back_img,
         covered=covered,
         front_filled=hole,
-        seam=seam_ring,
+        seam=covered & ~cv2.erode(covered.astype(np.uint8), _disk(2)).astype(bool),
         frame=frame,
         owner=owner,
         face_owner=face_owner if owner is not None else None,
         hidden=hidden,
-        timings={
-            "projection_s": t1 - t0,
-            "inpainting_s": t2 - t1,
-            "blending_s": time.perf_counter() - t2,
-        },
+        timings={"projection_s": t1 - t0, "inpainting_s": t2 - t1},
     )
+    return seam_blended(sides) if blend else sides
+
+
+def seam_blended(sides: SideImages) -> SideImages:
+    """`sides` with the back Poisson-blended into the front across the silhouette ring."""
+    t = time.perf_counter()
+    back = poisson_blend(sides.back_raw, sides.front, sides.covered & ~sides.seam)
+    timings = {**sides.timings, "blending_s": time.perf_counter() - t}
+    return dataclasses.replace(sides, back=back, timings=timings)
 
 
 def part_meshes(faces: np.ndarray, n_points: int) -> np.ndarray:

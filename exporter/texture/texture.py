@@ -39,7 +39,7 @@ from exporter.texture.metrics import (
     texel_density,
     uv_areas,
 )
-from exporter.texture.synth import BACK_MODES, SideImages, side_images
+from exporter.texture.synth import BACK_MODES, SideImages, seam_blended, side_images
 
 MAX_TEXTURE_SIZE = 8192
 MIN_TEXTURE_SIZE = 64
@@ -123,17 +123,19 @@ def texture_mesh(
     t0 = time.perf_counter()
     photo, pmask = np.asarray(image), np.asarray(mask, bool)
     # Independent jobs run beside the main chain (numpy and OpenCV release the GIL): the
-    # background plate from the start, the normal map once the layout is packed (beside the
-    # colour atlas and the metrics).
+    # background plate from the start, the seam blend beside the packing, the normal map
+    # beside the colour atlas and the metrics.
     with ThreadPoolExecutor(1) as pool:
         plate_job = pool.submit(_timed, background_plate, photo, pmask)
         points = np.asarray(surface.points, np.float64)
         faces = np.asarray(surface.faces, np.int64)
         normals = np.asarray(surface.normals, np.float64)
         parts = face_parts(surface.part_labels, faces)
-        sides = side_images(points, faces, normals, parts, photo, mask, camera, work_camera, back)
-        timings: dict[str, float] = dict(sides.timings)
+        sides = side_images(
+            points, faces, normals, parts, photo, mask, camera, work_camera, back, blend=False
+        )
         t1 = time.perf_counter()
+        blend_job = pool.submit(seam_blended, sides)  # only the bake needs the blended back
         packed = pack_charts(
             sides.camera.project(points),
             faces,
@@ -145,7 +147,8 @@ def texture_mesh(
             points=points,
         )
         t2 = time.perf_counter()
-        timings["packing_s"] = t2 - t1
+        sides = blend_job.result()
+        timings: dict[str, float] = {**sides.timings, "packing_s": t2 - t1}
         sp, sn = points[packed.vmap], normals[packed.vmap]
         normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
         colour = _colour_atlas(packed, sides, photo, size)
