@@ -345,6 +345,8 @@ def _signed_area(uv: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 #: Bands wider than this many band heights are cut into columns too.
 MAX_ASPECT = 2.0
+#: Side of xatlas' pack bitmap, in units of `2 * size / padding` pack texels.
+PACK_BITMAP = 0.85
 #: Largest aspect ratio of xatlas' packed box that is stretched to fill the square atlas.
 MAX_STRETCH = 1.15
 #: Layouts covering less of the atlas are cut again with these band counts (added to
@@ -359,22 +361,21 @@ def _xatlas_pack(
     """Pack the charts (one id per face) into one square atlas.
 
     Returns (uv01 (V', 2) v up, faces, vmap into the input vertices). xatlas packs on a
-    bitmap of about `2 * size / padding` pack texels (brute-force placement, tight and still
-    fast at that size), each chart's bitmap holding every pack texel its triangles touch
+    bitmap of `PACK_BITMAP * 2 * size / padding` pack texels (brute-force placement, tight and
+    still fast at that size), each chart's bitmap holding every pack texel its triangles touch
     and a ring of 1 texel of padding; bitmaps do not overlap, so triangles of two charts
     are at least 2 pack texels apart, which is checked to be >= `padding` atlas texels (the
-    box is ~0.75 of the bitmap side, a pack texel ~2.7 atlas texels; measured gaps are
-    >= 7 texels at 2048). xatlas' box is rarely square: when its sides differ by at most
+    box is ~0.75 of the bitmap side, a pack texel ~3 atlas texels; measured gaps are
+    >= 8 texels at 2048). xatlas' box is rarely square: when its sides differ by at most
     `MAX_STRETCH`, u and v are scaled separately to fill the atlas (texels up to that much
     longer one way than the other; the same on every chart, so front / back density keep
     their ratio), otherwise uniformly. Charts are not rotated: xatlas "rotates" by
     transposing, which mirrors a chart (negative UV area), and a proper rotation to each
     chart's smallest box packed worse (interlocking band edges no longer match).
-
     """
     extent = uv.max(0) - uv.min(0)
     norm = ((uv - uv.min(0)) / max(float(extent.max()), 1e-9)).astype(np.float32)
-    res = max(64, 2 * int(size) // max(2, padding))
+    res = max(64, int(PACK_BITMAP * 2 * int(size) / max(2, padding)))
     for pad in (1, 2, 3):
         po = xatlas.PackOptions()
         po.resolution = res
