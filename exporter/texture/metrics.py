@@ -187,17 +187,23 @@ def overlapping_triangles(
     if len(a) == 0:
         return np.zeros(0, np.int64)
     tol = 1e-7 * (float(np.abs(tri).max()) + 1.0)
-    ta, tb = tri[a], tri[b]
-    hit = np.ones(len(a), bool)
-    for t in (ta, tb):
-        edge = np.roll(t, -1, axis=1) - t
-        for j in range(3):
-            nx, ny = -edge[:, j, 1:2], edge[:, j, 0:1]
-            norm = np.maximum(np.hypot(nx, ny), 1e-300)
-            pa = (ta[..., 0] * nx + ta[..., 1] * ny) / norm
-            pb = (tb[..., 0] * nx + tb[..., 1] * ny) / norm
-            hit &= (pa.max(1) > pb.min(1) + tol) & (pb.max(1) > pa.min(1) + tol)
-    return np.unique(np.concatenate([a[hit], b[hit]]))
+    # Each face's edge normals (counter-clockwise: pointing inside) and its extent along them.
+    edge = np.roll(tri, -1, axis=1) - tri
+    normal = np.stack([-edge[..., 1], edge[..., 0]], -1)
+    normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-300)[..., :1]
+    base = (normal * tri).sum(-1)  # the edge's own line
+    depth = (normal * np.roll(tri, 1, axis=1)).sum(-1) - base  # the opposite corner
+    # Test the six axes one after another on the pairs not yet separated.
+    pa, pb = a, b
+    for j in range(6):
+        f, g = (pa, pb) if j < 3 else (pb, pa)
+        k = j % 3
+        proj = np.einsum("nd,nvd->nv", normal[f, k], tri[g]) - base[f, k][:, None]
+        lo = np.minimum(depth[f, k], 0.0)
+        hi = np.maximum(depth[f, k], 0.0)
+        keep = (proj.max(1) > lo + tol) & (proj.min(1) < hi - tol)
+        pa, pb = pa[keep], pb[keep]
+    return np.unique(np.concatenate([pa, pb]))
 
 
 def _box_pairs(lo: np.ndarray, hi: np.ndarray, key: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
