@@ -104,3 +104,40 @@ def test_integrated_depth_is_not_flatter_than_warped_template_depth(record_prope
         record_property(f"{name}_range_integrated_mm", float(ri * 1000))
         record_property(f"{name}_range_template_mm", float(rf * 1000))
         assert ri > 1.1 * rf, (name, ri, rf)
+
+
+def test_depth_solver_matches_a_direct_double_precision_solve():
+    """The red-black Schur complement with single-precision factors, refined, gives the
+    double-precision least-squares solution of the full system."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from exporter.surface.integrate import DepthSolver
+
+    yy, xx = np.mgrid[:90, :120]
+    domain = ((xx - 60) / 50.0) ** 2 + ((yy - 45) / 38.0) ** 2 <= 1.0
+    domain[40:50, 20:30] = False  # a hole: a second boundary loop
+    boundary = domain & ~ndi.binary_erosion(domain)
+    rng = np.random.default_rng(3)
+    qx = rng.normal(0.0, 0.01, (90, 119))
+    qy = rng.normal(0.0, 0.01, (89, 120))
+    bd = np.where(boundary, rng.uniform(2.0, 2.2, domain.shape), np.nan)
+    z = DepthSolver(domain, boundary).solve(qx, qy, bd)
+    # Reference: the normal equations of all edge rows, Dirichlet rows eliminated, spsolve.
+    idx = np.full(domain.shape, -1)
+    idx[domain] = np.arange(domain.sum())
+    hz, vt = domain[:, :-1] & domain[:, 1:], domain[:-1] & domain[1:]
+    i0 = np.r_[idx[:, :-1][hz], idx[:-1][vt]]
+    i1 = np.r_[idx[:, 1:][hz], idx[1:][vt]]
+    q = np.r_[qx[hz], qy[vt]]
+    e = np.arange(len(q))
+    a = sp.csr_matrix((np.r_[np.ones(len(e)), -np.ones(len(e))], (np.r_[e, e], np.r_[i1, i0])))
+    fixed = boundary[domain]
+    g = np.zeros(domain.sum())
+    g[fixed] = np.log(bd[boundary])
+    af, ab = a[:, ~fixed], a[:, fixed]
+    g[~fixed] = spla.spsolve((af.T @ af).tocsc(), af.T @ (q - ab @ g[fixed]))
+    ref = np.full(domain.shape, np.nan)
+    ref[domain] = np.exp(g)
+    assert np.nanmax(np.abs(z - ref) / ref) < 1e-10
+    assert np.array_equal(np.isnan(z), ~domain)

@@ -238,3 +238,42 @@ def test_pixels_without_skin_weights_take_the_nearest():
     m = build_surface(front, back, cam, triangles=2000)
     assert np.allclose(m.skin.weights.sum(1), 1.0, atol=1e-6)
     assert np.all(m.skin.indices[:, 0] == 0)
+
+
+def test_interior_premerge_keeps_a_closed_manifold_and_the_surface():
+    """2x2 interior blocks contracted before decimation: closed, consistent, same shape."""
+    from exporter.surface.grid import merge_interior_blocks
+
+    cam = look_camera((0.0, 0.9, 4.2), (0.0, 0.9, 0.0), 280, 520, 1150.0)
+    fv = render_ellipsoids(person_ellipsoids(), cam, "front")
+    dom = meshable_cells(fv.mask)
+    g = stitch_grid(dom)
+    pts = np.c_[g.cols, g.rows, np.where(g.vertex_side == 1, -1.0, 1.0)].astype(float)
+    pts[g.vertex_side == 2, 2] = 0.0
+    merged, faces, vmap = merge_interior_blocks(g, dom, pts, g.faces)
+    assert len(merged) < 0.5 * len(pts) and len(faces) < 0.5 * len(g.faces)
+    assert np.array_equal(np.unique(vmap), np.arange(len(merged)))
+    assert np.bincount(vmap).max() == 4  # blocks of four pixels, one side each
+    in_block = np.bincount(vmap)[vmap] > 1
+    assert in_block.any() and np.all(g.vertex_side[in_block] != 2)  # rim vertices kept
+    tm = trimesh.Trimesh(merged, faces, process=False)
+    assert tm.is_watertight and tm.is_winding_consistent and vertex_manifold(faces)
+    # The full build with and without it: both closed, same silhouette and depth.
+    front, back, fv, _ = _sides(person_ellipsoids(), cam)
+    a = build_surface(front, back, cam, triangles=6000, **EXACT)
+    b = build_surface(front, back, cam, triangles=6000, premerge=False, **EXACT)
+    for m in (a, b):
+        check_closed(m.points, m.faces)
+        assert silhouette_iou(m.points, m.faces, cam, fv.mask) >= 0.97
+    assert len(a.faces) <= 6000 and len(b.faces) <= 6000
+    assert len(faces) >= 3 * 6000 and not np.array_equal(a.points, b.points)  # it was used
+    assert np.array_equal(a.front_depth, b.front_depth, equal_nan=True)
+    # The two decimated surfaces render to the same depth, front and back (pixel size ~4 mm).
+    from exporter.maps import render
+
+    for view_side in ("front", "back"):
+        da = render(a.points.astype(float), a.faces, cam, view_side).depth
+        db = render(b.points.astype(float), b.faces, cam, view_side).depth
+        both = np.isfinite(da) & np.isfinite(db) & fv.mask
+        diff_mm = np.abs(da[both] - db[both]) * 1000.0
+        assert np.median(diff_mm) < 0.5 and np.percentile(diff_mm, 95) < 3.0, view_side

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+from scipy import ndimage as ndi
 
 from exporter.warp.contour import outer_boundary, resample, signed_area
 from exporter.warp.mvc import mvc_interpolate, mvc_warp_mask, mvc_weights
@@ -70,10 +71,38 @@ def test_fast_path_error_against_exact():
     exact = mvc_warp_mask(mask, poly, target, theta=0)
     fast = mvc_warp_mask(mask, poly, target)
     err = np.linalg.norm(fast - exact, axis=-1)[mask]
-    # Measured: max ~0.02 px, mean ~0.003 px (of a ~140 px wide warp).
+    # Measured: max ~0.015 px, mean ~0.003 px (of a ~140 px wide warp).
     assert err.max() < 0.1 and err.mean() < 0.01
     assert np.isnan(fast[~mask]).all() and np.isfinite(fast[mask]).all()
     finer = np.linalg.norm(mvc_warp_mask(mask, poly, target, theta=0.05) - exact, axis=-1)[mask]
     coarse = np.linalg.norm(mvc_warp_mask(mask, poly, target, theta=0.3) - exact, axis=-1)[mask]
     assert finer.mean() < err.mean() < coarse.mean()
     assert coarse.max() < 2.0
+
+
+def test_interior_interpolation_is_not_worse_than_evaluating_every_pixel():
+    """The cubic interior (from nodes at θ/2) beats the plain far field at every pixel."""
+    mask = _ellipse_mask()
+    poly = resample(outer_boundary(mask), 300)
+    t = 2 * np.pi * np.arange(300) / 300
+    target = np.c_[130 + 70 * np.cos(t) * (1 + 0.2 * np.sin(3 * t)), 120 + 70 * np.sin(t)]
+    exact = mvc_warp_mask(mask, poly, target, theta=0)
+    for theta in (0.1, 0.3):
+        fast = mvc_warp_mask(mask, poly, target, theta=theta)
+        every = mvc_warp_mask(mask, poly, target, theta=theta, interior_px=np.inf)
+        err = np.linalg.norm(fast - exact, axis=-1)[mask]
+        err_every = np.linalg.norm(every - exact, axis=-1)[mask]
+        # Measured at θ = 0.1: 0.015 / 0.0026 px (max / mean) against 0.035 / 0.0050 px.
+        assert err.max() <= err_every.max() and err.mean() <= err_every.mean()
+        assert np.isfinite(fast[mask]).all() and np.isnan(fast[~mask]).all()
+    # Pixels near the boundary are evaluated as before (no interpolation there).
+    band = mask & ~ndi.binary_erosion(mask, iterations=6) & ~_even_even(mask.shape)
+    a = mvc_warp_mask(mask, poly, target)[band]
+    b = mvc_warp_mask(mask, poly, target, interior_px=np.inf)[band]
+    assert np.abs(a - b).max() < 1e-4
+
+
+def _even_even(shape):
+    out = np.zeros(shape, bool)
+    out[::2, ::2] = True
+    return out

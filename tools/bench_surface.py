@@ -4,7 +4,8 @@ Inputs are exact front/back maps of the MakeHuman template (rendered with `expor
 at the working resolution (person 512 px tall, `exporter.surface.working`), with skin
 weights looked up on demand; and the analytic ellipsoid person of
 `exporter.surface.synthetic`. Reported: best and median seconds of `build_surface` over
-repeats, its per-step split, mask pixels, dense and final triangle counts.
+repeats, its per-step split, mask pixels, dense and final triangle counts, the triangles'
+smallest angles; and the same without the interior 2x2 pre-merge (``premerge=False``).
 """
 
 from __future__ import annotations
@@ -65,6 +66,30 @@ def _ellipsoid_sides():
     return out[0], out[1], cam
 
 
+def _min_angles_deg(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Smallest corner angle of every triangle, degrees."""
+    p = points[faces].astype(np.float64)  # (F, 3, 3)
+    out = np.full(len(faces), 180.0)
+    for k in range(3):
+        a = p[:, (k + 1) % 3] - p[:, k]
+        b = p[:, (k + 2) % 3] - p[:, k]
+        cos = np.einsum("ij,ij->i", a, b) / np.maximum(
+            np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-30
+        )
+        out = np.minimum(out, np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    return out
+
+
+def _mesh_quality(mesh) -> dict:
+    ang = _min_angles_deg(mesh.points, mesh.faces)
+    return {
+        "triangles": len(mesh.faces),
+        "vertices": len(mesh.points),
+        "min_angle_mean_deg": round(float(ang.mean()), 2),
+        "triangles_under_10deg": int((ang < 10).sum()),
+    }
+
+
 def run() -> dict:
     from exporter.surface import build_surface
 
@@ -76,15 +101,19 @@ def run() -> dict:
         best, median, mesh = _time(lambda f=front, b=back, c=cam: build_surface(f, b, c), 3)
         steps = {}
         build_surface(front, back, cam, timings=steps)
+        plain_best, _, plain = _time(
+            lambda f=front, b=back, c=cam: build_surface(f, b, c, premerge=False), 3
+        )
         results[name] = {
             "mask_pixels": int(front.mask.sum()),
             "image": [cam.width, cam.height],
             "dense_triangles_approx": int(4 * mesh.domain.sum()),  # 2 per cell per side
-            "triangles": len(mesh.faces),
-            "vertices": len(mesh.points),
+            **_mesh_quality(mesh),
             "build_surface_s_best": round(best, 4),
             "build_surface_s_median": round(median, 4),
             "steps_s": {k: round(v, 4) for k, v in steps.items()},
+            # Without the 2x2 interior pre-merge before the quadric decimation.
+            "no_premerge": {"build_surface_s_best": round(plain_best, 4), **_mesh_quality(plain)},
         }
     return results
 

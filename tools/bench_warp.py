@@ -1,4 +1,5 @@
-"""Benchmark section `warp`: boundary matching, MVC warp (fast vs exact) and holes per side.
+"""Benchmark section `warp`: boundary matching, MVC warp (fast vs exact, and the far field at every
+pixel without the interior interpolation) and holes per side.
 
 Person mask: the template's own silhouette widened like clothes (dilated, plus a skirt),
 shifted a few pixels, at person heights of about 512 and 1024 pixels.
@@ -57,6 +58,9 @@ def _one(size: int) -> dict:
     fast, t_fast = _time(lambda: mvc_warp_mask(person, poly, tpoly[phi]))
     exact, t_exact = _time(lambda: mvc_warp_mask(person, poly, tpoly[phi], theta=0))
     err = np.linalg.norm(fast - exact, axis=-1)[person]
+    # The far-field fast path at every pixel (no interior interpolation), for comparison.
+    every, t_every = _time(lambda: mvc_warp_mask(person, poly, tpoly[phi], interior_px=np.inf))
+    err_every = np.linalg.norm(every - exact, axis=-1)[person]
     rows, cols = np.nonzero(person)
     _, t_skin = _time(lambda: warp_skin(wf, front, body.skin, rows, cols))
     return {
@@ -71,6 +75,9 @@ def _one(size: int) -> dict:
         "mvc_fast_err_max_px": round(float(err.max()), 4),
         "mvc_fast_err_p99_px": round(float(np.percentile(err, 99)), 4),
         "mvc_fast_err_mean_px": round(float(err.mean()), 5),
+        "mvc_every_pixel_s": round(t_every, 4),
+        "mvc_every_pixel_err_max_px": round(float(err_every.max()), 4),
+        "mvc_every_pixel_err_mean_px": round(float(err_every.mean()), 5),
         "hole_pixels": int(wf.holes.sum()),
         "skin_all_pixels_s": round(t_skin, 4),
     }

@@ -259,6 +259,7 @@ def build_surface(
     normal_sigma: float = 0.0,
     timings: dict | None = None,
     rim_offset: float = 0.5,
+    premerge: bool = True,
 ) -> SkinnedMesh:
     """The closed skinned mesh from the warped front and back maps (see module docstring).
 
@@ -272,8 +273,12 @@ def build_surface(
     real depth steps where limbs meet the torso: pelvis depth range -25 % on the template;
     sigma 1 takes -5 % off the head), so the exact solution is the default.
     `rim_offset` (pixels): how far the shared rim vertices move out from the rim pixel
-    centres, onto the mask's edge. `timings`, when given, receives seconds per step
-    (domain, integrate, mesh, decimate, attributes).
+    centres, onto the mask's edge. `premerge`: contract the interior 2x2 pixel blocks
+    before the quadric decimation (`merge_interior_blocks`; about half the surface time at
+    the default budget; the decimator then keeps more vertices along the silhouette and
+    leaves ~25 % more triangles with an angle under 10 degrees, same surface distances and
+    silhouette). `timings`, when given, receives seconds per step (domain, integrate, mesh,
+    decimate, attributes).
     """
     clock = _Clock(timings)
     if triangles < 100:
@@ -358,7 +363,10 @@ def build_surface(
         labels[is_back] = np.asarray(back.labels)[rows[is_back], bcols[is_back]]
 
     clock.lap("mesh")
-    p_dec, f_dec, v_dec = _premerged(g, dom, points, faces, triangles)
+    if premerge:
+        p_dec, f_dec, v_dec = _premerged(g, dom, points, faces, triangles)
+    else:
+        p_dec, f_dec, v_dec = points, faces, np.arange(len(points))
     p_out, f_out, vmap = decimate(p_dec, f_dec, triangles)
     vmap = vmap[v_dec]
     f_out, p_out, vmap = _drop_unused(f_out, p_out, vmap)
