@@ -180,3 +180,17 @@ def test_part_labels_and_errors():
     speck = _ellipse((60, 40))
     speck[5, 5] = True  # a stray pixel is tolerated
     assert warp_part(view, speck).mask[5, 5]
+
+
+def test_harmonic_values_are_the_fill_at_the_unknown_pixels():
+    from exporter.warp.holes import harmonic_values
+
+    rng = np.random.default_rng(5)
+    region = rng.random((40, 50)) < 0.85
+    known = region & (rng.random((40, 50)) < 0.4)
+    vals = rng.random((40, 50, 3))
+    full = harmonic_fill(vals, known, region)
+    rows, cols, sol = harmonic_values(known, region, lambda r, c: vals[r, c], 3)
+    assert np.array_equal(np.c_[rows, cols], np.argwhere(region & ~known))
+    assert np.array_equal(sol, full[rows, cols])
+    assert np.array_equal(full[~(region & ~known)], vals[~(region & ~known)])
