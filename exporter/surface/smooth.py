@@ -9,6 +9,7 @@ steps remove the stairs without shrinking the silhouette.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import scipy.sparse as sp
 
@@ -87,6 +88,22 @@ def boundary_edges(faces: np.ndarray) -> np.ndarray:
     return np.stack([u // n, u % n], 1)
 
 
+def _faces_near(xy: np.ndarray, faces: np.ndarray, rim: np.ndarray, rings: int) -> np.ndarray:
+    """The faces with a vertex within `rings` pixels (Chebyshev) of a rim vertex.
+
+    Grid neighbours are at most one pixel apart, so these contain every face around the
+    vertices within `rings` - 1 edges of the rim: all that the smoothing below touches.
+    """
+    ij = np.floor(xy).astype(np.int64)
+    ij -= ij.min(0)
+    shape = tuple(ij.max(0)[::-1] + 1)
+    img = np.zeros(shape, np.uint8)
+    img[ij[rim, 1], ij[rim, 0]] = 1
+    k = 2 * rings + 1
+    near = cv2.dilate(img, np.ones((k, k), np.uint8)).astype(bool)[ij[:, 1], ij[:, 0]]
+    return faces[near[faces].any(axis=1)]
+
+
 def smooth_pixels(
     xy: np.ndarray,
     faces: np.ndarray,
@@ -105,7 +122,11 @@ def smooth_pixels(
     pixels with their own depths keeps the surface where it was, but its walls at the
     silhouette follow the smooth contour instead of the pixel rows.
     """
-    p = taubin(xy, boundary_edges(faces), rim, rim_iterations)
+    faces = _faces_near(xy, faces, rim, band_rings + 1)
+    # Edges of the kept faces used once, both ends on the rim: exactly the grid's boundary
+    # edges (the cut through the kept faces runs more than a pixel inside the rim).
+    b = boundary_edges(faces)
+    p = taubin(xy, b[rim[b[:, 0]] & rim[b[:, 1]]], rim, rim_iterations)
     if band_rings <= 0:
         return p
     edges = mesh_edges(faces)
