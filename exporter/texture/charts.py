@@ -124,8 +124,10 @@ def pack_charts(
     mesh allows; each connected piece is a chart. xatlas places the charts (no rotations,
     at least `padding` texels between them, brute-force placement) at the largest uniform
     scale that fits one atlas. Greedy placement is chaotic (a different cut moves the
-    result by +-0.04), so a layout whose UV area covers less than `TARGET_UTILISATION` of
-    the atlas is cut again with the band counts of `BAND_TRIES` and the best one kept. On
+    result by +-0.04), so at `TARGET_SIZE` and above a layout whose UV area covers less
+    than `TARGET_UTILISATION` of the atlas is cut again with the band counts of
+    `BAND_TRIES` and the best one kept (smaller atlases lose more to the fixed padding and
+    take the first layout: ~0.56 at 1024, ~0.52 at 512). On
     the sample build and the shared photos this covers 0.60-0.67 of the atlas at 2048 px,
     mostly in one xatlas run (0.44-0.59 with the earlier per-part charts in bands of the
     whole mesh's height), for ~17-20 % more vertices than the unsplit mesh.
@@ -170,7 +172,7 @@ def pack_charts(
         fill = float(np.abs(_signed_area(packed[3], packed[4])).sum())  # UV area / atlas
         if best is None or fill > best[0]:
             best = (fill, piece, own, charts, packed)
-        if fill >= TARGET_UTILISATION:
+        if fill >= TARGET_UTILISATION or size < TARGET_SIZE:
             break
     _fill, piece, own, charts, packed = best
     check = min(size, CHECK_MAX)
@@ -345,13 +347,16 @@ def _signed_area(uv: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 #: Bands wider than this many band heights are cut into columns too.
 MAX_ASPECT = 2.0
-#: Side of xatlas' pack bitmap, in units of `2 * size / padding` pack texels.
+#: Side of xatlas' pack bitmap, in units of `2 * size / padding` pack texels, and at most
+#: PACK_MAX (above 2048 px the bitmap stays ~1000: gaps grow with the atlas, time does not).
 PACK_BITMAP = 0.85
+PACK_MAX = 1024
 #: Largest aspect ratio of xatlas' packed box that is stretched to fill the square atlas.
 MAX_STRETCH = 1.15
 #: Layouts covering less of the atlas are cut again with these band counts (added to
 #: `bands`, in order) and packed again; the best is kept.
 TARGET_UTILISATION = 0.6
+TARGET_SIZE = 2048
 BAND_TRIES = (0, -2, 1, -3)
 
 
@@ -361,11 +366,12 @@ def _xatlas_pack(
     """Pack the charts (one id per face) into one square atlas.
 
     Returns (uv01 (V', 2) v up, faces, vmap into the input vertices). xatlas packs on a
-    bitmap of `PACK_BITMAP * 2 * size / padding` pack texels (brute-force placement, tight and
-    still fast at that size), each chart's bitmap holding every pack texel its triangles touch
-    and a ring of 1 texel of padding; bitmaps do not overlap, so triangles of two charts
-    are at least 2 pack texels apart, which is checked to be >= `padding` atlas texels (the
-    box is ~0.75 of the bitmap side, a pack texel ~3 atlas texels; measured gaps are
+    bitmap of `PACK_BITMAP * 2 * size / padding` (<= `PACK_MAX`) pack texels (brute-force
+    placement, tight and still fast at that size), each chart's bitmap holding every pack
+    texel its triangles touch and a ring of 1 texel of padding; bitmaps do not overlap, so
+    triangles of two charts are at least 2 pack texels apart, which is checked to be >=
+    `padding` atlas texels (the box is ~0.75 of the bitmap side, a pack texel ~3 atlas
+    texels at 2048, more above; measured gaps are
     >= 8 texels at 2048). xatlas' box is rarely square: when its sides differ by at most
     `MAX_STRETCH`, u and v are scaled separately to fill the atlas (texels up to that much
     longer one way than the other; the same on every chart, so front / back density keep
@@ -375,7 +381,7 @@ def _xatlas_pack(
     """
     extent = uv.max(0) - uv.min(0)
     norm = ((uv - uv.min(0)) / max(float(extent.max()), 1e-9)).astype(np.float32)
-    res = max(64, int(PACK_BITMAP * 2 * int(size) / max(2, padding)))
+    res = max(64, min(PACK_MAX, int(PACK_BITMAP * 2 * int(size) / max(2, padding))))
     for pad in (1, 2, 3):
         po = xatlas.PackOptions()
         po.resolution = res
