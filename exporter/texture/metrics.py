@@ -228,9 +228,10 @@ def _box_pairs(lo: np.ndarray, hi: np.ndarray, key: np.ndarray) -> tuple[np.ndar
     m = np.repeat(start + run, run) - np.arange(len(ck)) - 1  # later entries in the cell
     a = np.repeat(np.arange(len(ck)), m)
     b = a + 1 + (np.arange(len(a)) - np.repeat(np.cumsum(m) - m, m))
-    fa, fb = f[a], f[b]
-    keep = (np.maximum(i0[fa, 0], i0[fb, 0]) == cx[a]) & (np.maximum(i0[fa, 1], i0[fb, 1]) == cy[a])
-    fa, fb = fa[keep], fb[keep]
+    # The cell holds the larger lower corner when it holds one of the two lower corners.
+    ex, ey = cx == i0[f, 0], cy == i0[f, 1]
+    keep = (ex[a] | ex[b]) & (ey[a] | ey[b])
+    fa, fb = f[a[keep]], f[b[keep]]
     keep = (lo[fa, 0] < hi[fb, 0]) & (lo[fb, 0] < hi[fa, 0])
     keep &= (lo[fa, 1] < hi[fb, 1]) & (lo[fb, 1] < hi[fa, 1])
     return fa[keep], fb[keep]
