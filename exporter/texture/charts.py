@@ -127,10 +127,10 @@ def pack_charts(
     result by +-0.04), so at `TARGET_SIZE` and above a layout whose UV area covers less
     than `TARGET_UTILISATION` of the atlas is cut again with the band counts of
     `BAND_TRIES` and the best one kept (smaller atlases lose more to the fixed padding and
-    take the first layout: ~0.56 at 1024, ~0.52 at 512). On
-    the sample build and the shared photos this covers 0.60-0.67 of the atlas at 2048 px,
-    mostly in one xatlas run (0.44-0.59 with the earlier per-part charts in bands of the
-    whole mesh's height), for ~17-20 % more vertices than the unsplit mesh.
+    take the first layout: ~0.56 at 1024, ~0.52 at 512). On the sample build and the
+    shared photos this covers 0.61-0.66 of the atlas at 2048 px in one xatlas run (0.47-0.59
+    on the same meshes with the earlier per-part charts in bands of the whole mesh's height
+    and a 2-texel pack padding), for 18-22 % more vertices than the unsplit mesh.
 
     With `points` (V, 3), faces seen almost edge-on (foreshortened below `SLIVER_COS` of the
     chart's scale, e.g. at the silhouette) get their own chart holding the face's true shape
