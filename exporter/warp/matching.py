@@ -24,6 +24,7 @@ from scipy.spatial.distance import cdist
 
 KAPPA = 32  # the paper's maximum index step
 _SPLIT = 4  # starts solved per open interval and level
+_ALL_BELOW = 24  # intervals this short have all their starts solved in one level
 _SLACK = 1.0 + 1e-9  # bound comparison margin against rounding (sums in another order)
 
 
@@ -64,7 +65,8 @@ def match_boundaries(p: np.ndarray, q: np.ndarray, kappa: int = KAPPA) -> tuple[
         # paths of a and b; this cuts the number of levels (each a Python loop over rows).
         subs, pieces = [], []
         for a, b in intervals:
-            inner = np.unique(np.linspace(a, b, _SPLIT + 1).round().astype(np.int64))[1:-1]
+            parts = _SPLIT if b - a > _ALL_BELOW else b - a  # short: every start at once
+            inner = np.unique(np.linspace(a, b, parts + 1).round().astype(np.int64))[1:-1]
             subs += [(a, b, int(s)) for s in inner]
             ends = [a, *(int(s) for s in inner), b]
             pieces += [(x, y) for x, y in itertools.pairwise(ends) if y - x > 1]
