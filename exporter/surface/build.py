@@ -440,8 +440,13 @@ def _outward(domain: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarr
 
 
 def _signed_volume(points: np.ndarray, faces: np.ndarray) -> float:
-    a, b, c = (points[faces[:, k]] for k in range(3))
-    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+    """Volume of a closed mesh, positive for outward faces (divergence theorem with the
+    field (0, 0, z): per face, mean z times the z component of its area vector)."""
+    x, y, z = (np.asarray(points[:, k], np.float64) for k in range(3))
+    i, j, k = faces[:, 0], faces[:, 1], faces[:, 2]
+    xi, yi = x[i], y[i]
+    cross_z = (x[j] - xi) * (y[k] - yi) - (y[j] - yi) * (x[k] - xi)
+    return float(np.dot(z[i] + z[j] + z[k], cross_z) / 6.0)
 
 
 def _face_centers(points: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -205,14 +205,14 @@ class DepthSolver:
 
     def _refined_solve(self, rhs: np.ndarray) -> np.ndarray:
         """Solve the double-precision Schur system with the single-precision factors:
-        iterative refinement (residuals in double) until the correction is below 1e-11 of
+        iterative refinement (residuals in double) until the correction is below 1e-10 of
         the solution (each step shrinks the error by ~cond * 6e-8, i.e. 1e-3 here)."""
         x = self._lu.solve(rhs.astype(np.float32)).astype(np.float64)
         for _ in range(REFINE_STEPS):
             r = rhs - self._schur @ x
             dx = self._lu.solve(r.astype(np.float32)).astype(np.float64)
             x += dx
-            if np.abs(dx).max() <= 1e-11 * max(np.abs(x).max(), 1e-300):
+            if np.abs(dx).max() <= 1e-10 * max(np.abs(x).max(), 1e-300):
                 break
         return x
 
