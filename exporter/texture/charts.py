@@ -49,7 +49,7 @@ class PackedCharts:
     grid_xy: np.ndarray  # (V', 2) float64 grid-image position each split vertex samples
     vertex_side: np.ndarray  # (V', ) int8 0 front, 1 back (the chart side of the copy)
     face_side: np.ndarray  # (F, ) int8
-    face_part: np.ndarray  # (F, ) int16 chart part label of each face
+    face_part: np.ndarray  # (F, ) int16 part label of each face (charts cross parts)
     face_chart: np.ndarray  # (F, ) int64 chart id of each face (a connected band piece, or own)
     size: int  # atlas side in texels
     check_size: int  # side at which coverage and overlaps were counted (<= CHECK_MAX)
@@ -123,7 +123,8 @@ def pack_charts(
     moved to the nearby line crossing the fewest faces, so cut edges are as clean as the
     mesh allows; each connected piece is a chart. xatlas places the charts (no rotations,
     at least `padding` texels between them, brute-force placement) at the largest uniform
-    scale that fits one atlas. Greedy placement is chaotic (a different cut moves the
+    scale that fits one atlas; a packed box up to `MAX_STRETCH` off square is stretched to
+    the square (see `_xatlas_pack`). Greedy placement is chaotic (a different cut moves the
     result by +-0.04), so at `TARGET_SIZE` and above a layout whose UV area covers less
     than `TARGET_UTILISATION` of the atlas is cut again with the band counts of
     `BAND_TRIES` and the best one kept (smaller atlases lose more to the fixed padding and
