@@ -7,6 +7,7 @@ failed build (a stage error, or the asset failing its own validation) leaves not
 from __future__ import annotations
 
 import json
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -82,16 +83,20 @@ def save_build(
 
                 write_ar_scene(result.character, tmp / SCENE)
         validation = None
-        if options.validate:
-            with progress.stage("validate"):
-                validation = _validate(tmp, written, options.profiles)
-                if options.ar_scene:  # the scene is for AR viewers: Apple's rules
-                    _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
-        with progress.stage("preview"):
-            pics = stage_pictures(result)  # rendered once for the sheet and the debug folder
-            _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
-            if options.debug_dir is not None:
-                write_debug(result, Path(options.debug_dir), pics)
+        # The pictures render in a worker thread while the validator's processes run; the
+        # "preview" stage then only waits for what is left of them.
+        with ThreadPoolExecutor(1) as pool:
+            pictures = pool.submit(stage_pictures, result)
+            if options.validate:
+                with progress.stage("validate"):
+                    validation = _validate(tmp, written, options.profiles)
+                    if options.ar_scene:  # the scene is for AR viewers: Apple's rules
+                        _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
+            with progress.stage("preview"):
+                pics = pictures.result()  # rendered once for the sheet and the debug folder
+                _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
+                if options.debug_dir is not None:
+                    write_debug(result, Path(options.debug_dir), pics)
         report = {
             "assets": written + ([SCENE] if options.ar_scene else []),
             "timings_s": dict(progress.timings),

@@ -3,10 +3,11 @@
 
 Each size runs in a fresh subprocess (peak memory is the process's `ru_maxrss`, which counts
 numpy's and the C++ libraries' allocations, unlike tracemalloc). The subprocess first builds
-once at 512 px to pay imports and caches (template, validators), then times one build of the
+once at 512 px to pay imports and caches (template, validators), then times builds of the
 resized sample with the `wakeup build` defaults (annotations and mask given, so no detector):
-`build()` stage by stage and `save_build()` (export, validation, preview). Reports wall and
-CPU seconds and the load average, since the machine may be shared.
+`build()` stage by stage and `save_build()` (export, validation, preview), `REPEATS` times,
+reporting the fastest build with the median beside it. Reports wall and CPU seconds and the
+load average, since the machine may be shared.
 
 ``uv run python tools/bench_build.py [--profile SIZE]``: JSON, or a cProfile of one build.
 """
@@ -70,14 +71,26 @@ def _build_once(long_side: int, folder: Path) -> dict:
     }
 
 
-def one(long_side: int) -> dict:
-    """Warm up, then measure one build at `long_side` (meant for a fresh process)."""
+#: Timed builds per size: the fastest is reported (machine noise only ever adds time), with
+#: the median and every run's build() seconds beside it.
+REPEATS = 3
+
+
+def one(long_side: int, repeats: int = REPEATS) -> dict:
+    """Warm up, then time `repeats` builds at `long_side` (meant for a fresh process)."""
     import resource
+    import statistics
 
     with tempfile.TemporaryDirectory() as warm:
         _build_once(512, Path(warm))
-    with tempfile.TemporaryDirectory() as d:
-        out = _build_once(long_side, Path(d))
+    runs = []
+    for _ in range(repeats):
+        with tempfile.TemporaryDirectory() as d:
+            runs.append(_build_once(long_side, Path(d)))
+    out = min(runs, key=lambda r: r["build_seconds"])
+    out["build_seconds_runs"] = [r["build_seconds"] for r in runs]
+    out["build_seconds_median"] = statistics.median(out["build_seconds_runs"])
+    out["seconds_median"] = statistics.median(r["seconds"] for r in runs)
     out["peak_rss_mb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     return out
 

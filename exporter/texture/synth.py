@@ -64,6 +64,10 @@ BACK_MODES = ("mirror", "inpaint")
 BLEND_BAND = 24
 #: The grazing band is filled at most at this resolution (it is a few pixels wide).
 FILL_SIDE = 384
+#: The back's synthesised regions (back of the head, inpaint mode's parts) are filled at most
+#: at this resolution, `BACK_RING` pixels per FSR round: they are deep, smooth regions.
+BACK_SIDE = 128
+BACK_RING = 8
 #: Pixels beyond the silhouette that bilinear atlas samples can reach (filled too).
 SAMPLE_RING = 2
 #: A hidden part region is filled from the part's visible pixels within this many grid pixels.
@@ -340,7 +344,9 @@ def _back_fills(
             src = fpart & (inside <= max(2.0, 0.25 * half_width))
         hole = target & ~src
         if hole.any() and src.any():
-            fills.append((hole, fill_region(photo, hole, known=src, max_side=160)))
+            fills.append(
+                (hole, fill_region(photo, hole, known=src, max_side=BACK_SIDE, ring=BACK_RING))
+            )
     if back == "mirror":
         fills += _behind_fills(photo, good, flab, blab, blab_ext, region)
     return fills
