@@ -53,6 +53,7 @@ def save_build(
     """
     from exporter.gltf import write_glb
     from exporter.usd import ExportOptions, write_character
+    from exporter.usd.writer import character_stage
 
     out_dir = Path(out_dir)
     check_output(out_dir, options.overwrite)
@@ -68,13 +69,14 @@ def save_build(
                 max_influences=4 if result.character.skin.max_influences <= 4 else 8,
                 split_clips=options.split_clips,
             )
-            written = []
+            written, stage = [], None
             for fmt in options.formats:
                 path = tmp / f"character.{fmt}"
                 if fmt == "glb":
                     write_glb(result.character, path)
-                else:
-                    write_character(result.character, path, usd_opts)
+                else:  # one stage serves the .usdz and the .usda
+                    stage = stage or character_stage(result.character, path, usd_opts)
+                    write_character(result.character, path, usd_opts, stage=stage)
                 written.append(path.name)
             if result.character.background is not None:
                 _write_rgb(tmp / "background.png", result.character.background)

@@ -33,13 +33,18 @@ FORMATS = (".usda", ".usdc", ".usdz")
 
 
 def write_character(
-    character: Character, path: str | Path, options: ExportOptions | None = None
+    character: Character,
+    path: str | Path,
+    options: ExportOptions | None = None,
+    stage: Usd.Stage | None = None,
 ) -> Path:
     """Write `character` to `path` (format from the extension) and return `path`.
 
     With `options.split_clips`, also writes `<stem>_<clip>.usda` beside it for every clip.
-    Raises `UsageError` for an unknown extension, `OutputError` when an output exists
-    (without `overwrite`) or cannot be written.
+    `stage`: the character's stage from an earlier call's `character_stage` with the same
+    options and file stem (the .usdz and .usda of one build share it); its asset identifier
+    is set to this file. Raises `UsageError` for an unknown extension, `OutputError` when an
+    output exists (without `overwrite`) or cannot be written.
     """
     options = options or ExportOptions()
     path = Path(path)
@@ -52,7 +57,10 @@ def write_character(
     for out in [path, *loose, *split.values()]:
         check_output(out, options.overwrite)
 
-    stage = build_stage(character, options, path.name, textures)
+    if stage is None:
+        stage = build_stage(character, options, path.name, textures)
+    else:
+        Usd.ModelAPI(stage.GetDefaultPrim()).SetAssetIdentifier(Sdf.AssetPath(path.name))
     tex_dir = path.parent / TEXTURE_DIR
     made_tex_dir = bool(loose) and not tex_dir.exists()
     try:
@@ -75,6 +83,16 @@ def write_character(
         raise
     _reload_open_layers([path, *split.values()])
     return path
+
+
+def character_stage(
+    character: Character, path: str | Path, options: ExportOptions | None = None
+) -> Usd.Stage:
+    """The in-memory stage `write_character` would write to `path`, to share between the
+    formats of one asset."""
+    path = Path(path)
+    textures = texture_files(character.material, path.stem)
+    return build_stage(character, options or ExportOptions(), path.name, textures)
 
 
 def _reload_open_layers(paths: list[Path]) -> None:
