@@ -119,7 +119,7 @@ def save_build(
 def _validate(folder: Path, written: list[str], profiles) -> dict:
     from exporter.validate import validate
 
-    rep = validate([folder / w for w in written], profiles=profiles)
+    rep = validate([folder / w for w in written], profiles=profiles, jobs=min(2, len(written)))
     data = rep.to_dict()
     failures = []
     for asset in data.get("assets", []):
