@@ -108,8 +108,10 @@ def draw_fit_overlay(image: np.ndarray, fit: BodyFit, keypoints: np.ndarray) -> 
     from exporter.render import shaded
 
     cam = fit.camera
-    render = shaded(fit.points, fit.body.faces, camera=cam, colors=_part_colours(fit))
-    tmask = rasterize(fit.points, fit.body.faces, cam).mask
+    # The template body is closed: back faces are culled (same pictures, half the work).
+    faces = fit.body.faces
+    render = shaded(fit.points, faces, camera=cam, colors=_part_colours(fit), closed=True)
+    tmask = rasterize(fit.points, faces, cam, closed=True).mask
     out = image.astype(np.float32).copy()
     out[tmask] = 0.45 * out[tmask] + 0.55 * render[tmask]
     out = out.round().astype(np.uint8)
