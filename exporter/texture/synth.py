@@ -15,9 +15,9 @@ two images on the same grid (the working frame, at the photo's resolution capped
   well-seen pixels around them; the bake reads it for every texel of a part lying behind
   another part (front and back), so the arm's colours never appear on the body.
 * Back, ``mirror`` (paper's default): the front colour at the same image position (the back
-  seen through the person), except the head, and except where the front shows another body
-  part than the back has behind it (hands over the chest): there the back part is filled
-  from its own front pixels nearby, so no hand is mirrored onto the back. Head, both modes:
+  seen through the person), except the head, and except where the front shows an arm in
+  front of another part (hands over the chest): there the back part is filled from its own
+  front pixels nearby, so no hand is mirrored onto the back. Head, both modes:
   the back of the head is filled from the head's *hair band* only: the head pixels of the
   front within a band along the person's silhouette (12 % of the head's width) in the upper
   40 % of the head (above the eyes), less any of its pixels coloured like the middle of the
@@ -59,6 +59,7 @@ MAX_GRID_SIDE = 1024
 #: refilled: the photo squeezes them to a sliver (and mixes in the background at the edge).
 GRAZING_COS = 0.15
 HEAD = PART_NAMES.index("head") if "head" in PART_NAMES else 1
+ARMS = (PART_NAMES.index("arm_l"), PART_NAMES.index("arm_r"))
 BACK_MODES = ("mirror", "inpaint")
 #: Width (grid pixels) of the band inside the silhouette the seam blend spreads over.
 BLEND_BAND = 24
@@ -353,14 +354,18 @@ def _back_fills(
 
 
 def _behind_fills(photo, good, flab, blab, blab_ext, region) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Mirror mode: where the front shows another body part than the back has behind it
-    (hands held over the chest, a foot against the other knee), the back is that part's
-    own colours, filled from its well-seen front pixels nearby, not the mirrored hand."""
+    """Mirror mode: where the front shows an arm and the back behind it is another part
+    (hands held over the chest, a forearm across the belly), the back is that part's own
+    colours, filled from its well-seen front pixels nearby, not the mirrored hand.
+
+    Only arms: clothes cross the other label borders (a shirt over the hips is "leg" in the
+    template's labels), where the mirrored front is the better guess."""
     fills = []
+    arm = np.isin(flab, ARMS)
     for p in sorted(int(v) for v in np.unique(blab[blab >= 0])):
-        if p == HEAD:  # the head's back has its own fill
+        if p == HEAD or p in ARMS:  # the head's back has its own fill
             continue
-        target = region & (blab_ext == p) & (flab >= 0) & (flab != p) & (flab != HEAD)
+        target = region & (blab_ext == p) & arm
         # Slivers along part borders are noise of the label maps: only real regions.
         target = cv2.morphologyEx(target.astype(np.uint8), cv2.MORPH_OPEN, _disk(1)) > 0
         if target.sum() < MIN_BEHIND_PX:
