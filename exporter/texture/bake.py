@@ -109,9 +109,11 @@ def dilate_into_empty(texture: np.ndarray, filled: np.ndarray) -> np.ndarray:
         255 - src, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
     )
     # Labels number the zero pixels of the input (the filled texels) in row-major order.
-    flat = np.flatnonzero(filled)
-    src_texel = flat[labels.ravel() - 1]
-    return texture.reshape(-1, *texture.shape[2:])[src_texel].reshape(texture.shape)
+    empty = np.flatnonzero(~filled.ravel())
+    flat_tex = texture.reshape(-1, *texture.shape[2:])
+    out = flat_tex.copy()
+    out[empty] = flat_tex[np.flatnonzero(filled)[labels.ravel()[empty] - 1]]
+    return out.reshape(texture.shape)
 
 
 def interpolate(
