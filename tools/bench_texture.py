@@ -4,12 +4,14 @@ Scene: the analytic ellipsoid person of `exporter.surface.synthetic`, meshed by 
 room at the working resolution (20k triangles), photographed at 1024 and 2048 px tall with a
 procedural albedo (noise + stripes), textured into a 2048 px atlas (mirror back). One untimed
 run on a 256 px atlas first pays the first-call costs (lazy imports, library set-up), as the
-build benchmark does; the load average is reported since the machine may be shared.
+build benchmark does; then `REPEATS` timed runs per size. The load average is reported since
+the machine may be shared.
 """
 
 from __future__ import annotations
 
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -18,6 +20,11 @@ import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+#: Timed runs per photo size: the fastest is reported (with the median and every run), since
+#: machine noise only ever adds time.
+REPEATS = 3
 
 
 def _scene(photo_px: int):
@@ -55,10 +62,12 @@ def run() -> dict:
     scenes = {px: _scene(px) for px in (1024, 2048)}
     texture_mesh(*scenes[1024], size=256)  # warm-up, untimed
     for px, (surface, image, mask, cam, work) in scenes.items():
-        t = time.perf_counter()
-        tx = texture_mesh(surface, image, mask, cam, work, size=2048)
-        total = time.perf_counter() - t
-        m = tx.metrics
+        runs = []
+        for _ in range(REPEATS):
+            t = time.perf_counter()
+            tx = texture_mesh(surface, image, mask, cam, work, size=2048)
+            runs.append((time.perf_counter() - t, tx.metrics))
+        total, m = min(runs, key=lambda r: r[0])
         out[f"photo_{px}"] = {
             "triangles": len(tx.mesh.faces),
             "projection_s": m["projection_s"],
@@ -68,6 +77,8 @@ def run() -> dict:
             "baking_s": round(m["bake_colour_s"] + m["bake_normals_s"], 4),
             "background_s": m["background_s"],
             "texture_s": round(total, 3),
+            "texture_s_runs": [round(r[0], 3) for r in runs],
+            "texture_s_median": round(statistics.median(r[0] for r in runs), 3),
             "utilisation": m["utilisation"],
             "psnr_db": m["psnr_db"],
         }
