@@ -62,13 +62,18 @@ def _ellipse_mask(h=240, w=260):
     return m.astype(bool)
 
 
-def test_fast_path_error_against_exact():
+def _wobbly_warp():
+    """(mask, polygon, target, exact f): a strongly non-linear warp, the ellipse outline onto
+    a wobbly circle, with its exact (θ = 0) inverse warp."""
     mask = _ellipse_mask()
     poly = resample(outer_boundary(mask), 300)
-    # A strongly non-linear target: the ellipse outline onto a wobbly circle.
     t = 2 * np.pi * np.arange(300) / 300
     target = np.c_[130 + 70 * np.cos(t) * (1 + 0.2 * np.sin(3 * t)), 120 + 70 * np.sin(t)]
-    exact = mvc_warp_mask(mask, poly, target, theta=0)
+    return mask, poly, target, mvc_warp_mask(mask, poly, target, theta=0)
+
+
+def test_fast_path_error_against_exact():
+    mask, poly, target, exact = _wobbly_warp()
     fast = mvc_warp_mask(mask, poly, target)
     err = np.linalg.norm(fast - exact, axis=-1)[mask]
     # Measured: max ~0.015 px, mean ~0.003 px (of a ~140 px wide warp).
@@ -82,11 +87,7 @@ def test_fast_path_error_against_exact():
 
 def test_interior_interpolation_is_not_worse_than_evaluating_every_pixel():
     """The cubic interior (from nodes at θ/2) beats the plain far field at every pixel."""
-    mask = _ellipse_mask()
-    poly = resample(outer_boundary(mask), 300)
-    t = 2 * np.pi * np.arange(300) / 300
-    target = np.c_[130 + 70 * np.cos(t) * (1 + 0.2 * np.sin(3 * t)), 120 + 70 * np.sin(t)]
-    exact = mvc_warp_mask(mask, poly, target, theta=0)
+    mask, poly, target, exact = _wobbly_warp()
     for theta in (0.1, 0.3):
         fast = mvc_warp_mask(mask, poly, target, theta=theta)
         every = mvc_warp_mask(mask, poly, target, theta=theta, interior_px=np.inf)
