@@ -67,14 +67,12 @@ def rasterize_view(
     xy = np.stack(
         [(q[:, 0] - centre[0]) / extent + w / 2, (centre[1] - q[:, 1]) / extent + h / 2], 1
     )
-    faces = np.asarray(faces, dtype=np.int64)
-    if not closed:
-        return rasterize_screen(xy, hi[2] - q[:, 2], faces, w, h, perspective=False), rot
-    a, b, c = q[faces[:, 0]], q[faces[:, 1]], q[faces[:, 2]]
-    kept = np.flatnonzero(np.cross(b - a, c - a)[:, 2] > 0)  # facing the viewer at +Z
-    r = rasterize_screen(xy, hi[2] - q[:, 2], faces[kept], w, h, perspective=False)
-    tri = np.append(kept, -1).astype(np.int32)[r.tri]  # r.tri = -1 reads the appended -1
-    return Raster(tri=tri, bary=r.bary, depth=r.depth), rot
+    draw = None
+    if closed:
+        f = np.asarray(faces, dtype=np.int64)
+        a, b, c = q[f[:, 0]], q[f[:, 1]], q[f[:, 2]]
+        draw = np.cross(b - a, c - a)[:, 2] > 0  # facing the viewer at +Z
+    return rasterize_screen(xy, hi[2] - q[:, 2], faces, w, h, perspective=False, draw=draw), rot
 
 
 def view_camera(

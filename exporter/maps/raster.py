@@ -55,6 +55,15 @@ class Raster:
         return self.tri >= 0
 
 
+def facing_camera(points: np.ndarray, faces: np.ndarray, camera: PhotoCamera) -> np.ndarray:
+    """(F,) bool: faces whose counter-clockwise (outward) side is turned towards the camera."""
+    p = np.asarray(points, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    a, b, c = p[f[:, 0]], p[f[:, 1]], p[f[:, 2]]
+    eye = camera.world_from_camera[:3, 3]
+    return np.einsum("ij,ij->i", np.cross(b - a, c - a), eye - a) > 0
+
+
 def rasterize(
     points: np.ndarray,
     faces: np.ndarray,
@@ -62,6 +71,7 @@ def rasterize(
     *,
     farthest: bool = False,
     closed: bool = False,
+    draw: np.ndarray | None = None,
 ) -> Raster:
     """Rasterize world-space ``points`` (V, 3) / ``faces`` (F, 3) through a pinhole camera.
 
@@ -72,28 +82,24 @@ def rasterize(
     ``closed=True`` declares the mesh closed with outward (counter-clockwise) faces: a ray
     then enters through a face turned towards the camera and leaves through one turned
     away, so only those faces can be the nearest (farthest) hit and the others are culled
-    before rasterizing (about half the work).
+    before rasterizing (about half the work). ``draw`` (F,) bool draws only those faces
+    (see `rasterize_screen`).
     """
     points = np.asarray(points, dtype=np.float64)
-    faces = np.asarray(faces, dtype=np.int64)
-    kept = None
     if closed:
-        a, b, c = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
-        eye = camera.world_from_camera[:3, 3]
-        towards = np.einsum("ij,ij->i", np.cross(b - a, c - a), eye - a)
-        kept = np.flatnonzero(towards < 0 if farthest else towards > 0)
-        faces = faces[kept]
-    xy = camera.project(points)
-    z = camera.depth(points)
-    r = rasterize_screen(
-        xy, z, faces, camera.width, camera.height, perspective=True, farthest=farthest
+        towards = facing_camera(points, faces, camera)
+        culled = ~towards if farthest else towards
+        draw = culled if draw is None else draw & culled
+    return rasterize_screen(
+        camera.project(points),
+        camera.depth(points),
+        faces,
+        camera.width,
+        camera.height,
+        perspective=True,
+        farthest=farthest,
+        draw=draw,
     )
-    if kept is None:
-        return r
-    # Triangle ids back into the caller's face array.
-    ids = np.append(kept, -1).astype(np.int32)  # r.tri = -1 reads the appended -1
-    tri = ids[r.tri]
-    return Raster(tri=tri, bary=r.bary, depth=r.depth)
 
 
 def rasterize_screen(
@@ -105,12 +111,15 @@ def rasterize_screen(
     *,
     perspective: bool = True,
     farthest: bool = False,
+    draw: np.ndarray | None = None,
 ) -> Raster:
     """Rasterize triangles given in screen space: pixel coordinates ``xy`` (V, 2) and depth ``z``.
 
     ``perspective=True`` treats ``z`` as camera depth: 1/z is interpolated linearly in the
     image and barycentrics are perspective-corrected; triangles with a vertex nearer than
     `NEAR` are dropped. ``perspective=False`` (orthographic) interpolates z linearly.
+    ``draw`` (F,) bool: only these faces are drawn (back-face culling); triangle ids in the
+    raster still index `faces`.
     """
     xy = np.asarray(xy, dtype=np.float64)
     z = np.asarray(z, dtype=np.float64)
@@ -127,6 +136,8 @@ def rasterize_screen(
     e1, e2 = p1 - p0, p2 - p0
     area = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]  # twice the signed area
     ok = np.isfinite(area) & (np.abs(area) > 1e-12) & np.all(np.isfinite(z3), axis=1)
+    if draw is not None:
+        ok &= np.asarray(draw, dtype=bool)
     if perspective:
         ok &= np.all(z3 > NEAR, axis=1)
     # Pixel column j is a candidate when xmin <= j + 0.5 <= xmax.

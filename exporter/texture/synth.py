@@ -49,7 +49,7 @@ from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_NAMES
 from exporter.character import PhotoCamera
-from exporter.maps.raster import Raster, rasterize
+from exporter.maps.raster import Raster, facing_camera, rasterize
 from exporter.surface.working import WorkingFrame, to_working
 from exporter.texture.fill import fill_region
 
@@ -295,15 +295,11 @@ def _hidden_fills(
     The deepest front-facing surface at each pixel is found by a second raster; where its
     part differs from the nearest one's, that part's front is hidden, and is filled by FSR
     from the same part's well-seen pixels around it (the photo shows the arm there)."""
-    f = np.asarray(faces, np.int64)
-    a, b, c = points[f[:, 0]], points[f[:, 1]], points[f[:, 2]]
-    eye = camera.world_from_camera[:3, 3]
-    towards = np.flatnonzero(np.einsum("ij,ij->i", np.cross(b - a, c - a), eye - a) > 0)
-    far = rasterize(points, f[towards], camera, farthest=True)
+    far = rasterize(points, faces, camera, farthest=True, draw=facing_camera(points, faces, camera))
     owner = np.full(near.tri.shape, -1, np.int32)
     owner[near.mask] = face_owner[near.tri[near.mask]]
     deep = np.full(near.tri.shape, -1, np.int32)
-    deep[far.mask] = face_owner[towards[far.tri[far.mask]]]
+    deep[far.mask] = face_owner[far.tri[far.mask]]
     hidden = far.mask & near.mask & (deep != owner)
     fills = []
     for part in np.unique(deep[hidden]):

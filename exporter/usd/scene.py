@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, UsdGeom, UsdShade, Vt
+from pxr import Gf, Sdf, UsdGeom, UsdShade, UsdSkel, Vt
 
 from exporter.character import Character, Material, PhotoCamera
 from exporter.errors import UsageError
@@ -113,8 +113,6 @@ def _define_backdrop(stage, pts: np.ndarray, uvs: np.ndarray, plate: TextureFile
 
 def _grow_extent(stage, pts: np.ndarray) -> None:
     """The root's extent (authored over the character's clips) grown to hold the picture."""
-    from pxr import UsdSkel
-
     root = UsdSkel.Root(stage.GetPrimAtPath(ROOT))
     lo, hi = np.array(root.GetExtentAttr().Get(), float)
     lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
