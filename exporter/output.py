@@ -180,19 +180,17 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     pics["fit"] = draw_fit_overlay(subj.image, result.fit, subj.keypoints)
     pics["template_normals_front"] = normal_image(normal_map(rec.front))
     pics["template_normals_back"] = normal_image(normal_map(rec.back))
-    if rec.warps is not None:
-        pics["warped_normals_front"] = normal_image(rec.warps[0].normals)
-        pics["warped_normals_back"] = normal_image(rec.warps[1].normals)
-        pics["warp_grid"] = _warp_grid(rec)
+    pics["warped_normals_front"] = normal_image(rec.warps[0].normals)
+    pics["warped_normals_back"] = normal_image(rec.warps[1].normals)
+    pics["warp_grid"] = _warp_grid(rec)
     if rec.face is not None:
         from exporter.surface.working import to_working
         from exporter.warp.fiducials import face_picture
 
         pics["face_alignment"] = face_picture(to_working(subj.image, rec.frame), rec.face)
-    if rec.layout is not None:
-        from exporter.occlusion.pictures import layout_images
+    from exporter.occlusion.pictures import layout_images
 
-        pics.update(layout_images(rec.layout))
+    pics.update(layout_images(rec.layout))
     pics["depth_front"] = _depth_image(rec.surface.front_depth)
     pics["depth_template"] = _depth_image(depth_map(rec.front))
     m = ch.mesh

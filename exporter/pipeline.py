@@ -22,10 +22,9 @@ from exporter.motion import MotionOptions, clips_from_options
 from exporter.occlusion import PartLayout, body_layout, reconstruct_parts
 from exporter.photo import Subject, analyze
 from exporter.progress import Progress
-from exporter.surface import SkinnedMesh, build_surface
-from exporter.surface.adapters import side_input
+from exporter.surface import SkinnedMesh
 from exporter.surface.working import WorkingFrame, labels_to_working, to_working, working_frame
-from exporter.warp import PartWarp, warp_part
+from exporter.warp import PartWarp
 from exporter.warp.fiducials import FIDUCIALS, MIN_CONFIDENCE, FaceAlignment, align_face
 
 
@@ -55,9 +54,9 @@ class Reconstruction:
     mask: np.ndarray  # (h, w) bool person mask in the working frame
     front: View
     back: View
-    warps: tuple[PartWarp, PartWarp] | None  # whole-body front and back (None: per part)
+    warps: tuple[PartWarp, PartWarp]  # front and back warps of the body part
     surface: SkinnedMesh
-    layout: PartLayout | None = None  # body-part labels and parts, when the photo was given
+    layout: PartLayout  # body-part labels, contacts and the parts reconstructed
     face: FaceAlignment | None = None  # the head pose correction, when keypoints were given
 
 
@@ -123,9 +122,11 @@ def reconstruct(
 ) -> Reconstruction:
     """Maps, body-part layout, warp and surface at the working resolution.
 
-    With the photo `image`, arms in front of the body are found and reconstructed as their
-    own parts (the paper's self-occlusion handling); without it, or when no arm crosses the
-    body, the whole body is one part. `labels` (photo resolution, -1 = none) is the user's
+    The body-part layout finds arms in front of the body and parts touching in the photo
+    (`exporter.occlusion`); arms among them are reconstructed as their own parts (the paper's
+    self-occlusion handling), legs pressed together are cut apart inside the body part, and
+    with no contact the whole body is one part. The photo `image` refines the labels by
+    colour where an arm crosses the body. `labels` (photo resolution, -1 = none) is the user's
     corrected body label map; it replaces the computed one where given. With the photo's
     `keypoints` (K, 3), the head's warp is corrected so the facial fiducials line up (the
     paper's head pose correction, `exporter.warp.fiducials`).
@@ -136,56 +137,32 @@ def reconstruct(
         cam = frame.camera
         front = render(fit.points, template.faces, cam, side="front")
         back = render(fit.points, template.faces, cam, side="back")
-    layout = None
-    if image is not None:
-        with progress.stage("occlusion"):
-            user = None if labels is None else labels_to_working(labels, frame)
-            layout = body_layout(
-                to_working(image, frame), work_mask, front, template.part_labels, labels=user
-            )
-    if layout is not None and layout.occluded:
-        aligned: list[FaceAlignment] = []
+    with progress.stage("occlusion"):
+        user = None if labels is None else labels_to_working(labels, frame)
+        work_image = None if image is None else to_working(image, frame)
+        layout = body_layout(work_image, work_mask, front, template.part_labels, labels=user)
+    aligned: list[FaceAlignment] = []
 
-        def align(warp: PartWarp, view: View):
-            aligned.append(face_alignment(warp, view, keypoints, fit, template, frame))
-            return aligned[-1].offset
+    def align(warp: PartWarp, view: View):
+        aligned.append(face_alignment(warp, view, keypoints, fit, template, frame))
+        return aligned[-1].offset
 
-        with progress.stage("surface"):
-            surface = reconstruct_parts(
-                layout,
-                front,
-                back,
-                fit.points,
-                template.faces,
-                template.part_labels,
-                cam,
-                fit.body.skin,
-                options,
-                align=None if keypoints is None else align,
-            )
-        face = aligned[0] if aligned else None
-        return Reconstruction(frame, work_mask, front, back, None, surface, layout, face)
-    face = None
-    with progress.stage("warp"):
-        warp_f = warp_part(front, work_mask)
-        warp_b = warp_part(back, work_mask, reuse=warp_f)
-        if keypoints is not None:
-            face = face_alignment(warp_f, front, keypoints, fit, template, frame)
-            if face.offset is not None:
-                warp_f = warp_part(front, work_mask, reuse=warp_f, offset=face.offset)
     with progress.stage("surface"):
-        sides = [
-            side_input(warp, view, fit.body.skin, template.part_labels, options.max_influences)
-            for view, warp in ((front, warp_f), (back, warp_b))
-        ]
-        surface = build_surface(
-            sides[0],
-            sides[1],
+        built = reconstruct_parts(
+            layout,
+            front,
+            back,
+            fit.points,
+            template.faces,
+            template.part_labels,
             cam,
-            triangles=options.triangles,
-            max_influences=options.max_influences,
+            fit.body.skin,
+            template.names,
+            options,
+            align=None if keypoints is None else align,
         )
-    return Reconstruction(frame, work_mask, front, back, (warp_f, warp_b), surface, layout, face)
+    face = aligned[0] if aligned else None
+    return Reconstruction(frame, work_mask, front, back, built.warps, built.mesh, layout, face)
 
 
 def face_alignment(
@@ -313,10 +290,9 @@ def build(
         note = f"head pose correction skipped: {recon.face.skipped}"
         notes.append(note)
         progress.info(note)
-    if recon.layout is not None:
-        for note in recon.layout.notes:
-            notes.append(note)
-            progress.info(note)
+    for note in recon.layout.notes:
+        notes.append(note)
+        progress.info(note)
     with progress.stage("texture"):
         textured = texture_mesh(
             recon.surface,
@@ -359,6 +335,8 @@ def build(
             "face": None if recon.face is None else recon.face.report(),
             "texture": dict(textured.metrics),
             "clip_max_deviation_m": clip_stretch(character),
+            "contacts": [c.report(recon.frame.scale) for c in recon.layout.contacts],
+            "parts": [p.name for p in recon.layout.parts],
             "triangles": len(character.mesh.faces),
             "vertices": len(character.mesh.points),
         }

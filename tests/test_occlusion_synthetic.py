@@ -55,8 +55,9 @@ def mesh(scene, layout):
         t.part_labels,
         scene.camera,
         scene.skin,
+        t.names,
         _Options,
-    )
+    ).mesh
 
 
 def test_label_maps_match_the_true_part_labels(scene, layout):
@@ -149,8 +150,9 @@ def test_no_crossing_arm_keeps_the_single_part_path():
         t.part_labels,
         cam,
         t.shape().skin,
+        t.names,
         _Options,
-    )
+    ).mesh
     seen = render(mesh.points.astype(np.float64), mesh.faces, cam).mask
     assert iou(seen, view.mask) > 0.95
 

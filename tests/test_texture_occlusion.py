@@ -39,8 +39,17 @@ def textured():
     t = load_template()
     layout = body_layout(s.image, s.mask, s.front, t.part_labels)
     mesh = reconstruct_parts(
-        layout, s.front, s.back, s.fit_points, t.faces, t.part_labels, s.camera, s.skin, _Options
-    )
+        layout,
+        s.front,
+        s.back,
+        s.fit_points,
+        t.faces,
+        t.part_labels,
+        s.camera,
+        s.skin,
+        t.names,
+        _Options,
+    ).mesh
     return s, texture_mesh(mesh, s.image, s.mask, s.camera, s.camera, size=1024)
 
 

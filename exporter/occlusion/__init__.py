@@ -2,7 +2,7 @@
 occluded-region completion, and part-by-part reconstruction.
 
 `body_layout(image, mask, front_view, vertex_labels) -> PartLayout`, then
-`reconstruct_parts(layout, ...) -> SkinnedMesh` when ``layout.occluded``.
+`reconstruct_parts(layout, ...) -> PartsSurface` (one part when nothing crosses or touches).
 """
 
 from exporter.occlusion.assemble import reconstruct_parts

@@ -16,6 +16,8 @@ smoothed by `build_surface` before the parts are joined, as the paper does after
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import ndimage as ndi
 
@@ -23,6 +25,7 @@ from exporter.body.parts import PART_INDEX
 from exporter.character import PhotoCamera, Skin
 from exporter.maps.views import View, depth_at, locate
 from exporter.occlusion.layout import ARM_PARTS, Part, PartLayout, render_part
+from exporter.occlusion.part_skin import part_skinned
 from exporter.surface import SkinnedMesh, build_surface
 from exporter.surface.adapters import side_input
 from exporter.warp import PartWarp, warp_part
@@ -185,6 +188,14 @@ def _arm_ids() -> tuple[int, ...]:
     return tuple(PART_INDEX[n] for n in ARM_PARTS)
 
 
+@dataclass(frozen=True)
+class PartsSurface:
+    """The assembled mesh of a layout, with the front/back warps of its first (body) part."""
+
+    mesh: SkinnedMesh
+    warps: tuple[PartWarp, PartWarp]
+
+
 def reconstruct_parts(
     layout: PartLayout,
     front_view: View,
@@ -194,24 +205,25 @@ def reconstruct_parts(
     part_labels: np.ndarray,
     camera: PhotoCamera,
     skin: Skin,
+    bone_names: tuple[str, ...],
     options=None,
     align=None,
-) -> SkinnedMesh:
+) -> PartsSurface:
     """The body's skinned mesh from a `PartLayout`, part by part (see module docstring).
 
-    `front_view` / `back_view`: the whole template's views (working grid); a layout without
-    occlusion is reconstructed from them as one part. `fit_points` / `faces`: the posed
-    template mesh; `part_labels`: `Template.part_labels`; `camera`: the working camera;
-    `skin`: the template's skin (`BodyFit.body.skin`). `options` supplies ``triangles``
+    `front_view` / `back_view`: the whole template's views (working grid); a layout of one
+    part is reconstructed from them. `fit_points` / `faces`: the posed template mesh;
+    `part_labels`: `Template.part_labels`; `camera`: the working camera; `skin`: the
+    template's skin (`BodyFit.body.skin`), `bone_names` its joints. Each part's skin is
+    limited to the bones its labels allow (`part_skin`). `options` supplies ``triangles``
     (total budget, shared by area) and ``max_influences`` (a `BuildOptions` does).
     `align`: see `part_surface`; applied to the part holding the head.
     """
     triangles = int(getattr(options, "triangles", 20_000))
     k = int(getattr(options, "max_influences", 4))
-    if not layout.occluded:
-        whole = Part("body", layout.parts[0].mask, layout.parts[0].labels)
-        return part_surface(
-            whole,
+    if len(layout.parts) == 1:
+        mesh, _, warps = part_surface(
+            layout.parts[0],
             fit_points,
             faces,
             part_labels,
@@ -221,7 +233,9 @@ def reconstruct_parts(
             k,
             views=(front_view, back_view),
             align=align,
-        )[0]
+        )
+        part = layout.parts[0]
+        return PartsSurface(part_skinned(mesh, layout.labels, part.labels, bone_names), warps)
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.maximum(MIN_PART_TRIANGLES, np.round(triangles * areas / areas.sum()))
     head = PART_INDEX["head"]
@@ -239,7 +253,11 @@ def reconstruct_parts(
         )
         for p, b in zip(layout.parts, budgets, strict=True)
     ]
-    body, (body_front, _), _ = built[0]
+    built = [
+        (part_skinned(mesh, layout.labels, p.labels, bone_names), views, warps)
+        for p, (mesh, views, warps) in zip(layout.parts, built, strict=True)
+    ]
+    body, (body_front, _), body_warps = built[0]
     meshes = [body]
     arms = set(_arm_ids())
     for part, (mesh, _, (_, arm_back)) in zip(layout.parts[1:], built[1:], strict=True):
@@ -249,4 +267,4 @@ def reconstruct_parts(
         gap = template_gap(arm_back, body_front)
         offset = depth_offset(mesh, body, gap, exclude=attachment_zone(layout, part))
         meshes.append(push_forward(mesh, offset, camera) if offset.any() else mesh)
-    return merge_meshes(meshes)
+    return PartsSurface(merge_meshes(meshes), body_warps)

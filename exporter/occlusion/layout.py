@@ -17,7 +17,16 @@ from exporter.body.parts import PART_INDEX, PART_NAMES
 from exporter.maps.views import View, faces_of_parts, label_map, render
 from exporter.occlusion.boundaries import GEODESIC_THRESHOLD, occlusion_boundary
 from exporter.occlusion.completion import complete_region
+from exporter.occlusion.contacts import (
+    CONTACT_THRESHOLD,
+    SEPARABLE,
+    Contact,
+    contact_mask,
+    find_contacts,
+    slit,
+)
 from exporter.occlusion.labels import initial_labels, refine_labels
+from exporter.occlusion.pairs import label_pair_distances
 
 #: Region B of the paper: the parts an arm can cover.
 BODY_PARTS: tuple[str, ...] = ("torso", "head", "leg_l", "leg_r")
@@ -47,6 +56,8 @@ class PartLayout:
     outlines: tuple[np.ndarray, ...] = ()  # completed ∂B polygons (empty when not occluded)
     notes: tuple[str, ...] = ()  # why the stage fell back to one part, for the build report
     completed: np.ndarray | None = None  # (H, W) bool completed B (None when not occluded)
+    contacts: tuple[Contact, ...] = ()  # separable parts touching in the photo
+    cut: np.ndarray | None = None  # (H, W) bool pixels removed to cut contacts inside a part
 
 
 def render_part(
@@ -117,12 +128,22 @@ def template_crossings(view: View, vertex_labels: np.ndarray) -> dict[int, float
     return out
 
 
+#: An arm whose largest piece covers less of S than this stays in the body part (a few
+#: mislabelled pixels of a hand, too small to mesh on their own).
+MIN_ARM_FRACTION = 0.004
+
+
+def _largest_piece(mask: np.ndarray) -> int:
+    pieces, n = ndi.label(mask, structure=np.ones((3, 3)))
+    return int(np.bincount(pieces.ravel())[1:].max()) if n else 0
+
+
 def _ids(names) -> tuple[int, ...]:
     return tuple(PART_INDEX[n] for n in names)
 
 
 def body_layout(
-    image: np.ndarray,
+    image: np.ndarray | None,
     mask: np.ndarray,
     view: View,
     vertex_labels: np.ndarray,
@@ -132,6 +153,7 @@ def body_layout(
     min_overlap: float = 0.1,
     min_crossing: float = MIN_CROSSING,
     labels: np.ndarray | None = None,
+    contact_threshold: float = CONTACT_THRESHOLD,
 ) -> PartLayout:
     """The `PartLayout` of a person (`image`, `mask`: working resolution) and the fitted
     template's front `view` on the same grid; `vertex_labels` = `Template.part_labels`.
@@ -148,7 +170,7 @@ def body_layout(
     template's arm does not cross its body.
     """
     mask = np.asarray(mask, bool)
-    if mask.shape != view.shape or image.shape[:2] != mask.shape:
+    if mask.shape != view.shape or (image is not None and image.shape[:2] != mask.shape):
         raise ValueError("image, mask and template view must share the working grid")
     all_labels = tuple(range(len(PART_NAMES)))
     l_smpl = label_map(view, vertex_labels)
@@ -163,16 +185,47 @@ def body_layout(
         given = mask & (user >= 0)
         l_init = np.where(given, user, l_init).astype(np.int16)
     arms, body = _ids(ARM_PARTS), _ids(BODY_PARTS)
-    single = (Part("body", mask, all_labels),)
+    distances = label_pair_distances(
+        view, mask, l_init, vertex_labels, SEPARABLE, limit=max(threshold, contact_threshold)
+    )
+    contacts = find_contacts(distances, contact_threshold)
+    legs = contact_mask(tuple(c for c in contacts if set(c.parts) == {"leg_l", "leg_r"}))
+    cut = np.zeros_like(mask) if legs is None else mask & ~slit(mask, legs)
+    touching = contact_mask(contacts, ARM_PARTS)
     none = np.zeros_like(mask)
-    if given is None and max(template_crossings(view, vertex_labels).values()) < min_crossing:
-        return PartLayout(l_init, l_init, l_smpl, none, none, single, False)
+    single = (Part("body", mask & ~cut, all_labels),)
+
+    def one_part(labels, occlusion=none, pixels=none, notes=()):
+        return PartLayout(
+            labels,
+            l_init,
+            l_smpl,
+            occlusion,
+            pixels,
+            single,
+            False,
+            notes=notes,
+            contacts=contacts,
+            cut=cut,
+        )
+
+    crossing = max(template_crossings(view, vertex_labels).values()) >= min_crossing
+    if given is None and touching is None and not crossing:
+        return one_part(l_init)
     occ = occlusion_boundary(
-        view, mask, l_init, vertex_labels, arms, threshold=threshold, radius=radius
+        view,
+        mask,
+        l_init,
+        vertex_labels,
+        arms,
+        threshold=threshold,
+        radius=radius,
+        distances=distances,
+        extra=touching,
     )
     if not occ.mask.any():
-        return PartLayout(l_init, l_init, l_smpl, occ.mask, occ.pixels, single, False)
-    labels = refine_labels(image, mask, l_init, occ.mask)
+        return one_part(l_init, occ.mask, occ.pixels)
+    labels = l_init if image is None else refine_labels(image, mask, l_init, occ.mask)
     if given is not None:  # the colour MRF only decides what the user left unlabelled
         labels = np.where(given, l_init, labels).astype(np.int16)
     b_smpl = render_part(
@@ -180,28 +233,29 @@ def body_layout(
     ).mask
     region = np.isin(labels, body)
     if not region.any():
-        return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, single, False)
+        return one_part(labels, occ.mask, occ.pixels)
     try:
         completed, outlines, _ = complete_region(region, occ.mask, b_smpl, mask)
     except ValueError as exc:  # an outline the matcher cannot follow: keep one part
         note = f"occlusion: body region not completed ({exc}); reconstructed as one part"
-        return PartLayout(
-            labels, l_init, l_smpl, occ.mask, occ.pixels, single, False, notes=(note,)
-        )
+        return one_part(labels, occ.mask, occ.pixels, (note,))
     body_mask, body_labels, parts = completed.copy(), list(body), []
     for name, lab in zip(ARM_PARTS, arms, strict=True):
         arm = labels == lab
         if not arm.any():
             continue
-        if (arm & completed).sum() >= min_overlap * arm.sum() and (arm & occ.pixels).any():
+        crosses = (arm & completed).sum() >= min_overlap * arm.sum() and (arm & occ.pixels).any()
+        touches = contact_mask(contacts, (name,)) is not None
+        if (crosses or touches) and _largest_piece(arm) >= MIN_ARM_FRACTION * mask.sum():
             parts.append(Part(name, arm, (lab,)))
         else:
             body_mask |= arm
             body_labels.append(lab)
     if not parts:
-        return PartLayout(labels, l_init, l_smpl, occ.mask, occ.pixels, single, False)
+        return one_part(labels, occ.mask, occ.pixels)
     leftover = mask & ~body_mask & ~np.any([p.mask for p in parts], axis=0)
     body_mask |= leftover  # unlabelled specks of S stay with the body
+    body_mask &= ~cut
     out = tuple(
         piece
         for p in (Part("body", body_mask, tuple(sorted(body_labels))), *parts)
@@ -217,4 +271,6 @@ def body_layout(
         True,
         tuple(outlines),
         completed=completed,
+        contacts=contacts,
+        cut=cut,
     )

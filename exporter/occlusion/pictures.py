@@ -36,9 +36,26 @@ def layout_images(layout: PartLayout) -> dict[str, np.ndarray]:
         pts = np.round(outline - 0.5).astype(np.int32).reshape(-1, 1, 2)
         cv2.polylines(parts, [pts], True, (255, 0, 0), 1)
     return {
+        "contacts": contact_image(layout),
         "labels_template": label_image(layout.template_labels),
         "labels_initial": label_image(layout.initial),
         "occlusion_mask": occ,
         "labels_final": label_image(layout.labels),
         "parts": parts,
     }
+
+
+#: Colour of contact pixels, and of the pixels cut away inside a part.
+CONTACT_COLOUR = (0, 0, 0)
+CUT_COLOUR = (255, 230, 0)
+
+
+def contact_image(layout: PartLayout) -> np.ndarray:
+    """L_init with every contact's pixels in black and the cut pixels in yellow: where the
+    photo shows parts touching that the character keeps apart."""
+    out = label_image(layout.initial)
+    for contact in layout.contacts:
+        out[contact.pixels] = CONTACT_COLOUR
+    if layout.cut is not None:
+        out[layout.cut] = CUT_COLOUR
+    return out
