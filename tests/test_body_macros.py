@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from exporter.body.assets import MACRO_FOLDER, anny_data_dir
-from exporter.body.macros import ShapeParams, Slider, read_sliders, slider_weights, target_weights
+from exporter.body.assets import load_assets
+from exporter.body.macros import ShapeParams, Slider, make_sliders, slider_weights, target_weights
 
 
 @pytest.fixture(scope="module")
 def sliders():
-    return read_sliders(anny_data_dir() / MACRO_FOLDER / "macro.json")
+    return make_sliders(load_assets().macro_sliders)
 
 
 def test_breakpoints(sliders):

@@ -1,16 +1,13 @@
 """Benchmark section `template`: cold/warm template load, shape() and skinning times.
 
-Cold = parsing the anny/MakeHuman files and writing the cache (into a fresh temporary cache
-folder, so the user's cache is neither used nor touched); warm = a new process's start from
-that cache (npz read + Template construction). The in-process `load_template` memo is
-bypassed throughout.
+Cold = the first load of the shipped package data in this process (memory-mapped .npy files,
+macro-target decoding, Template construction; the files may already sit in the OS page
+cache); warm = later loads (best and median of 5). The `load_template` memo is bypassed.
 """
 
 from __future__ import annotations
 
-import os
 import statistics
-import tempfile
 import time
 from pathlib import Path
 
@@ -34,22 +31,11 @@ def run() -> dict:
     from exporter.body.skinning import forward_kinematics, posed_locals, skin_points
     from exporter.body.template import Template
 
-    old = os.environ.get("WAKEUP_CACHE_DIR")
-    with tempfile.TemporaryDirectory(prefix="wakeup-bench-") as tmp:
-        os.environ["WAKEUP_CACHE_DIR"] = tmp
-        try:
-            t = time.perf_counter()
-            template = Template(assets.load_assets())
-            cold = time.perf_counter() - t
-            cache_bytes = Path(assets.cache_path()).stat().st_size
-            warm_best, warm_median = _best_and_median(
-                lambda: Template(assets.load_assets()), repeat=5
-            )
-        finally:
-            if old is None:
-                os.environ.pop("WAKEUP_CACHE_DIR", None)
-            else:
-                os.environ["WAKEUP_CACHE_DIR"] = old
+    t = time.perf_counter()
+    template = Template(assets.load_assets())
+    cold = time.perf_counter() - t
+    warm_best, warm_median = _best_and_median(lambda: Template(assets.load_assets()), repeat=5)
+    data_bytes = sum(p.stat().st_size for p in assets.DATA_DIR.iterdir())
 
     params = ShapeParams(gender=0.3, age=0.6, muscle=0.7, weight=0.4, height=0.55, proportions=0.8)
     shape_best, shape_median = _best_and_median(lambda: template.shape(params), repeat=20)
@@ -69,7 +55,7 @@ def run() -> dict:
         "warm_load_s": {"best": round(warm_best, 4), "median": round(warm_median, 4)},
         "shape_s": {"best": round(shape_best, 5), "median": round(shape_median, 5)},
         "pose_skin_k4_s": {"best": round(skin_best, 5), "median": round(skin_median, 5)},
-        "cache_mb": round(cache_bytes / 1e6, 1),
+        "data_mb": round(data_bytes / 1e6, 1),
         "vertices": int(body.points.shape[0]),
         "faces": int(body.faces.shape[0]),
         "joints": len(body.names),

@@ -1,29 +1,20 @@
-"""Read the CC0 MakeHuman assets shipped inside the `anny` wheel, once, into plain arrays.
+"""The template body's data, shipped with the package in ``exporter/body/data/template/``.
 
-The `anny` package's Python code needs torch; its data folder does not. We locate the folder
-with `importlib.util.find_spec` (which does not execute ``anny/__init__.py``) and parse:
+The folder holds the CC0 MakeHuman assets the project uses (see ``CREDITS.md`` there), already
+reduced to arrays by ``tools/make_template_data.py``, so nothing is parsed at run time:
 
-- ``3dobjs/base.obj``: the hm08 base mesh (decimetres, +Y up, facing +Z). We keep the body
-  group (vertices 0..13,379) plus every helper vertex a rig strategy refers to (the joint
-  cubes, the ground cube, two helper vertices the root bone's tail uses).
-- ``rigs/standard/rig.game_engine.json`` and ``weights.game_engine.json``.
-- ``targets/macrodetails/**.target.gz``: sparse vertex offsets of the macro shape targets.
+- ``manifest.json``: format version, provenance, bone and macro-target names, each array's
+  dtype and shape, the macro sliders' parts (``macro.json``) and the rig's poses
+  (``poses/game_engine_fk/*.json``: Blender Euler XYZ angles per bone);
+- one ``.npy`` per array, memory-mapped on load. The two large macro-target arrays are stored
+  as exact integer codes (see `STORED_DTYPES`) and decoded to the dtypes of `TemplateAssets`.
 
 Everything is kept in OBJ units and axes; `template.py` converts to the world convention.
-The parsed arrays are cached in one ``.npz`` per (anny version, format version) in the user's
-cache folder (``$WAKEUP_CACHE_DIR``, else ``$XDG_CACHE_HOME/wakeup``, else ``~/.cache/wakeup``),
-written atomically, so later starts skip the ~seconds of text parsing.
 """
 
 from __future__ import annotations
 
-import gzip
-import importlib.metadata
-import importlib.util
 import json
-import os
-import tempfile
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,19 +25,43 @@ from exporter.errors import InputError
 BODY_VERTEX_COUNT = 13380  # vertices 0..13,379 of hm08 are the body proper
 RIG_NAME = "game_engine"
 MAX_STORED_INFLUENCES = 8  # the weight file has at most 7 per vertex
-FORMAT_VERSION = 1  # bump when the cached layout or its meaning changes
-MACRO_FOLDER = "targets/macrodetails"
+FORMAT_VERSION = 1  # bump when the stored layout or its meaning changes
+DATA_DIR = Path(__file__).resolve().parent / "data" / "template"
+MANIFEST = "manifest.json"
+# The .target files give offsets with at most 3 decimals: thousandths of a decimetre are exact.
+DELTA_UNITS_PER_DM = 1000
+
+#: dtype of each stored array; all but the last two are stored exactly as `TemplateAssets` has
+#: them. ``target_delta`` is (3, E) int16 in 1/`DELTA_UNITS_PER_DM` dm, coordinate-major (it
+#: compresses 40 % better in the wheel than (E, 3)); ``target_vertex`` fits uint16.
+STORED_DTYPES = {
+    "points": "float64",
+    "source_vertex": "int32",
+    "faces": "int32",
+    "parents": "int32",
+    "end_vertices": "int32",
+    "end_weights": "float64",
+    "roll": "float64",
+    "default_heads": "float64",
+    "default_tails": "float64",
+    "weight_indices": "int32",
+    "weight_values": "float32",
+    "target_offsets": "int64",
+    "target_vertex": "uint16",
+    "target_delta": "int16",
+}
 
 
 @dataclass(frozen=True)
 class TemplateAssets:
-    """The parsed template data, in OBJ units/axes (decimetres, +Y up, facing +Z).
+    """The template data, in OBJ units/axes (decimetres, +Y up, facing +Z).
 
     Kept vertices are the body (first `BODY_VERTEX_COUNT`) followed by the helper vertices
-    that rig strategies use; `source_vertex` maps each back to its hm08 index.
+    that rig strategies use; `source_vertex` maps each back to its hm08 index. Arrays loaded
+    from the package data are read-only.
     """
 
-    anny_version: str
+    source: str  # where the data was derived from, e.g. "anny 0.6.2 data/mpfb2"
     points: np.ndarray  # (N, 3) float64 base-mesh positions of kept vertices
     source_vertex: np.ndarray  # (N,) int32 hm08 vertex index of each kept vertex
     faces: np.ndarray  # (F, 3) int32 triangles of the body group, CCW seen from outside
@@ -63,6 +78,8 @@ class TemplateAssets:
     target_offsets: np.ndarray  # (T + 1,) int64 ranges into target_vertex / target_delta
     target_vertex: np.ndarray  # (E,) int32 kept-vertex indices
     target_delta: np.ndarray  # (E, 3) float32 offsets, decimetres
+    macro_sliders: dict  # slider name -> macro.json "parts": [{low, high, lowest, highest}]
+    poses: dict  # pose name -> {bone: [x, y, z] Blender Euler XYZ angles, radians}
 
     def targets(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Every macro target by name: (kept-vertex indices (n,), offsets (n, 3)) views."""
@@ -73,268 +90,75 @@ class TemplateAssets:
         }
 
 
-def anny_data_dir() -> Path:
-    """The ``mpfb2`` data folder inside the installed `anny` wheel (never imports anny)."""
-    spec = importlib.util.find_spec("anny")
-    if spec is None or not spec.submodule_search_locations:
-        raise InputError(
-            "the 'anny' package (CC0 MakeHuman data) is not installed; run `uv sync` in the "
-            "project folder"
-        )
-    path = Path(next(iter(spec.submodule_search_locations))) / "data" / "mpfb2"
-    if not (path / "3dobjs" / "base.obj").is_file():
-        raise InputError(f"the anny package at {path.parent.parent} has no data/mpfb2 folder")
-    return path
+def decode_delta(stored: np.ndarray) -> np.ndarray:
+    """(3, E) int16 thousandths of a decimetre -> (E, 3) float32 decimetres.
 
-
-def anny_version() -> str:
-    try:
-        return importlib.metadata.version("anny")
-    except importlib.metadata.PackageNotFoundError:
-        return "unknown"
-
-
-def cache_dir() -> Path:
-    """Where parsed assets are cached: $WAKEUP_CACHE_DIR, $XDG_CACHE_HOME/wakeup, ~/.cache."""
-    env = os.environ.get("WAKEUP_CACHE_DIR")
-    if env:
-        return Path(env)
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = Path(xdg) if xdg else Path.home() / ".cache"
-    return base / "wakeup"
-
-
-def cache_path() -> Path:
-    return cache_dir() / f"template-anny{anny_version()}-{RIG_NAME}-v{FORMAT_VERSION}.npz"
-
-
-# ----------------------------------------------------------------------------------------
-# Parsing
-
-
-def _read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """All vertex positions (N, 3) and the body group's quads/triangles as triangles."""
-    verts: list[bytes] = []
-    faces: list[list[int]] = []
-    group = None
-    with open(path, "rb") as f:
-        for line in f:
-            tag = line[:2]
-            if tag == b"v ":
-                verts.append(line[2:])
-            elif tag == b"g ":
-                group = line[2:].strip()
-            elif tag == b"f " and group == b"body":
-                corners = [int(c.split(b"/", 1)[0]) - 1 for c in line[2:].split()]
-                # Fan triangulation (0,1,2),(0,2,3): fixed, so topology never depends on shape.
-                for k in range(1, len(corners) - 1):
-                    faces.append([corners[0], corners[k], corners[k + 1]])
-    points = np.array(b" ".join(verts).split(), dtype=np.float64).reshape(-1, 3)
-    return points, np.asarray(faces, dtype=np.int32)
-
-
-def _read_target(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """A ``.target.gz``: (hm08 vertex indices, offsets (n, 3)); an empty file is zero."""
-    with gzip.open(path, "rb") as f:
-        lines = [ln for ln in f.read().splitlines() if ln and not ln.startswith(b"#")]
-    if not lines:
-        return np.zeros(0, np.int32), np.zeros((0, 3), np.float32)
-    table = np.array(b" ".join(lines).split(), dtype=np.float64).reshape(-1, 4)
-    return table[:, 0].astype(np.int32), table[:, 1:].astype(np.float32)
-
-
-def _parents_first(rig: dict) -> list[str]:
-    """Depth-first order from the single root, children alphabetically: parents first."""
-    children: dict[str, list[str]] = {}
-    roots = []
-    for name, bone in rig.items():
-        parent = bone.get("parent") or ""
-        if parent:
-            children.setdefault(parent, []).append(name)
-        else:
-            roots.append(name)
-    if len(roots) != 1:
-        raise InputError(f"the {RIG_NAME} rig must have one root bone, found {roots}")
-    order: list[str] = []
-    stack = [roots[0]]
-    while stack:
-        name = stack.pop()
-        order.append(name)
-        stack.extend(sorted(children.get(name, []), reverse=True))
-    if len(order) != len(rig):
-        raise InputError(f"the {RIG_NAME} rig has bones not connected to its root")
-    return order
-
-
-def _end_vertex_lists(rig: dict, order: list[str], groups: dict) -> list[list[list[int]]]:
-    """hm08 vertex indices averaged for each bone's head and tail (CUBE / MEAN / VERTEX)."""
-    out = []
-    for name in order:
-        ends = []
-        for key in ("head", "tail"):
-            end = rig[name][key]
-            strategy = end.get("strategy")
-            if strategy == "CUBE":
-                ranges = groups[end["cube_name"]]
-                idx = [v for a, b in ranges for v in range(a, b + 1)]
-            elif strategy == "MEAN":
-                idx = [int(v) for v in end["vertex_indices"]]
-            elif strategy == "VERTEX":
-                idx = [int(end["vertex_index"])]
-            else:
-                raise InputError(f"bone {name} {key}: unsupported strategy {strategy!r}")
-            ends.append(idx)
-        out.append(ends)
+    Equal bit for bit to parsing the files' decimals as float64 and rounding to float32:
+    k / 1000 in float64 is the double nearest the decimal, as the text parser's is.
+    """
+    out = np.empty((stored.shape[1], 3), np.float32)
+    for c in range(3):
+        out[:, c] = stored[c] / DELTA_UNITS_PER_DM
     return out
 
 
-def parse_assets(data: Path | None = None) -> TemplateAssets:
-    """Parse the raw anny/MakeHuman files (slow: seconds). Prefer `load_assets`."""
-    data = anny_data_dir() if data is None else Path(data)
-    all_points, faces = _read_obj(data / "3dobjs" / "base.obj")
-    if faces.size and faces.max() >= BODY_VERTEX_COUNT:
-        raise InputError("base.obj body group refers to non-body vertices; unexpected data")
-    groups = json.loads((data / "mesh_metadata" / "basemesh_vertex_groups.json").read_text())
-    rig = json.loads((data / "rigs" / "standard" / f"rig.{RIG_NAME}.json").read_text())
-    order = _parents_first(rig)
-    ends = _end_vertex_lists(rig, order, groups)
-
-    # Kept vertices: body, then helper vertices used by the rig, in hm08 order.
-    used = sorted({v for e in ends for idx in e for v in idx if v >= BODY_VERTEX_COUNT})
-    source = np.concatenate([np.arange(BODY_VERTEX_COUNT), np.asarray(used, int)]).astype(np.int32)
-    remap = np.full(len(all_points), -1, np.int64)
-    remap[source] = np.arange(len(source))
-
-    m = max(len(idx) for e in ends for idx in e)
-    end_vertices = np.zeros((len(order), 2, m), np.int32)
-    end_weights = np.zeros((len(order), 2, m), np.float64)
-    for j, e in enumerate(ends):
-        for k, idx in enumerate(e):
-            end_vertices[j, k, : len(idx)] = remap[idx]
-            end_weights[j, k, : len(idx)] = 1.0 / len(idx)
-
-    index = {n: j for j, n in enumerate(order)}
-    parents = np.array([index.get(rig[n].get("parent") or "", -1) for n in order], np.int32)
-    roll = np.array([float(rig[n].get("roll", 0.0)) for n in order])
-    default_heads = np.array([rig[n]["head"]["default_position"] for n in order], float)
-    default_tails = np.array([rig[n]["tail"]["default_position"] for n in order], float)
-
-    weights = json.loads((data / "rigs" / "standard" / f"weights.{RIG_NAME}.json").read_text())
-    dense = np.zeros((BODY_VERTEX_COUNT, len(order)), np.float32)
-    for bone, pairs in weights["weights"].items():
-        if bone not in index or not pairs:
-            continue
-        arr = np.asarray(pairs, dtype=np.float64)
-        v = arr[:, 0].astype(np.int64)
-        keep = v < BODY_VERTEX_COUNT
-        dense[v[keep], index[bone]] += arr[keep, 1].astype(np.float32)
-    top = np.argsort(-dense, axis=1, kind="stable")[:, :MAX_STORED_INFLUENCES].astype(np.int32)
-    top_w = np.take_along_axis(dense, top, axis=1)
-    top[top_w <= 0] = 0
-    if np.any(top_w[:, 0] <= 0):
-        bad = int(np.flatnonzero(top_w[:, 0] <= 0)[0])
-        raise InputError(f"weights.{RIG_NAME}.json leaves body vertex {bad} without weights")
-
-    names, offsets, vidx, deltas = [], [0], [], []
-    macro = data / MACRO_FOLDER
-    for path in sorted(macro.rglob("*.target.gz")):
-        rel = path.relative_to(macro).as_posix().removesuffix(".target.gz")
-        v, d = _read_target(path)
-        keep = remap[v] >= 0
-        names.append(rel)
-        vidx.append(remap[v[keep]].astype(np.int32))
-        deltas.append(d[keep])
-        offsets.append(offsets[-1] + int(keep.sum()))
-
-    return TemplateAssets(
-        anny_version=anny_version(),
-        points=all_points[source],
-        source_vertex=source,
-        faces=faces,
-        bone_names=tuple(order),
-        parents=parents,
-        end_vertices=end_vertices,
-        end_weights=end_weights,
-        roll=roll,
-        default_heads=default_heads,
-        default_tails=default_tails,
-        weight_indices=top,
-        weight_values=top_w,
-        target_names=tuple(names),
-        target_offsets=np.asarray(offsets, np.int64),
-        target_vertex=np.concatenate(vidx),
-        target_delta=np.concatenate(deltas).astype(np.float32),
+def _broken(folder: Path, what: str) -> InputError:
+    return InputError(
+        f"the template body data in {folder} is {what}; reinstall the wakeup package "
+        "(a source checkout regenerates it with tools/make_template_data.py)"
     )
 
 
-# ----------------------------------------------------------------------------------------
-# Cache
-
-_ARRAY_FIELDS = (
-    "points",
-    "source_vertex",
-    "faces",
-    "parents",
-    "end_vertices",
-    "end_weights",
-    "roll",
-    "default_heads",
-    "default_tails",
-    "weight_indices",
-    "weight_values",
-    "target_offsets",
-    "target_vertex",
-    "target_delta",
-)
-
-
-def _save(assets: TemplateAssets, path: Path) -> None:
-    """Write the cache atomically (temporary file in the same folder, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    arrays = {k: getattr(assets, k) for k in _ARRAY_FIELDS}
-    arrays["bone_names"] = np.asarray(assets.bone_names)
-    arrays["target_names"] = np.asarray(assets.target_names)
-    arrays["meta"] = np.asarray([assets.anny_version, str(FORMAT_VERSION), RIG_NAME])
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+def _read_manifest(folder: Path) -> dict:
+    path = folder / MANIFEST
+    if not path.is_file():
+        raise _broken(folder, f"missing ({MANIFEST} not found)")
     try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        manifest = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise _broken(folder, f"unreadable ({MANIFEST}: {e})") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT_VERSION:
+        found = manifest.get("format") if isinstance(manifest, dict) else None
+        raise _broken(folder, f"of format {found!r}, this version reads {FORMAT_VERSION}")
+    return manifest
 
 
-def _load(path: Path) -> TemplateAssets | None:
-    """The cached assets, or None when the file is missing, stale or unreadable."""
+def _read_array(folder: Path, name: str, shape: list[int]) -> np.ndarray:
+    """One stored array, memory-mapped read-only, checked against the manifest."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            meta = [str(s) for s in z["meta"]]
-            if meta != [anny_version(), str(FORMAT_VERSION), RIG_NAME]:
-                return None
-            fields = {k: z[k] for k in _ARRAY_FIELDS}
-            names = tuple(str(s) for s in z["bone_names"])
-            targets = tuple(str(s) for s in z["target_names"])
-    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile):
-        return None
-    return TemplateAssets(anny_version=meta[0], bone_names=names, target_names=targets, **fields)
+        a = np.load(folder / f"{name}.npy", mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError, EOFError) as e:
+        raise _broken(folder, f"damaged ({name}.npy: {e})") from None
+    if a.dtype != np.dtype(STORED_DTYPES[name]) or list(a.shape) != shape:
+        raise _broken(
+            folder,
+            f"damaged ({name}.npy is {a.dtype}{list(a.shape)}, expected "
+            f"{STORED_DTYPES[name]}{shape})",
+        )
+    return a.view(np.ndarray)  # a plain read-only array on the same mapping
 
 
-def load_assets(use_cache: bool = True) -> TemplateAssets:
-    """The parsed template assets, from the on-disk cache when it is valid.
+def load_assets(folder: Path = DATA_DIR) -> TemplateAssets:
+    """The template data from `folder` (the package's own by default).
 
-    A cache that cannot be written (read-only home in CI) is not an error: parsing simply
-    happens again next time.
+    Raises `InputError` when the folder is missing, of another format or damaged.
     """
-    if not use_cache:
-        return parse_assets()
-    path = cache_path()
-    assets = _load(path) if path.is_file() else None
-    if assets is not None:
-        return assets
-    assets = parse_assets()
+    folder = Path(folder)
+    manifest = _read_manifest(folder)
     try:
-        _save(assets, path)
-    except OSError:
-        pass
-    return assets
+        shapes = {name: manifest["arrays"][name] for name in STORED_DTYPES}
+        arrays = {name: _read_array(folder, name, shapes[name]) for name in STORED_DTYPES}
+        arrays["target_vertex"] = arrays["target_vertex"].astype(np.int32)
+        arrays["target_delta"] = decode_delta(arrays["target_delta"])
+        for name in ("target_vertex", "target_delta"):
+            arrays[name].setflags(write=False)
+        return TemplateAssets(
+            source=str(manifest["source"]),
+            bone_names=tuple(manifest["bone_names"]),
+            target_names=tuple(manifest["target_names"]),
+            macro_sliders=manifest["macro_sliders"],
+            poses=manifest["poses"],
+            **arrays,
+        )
+    except (KeyError, TypeError) as e:
+        raise _broken(folder, f"incomplete ({MANIFEST} lacks {e})") from None

@@ -1,6 +1,7 @@
 """MakeHuman macro sliders → weights of the macro shape targets.
 
-Each slider in ``targets/macrodetails/macro.json`` is split into parts; a value picks the part
+Each slider of MakeHuman's ``targets/macrodetails/macro.json`` (shipped in the package data,
+see `assets`) is split into parts; a value picks the part
 it falls in and weights that part's two named targets linearly (an empty name is "no
 target": the base mesh). Combined targets multiply the per-slider weights:
 
@@ -15,10 +16,8 @@ A combination whose file is absent or empty contributes nothing.
 from __future__ import annotations
 
 import itertools
-import json
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
-from functools import cache
-from pathlib import Path
 
 from exporter.errors import UsageError
 
@@ -73,13 +72,11 @@ def _breakpoint(highest: float, lowest: float) -> float:
     return snapped if abs(snapped - mid) <= 0.01 else mid
 
 
-@cache
-def read_sliders(macro_json: Path) -> dict[str, Slider]:
-    """Parse macro.json: part i spans [lowest_i, highest_i]; breakpoints sit between parts."""
-    spec = json.loads(Path(macro_json).read_text())["macrotargets"]
+def make_sliders(parts_by_slider: Mapping[str, Sequence[Mapping]]) -> dict[str, Slider]:
+    """Sliders from macro.json's parts: part i spans [lowest_i, highest_i] with targets
+    low_i … high_i; breakpoints sit between parts."""
     out = {}
-    for key, slider in spec.items():
-        parts = slider["parts"]
+    for key, parts in parts_by_slider.items():
         names = [parts[0]["low"]] + [p["high"] for p in parts]
         stops = [0.0]
         for a, b in itertools.pairwise(parts):

@@ -1,14 +1,14 @@
 """The template body: the MakeHuman base mesh with the `game_engine` rig, shaped by macros.
 
-`load_template()` returns a `Template` (topology, joint names, part labels; cached per
-process and on disk). `Template.shape(params)` mixes the macro targets, converts to the world
-convention (metres, +Y up, facing +Z, feet on y = 0) and evaluates the rig on the shaped
-mesh, giving a `Body` in its rest pose, ready for skinning and export.
+`load_template()` returns a `Template` (topology, joint names, part labels; built once per
+process from the package data, see `assets`). `Template.shape(params)` mixes the macro
+targets, converts to the world convention (metres, +Y up, facing +Z, feet on y = 0) and
+evaluates the rig on the shaped mesh, giving a `Body` in its rest pose, ready for skinning
+and export.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from exporter.body import assets as _assets
-from exporter.body.macros import ShapeParams, read_sliders, target_weights
+from exporter.body.macros import ShapeParams, make_sliders, target_weights
 from exporter.body.parts import PART_INDEX, PART_NAMES, bone_parts, vertex_parts
 from exporter.body.rig import (
     BLENDER_TO_WORLD,
@@ -123,7 +123,7 @@ class Template:
         self._weight_indices, self._weight_values = _without_cross_side(
             self.names, self.part_labels, assets.weight_indices, assets.weight_values
         )
-        self._sliders = read_sliders(_assets.anny_data_dir() / _assets.MACRO_FOLDER / "macro.json")
+        self._sliders = make_sliders(assets.macro_sliders)
         self._index = {n: j for j, n in enumerate(self.names)}
         self._targets = assets.targets()
         self._reference = reference_rotations(
@@ -154,14 +154,14 @@ class Template:
     def pose_rotations(self, name: str = "t-pose") -> np.ndarray:
         """(J, 3, 3) rotations of a pose shipped with the rig (``poses/game_engine_fk/``).
 
-        The files store Blender pose-bone Euler XYZ angles in each bone's rest frame, which is
+        The poses store Blender pose-bone Euler XYZ angles in each bone's rest frame, which is
         exactly the `skinning.posed_locals` convention; "t-pose" turns the A-pose rest into a
         T-pose (arms horizontal), the rest pose most mocap (BVH) files use.
         """
-        path = _assets.anny_data_dir() / "poses" / f"{_assets.RIG_NAME}_fk" / f"{name}.json"
-        if not path.is_file():
-            raise UsageError(f"the template rig has no pose {name!r} (looked for {path})")
-        angles = json.loads(path.read_text()).get("bone_rotations", {})
+        angles = self._a.poses.get(name)
+        if angles is None:
+            known = ", ".join(sorted(self._a.poses))
+            raise UsageError(f"the template rig has no pose {name!r} (it has: {known})")
         rot = np.tile(np.eye(3), (len(self.names), 1, 1))
         for bone, euler in angles.items():
             if bone in self._index:
@@ -284,5 +284,5 @@ class Template:
 
 @cache
 def load_template() -> Template:
-    """The template, parsed once per process (and cached on disk across processes)."""
+    """The template, built once per process from the package data."""
     return Template(_assets.load_assets())
