@@ -240,7 +240,7 @@ def _stored(assets: TemplateAssets) -> dict[str, np.ndarray]:
     return {name: np.ascontiguousarray(a, STORED_DTYPES[name]) for name, a in arrays.items()}
 
 
-def _same(a: TemplateAssets, b: TemplateAssets) -> list[str]:
+def _differing_fields(a: TemplateAssets, b: TemplateAssets) -> list[str]:
     """Fields of `a` and `b` that differ (arrays: dtype, shape or any bit)."""
     differ = []
     for name in TemplateAssets.__dataclass_fields__:
@@ -270,7 +270,7 @@ def write_assets(assets: TemplateAssets, folder: Path) -> None:
         "poses": assets.poses,
     }
     (folder / MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    differ = _same(assets, load_assets(folder))
+    differ = _differing_fields(assets, load_assets(folder))
     if differ:
         raise InputError(f"{folder} does not read back as parsed: {', '.join(differ)}")
 

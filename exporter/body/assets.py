@@ -78,8 +78,8 @@ class TemplateAssets:
     target_offsets: np.ndarray  # (T + 1,) int64 ranges into target_vertex / target_delta
     target_vertex: np.ndarray  # (E,) int32 kept-vertex indices
     target_delta: np.ndarray  # (E, 3) float32 offsets, decimetres
-    macro_sliders: dict  # slider name -> macro.json "parts": [{low, high, lowest, highest}]
-    poses: dict  # pose name -> {bone: [x, y, z] Blender Euler XYZ angles, radians}
+    macro_sliders: dict[str, list[dict]]  # slider -> macro.json parts {low, high, lowest, highest}
+    poses: dict[str, dict[str, list[float]]]  # pose -> {bone: Blender Euler XYZ angles, radians}
 
     def targets(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Every macro target by name: (kept-vertex indices (n,), offsets (n, 3)) views."""
