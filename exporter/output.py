@@ -22,6 +22,7 @@ from exporter.progress import Progress
 
 FORMATS = ("usdz", "usda", "glb")
 SCENE = "scene.usdz"
+COLUMNS = 5  # of the preview sheet
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,7 @@ def save_build(
     """
     from exporter.gltf import write_glb
     from exporter.usd import ExportOptions, write_character
+    from exporter.usd.stretch import measure_stretch
     from exporter.usd.writer import character_stage
 
     out_dir = Path(out_dir)
@@ -94,6 +96,16 @@ def save_build(
                     validation = _validate(tmp, written, options.profiles)
                     if options.ar_scene:  # the scene is for AR viewers: Apple's rules
                         _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
+            # the UsdSkel asset as consumers skin it: the .usda (no package to open) or .usdz
+            stretch, notes = None, list(result.notes)
+            usd = next((w for w in ("character.usda", "character.usdz") if w in written), None)
+            if usd is not None:
+                with progress.stage("stretch"):
+                    stretch = measure_stretch(tmp / usd)
+                warning = stretch.warning()
+                if warning is not None:
+                    progress.warn(warning)
+                    notes.append(warning)
             with progress.stage("preview"):
                 pics = pictures.result()  # rendered once for the sheet and the debug folder
                 _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
@@ -102,8 +114,8 @@ def save_build(
         report = {
             "assets": written + ([SCENE] if options.ar_scene else []),
             "timings_s": dict(progress.timings),
-            "metrics": result.metrics,
-            "notes": list(result.notes),
+            "metrics": {**result.metrics, "stretch": stretch.to_dict() if stretch else None},
+            "notes": notes,
             "validation": validation,
         }
         (tmp / "report.json").write_text(json.dumps(report, indent=2, default=_jsonable) + "\n")
@@ -210,12 +222,14 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     if tex is not None:
         pics["atlas"] = np.asarray(tex)[..., :3]
     if ch.clips:
-        pics["animated"] = _animated_frame(ch)
+        pics["animated"] = _posed_frame(ch, ch.clips[0].frame_count // 3, 30.0)
+        pics.update(_side_frames(ch))
     return pics
 
 
 def preview_sheet(result: BuildResult, pics: dict[str, np.ndarray] | None = None) -> np.ndarray:
-    """The contact sheet: photo, mask + skeleton, maps, normals, depth, mesh views, a clip frame."""
+    """The contact sheet: photo, mask + skeleton, maps, normals, depth, mesh views, a clip
+    frame, then a row of the first clip seen from the side."""
     pics = stage_pictures(result) if pics is None else pics
     order = [
         "photo",
@@ -234,8 +248,14 @@ def preview_sheet(result: BuildResult, pics: dict[str, np.ndarray] | None = None
     ]
     from exporter.render import grid
 
-    cells = [_label(_fit_height(pics[k], 360), k.replace("_", " ")) for k in order if k in pics]
-    return grid(cells, columns=5)
+    def cell(k: str) -> np.ndarray:
+        return _label(_fit_height(pics[k], 360), k.replace("_", " "))
+
+    cells: list[np.ndarray | None] = [cell(k) for k in order if k in pics]
+    side = [cell(k) for k in pics if k.startswith("side_")]
+    if side:  # a row of their own
+        cells += [None] * (-len(cells) % COLUMNS) + side
+    return grid(cells, columns=COLUMNS)
 
 
 def write_debug(
@@ -286,15 +306,22 @@ def _warp_grid(rec) -> np.ndarray:
     return img
 
 
-def _animated_frame(character) -> np.ndarray:
+def _posed_frame(character, frame: int, view: str | float) -> np.ndarray:
+    """The textured character at `frame` of its first clip, seen from `view`."""
     from exporter.body.skinning import forward_kinematics, skin_points
     from exporter.pipeline import _clip_locals
     from exporter.render import shaded
 
-    clip = character.clips[0]
-    t = clip.frame_count // 3
-    world = forward_kinematics(character.skeleton.parents, _clip_locals(clip)[t])
+    world = forward_kinematics(character.skeleton.parents, _clip_locals(character.clips[0])[frame])
     pts = skin_points(character.mesh.points, character.skin, character.skeleton.bind_world, world)
     m = character.mesh
     tex = character.material.base_color_texture
-    return shaded(pts, m.faces, view=30.0, size=512, uvs=m.uvs, texture=tex, closed=True)
+    return shaded(pts, m.faces, view=view, size=512, uvs=m.uvs, texture=tex, closed=True)
+
+
+def _side_frames(character) -> dict[str, np.ndarray]:
+    """Three frames spread over the first clip from the character's side (90 degrees), where
+    an arm or a leg torn from the body shows: named "side <clip> frame <f>"."""
+    clip = character.clips[0]
+    frames = sorted({clip.frame_count * k // 6 for k in (1, 3, 5)})
+    return {f"side_{clip.name}_frame_{f}": _posed_frame(character, f, 90.0) for f in frames}

@@ -45,6 +45,13 @@ class Progress:
         elif self.mode == "text":
             print(f"  note: {message}", file=self.stream, flush=True)
 
+    def warn(self, message: str) -> None:
+        """A problem with the result the user should look at (the build still succeeded)."""
+        if self.mode == "json":
+            self._json({"event": "warning", "message": message})
+        elif self.mode == "text":
+            print(f"  warning: {message}", file=self.stream, flush=True)
+
     def _emit(self, event: str, name: str, index: int, seconds: float | None = None) -> None:
         if self.mode == "json":
             rec = {"event": event, "stage": name, "index": index}

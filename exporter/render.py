@@ -148,15 +148,19 @@ def shaded(
     return (img * 255).round().astype(np.uint8)
 
 
-def grid(images: list[np.ndarray], columns: int, background: int = 255) -> np.ndarray:
-    """Tile RGB uint8 images (any sizes) into one sheet, row-major, cells sized to the largest."""
-    if not images:
+def grid(images: list[np.ndarray | None], columns: int, background: int = 255) -> np.ndarray:
+    """Tile RGB uint8 images (any sizes) into one sheet, row-major, cells sized to the largest;
+    a None leaves its cell empty."""
+    shown = [i for i in images if i is not None]
+    if not shown:
         raise ValueError("grid needs at least one image")
-    ch = max(i.shape[0] for i in images)
-    cw = max(i.shape[1] for i in images)
+    ch = max(i.shape[0] for i in shown)
+    cw = max(i.shape[1] for i in shown)
     rows = -(-len(images) // columns)
     sheet = np.full((rows * ch, columns * cw, 3), background, dtype=np.uint8)
     for k, im in enumerate(images):
+        if im is None:
+            continue
         r, c = divmod(k, columns)
         im3 = np.repeat(im[..., None], 3, 2) if im.ndim == 2 else im[..., :3]
         sheet[r * ch : r * ch + im.shape[0], c * cw : c * cw + im.shape[1]] = im3

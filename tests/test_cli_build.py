@@ -24,6 +24,7 @@ import pytest
 from pxr import Usd, UsdGeom
 
 from exporter.cli import main
+from exporter.usd.stretch import WARN_CM
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "samples" / "person"
@@ -151,13 +152,15 @@ def test_demo_report(demo):
     assert max(m["clip_max_deviation_m"].values()) < 0.5
     assert m["triangles"] <= 20_000 and m["vertices"] > 1000
     assert m["texture"]["psnr_db"] > 25
+    assert set(m["stretch"]) == {"run", "walk", "jump", "idle"}
+    assert report["timings_s"]["stretch"] >= 0.0
     assert report["validation"]["passed"] and not report["validation"]["failures"]
     assert sorted(report["assets"]) == ["character.glb", "character.usda", "character.usdz"]
 
 
 @pytest.mark.slow
 def test_demo_progress_json(demo):
-    _, io_, _, _ = demo
+    _, io_, out, _ = demo
     events = [json.loads(line) for line in io_["err"].splitlines() if line.startswith("{")]
     done = [e["stage"] for e in events if e["event"] == "done"]
     # the design's stages, in the flow's order (other stages may sit between them)
@@ -167,6 +170,10 @@ def test_demo_progress_json(demo):
     started = [e["stage"] for e in events if e["event"] == "start"]
     assert started == done
     assert all(e["seconds"] >= 0 for e in events if e["event"] == "done")
+    stretch = json.loads((out / "report.json").read_text())["metrics"]["stretch"]
+    torn = any(c["max_edge_elongation_cm"] > WARN_CM for c in stretch.values())
+    warnings = [e for e in events if e["event"] == "warning"]
+    assert len(warnings) == torn, warnings  # one line, however many clips tear
     # every stderr line is an event, except the final summary line
     other = [line for line in io_["err"].splitlines() if not line.startswith("{")]
     assert len(other) <= 1 and (not other or other[0].startswith("wrote ")), other
@@ -178,6 +185,7 @@ def test_demo_debug_pictures(demo):
     names = {p.stem.split("_", 1)[1] for p in dbg.glob("*.png")}
     missing = [n for n in DEBUG_PICTURES if n not in names]
     assert not missing, f"debug pictures missing: {missing}"
+    assert len([n for n in names if n.startswith("side_run_frame_")]) == 3, names
     for p in dbg.glob("*.png"):
         img = cv2.imread(str(p))
         assert img is not None and img.size > 0 and img.std() > 1, p.name
@@ -241,7 +249,38 @@ def test_format_glb_only(tmp_path):
     names = {p.name for p in out.iterdir()}
     assert "character.glb" in names
     assert not {"character.usdz", "character.usda", "textures"} & names, names
-    assert json.loads((out / "report.json").read_text())["assets"] == ["character.glb"]
+    report = json.loads((out / "report.json").read_text())
+    assert report["assets"] == ["character.glb"]
+    assert report["metrics"]["stretch"] is None  # measured on a UsdSkel asset only
+
+
+def test_stretch_and_side_views(tmp_path):
+    """report.json has the stretch of every clip of the written asset, the build prints one
+    warning line when a clip tears (jump on the sample does, at the time of writing), and the
+    preview ends with a row of three side views of the first clip."""
+    out = tmp_path / "out"
+    code, io_ = run_cli(build_args(out, *CHEAP, "--clips", "jump,idle", "--format", "usda"))
+    assert code == 0, io_
+    report = json.loads((out / "report.json").read_text())
+    stretch = report["metrics"]["stretch"]
+    assert list(stretch) == ["jump", "idle"]
+    for clip in stretch.values():
+        assert clip["max_edge_elongation_cm"] >= 0.0 and clip["edges"] > 1000
+        assert 0 <= clip["edges_over_5cm"] < clip["edges"]
+        assert clip["mesh"] == "/Character/Body" and len(clip["bones"]) == 2
+    assert report["timings_s"]["stretch"] >= 0.0
+    torn = [c for c, v in stretch.items() if v["max_edge_elongation_cm"] > WARN_CM]
+    lines = [line for line in io_["err"].splitlines() if "warning:" in line]
+    assert len(lines) == bool(torn), io_["err"]
+    assert all(c in lines[0] for c in torn)
+    printed = [line.split("warning: ", 1)[1] for line in lines]
+    assert [n for n in report["notes"] if "tears" in n] == printed
+    preview = cv2.imread(str(out / "preview.png"))
+    row = preview[-360:]
+    cells = np.split(row, 5, axis=1)
+    assert [bool((c != 255).any()) for c in cells] == [True, True, True, False, False]
+    assert all(np.any(c != 255, axis=2).mean() > 0.03 for c in cells[:3])  # figures, not text
+    assert not (cells[0] == cells[1]).all()
 
 
 def test_ar_scene(tmp_path):

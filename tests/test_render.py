@@ -54,6 +54,9 @@ def test_vertex_colours_texture_and_camera():
     img = shaded(p, f, camera=cam)
     assert img.shape == (60, 80, 3) and (img[30, 40] != 255).any() and (img[2, 2] == 255).all()
     assert grid([img, img[..., 0]], 2).shape == (60, 160, 3)
+    sheet = grid([img, None, img], 2)  # None: an empty cell, the next image on a new row
+    assert sheet.shape == (120, 160, 3)
+    assert (sheet[:60, 80:] == 255).all() and (sheet[60:, :80] == img).all()
 
 
 def test_perspective_views_frame_the_mesh():

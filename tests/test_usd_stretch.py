@@ -72,11 +72,14 @@ def test_known_elongation_in_every_clip(options, tmp_path):
     assert down.edges == 5  # 0-1, 0-2, 1-2, 0-4, 1-4: the seam split 3 is vertex 0
     # the worst is the clip's last frame: time code 1 at 30 fps; 2 frames at 10 fps on a
     # 30-time-codes-per-second stage
-    assert (down.time_code, down.seconds) == pytest.approx((1.0, 1 / 30))
-    assert (lift.time_code, lift.seconds) == pytest.approx((6.0, 0.2))
+    assert (down.time_code, down.clip_time) == pytest.approx((1.0, 1 / 30))
+    assert (lift.time_code, lift.clip_time) == pytest.approx((6.0, 0.2))
     assert down.bones == ("arm", "Root")
     assert down.parts == ("arm_l", "torso")
     assert report.worst() is down
+    line = report.warning(limit_cm=20.0)
+    assert "down 29.3 cm" in line and "lift" not in line and "arm_l/torso" in line
+    assert report.warning(limit_cm=30.0) is None
     d = report.to_dict()
     assert list(d) == ["down", "lift"]
     assert d["down"]["edges_over_5cm"] == 1

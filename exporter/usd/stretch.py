@@ -26,6 +26,7 @@ from exporter.errors import InputError
 
 SAMPLES = 24  # times per clip, first and last frame included
 OVER_CM = 5.0  # an edge lengthened by more than this counts in `edges_over_5cm`
+WARN_CM = 6.0  # `StretchReport.warning` above this: a visible tear
 WELD = 1e-6  # weld tolerance, relative to the bind mesh's bounding-box diagonal
 PART_LABELS = "wakeup:partLabels"
 
@@ -34,9 +35,9 @@ PART_LABELS = "wakeup:partLabels"
 class ClipStretch:
     """The worst edge stretching of one clip.
 
-    `time_code` is the stage time of the worst sample, `seconds` its time from the clip's
-    first sample; `parts` are the body-part labels of the worst edge's ends (None when the
-    mesh has none), `bones` the most-weighted joint of each end.
+    `time_code` is the stage time of the worst sample, `clip_time` its time in seconds from
+    the clip's first sample; `parts` are the body-part labels of the worst edge's ends (None
+    when the mesh has none), `bones` the most-weighted joint of each end.
     """
 
     clip: str
@@ -44,7 +45,7 @@ class ClipStretch:
     edges_over_5cm: int
     edges: int
     time_code: float
-    seconds: float
+    clip_time: float
     mesh: str
     parts: tuple[str, str] | None
     bones: tuple[str, str]
@@ -55,7 +56,7 @@ class ClipStretch:
             "edges_over_5cm": self.edges_over_5cm,
             "edges": self.edges,
             "time_code": round(self.time_code, 4),
-            "seconds": round(self.seconds, 4),
+            "clip_time": round(self.clip_time, 4),
             "mesh": self.mesh,
             "parts": list(self.parts) if self.parts else None,
             "bones": list(self.bones),
@@ -75,6 +76,21 @@ class StretchReport:
 
     def worst(self) -> ClipStretch | None:
         return max(self.clips, key=lambda c: c.max_edge_elongation_cm, default=None)
+
+    def warning(self, limit_cm: float = WARN_CM) -> str | None:
+        """One line naming the clips whose edges stretch by more than `limit_cm`, with the
+        worst edge; None when no clip does."""
+        over = [c for c in self.clips if c.max_edge_elongation_cm > limit_cm]
+        if not over:
+            return None
+        w = max(over, key=lambda c: c.max_edge_elongation_cm)
+        ends = "/".join(w.parts or w.bones)
+        listed = ", ".join(f"{c.clip} {c.max_edge_elongation_cm:.1f} cm" for c in over)
+        return (
+            f"the mesh tears in motion: edges stretch by more than {limit_cm:g} cm in "
+            f"{listed} (worst {ends} in {w.clip} at {w.clip_time:.2f} s; "
+            f"{w.edges_over_5cm} edges over {OVER_CM:g} cm)"
+        )
 
 
 @dataclass(frozen=True)
@@ -236,7 +252,7 @@ def _clip_stretch(
         edges_over_5cm=over,
         edges=sum(len(x.edges) for x in targets),
         time_code=t,
-        seconds=(t - samples[0]) / stage.GetTimeCodesPerSecond(),
+        clip_time=(t - samples[0]) / stage.GetTimeCodesPerSecond(),
         mesh=str(tg.skinning.GetPrim().GetPath()),
         parts=None if tg.parts is None else (str(tg.parts[a]), str(tg.parts[b])),
         bones=(str(tg.bones[a]), str(tg.bones[b])),
