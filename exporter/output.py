@@ -96,9 +96,9 @@ def save_build(
                     validation = _validate(tmp, written, options.profiles)
                     if options.ar_scene:  # the scene is for AR viewers: Apple's rules
                         _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
-            # the UsdSkel asset as consumers skin it: the .usda (no package to open) or .usdz
+            # the UsdSkel asset as consumers skin it: the .usdz (binary, quicker to open) or .usda
             stretch, notes = None, list(result.notes)
-            usd = next((w for w in ("character.usda", "character.usdz") if w in written), None)
+            usd = next((w for w in ("character.usdz", "character.usda") if w in written), None)
             if usd is not None:
                 with progress.stage("stretch"):
                     stretch = measure_stretch(tmp / usd)

@@ -112,6 +112,8 @@ def measure_stretch(path: str | Path) -> StretchReport:
     Raises `InputError` when the file cannot be opened or holds no skinned mesh.
     """
     path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path} does not exist or is not a file")
     try:
         stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
     except Tf.ErrorException as exc:
@@ -194,7 +196,8 @@ def _apply(m: np.ndarray, points) -> np.ndarray:
 
 
 def _lengths(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    d = points[edges[:, 0]] - points[edges[:, 1]]
+    return np.sqrt(np.einsum("ij,ij->i", d, d))
 
 
 def welded_edges(points: np.ndarray, counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
