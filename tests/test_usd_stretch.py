@@ -3,6 +3,10 @@ every clip, whatever the stage's units and axes; seam splits welded into one ver
 
 from __future__ import annotations
 
+import json
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from characters import synthetic_character
@@ -11,6 +15,8 @@ from exporter.character import Character, Clip, Material, Mesh, Skeleton, Skin
 from exporter.errors import InputError
 from exporter.usd import ExportOptions, write_character
 from exporter.usd.stretch import OVER_CM, SAMPLES, measure_stretch, welded_edges
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
 L = 0.5  # metres, the arm's and the body's edge length
 
@@ -129,3 +135,15 @@ def test_no_skinned_mesh(tmp_path):
     stage.Save()
     with pytest.raises(InputError, match="no mesh is skinned"):
         measure_stretch(tmp_path / "plain.usda")
+
+
+def test_tool_prints_json(tmp_path, capsys):
+    from measure_stretch import main
+
+    path = write_character(two_bones(), tmp_path / "two.usdz")
+    assert main([str(path), str(tmp_path / "missing.usda")]) == InputError.exit_code
+    out = json.loads(capsys.readouterr().out)
+    clips = out[str(path)]["clips"]
+    assert list(clips) == ["down", "lift"] and clips["down"]["edges_over_5cm"] == 1
+    assert "down" in out[str(path)]["warning"]
+    assert "does not exist" in out[str(tmp_path / "missing.usda")]["error"]

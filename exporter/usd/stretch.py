@@ -160,6 +160,7 @@ def _skinning(stage: Usd.Stage) -> list[tuple[UsdSkel.SkeletonQuery, UsdSkel.Ski
 
 
 def _target(skel_q: UsdSkel.SkeletonQuery, sk: UsdSkel.SkinningQuery, cm: float) -> _Target:
+    """One skinned mesh welded and measured in its bind pose, its vertices labelled."""
     mesh = UsdGeom.Mesh(sk.GetPrim())
     points = mesh.GetPointsAttr().Get()
     # skinned points are in skeleton space; the skeleton prim's transform takes them to the
