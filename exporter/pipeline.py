@@ -147,20 +147,20 @@ def reconstruct(
         aligned.append(face_alignment(warp, view, keypoints, fit, template, frame))
         return aligned[-1].offset
 
-    with progress.stage("surface"):
-        built = reconstruct_parts(
-            layout,
-            front,
-            back,
-            fit.points,
-            template.faces,
-            template.part_labels,
-            cam,
-            fit.body.skin,
-            template.names,
-            options,
-            align=None if keypoints is None else align,
-        )
+    built = reconstruct_parts(
+        layout,
+        front,
+        back,
+        fit.points,
+        template.faces,
+        template.part_labels,
+        cam,
+        fit.body.skin,
+        template.names,
+        options,
+        align=None if keypoints is None else align,
+        progress=progress,
+    )
     face = aligned[0] if aligned else None
     return Reconstruction(frame, work_mask, front, back, built.warps, built.mesh, layout, face)
 

@@ -26,6 +26,7 @@ from exporter.character import PhotoCamera, Skin
 from exporter.maps.views import View, depth_at, locate
 from exporter.occlusion.layout import ARM_PARTS, Part, PartLayout, render_part
 from exporter.occlusion.part_skin import part_skinned
+from exporter.progress import Progress
 from exporter.surface import SkinnedMesh, build_surface
 from exporter.surface.adapters import side_input
 from exporter.warp import PartWarp, warp_part
@@ -36,24 +37,29 @@ DEPTH_MARGIN = 0.005
 MIN_PART_TRIANGLES = 500
 
 
-def part_surface(
+@dataclass(frozen=True)
+class PartWarps:
+    """One part's template views (front, back) and the warps of the part's mask onto them."""
+
+    part: Part
+    views: tuple[View, View]
+    warps: tuple[PartWarp, PartWarp]
+
+
+def warp_layout_part(
     part: Part,
     points: np.ndarray,
     faces: np.ndarray,
     vertex_labels: np.ndarray,
     camera: PhotoCamera,
-    skin: Skin,
-    triangles: int,
-    max_influences: int = 4,
     views: tuple[View, View] | None = None,
     align=None,
-) -> tuple[SkinnedMesh, tuple[View, View], tuple[PartWarp, PartWarp]]:
-    """One part's closed skinned mesh: its own template views, warp, integration, mesh.
+) -> PartWarps:
+    """One part's own template views and warps (front, then back reusing its matching).
 
-    Returns (mesh, (front view, back view), (front warp, back warp)). `views` override the
-    part renders (the single-part path passes the whole-body views it already has).
-    `align(front_warp, front_view)` may return an offset for the front warp's f (the head
-    pose correction) or None.
+    `views` override the part renders (a one-part layout passes the whole-body views it
+    already has). `align(front_warp, front_view)` may return an offset for the front warp's
+    f (the head pose correction) or None.
     """
     if views is None:
         views = tuple(
@@ -66,14 +72,26 @@ def part_surface(
     offset = None if align is None else align(wf, front)
     if offset is not None:
         wf = warp_part(front, part.mask, reuse=wf, offset=offset)
-    mesh = build_surface(
+    return PartWarps(part, (front, back), (wf, wb))
+
+
+def part_mesh(
+    warped: PartWarps,
+    vertex_labels: np.ndarray,
+    camera: PhotoCamera,
+    skin: Skin,
+    triangles: int,
+    max_influences: int = 4,
+) -> SkinnedMesh:
+    """One part's closed skinned mesh from its warps: integration, stitching, decimation."""
+    (front, back), (wf, wb) = warped.views, warped.warps
+    return build_surface(
         side_input(wf, front, skin, vertex_labels, max_influences),
         side_input(wb, back, skin, vertex_labels, max_influences),
         camera,
         triangles=triangles,
         max_influences=max_influences,
     )
-    return mesh, (front, back), (wf, wb)
 
 
 def template_gap(arm_back: PartWarp, body_front: View) -> np.ndarray:
@@ -208,6 +226,7 @@ def reconstruct_parts(
     bone_names: tuple[str, ...],
     options=None,
     align=None,
+    progress: Progress | None = None,
 ) -> PartsSurface:
     """The body's skinned mesh from a `PartLayout`, part by part (see module docstring).
 
@@ -217,54 +236,50 @@ def reconstruct_parts(
     template's skin (`BodyFit.body.skin`), `bone_names` its joints. Each part's skin is
     limited to the bones its labels allow (`part_skin`). `options` supplies ``triangles``
     (total budget, shared by area) and ``max_influences`` (a `BuildOptions` does).
-    `align`: see `part_surface`; applied to the part holding the head.
+    `align`: see `warp_layout_part`; applied to the part holding the head. `progress`
+    times the "warp" and "surface" stages.
     """
+    progress = progress or Progress(mode="quiet")
     triangles = int(getattr(options, "triangles", 20_000))
     k = int(getattr(options, "max_influences", 4))
-    if len(layout.parts) == 1:
-        mesh, _, warps = part_surface(
-            layout.parts[0],
-            fit_points,
-            faces,
-            part_labels,
-            camera,
-            skin,
-            triangles,
-            k,
-            views=(front_view, back_view),
-            align=align,
-        )
-        part = layout.parts[0]
-        return PartsSurface(part_skinned(mesh, layout.labels, part.labels, bone_names), warps)
-    areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
-    budgets = np.maximum(MIN_PART_TRIANGLES, np.round(triangles * areas / areas.sum()))
+    whole = (front_view, back_view) if len(layout.parts) == 1 else None
     head = PART_INDEX["head"]
-    built = [
-        part_surface(
-            p,
-            fit_points,
-            faces,
-            part_labels,
-            camera,
-            skin,
-            int(b),
-            k,
-            align=align if head in p.labels else None,
-        )
-        for p, b in zip(layout.parts, budgets, strict=True)
-    ]
-    built = [
-        (part_skinned(mesh, layout.labels, p.labels, bone_names), views, warps)
-        for p, (mesh, views, warps) in zip(layout.parts, built, strict=True)
-    ]
-    body, (body_front, _), body_warps = built[0]
-    meshes = [body]
-    arms = set(_arm_ids())
-    for part, (mesh, _, (_, arm_back)) in zip(layout.parts[1:], built[1:], strict=True):
-        if not set(part.labels) <= arms:  # another piece of the body: no order to keep
-            meshes.append(mesh)
-            continue
-        gap = template_gap(arm_back, body_front)
-        offset = depth_offset(mesh, body, gap, exclude=attachment_zone(layout, part))
-        meshes.append(push_forward(mesh, offset, camera) if offset.any() else mesh)
-    return PartsSurface(merge_meshes(meshes), body_warps)
+    with progress.stage("warp"):
+        warped = [
+            warp_layout_part(
+                p,
+                fit_points,
+                faces,
+                part_labels,
+                camera,
+                views=whole,
+                align=align if head in p.labels else None,
+            )
+            for p in layout.parts
+        ]
+    areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
+    budgets = np.round(triangles * areas / areas.sum())
+    if len(layout.parts) > 1:
+        budgets = np.maximum(MIN_PART_TRIANGLES, budgets)
+    with progress.stage("surface"):
+        meshes = [
+            part_skinned(
+                part_mesh(w, part_labels, camera, skin, int(b), k),
+                layout.labels,
+                w.part.labels,
+                bone_names,
+            )
+            for w, b in zip(warped, budgets, strict=True)
+        ]
+        body, body_front = meshes[0], warped[0].views[0]
+        out = [body]
+        arms = set(_arm_ids())
+        for w, mesh in zip(warped[1:], meshes[1:], strict=True):
+            if not set(w.part.labels) <= arms:  # another piece of the body: no order to keep
+                out.append(mesh)
+                continue
+            gap = template_gap(w.warps[1], body_front)
+            offset = depth_offset(mesh, body, gap, exclude=attachment_zone(layout, w.part))
+            out.append(push_forward(mesh, offset, camera) if offset.any() else mesh)
+        mesh = out[0] if len(out) == 1 else merge_meshes(out)
+    return PartsSurface(mesh, warped[0].warps)
