@@ -2,7 +2,8 @@
 
 `synthetic(pose, params, camera)` poses the template, projects its canonical keypoints,
 rasterizes the silhouette mask and shades an image through a `PhotoCamera`; `POSES` names the
-test poses (rest, natural, arms raised, walking stride, arms crossing the torso), `camera_for`
+test poses (rest, natural, arms raised, walking stride, hands resting on the thighs, arms
+crossing the torso), `camera_for`
 frames a body in an image. `limb_angle_errors` compares fitted limb directions with the truth.
 
 Run as a script to write a contact sheet of every pose to a folder:
@@ -59,6 +60,12 @@ POSES: dict[str, dict[str, tuple[float, float, float]]] = {
         "lowerarm_l": (0.2, 0.0, 0.0),
         "lowerarm_r": (-0.2, 0.0, 0.0),
         "pelvis": (0.0, 0.12, 0.0),
+    },
+    "hands_on_thighs": {  # arms hanging against the torso, hands resting on the thighs
+        "upperarm_l": (0.0, 0.0, -0.74),
+        "upperarm_r": (0.0, 0.0, 0.74),
+        "lowerarm_l": (-0.1, 0.0, 0.0),
+        "lowerarm_r": (-0.1, 0.0, 0.0),
     },
     "arms_crossed": {
         "upperarm_l": (0.9, 0.3, -0.25),
