@@ -1,7 +1,8 @@
 """BVH files to baked clips: the whole chain, plus the options that steer it.
 
 read → map joints (dialect or user map) → trim → resample → FK → units and axes → retarget
-→ place pelvis / Root → loop → foot lock → fixed joints → in-place → lead-in from a start pose.
+→ toe and finger limits → place pelvis / Root → loop → foot lock → fixed joints → in-place
+→ lead-in from a start pose.
 
 With a start pose (`MotionOptions.start_pose`, the editor's `pose.json`) every clip begins in
 the edited pose and eases into the motion over `pose_blend` seconds (`pose.lead_in`); fixed
@@ -24,6 +25,7 @@ from exporter.errors import InputError, UsageError
 from exporter.motion import bake, contact, source
 from exporter.motion.bvh import Bvh, read_bvh
 from exporter.motion.dialects import JointMap, detect_dialect, load_map, unmapped_error
+from exporter.motion.limits import limit_rotations
 from exporter.motion.retarget import SourceWorld, retarget_rotations
 
 
@@ -143,8 +145,9 @@ def source_ground(prep: Prepared) -> float:
 def retarget_prepared(
     prep: Prepared, skeleton: Skeleton, options: MotionOptions, name: str
 ) -> tuple[Clip, np.ndarray]:
-    """Rotations and root placement (root-motion form) → (clip, root path (T, 3))."""
-    world_rot = retarget_rotations(prep.world, prep.jmap, skeleton)
+    """Rotations (toes and fingers within their anatomical limits) and root placement
+    (root-motion form) → (clip, root path (T, 3))."""
+    world_rot = limit_rotations(retarget_rotations(prep.world, prep.jmap, skeleton), skeleton)
     j = prep.jmap.joints
     hips = 0.5 * (
         prep.world.world[:, j["thigh_l"], :3, 3] + prep.world.world[:, j["thigh_r"], :3, 3]

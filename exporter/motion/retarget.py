@@ -121,8 +121,9 @@ def _source_tip(
     """(tip joint, or -1 with a local offset in joint k's frame) giving k's bone direction.
 
     In order: the first candidate (mapped joints along the target's tip chain) away from k;
-    the first descendant away from k along first children; an End Site on the way; else the
-    continuation of the bone coming into k.
+    the first descendant away from k along first children (of a fan of three or more, such
+    as a toe base's five toes, the middle one: `_middle_child`); an End Site on the way; else
+    the continuation of the bone coming into k.
     """
     rest_pos = src.rest[:, :3, 3]
     far = lambda i: np.linalg.norm(rest_pos[i] - rest_pos[k]) > eps  # noqa: E731
@@ -143,7 +144,7 @@ def _source_tip(
         kids = children.get(j, [])
         if not kids:
             break
-        j = kids[0]
+        j = _middle_child(kids, rest_pos, j)
         if far(j):
             return j, np.zeros(3)
     a = int(src.parents[k])
@@ -152,6 +153,16 @@ def _source_tip(
     if a < 0:
         return -2, np.zeros(3)
     return -1, src.rest[k, :3, :3].T @ (rest_pos[k] - rest_pos[a])
+
+
+def _middle_child(kids: list[int], rest_pos: np.ndarray, j: int) -> int:
+    """The child leading on from joint j: the first one, or of a fan of three or more (toes,
+    fingers off one base) the one pointing closest to their mean direction, so that the
+    bone aims along the middle digit and not at the first-listed outer one."""
+    if len(kids) < 3:
+        return kids[0]
+    dirs = unit(rest_pos[kids] - rest_pos[j])
+    return kids[int(np.argmax(dirs @ unit(dirs.sum(axis=0))))]
 
 
 def _tip_positions(src_world: np.ndarray, bone: _Bone) -> np.ndarray:
@@ -229,6 +240,7 @@ def plan_bones(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> list[_Bo
             swing_t=swing_t if has_tip and lateral is None else None,
         )
     _hinge_twist(src, bones)
+    _follow_parent_twist(bones)
     return [bones[n] for n in names if n in bones]
 
 
@@ -292,6 +304,25 @@ def _hinge_twist(src: SourceWorld, bones: dict[str, _Bone]) -> None:
         twist = Rotation.from_rotvec(axis * angle).as_matrix()
         swing_s = twist @ b.swing_s
         bones[name] = replace(b, swing_s=swing_s, align=swing_s.T @ b.swing_t)
+
+
+# Bones whose twist no hinge of their own fixes, taken from their parent's aligned frame: the
+# toes turn with the foot (whose ankle hinge fixed its twist), so a source rest pose that
+# has foot and toes in one line (Character Creator's zero pose) does not roll the toes.
+TWIST_PARENT = {f"ball_{s}": f"foot_{s}" for s in SIDES}
+
+
+def _follow_parent_twist(bones: dict[str, _Bone]) -> None:
+    """Align `TWIST_PARENT` bones by their parent's rest alignment followed by the smallest
+    swing onto their own canonical direction, on both rigs (in place)."""
+    for name, parent in TWIST_PARENT.items():
+        b, p = bones.get(name), bones.get(parent)
+        if b is None or p is None or b.swing_s is None or p.swing_s is None:
+            continue
+        canon = canonical_direction(name)
+        swing_s = min_rotation(p.swing_s @ b.swing_s.T @ canon, canon) @ p.swing_s
+        swing_t = min_rotation(p.swing_t @ b.swing_t.T @ canon, canon) @ p.swing_t
+        bones[name] = replace(b, swing_s=swing_s, swing_t=swing_t, align=swing_s.T @ swing_t)
 
 
 def retarget_rotations(src: SourceWorld, jmap: JointMap, skeleton: Skeleton) -> np.ndarray:
