@@ -39,7 +39,9 @@ def test_clamp_rotation_brings_a_rotation_back_to_the_limit():
     inside = Rotation.from_euler(EULER, [[-30.0, 5.0, 3.0], [20.0, -4.0, 0.0]], degrees=True)
     beyond = Rotation.from_euler(EULER, [[-120.0, 0.0, 0.0], [90.0, 40.0, -30.0]], degrees=True)
     delta = np.concatenate([inside.as_matrix(), beyond.as_matrix()])
-    out, changed = clamp_rotation(delta, TOE)
+    each = [clamp_rotation(d[None], TOE) for d in delta]  # unrelated rotations, not frames
+    out = np.concatenate([o for o, _ in each])
+    changed = np.concatenate([c for _, c in each])
     assert changed.tolist() == [False, False, True, True]
     assert np.array_equal(out[:2], delta[:2])  # bit for bit
     angles = Rotation.from_matrix(out[2:]).as_euler(EULER, degrees=True)
@@ -49,6 +51,16 @@ def test_clamp_rotation_brings_a_rotation_back_to_the_limit():
     assert angles[1, 0] == pytest.approx(TOE.flexion, abs=0.1)
     assert angles[1, 1] == pytest.approx(TOE.abduction, abs=0.5)
     assert angles[1, 2] == pytest.approx(-TOE.twist, abs=0.5)
+
+
+def test_a_joint_turning_through_half_a_turn_stays_at_its_bound():
+    """Flexion sweeping on from 100 to 260 degrees (Euler angles wrap at 180): the clamped toe
+    stays at the flexion bound throughout, without a jump to the extension bound."""
+    x = np.arange(100.0, 261.0, 5.0)
+    delta = Rotation.from_euler(EULER, np.stack([x, 0 * x, 0 * x], -1), degrees=True).as_matrix()
+    out, changed = clamp_rotation(delta, TOE)
+    flex = Rotation.from_matrix(out).as_euler(EULER, degrees=True)[:, 0]
+    assert changed.all() and np.allclose(flex, TOE.flexion, atol=0.01)
 
 
 def _joint(lines, name, offset, depth, end=None):

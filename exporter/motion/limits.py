@@ -99,10 +99,15 @@ def soft_clamp(x: np.ndarray, lo: float, hi: float, knee: float) -> np.ndarray:
 
 def clamp_rotation(delta: np.ndarray, limit: JointLimit) -> tuple[np.ndarray, np.ndarray]:
     """((T, 3, 3) rotations within `limit`, (T,) mask of the frames that changed) for
-    rotations `delta` (T, 3, 3) relative to the bind pose; unchanged frames are the input."""
+    rotations `delta` (T, 3, 3) relative to the bind pose, in frame order; unchanged frames
+    are the input."""
     bounds = limit.bounds()
     knee = np.minimum(KNEE_DEG, 0.25 * (bounds[:, 1] - bounds[:, 0]))
-    angles = Rotation.from_matrix(delta).as_euler(EULER, degrees=True)
+    # Unwrapped along the frames, so a joint turning on through ±180 degrees stays at the
+    # bound it reached instead of jumping to the other one.
+    angles = np.unwrap(
+        Rotation.from_matrix(delta).as_euler(EULER, degrees=True), axis=0, period=360
+    )
     clamped = np.stack([soft_clamp(angles[:, i], *bounds[i], knee[i]) for i in range(3)], axis=-1)
     changed = np.any(clamped != angles, axis=-1)
     out = delta.copy()
