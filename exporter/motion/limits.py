@@ -49,18 +49,18 @@ class JointLimit:
         )
 
 
-# Normal active ranges of motion from the American Academy of Orthopaedic Surgeons' "Joint
-# Motion: Method of Measuring and Recording" (1965; also Greene & Heckman, "The Clinical
-# Measurement of Joint Motion", AAOS 1994): great toe MTP flexion 45 / extension 70, lesser
-# toes flexion 40; finger MCP flexion 90 (hyperextension 20 active, up to 45 passive),
-# abduction about 20; PIP flexion 100; DIP flexion 90 (80 commonly quoted actively);
-# thumb MCP flexion 50, IP flexion 80 / hyperextension 20; thumb CMC flexion 15 /
-# extension 20 / palmar abduction 70 about its own clinical axes. The rig's single toe
-# joint takes the great toe's extension and the lesser toes' flexion. Hinges (PIP, DIP,
-# thumb MCP and IP, the toe) have no abduction or twist of their own; their 10-15 degrees
-# absorb rest-pose differences between rigs. The thumb's CMC frame in the rig is turned
-# far from the clinical axes (its bind rotation off the hand is 60-120 degrees), so its
-# box is generous rather than the clinical figures.
+# Normal ranges of motion from the American Academy of Orthopaedic Surgeons' "Joint Motion:
+# Method of Measuring and Recording" (1965): great toe MTP flexion 45 / extension 70, lesser
+# toes flexion 40 / extension 40; finger MCP flexion 90 / hyperextension 45, PIP flexion
+# 100, DIP flexion 90 / hyperextension 10; thumb MCP flexion 50, IP flexion 80 /
+# hyperextension 20, CMC flexion 15 / extension 20 / abduction 70 (about its own clinical
+# axes). Our choices on top: the rig's single toe joint takes the great toe's extension and
+# the lesser toes' flexion; DIP flexion 80 (the active figure usually quoted); MCP
+# hyperextension 20 (a retargeted hand bends back only by rest-pose mismatch) and finger
+# spread 20. Hinges (PIP, DIP, thumb MCP and IP, the toe) have no abduction or twist of
+# their own; their 10-15 degrees absorb rest-pose differences between rigs. The rig's thumb
+# CMC frame is turned far from the clinical axes (its bind rotation off the hand is 60-120
+# degrees), so its box is generous rather than the clinical figures.
 TOE = JointLimit(extension=70.0, flexion=40.0, abduction=15.0, twist=10.0)
 FINGER_LIMITS: dict[int, JointLimit] = {
     1: JointLimit(extension=20.0, flexion=90.0, abduction=20.0, twist=10.0),  # MCP
