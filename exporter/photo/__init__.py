@@ -9,7 +9,7 @@ in `exporter.photo.keypoints`.
 from exporter.photo.analyze import Analysis, analyze, analyze_photo
 from exporter.photo.annotations import load_subject, read_annotations, subject_json
 from exporter.photo.background import background_plate
-from exporter.photo.detect import MediaPipeBackend, PersonCandidate, PoseBackend
+from exporter.photo.detect import PersonCandidate, PoseBackend, RegionPoseBackend
 from exporter.photo.image import Photo, read_mask, read_photo
 from exporter.photo.keypoints import KEYPOINT_NAMES
 from exporter.photo.overlay import draw_overlay
@@ -18,10 +18,10 @@ from exporter.photo.subject import Subject
 __all__ = [
     "KEYPOINT_NAMES",
     "Analysis",
-    "MediaPipeBackend",
     "PersonCandidate",
     "Photo",
     "PoseBackend",
+    "RegionPoseBackend",
     "Subject",
     "analyze",
     "analyze_photo",
