@@ -8,18 +8,20 @@ their settings:
 - selfie segmentation: the whole frame stretched to 256x256 (values 0..1, zero border), the
   mask taken as is and resized back bilinearly;
 - pose detection: the frame letterboxed into 224x224 (values -1..1, zero border), 2254 SSD
-  anchors, sigmoid scores (logits clipped to +-100) kept from 0.5, the best cluster of a
-  weighted non-maximum suppression (IoU > 0.3);
+  anchors, sigmoid scores kept from 0.5, the best cluster of a weighted non-maximum
+  suppression (IoU > 0.3) averaged by score;
 - region of interest: centred on the detector's first keypoint (mid-hip), a square twice its
   distance to the second one, grown 1.25x, turned so that the body axis points up;
 - landmarks: that rotated square warped to 256x256 (values 0..1, edge pixels replicated), 39
   landmarks x (x, y, z, visibility, presence) with sigmoid visibility, positions refined on
-  the 64x64 heatmaps (7x7 window, where the peak reaches 0.5), the pose kept when the
+  the 64x64 heatmaps (9x9 window, where the peak reaches 0.5), the pose kept when the
   presence flag exceeds 0.5; the person mask is the sigmoid of the mask output, warped back.
 
 Geometry is computed in float32 in MediaPipe's order of operations and the warps are
 OpenCV's reference ones (`exporter.photo.cvwarp`), so that the model inputs equal MediaPipe's
-byte for byte and the results match its own to float rounding (tests/test_photo_detect.py).
+byte for byte; MediaPipe's `atan2f` can differ from a correctly rounded one by one unit in
+the last place, which moves a few crop pixels by one grey level. Landmarks then match
+MediaPipe's to 0.02 px and person masks to IoU 0.998 (tests/test_photo_detect.py).
 """
 
 from __future__ import annotations
@@ -42,7 +44,9 @@ MIN_DETECTION_SCORE = 0.5
 MIN_PRESENCE = 0.5
 NMS_IOU = 0.3
 ROI_SCALE = 1.25
-HEATMAP_KERNEL = 9  # the 0.10.21 wheel's compiled graph leaves the 9x9 default (the source says 7)
+# The 0.10.21 wheel refines on 9x9 windows (the proto default; measured: 7x7, as the graph's
+# source says today, moves landmarks up to 3 px away from the wheel's).
+HEATMAP_KERNEL = 9
 MIN_HEATMAP_CONFIDENCE = 0.5
 NUM_POSE_LANDMARKS = 33  # of the model's 39; the rest are auxiliary (ROI tracking)
 
@@ -52,8 +56,10 @@ F32 = np.float32
 
 @dataclass(frozen=True)
 class RotatedRect:
-    """A region of the image in pixels (float32, as MediaPipe keeps it): centre, size and
-    rotation (radians, clockwise on screen)."""
+    """A region of the image in pixels: centre, size, rotation (radians, clockwise on screen).
+
+    Float32, as MediaPipe keeps it.
+    """
 
     cx: np.float32
     cy: np.float32
@@ -71,9 +77,11 @@ class PoseResult:
 
 
 def _sigmoid(x: np.ndarray) -> np.ndarray:
-    """Float32 logistic function, as MediaPipe's calculators compute it (with C's `expf`,
-    which a float64 exponential rounded to float32 reproduces; numpy's float32 one does not
-    always)."""
+    """Float32 logistic function as MediaPipe's calculators compute it.
+
+    They call C's `expf`, which a float64 exponential rounded to float32 reproduces (numpy's
+    float32 exponential is sometimes one unit in the last place off).
+    """
     x = np.clip(np.asarray(x, F32), -80.0, 80.0)
     return F32(1.0) / (F32(1.0) + np.exp(-x.astype(np.float64)).astype(F32))
 
@@ -86,6 +94,7 @@ def _normalize_radians(angle: np.float32) -> np.float32:
 def _interpreter(name: str):
     from ai_edge_litert.interpreter import Interpreter
 
+    # one thread: each model runs in 4-16 ms, and parallel builds already fill the cores
     interpreter = Interpreter(model_path=str(MODELS / f"{name}.tflite"), num_threads=1)
     interpreter.allocate_tensors()
     return interpreter
@@ -197,7 +206,7 @@ def detect_pose(image: np.ndarray) -> tuple[np.ndarray, float] | None:
     size = (DETECT_SIZE, DETECT_SIZE)
     tensor = _image_to_tensor(image, rect, size, (-1.0, 1.0), replicate=False)
     raw, logits = sorted(_run("pose_detection", tensor), key=lambda t: -t.shape[-1])
-    scores = _sigmoid(logits[:, 0])  # logits are clipped to +-100 first; no effect in float32
+    scores = _sigmoid(logits[:, 0])
     anchors = ssd_anchors()
     scale = F32(DETECT_SIZE)
     centre, extent = raw[:, :2] / scale + anchors, raw[:, 2:4] / scale
