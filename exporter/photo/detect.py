@@ -101,7 +101,9 @@ class RegionPoseBackend:
 
     `models` runs the networks (LiteRT by default; MediaPipe's own runtime in
     `exporter.photo.mediapipe_reference`); the crops, the re-crop around the landmarks found
-    and the choice between overlapping finds are the same whatever runs them.
+    and the choice between overlapping finds are the same whatever runs them. `name` (the
+    keypoint source in reports) names the models, not the runtime: both give the same
+    landmarks (tests/test_photo_detect.py).
     """
 
     def __init__(
