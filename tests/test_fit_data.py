@@ -1,4 +1,4 @@
-"""Fit on every photo and drawing of the shared data: error printed, overlay written to look at.
+"""Fit on every photo and drawing of tests/data: error printed, overlay written to look at.
 
 Keypoints come from the shipped annotations (`keypoints.json`: coco17 / mpii16 /
 animated_drawings_char_cfg, read by the photo room's importer) and masks from the shipped
@@ -13,16 +13,14 @@ from pathlib import Path
 import jsonschema
 import numpy as np
 import pytest
+from testdata import items
 
 from exporter.body.fit import fit_body
 from exporter.body.fit_io import draw_fit_overlay, fit_schema, fit_to_dict
 from exporter.photo.analyze import analyze
 from exporter.png import encode_png
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-FOLDERS = sorted(
-    p for kind in ("photos", "drawings") for p in (DATA / kind).glob("*") if p.is_dir()
-)
+FOLDERS = items()
 #: Mean keypoint error bound (% of the person's height): the adult template cannot follow a
 #: child's drawing as closely as a photo.
 BOUND = {"photos": 3.0, "drawings": 8.0}

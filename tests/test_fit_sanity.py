@@ -1,4 +1,4 @@
-"""Camera and depth sanity of the fit on every photo and drawing of the shared data.
+"""Camera and depth sanity of the fit on every photo and drawing of tests/data.
 
 A fit may not explain a drawing's big head and short legs by an extreme camera: the vertical
 field of view stays at most 60°, the torso within 20° of the image plane, and the mesh the
@@ -12,16 +12,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from testdata import items
 
 from exporter.body.fit import fit_body
 from exporter.body.parts import PART_INDEX
 from exporter.body.template import load_template
 from exporter.photo.analyze import analyze
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
-FOLDERS = sorted(
-    p for kind in ("photos", "drawings") for p in (DATA / kind).glob("*") if p.is_dir()
-)
+FOLDERS = items()
 MAX_FOV_DEG = 60.0
 MAX_TILT_DEG = 20.0
 #: The reconstructed body's long axis (arms left out) from world up.

@@ -113,7 +113,7 @@ def test_deterministic():
 
 
 def test_clips_from_options(tmp_path):
-    from test_motion_support import MOCAP
+    from testdata import MOCAP
 
     sk = template_skeleton()
     default = clips_from_options(sk)

@@ -8,17 +8,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from test_motion_support import MOCAP, MOCAP_FILES
+from test_motion_support import MOCAP_FILES
+from testdata import MOCAP
 
 from exporter.errors import InputError
 from exporter.motion.bvh import Bvh, format_bvh, parse_bvh, read_bvh
 from exporter.motion.source import fk, from_bvh
 
-EXPECTED = {  # file: (joints, frames, fps) from SOURCES.md
+EXPECTED = {  # file: (joints, frames, fps) from tests/data/SOURCES.md, or as generated
     "cmu_jumping_jacks.bvh": (31, 125, 30),
     "cmu_12_01_walk.bvh": (31, 524, 120),
     "cmu_131_03_hop.bvh": (31, 1102, 120),
-    "cmu_02_03_run_ccrig.bvh": (101, 86, 60),
+    "reallusion_cc_walk.bvh": (65, 120, 60),
     "fair_wave_hello.bvh": (27, 839, 120),
     "fair_jumping.bvh": (27, 654, 120),
     "fair_dab.bvh": (27, 339, 30),

@@ -6,7 +6,7 @@ import json
 
 import cv2
 import pytest
-from test_motion_support import MOCAP
+from testdata import MOCAP
 
 from exporter.cli import main
 

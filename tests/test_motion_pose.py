@@ -12,7 +12,8 @@ import jsonschema
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from test_motion_support import MOCAP, template_skeleton
+from test_motion_support import template_skeleton
+from testdata import MOCAP
 
 from exporter.body.skinning import forward_kinematics
 from exporter.cli import main

@@ -11,12 +11,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 from test_motion_support import (
     LIMBS,
-    MOCAP,
     MOCAP_FILES,
     photo_pose_skeleton,
     rename,
     template_skeleton,
 )
+from testdata import MOCAP
 
 from exporter.body.macros import ShapeParams
 from exporter.body.template import load_template
@@ -32,7 +32,7 @@ DIALECT = {
     "cmu_jumping_jacks": "cmu_3dsmax",
     "cmu_131_03_hop": "cmu_3dsmax",
     "cmu_12_01_walk": "cmu",
-    "cmu_02_03_run_ccrig": "reallusion_cc",
+    "reallusion_cc_walk": "reallusion_cc",
     "fair_wave_hello": "fair",
     "fair_jumping": "fair",
     "fair_dab": "fair",
@@ -150,10 +150,8 @@ def test_dialect_and_units_are_detected(path):
     height = prep.info.height_units * prep.info.meters_per_unit
     assert 0.9 < height < 2.4, (prep.info.units, height)
     assert prep.info.units_assumed
-    expected_up = "z" if path.stem.startswith("fair") else "y"
-    if path.stem != "cmu_02_03_run_ccrig":
-        assert prep.info.up_axis == expected_up
-    if path.stem == "cmu_02_03_run_ccrig":
+    assert prep.info.up_axis == ("z" if path.stem.startswith(("fair", "reallusion")) else "y")
+    if path.stem == "reallusion_cc_walk":
         assert prep.info.units == "cm"
     if path.stem.startswith("cmu_1") or path.stem == "cmu_jumping_jacks":
         assert prep.info.units == "cmu"

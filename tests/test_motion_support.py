@@ -4,18 +4,17 @@ from __future__ import annotations
 
 from dataclasses import replace
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
+from testdata import mocap_files
 
 from exporter.body.skinning import forward_kinematics, posed_locals
 from exporter.body.template import load_template
 from exporter.character import Skeleton
 from exporter.motion.bvh import Bvh
 
-MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
-MOCAP_FILES = sorted(MOCAP.glob("*.bvh"))
+MOCAP_FILES = mocap_files()
 LIMBS = [
     (a + s, b + s)
     for s in ("_l", "_r")

@@ -9,6 +9,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from testdata import DATA
 
 from exporter.cli import main
 from exporter.errors import InputError, OperatingRangeError, UsageError
@@ -18,7 +19,6 @@ from exporter.photo.annotations import read_annotations
 from exporter.photo.image import Photo, read_mask, read_photo
 from exporter.photo.mask import iou
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ITEMS = sorted(p.parent for p in DATA.glob("*/*/image.*"))
 PHOTOS = [d for d in ITEMS if d.parent.name == "photos"]
 WITH_MASK = [d for d in ITEMS if (d / "mask.png").exists()]

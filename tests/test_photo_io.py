@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import OpenImageIO as oiio
 import pytest
+from testdata import DATA
 
 from exporter.errors import InputError
 from exporter.photo import keypoints as kpt
@@ -20,8 +21,6 @@ from exporter.photo.annotations import (
 from exporter.photo.image import meaningful_alpha, read_mask, read_photo
 from exporter.photo.subject import Subject
 from exporter.png import encode_png
-
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 def _write(path: Path, pixels: np.ndarray, fmt=oiio.UINT8, attrs: dict | None = None) -> Path:

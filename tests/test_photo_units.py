@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
+from testdata import DATA
 
 from exporter.errors import OperatingRangeError
 from exporter.photo import keypoints as kpt
@@ -17,8 +16,6 @@ from exporter.photo.background import background_plate
 from exporter.photo.checks import check_operating_range
 from exporter.photo.image import read_photo
 from exporter.photo.overlay import draw_overlay
-
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 
 
 def _standing(scale=1.0, x0=200.0, y0=50.0, turn=1.0) -> np.ndarray:

@@ -1,10 +1,10 @@
 """The photo-built character of the shipped sample as an animated asset.
 
 Built once per session through `exporter.pipeline.build` with every built-in clip and every
-BVH of the shared mocap folder retargeted, then: skinning sanity over every frame of every
-clip (no vertex more than 0.5 m from its bind-pose position relative to its main bone),
-`pxr.UsdValidation` without errors on the written .usda and .usdz, and `UsdSkel.Cache`
-evaluating the written stage like our own linear blend skinning.
+BVH of tests/data/mocap (and the generated CC-rig clip) retargeted, then: skinning sanity
+over every frame of every clip (no vertex more than 0.5 m from its bind-pose position
+relative to its main bone), `pxr.UsdValidation` without errors on the written .usda and
+.usdz, and `UsdSkel.Cache` evaluating the written stage like our own linear blend skinning.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from pxr import Usd
 from test_usd_support import our_skinned_points, usd_skinned_points, validation_errors
+from testdata import mocap_files
 
 from exporter.body.skinning import forward_kinematics, skin_points
 from exporter.pipeline import BuildOptions, _clip_locals, build, clip_stretch
@@ -25,8 +26,7 @@ from exporter.usd import ExportOptions, write_character
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 SAMPLE = REPO / "samples" / "person"
-MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
-BVHS = tuple(sorted(MOCAP.glob("*.bvh")))
+BVHS = tuple(mocap_files())
 BUILTIN = ("run", "walk", "jump", "idle")
 MAX_DEVIATION_M = 0.5
 
@@ -34,7 +34,7 @@ MAX_DEVIATION_M = 0.5
 @lru_cache(maxsize=1)
 def sample_build():
     """The sample person with every clip (small texture: this module is about motion)."""
-    assert len(BVHS) >= 8, f"the shared mocap folder {MOCAP} is incomplete"
+    assert len(BVHS) >= 8, f"the mocap of tests/data is incomplete: {BVHS}"
     options = BuildOptions(
         annotations=SAMPLE / "keypoints.json",
         mask=SAMPLE / "mask.png",

@@ -1,6 +1,6 @@
 """Silhouette IoU of the reconstructed bind-pose mesh against the input mask, seen through the
 fitted `PhotoCamera` at full resolution: at least 0.97 on the shipped sample and on every photo
-and drawing of the shared data (shipped annotations and masks where present, else the photo
+and drawing of tests/data (shipped annotations and masks where present, else the photo
 room's detector).
 
 Only the geometry path runs (analyze, fit, `exporter.pipeline.reconstruct` with the photo, so
@@ -15,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from testdata import items
 
 from exporter.body.fit import fit_body
 from exporter.body.template import load_template
@@ -31,12 +32,8 @@ from exporter.progress import Progress
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ITEMS = {"sample/person": REPO / "samples" / "person"} | {
-    f"{kind}/{p.name}": p
-    for kind in ("photos", "drawings")
-    for p in sorted((DATA / kind).glob("*"))
-    if p.is_dir()
+    f"{p.parent.name}/{p.name}": p for p in items()
 }
 MIN_IOU = 0.97
 RESULTS: dict[str, dict] = {}
@@ -72,7 +69,7 @@ def geometry(folder: Path, feet_cut: bool = False):
 
 
 def test_data_is_there():
-    assert len(ITEMS) >= 10, f"expected the sample + 9 shared photos/drawings, got {list(ITEMS)}"
+    assert len(ITEMS) >= 10, f"expected the sample + 9 items of tests/data, got {list(ITEMS)}"
 
 
 @pytest.mark.parametrize("name", list(ITEMS))

@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
-
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
+from testdata import PHOTOS
 
 
 @pytest.mark.slow
@@ -22,10 +19,7 @@ DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "photos"
 def test_texture_metrics_on_a_photo(name):
     from exporter.pipeline import BuildOptions, build
 
-    photo = DATA / name
-    if not photo.exists():
-        pytest.skip(f"{photo} is not available")
-    r = build(photo, BuildOptions(clip_names=("idle",), texture_size=2048))
+    r = build(PHOTOS / name, BuildOptions(clip_names=("idle",), texture_size=2048))
     m = r.metrics["texture"]
     assert m["utilisation"] >= 0.6  # issue 6's target, at the default 2048 px
     assert m["psnr_db"] >= 28.0
