@@ -126,18 +126,34 @@ def _validate(folder: Path, written: list[str], profiles) -> dict:
         for issue in asset.get("issues", []):
             if issue.get("severity") in ("error", "fatal"):
                 failures.append({"asset": Path(asset.get("path", "")).name, **issue})
+    skipped = [
+        {"asset": Path(a.path).name, "rule": rule, "reason": reason}
+        for a in rep.assets
+        for reason, rules in a.skipped().items()
+        for rule in rules
+    ]
     return {
         "passed": bool(rep.passed),
         "profiles": data.get("profiles"),
         "failures": failures,
+        "skipped": skipped,
         "summary": data.get("summary"),
     }
+
+
+def skip_notes(validation: dict | None) -> list[str]:
+    """One terminal line per reason some checks did not run (e.g. no Node.js for Khronos)."""
+    by_reason: dict[str, set[str]] = {}
+    for s in (validation or {}).get("skipped", []):
+        by_reason.setdefault(s["reason"], set()).add(s["rule"])
+    return [f"note: {', '.join(sorted(r))} skipped: {why}" for why, r in by_reason.items()]
 
 
 def _merge(validation: dict, other: dict) -> None:
     """Fold the validation of another asset into `validation` (passed, failures, summary)."""
     validation["passed"] = validation["passed"] and other["passed"]
     validation["failures"] += other["failures"]
+    validation["skipped"] += other["skipped"]
     validation.setdefault("scene", {"profiles": other["profiles"], "summary": other["summary"]})
 
 

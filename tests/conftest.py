@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from exporter.validate.rules_gltf import in_ci
+
 REPO = Path(__file__).resolve().parents[1]
 CONSUMERS = Path(os.environ.get("WAKEUP_CONSUMERS_DIR", Path.home() / ".cache/wakeup/consumers"))
 
@@ -20,7 +22,7 @@ CONSUMERS = Path(os.environ.get("WAKEUP_CONSUMERS_DIR", Path.home() / ".cache/wa
 def missing_consumer(what: str, how: str) -> None:
     """Skip (locally) or fail (in CI) because the consumer `what` is not installed."""
     message = f"{what} is not installed; run {how}"
-    if os.environ.get("CI", "").lower() in ("1", "true", "yes"):
+    if in_ci():
         pytest.fail(f"CI: {message}", pytrace=False)
     pytest.skip(message)
 

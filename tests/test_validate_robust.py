@@ -40,7 +40,7 @@ def test_malformed_corpus_gives_reports():
         "outside_ref/asset.usda": "package.external_refs",
         "etc_passwd/asset.usda": "package.external_refs",
         "usdz_outside_texture.usdz": "package.external_refs",
-        "truncated.glb": "gltf.khronos",
+        "truncated.glb": "gltf.parses",
     }
     for name, rule in expect.items():
         assert rule in {i.rule for i in by_name[name].issues}, (name, by_name[name].issues)

@@ -62,10 +62,16 @@ def test_rules_are_documented():
         assert rule.formats, rid
 
 
+#: Rules that need an external program (tested with it in `test_khronos_fires_alone`).
+NEEDS_NODE = {"gltf.khronos"}
+
+
 def test_each_rule_fires_alone(fixture_paths, tmp_path):
     """One validate call (2 workers) for all fixtures checked with every shipped profile."""
     groups: dict[tuple, list[str]] = {}
     for rid, entry in MANIFEST["rules"].items():
+        if rid in NEEDS_NODE:
+            continue
         profs = tuple(_profiles_for(rid, entry, tmp_path))
         groups.setdefault((profs, bool(entry.get("allow_external"))), []).append(rid)
     failures = []
@@ -89,9 +95,14 @@ def test_good_assets_pass_every_profile():
         assert all(v == "pass" for v in asset.profiles.values()), asset.profiles
         assert all(c.status in ("pass", "skip") for c in asset.checks)
     assert report.passed and report.exit_code == 0
-    # the Khronos validator really ran on the GLB (not skipped)
-    glb = next(a for a in report.assets if a.format == "glb")
-    assert any(c.rule == "gltf.khronos" and c.status == "pass" for c in glb.checks)
+
+
+def test_khronos_fires_alone(node, fixture_paths):
+    """The Khronos validator really runs: it passes the good GLB and flags its fixture."""
+    good = next(str(FIX / p) for p in MANIFEST["good"] if p.endswith(".glb"))
+    report = validate([good, fixture_paths["gltf.khronos"]], ["gltf"], jobs=2)
+    assert [c.status for c in report.assets[0].checks if c.rule == "gltf.khronos"] == ["pass"]
+    assert {i.rule for i in report.assets[1].issues} == {"gltf.khronos"}
 
 
 def test_thresholds_come_from_profiles(fixture_paths):

@@ -567,6 +567,14 @@ def r_udim(folder: Path) -> Path:
     return path
 
 
+def r_truncated_glb(folder: Path) -> Path:
+    """The good GLB cut short: its header promises more bytes than the file holds."""
+    path = write_glb(good_gltf(), folder / "asset.glb")
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    return path
+
+
 def m_dup_joint(s):
     joints = list(JOINTS)
     joints[3] = joints[2]
@@ -1061,6 +1069,7 @@ FIXTURES: dict[str, tuple] = {
     "skel.anim.values": ("usda", m_short_sample, {}),
     "skel.anim.binding": ("usda", m_bad_anim_source, {}),
     "gltf.khronos": ("glb", {"bad_bounds": True}, {}),
+    "gltf.parses": ("raw", r_truncated_glb, {}),
     "gltf.skin.max_influences": ("glb", {"influences": 5}, {}),
     "gltf.skin.max_joints": ("glb", {"n_joints": 255}, {}),
     # pxr.UsdValidation validators

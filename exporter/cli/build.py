@@ -107,7 +107,7 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
     from exporter.cli.motion import options_from_args
-    from exporter.output import SaveOptions, save_build
+    from exporter.output import SaveOptions, save_build, skip_notes
     from exporter.pipeline import BuildOptions, build
     from exporter.progress import Progress
 
@@ -149,6 +149,8 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
     result = build(photo, options, progress)
     report = save_build(result, args.out, save, progress)
     if not args.quiet:
+        for line in skip_notes(report["validation"]):
+            print(line, file=sys.stderr)
         m = report["metrics"]
         print(
             f"wrote {args.out}/ ({', '.join(report['assets'])}): {m['vertices']} vertices, "

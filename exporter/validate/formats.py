@@ -47,6 +47,8 @@ def to_text(report: Report) -> str:
                 if i.hint:
                     lines.append(f"            fix: {i.hint}")
                 lines.append(f"            profiles: {', '.join(i.profiles)}")
+        for reason, rules in a.skipped().items():
+            lines.append(f"  skipped {', '.join(rules)}: {reason}")
         if a.truncated:
             lines.append(f"  … {a.truncated} more issue(s) not shown (--max-issues)")
         if a.fixed:
@@ -77,6 +79,7 @@ def summary_table(report: Report) -> list[str]:
     out.append(
         f"{c['assets']} asset(s): {c['passed']} passed, {c['failed']} failed, "
         f"{c['io_errors']} unreadable; {c['error']} error(s), {c['warning']} warning(s)"
+        + (f", {c['skipped']} check(s) skipped" if c["skipped"] else "")
         + (" (strict: warnings fail)" if report.strict else "")
     )
     return out
@@ -225,6 +228,16 @@ def to_sarif(report: Report) -> str:
                 {"level": "error", "message": {"text": f"{a.path}: {a.io_error}"}}
                 for a in report.assets
                 if a.io_error
+            ]
+            + [  # a check that did not run is said, never counted as a pass
+                {
+                    "level": "warning",
+                    "message": {"text": f"{a.path}: skipped {rule}: {reason}"},
+                    "descriptor": {"id": rule},
+                }
+                for a in report.assets
+                for reason, rules in a.skipped().items()
+                for rule in rules
             ],
         }
     ]

@@ -99,6 +99,17 @@ class AssetReport:
     truncated: int = 0  # issues left out by --max-issues
     fixed: str | None = None  # path of the corrected copy written by --fix
 
+    def skipped(self) -> dict[str, list[str]]:
+        """Reason -> ids of the rules that did not run for it (a skip is never a pass)."""
+        out: dict[str, list[str]] = {}
+        for c in self.checks:
+            if c.status != "skip":
+                continue
+            rules = out.setdefault(c.skip_reason or "not applicable", [])
+            if c.rule not in rules:
+                rules.append(c.rule)
+        return out
+
     def failed(self, strict: bool = False) -> bool:
         worst = Severity.WARNING if strict else Severity.ERROR
         return self.io_error is not None or any(i.severity >= worst for i in self.issues)
@@ -149,6 +160,7 @@ class Report:
             "passed": sum(not a.failed(self.strict) for a in self.assets),
             "failed": sum(a.failed(self.strict) and not a.io_error for a in self.assets),
             "io_errors": sum(a.io_error is not None for a in self.assets),
+            "skipped": sum(c.status == "skip" for a in self.assets for c in a.checks),
             **sev,
         }
 

@@ -5,12 +5,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import struct
 import subprocess
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
+from exporter.gltf.container import unpack_glb
 from exporter.validate.model import Finding, Severity
 from exporter.validate.registry import GLTF_FORMATS, Rule, register
 
@@ -19,36 +21,58 @@ KHRONOS_SEVERITY = {0: Severity.ERROR, 1: Severity.WARNING, 2: Severity.INFO, 3:
 
 
 def node_modules() -> Path | None:
-    """Where `gltf-validator` is installed: $WAKEUP_NODE_MODULES, else beside the repo root."""
+    """Where `gltf-validator` is installed: $WAKEUP_NODE_MODULES when it is set (and only
+    there), else a node_modules folder beside the package (the root of a checkout)."""
     env = os.environ.get("WAKEUP_NODE_MODULES")
-    candidates = [Path(env)] if env else []
     here = Path(__file__).resolve()
-    candidates += [p / "node_modules" for p in here.parents]
+    candidates = [Path(env)] if env else [p / "node_modules" for p in here.parents]
     for c in candidates:
         if (c / "gltf-validator" / "package.json").is_file():
             return c
     return None
 
 
+def in_ci() -> bool:
+    """True on a CI machine (env CI=true/1/yes): there a missing tool is a failure."""
+    return os.environ.get("CI", "").lower() in ("1", "true", "yes")
+
+
+def enable_hint() -> str:
+    """The command that installs the Khronos validator for this copy of wakeup."""
+    root = Path(__file__).resolve().parents[2]
+    if (root / "package.json").is_file():
+        return f"run `npm ci` in {root}"
+    return (
+        "install Node.js, run `npm install gltf-validator@2.0.0-dev.3.10` in a folder and "
+        "set WAKEUP_NODE_MODULES to its node_modules"
+    )
+
+
+def khronos_missing() -> str | None:
+    """Why the Khronos validator cannot run here, with how to enable it; None when it can."""
+    if shutil.which("node") is None:
+        why = "node is not on PATH"
+    elif node_modules() is None:
+        why = "the gltf-validator npm package is not installed"
+    else:
+        return None
+    return f"the Khronos glTF-Validator needs Node.js: {why}; to enable it, {enable_hint()}"
+
+
 def khronos_report(ctx, timeout: float | None = None) -> dict:
     cached = getattr(ctx, "_khronos", None)
     if cached is not None:
         return cached
-    node = shutil.which("node")
-    mods = node_modules()
-    if node is None or mods is None:
-        report = {
-            "fatal": "node or the gltf-validator npm package is not installed "
-            "(set WAKEUP_NODE_MODULES, or run `npm install` in the repo)",
-            "missing": True,
-        }
+    missing = khronos_missing()
+    if missing is not None:
+        report = {"fatal": missing, "missing": True}
     else:
         try:
             run = subprocess.run(
                 [
-                    node,
+                    shutil.which("node"),
                     str(SCRIPT),
-                    str(mods),
+                    str(node_modules()),
                     str(ctx.path),
                     "0",
                     "1" if ctx.allow_external else "0",
@@ -78,6 +102,8 @@ class Khronos(Rule):
     weight, joint indices in range, inverse bind matrices), animations, buffers, images.
     Each message keeps its Khronos code (e.g. ACCESSOR_WEIGHTS_NON_NORMALIZED) and severity.
     External resources are read only from the asset's folder unless --allow-external.
+    Without node or the npm package the check is skipped (reported as skipped, with the
+    command that enables it), except in CI (env CI=true), where that is an error.
     Source: engine-rules.md §1.6, P7 (KhronosGroup/glTF-Validator ISSUES.md).
     """
     hint = "See the Khronos code's description in glTF-Validator ISSUES.md."
@@ -86,6 +112,9 @@ class Khronos(Rule):
 
     def check(self, ctx, params):
         report = khronos_report(ctx)
+        if report.get("missing") and not in_ci():
+            ctx.skip_reason = report["fatal"]
+            return
         if "fatal" in report:
             yield Finding(
                 f"glTF-Validator could not run: {report['fatal']}",
@@ -101,6 +130,35 @@ class Khronos(Rule):
                 severity=KHRONOS_SEVERITY.get(int(m.get("severity", 0)), Severity.ERROR),
                 hint=f"Khronos {m.get('code')}",
             )
+
+
+@register
+class GltfParses(Rule):
+    id = "gltf.parses"
+    summary = "The file is a readable glTF 2.0 document (GLB container, JSON, asset.version)."
+    doc = """
+    Checked in Python, so a broken file fails where the Khronos validator is not installed:
+    the GLB header (magic, container version 2, a length the file holds), a JSON chunk (or
+    a .gltf file) that parses as an object, and an `asset.version` of 2.x. When this fails
+    the Khronos messages about the same breakage are dropped.
+    Source: glTF 2.0 specification, "GLB File Format Specification" and "asset".
+    """
+    hint = "Re-export the file; it is cut short or not glTF 2.0."
+    formats = GLTF_FORMATS
+    phase = "gltf"
+    supersedes: ClassVar[tuple[str, ...]] = ("gltf.khronos",)
+
+    def check(self, ctx, params):
+        try:
+            data = ctx.path.read_bytes()
+            doc = unpack_glb(data)[0] if ctx.format == "glb" else json.loads(data)
+        except (ValueError, struct.error) as exc:  # JSON and UTF-8 errors are ValueErrors
+            yield Finding(f"not a readable glTF file: {exc}")
+            return
+        asset = doc.get("asset") if isinstance(doc, dict) else None
+        version = str(asset.get("version", "")) if isinstance(asset, dict) else ""
+        if not version.startswith("2."):
+            yield Finding(f"asset.version is {version or 'missing'}, not 2.x", prim="/asset")
 
 
 def _accessor(gltf, index: int) -> np.ndarray | None:
