@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from functools import cache
-from pathlib import Path
 
 import cv2
 import jsonschema
@@ -20,9 +19,10 @@ from scipy.spatial.transform import Rotation
 
 from exporter.body.fit import BodyFit, posed_keypoints
 from exporter.photo.keypoints import KEYPOINT_NAMES, SKELETON_EDGES
+from exporter.resources import SCHEMAS
 
 FORMAT = "wakeup.fit"
-SCHEMA = Path(__file__).resolve().parents[2] / "schemas" / "fit.schema.json"
+SCHEMA = SCHEMAS / "fit.schema.json"
 
 
 @cache

@@ -9,8 +9,9 @@ import argparse
 from pathlib import Path
 
 from exporter.cli.build import add_build_arguments, run_build
+from exporter.resources import SAMPLES
 
-SAMPLE = Path(__file__).resolve().parents[2] / "samples" / "person"
+SAMPLE = SAMPLES / "person"
 
 
 def add(sub: argparse._SubParsersAction) -> None:

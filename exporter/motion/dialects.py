@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from exporter.errors import InputError
+from exporter.resources import SCHEMAS
 
 # Target joints every humanoid map must provide (the limbs, the torso ends and the head).
 CORE_JOINTS: tuple[str, ...] = (
@@ -335,7 +336,7 @@ def load_map(path: str | Path, names: tuple[str, ...]) -> JointMap:
 
 
 def map_schema_path() -> Path:
-    return Path(__file__).resolve().parents[2] / "schemas" / "motion-map.schema.json"
+    return SCHEMAS / "motion-map.schema.json"
 
 
 def is_left(name: str) -> bool:

@@ -29,8 +29,9 @@ import yaml
 from exporter.errors import InputError
 from exporter.photo import keypoints as kpt
 from exporter.photo.subject import Subject
+from exporter.resources import SCHEMAS
 
-SCHEMA_PATH = Path(__file__).resolve().parents[2] / "schemas" / "subject.schema.json"
+SCHEMA_PATH = SCHEMAS / "subject.schema.json"
 FORMAT = "wakeup.subject"
 
 

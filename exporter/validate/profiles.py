@@ -16,10 +16,10 @@ from functools import lru_cache
 from pathlib import Path
 
 from exporter.errors import UsageError
+from exporter.resources import SCHEMAS
 from exporter.validate.model import Severity
 from exporter.validate.registry import Rule, all_rules
 
-SCHEMAS = Path(__file__).resolve().parents[2] / "schemas"
 PROFILE_DIR = SCHEMAS / "profiles"
 DEFAULT_PROFILES = ("core", "arkit", "unreal", "unity", "blender", "gltf")
 
