@@ -13,7 +13,7 @@ from pathlib import Path
 
 import cv2
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 SIZES = (512, 1024, 2048)
 
 

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-MOCAP = Path(__file__).resolve().parents[2] / "shared" / "data" / "mocap"
+MOCAP = Path(__file__).resolve().parents[1] / "tests" / "data" / "mocap"
 
 
 def _best(fn, repeat: int = 3) -> float:
