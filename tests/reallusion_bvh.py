@@ -5,7 +5,7 @@ No freely licensed CC-rig BVH is at hand, so the tests write one: the CMU walk o
 CC_Base_Pelvis under CC_Base_Hip, two neck twists), with five three-bone fingers per hand
 that curl over the clip and five toes per foot, Z-up offsets in centimetres and 60 fps.
 Each CC joint keeps the world rotation of the CMU joint it stands for (rotated into Z-up), so
-the limbs point where the source's point; joints CMU has no match for ride on their parent.
+the limbs point where the source's point; the toes ride on their toe base.
 """
 
 from __future__ import annotations
@@ -78,6 +78,7 @@ def reallusion_bvh(cmu_walk: Path) -> Bvh:
     offsets = [rest_pos[k] - rest_pos[p] if p >= 0 else rest_pos[k] for k, p in enumerate(parents)]
     offsets[names.index("CC_Base_Hip")] = np.array([0.0, 0.0, hip_pos[:, 2].mean()])
     end_sites = [np.full(3, np.nan) for _ in names]
+    end_sites[names.index("CC_Base_Head")] = c @ src.end_sites[cmu["Head"]] * cm
 
     def add(name: str, parent: int, offset, rotation, end_site=None) -> int:
         names.append(name)
