@@ -39,6 +39,8 @@ def atomic_path(path: Path, overwrite: bool = False) -> Iterator[Path]:
     tmp = tmp_dir / path.name
     try:
         yield tmp
+        if path.exists() and not overwrite:  # appeared while we worked: never replace it
+            raise OutputError(f"{path} appeared while writing it; pass --overwrite to replace it")
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
         os.replace(tmp, path)

@@ -33,6 +33,7 @@ COMMANDS = (
     "validate",
     "view",
     "edit",
+    "batch",
 )
 
 EXIT_INTERNAL = 70

@@ -24,10 +24,27 @@ from exporter.errors import UsageError
 
 def add_build_arguments(p: argparse.ArgumentParser) -> None:
     """The options `build` and `demo` share."""
+    p.add_argument("--out", type=Path, help="output folder")
+    add_item_options(p)
+    p.add_argument("--debug-dir", type=Path, metavar="D", help="write every stage's pictures here")
+    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument(
+        "--progress",
+        choices=("text", "json"),
+        default="text",
+        help="progress on stderr: a line per stage, or JSON events",
+    )
+    from exporter.cli.common import add_overwrite_argument
+
+    add_overwrite_argument(p)
+
+
+def add_item_options(p: argparse.ArgumentParser) -> None:
+    """What to build from one photo: the options `build` shares with `batch build` (where
+    they apply to every item and a manifest row may override them)."""
     from exporter.cli.common import add_export_arguments
     from exporter.cli.motion import add_clip_options
 
-    p.add_argument("--out", type=Path, help="output folder")
     p.add_argument(
         "--motion",
         action="append",
@@ -76,16 +93,7 @@ def add_build_arguments(p: argparse.ArgumentParser) -> None:
         help="also write scene.usdz: the character standing in front of its photo (the person "
         "removed), anchored to the floor, for AR Quick Look and other AR viewers",
     )
-    p.add_argument("--debug-dir", type=Path, metavar="D", help="write every stage's pictures here")
-    p.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    p.add_argument(
-        "--progress",
-        choices=("text", "json"),
-        default="text",
-        help="progress on stderr: a line per stage, or JSON events",
-    )
-
-    add_export_arguments(p)
+    add_export_arguments(p, overwrite=False)
     add_clip_options(p)
 
 
@@ -105,14 +113,13 @@ def add(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=run)
 
 
-def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
+def item_options(args: argparse.Namespace, annotations, mask):
+    """(`BuildOptions`, `SaveOptions`) from parsed `add_item_options` arguments; UsageError
+    for values out of range."""
     from exporter.cli.motion import options_from_args
-    from exporter.output import SaveOptions, save_build, skip_notes
-    from exporter.pipeline import BuildOptions, build
-    from exporter.progress import Progress
+    from exporter.output import SaveOptions
+    from exporter.pipeline import BuildOptions
 
-    if args.out is None:
-        raise UsageError("--out DIR is required")
     if args.triangles < 500:
         raise UsageError(f"--triangles must be at least 500, got {args.triangles}")
     size = args.texture_size
@@ -124,14 +131,11 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
         up_axis=args.up_axis,
         meters_per_unit=args.meters_per_unit,
         split_clips=args.split_clips,
-        overwrite=args.overwrite,
-        debug_dir=args.debug_dir,
+        overwrite=getattr(args, "overwrite", False),
+        debug_dir=getattr(args, "debug_dir", None),
         validate=not args.no_validate,
         ar_scene=args.ar_scene,
     )
-    from exporter.fileio import check_output
-
-    check_output(args.out, args.overwrite)
     options = BuildOptions(
         annotations=annotations,
         mask=mask,
@@ -145,9 +149,24 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
         back=args.back,
         labels=getattr(args, "labels", None),
     )
+    return options, save
+
+
+def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
+    from exporter.fileio import check_output
+    from exporter.lock import folder_lock
+    from exporter.output import save_build, skip_notes
+    from exporter.pipeline import build
+    from exporter.progress import Progress
+
+    if args.out is None:
+        raise UsageError("--out DIR is required")
+    options, save = item_options(args, annotations, mask)
     progress = Progress(mode="quiet" if args.quiet else args.progress)
-    result = build(photo, options, progress)
-    report = save_build(result, args.out, save, progress)
+    with folder_lock(args.out):  # before anything is written; a second writer fails (exit 4)
+        check_output(args.out, args.overwrite)
+        result = build(photo, options, progress)
+        report = save_build(result, args.out, save, progress)
     if not args.quiet:
         for line in skip_notes(report["validation"]):
             print(line, file=sys.stderr)

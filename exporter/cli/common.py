@@ -6,8 +6,11 @@ import argparse
 from pathlib import Path
 
 
-def add_export_arguments(p: argparse.ArgumentParser, usd_only_note: str = "") -> None:
-    """USD/glTF export options: up axis, units, influences, per-clip files, overwrite."""
+def add_export_arguments(
+    p: argparse.ArgumentParser, usd_only_note: str = "", overwrite: bool = True
+) -> None:
+    """USD/glTF export options: up axis, units, influences, per-clip files, and (unless
+    `overwrite` is False) --overwrite."""
     g = p.add_argument_group("export options")
     g.add_argument(
         "--up-axis",
@@ -37,7 +40,12 @@ def add_export_arguments(p: argparse.ArgumentParser, usd_only_note: str = "") ->
         help="also write one .usda per clip, binding only that clip (Blender and Unreal "
         f"import only the bound animation){usd_only_note}",
     )
-    g.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    if overwrite:
+        add_overwrite_argument(g)
+
+
+def add_overwrite_argument(p) -> None:
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
 
 
 def export_options(args: argparse.Namespace):

@@ -102,24 +102,10 @@ def validate(
         raise UsageError("no assets given (pass files, folders or glob patterns)")
     if jobs < 1:
         raise UsageError("--jobs must be at least 1")
-    if timeout <= 0:
-        raise UsageError("--timeout must be positive")
-    if max_issues is not None and max_issues < 0:
-        raise UsageError("--max-issues must be 0 or more")
-    profs = load_profiles(
-        list(profiles) if profiles and not isinstance(profiles, str) else profiles
-    )
-    checks = [
-        PlannedCheck(
-            c.rule.id, c.params, None if c.severity is None else int(c.severity), c.profiles
-        )
-        for c in plan(profs)
-    ]
-    if max_variants < 0:
-        raise UsageError("--max-variants must be 0 or more")
-    options = Options(
+    profs, checks, options = prepare(
+        profiles,
+        timeout=timeout,
         allow_external=allow_external,
-        timeout=float(timeout),
         strict=strict,
         max_issues=max_issues,
         max_variants=max_variants,
@@ -143,3 +129,39 @@ def validate(
             "fix": bool(fix or in_place),
         },
     )
+
+
+def prepare(
+    profiles: str | Iterable[str] | None = None,
+    *,
+    timeout: float = 60.0,
+    allow_external: bool = False,
+    strict: bool = False,
+    max_issues: int | None = None,
+    max_variants: int = 16,
+) -> tuple[list[Profile], list[PlannedCheck], Options]:
+    """The profiles, planned checks and runner options of a validation (what `validate` and
+    `wakeup batch validate` hand to their workers); UsageError for bad values."""
+    if timeout <= 0:
+        raise UsageError("--timeout must be positive")
+    if max_issues is not None and max_issues < 0:
+        raise UsageError("--max-issues must be 0 or more")
+    profs = load_profiles(
+        list(profiles) if profiles and not isinstance(profiles, str) else profiles
+    )
+    checks = [
+        PlannedCheck(
+            c.rule.id, c.params, None if c.severity is None else int(c.severity), c.profiles
+        )
+        for c in plan(profs)
+    ]
+    if max_variants < 0:
+        raise UsageError("--max-variants must be 0 or more")
+    options = Options(
+        allow_external=allow_external,
+        timeout=float(timeout),
+        strict=strict,
+        max_issues=max_issues,
+        max_variants=max_variants,
+    )
+    return profs, checks, options
