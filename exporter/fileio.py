@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import glob
 import os
 import shutil
 import tempfile
@@ -23,6 +24,15 @@ def check_output(path: Path, overwrite: bool) -> None:
         probe = probe.parent
     if not probe.is_dir() or not os.access(probe, os.W_OK):
         raise OutputError(f"cannot write to {parent}: folder is not writable")
+
+
+def remove_leftovers(path: Path) -> None:
+    """Remove the temporaries of `atomic_path(path)` left by a writer that was killed (call
+    only while holding `path`'s lock, `exporter.lock.folder_lock`)."""
+    path = Path(path)
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*"):
+        if tmp.is_dir() and not tmp.is_symlink():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 @contextlib.contextmanager

@@ -115,6 +115,7 @@ class _Stages(Progress):
 
 
 def build_item(task: BuildTask) -> Result:
+    from exporter.fileio import remove_leftovers
     from exporter.lock import folder_lock
 
     t0 = time.perf_counter()
@@ -135,7 +136,9 @@ def build_item(task: BuildTask) -> Result:
                 }
             row.update(_built(report, stages, t0))
         else:
-            with folder_lock(task.out):
+            with folder_lock(task.out) as stale:
+                if stale is not None:  # an earlier attempt was killed mid-item
+                    remove_leftovers(task.out)
                 report = _build_into(task, task.out, stages)
                 row.update(_built(report, stages, t0))
                 write_record(task.out, row)

@@ -153,7 +153,7 @@ def item_options(args: argparse.Namespace, annotations, mask):
 
 
 def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
-    from exporter.fileio import check_output
+    from exporter.fileio import check_output, remove_leftovers
     from exporter.lock import folder_lock
     from exporter.output import save_build, skip_notes
     from exporter.pipeline import build
@@ -163,7 +163,9 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
         raise UsageError("--out DIR is required")
     options, save = item_options(args, annotations, mask)
     progress = Progress(mode="quiet" if args.quiet else args.progress)
-    with folder_lock(args.out):  # before anything is written; a second writer fails (exit 4)
+    with folder_lock(args.out) as stale:  # before anything is written: a second writer fails
+        if stale is not None:  # a killed build's temporaries
+            remove_leftovers(args.out)
         check_output(args.out, args.overwrite)
         result = build(photo, options, progress)
         report = save_build(result, args.out, save, progress)

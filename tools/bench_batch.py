@@ -1,0 +1,151 @@
+"""Benchmark section `batch`: photos per minute for 12 photos built by `wakeup batch build`
+with 1 and 2 local workers and with a local Ray cluster, beside 12 separate `wakeup build`
+processes (one after the other, as a shell loop runs them), in the same run; each worker's
+peak memory; and `wakeup batch validate` on the validator's fixture corpus beside
+`wakeup validate --jobs 2`.
+
+The 12 photos are four shipped ones (the sample and three from tests/data), three times each
+under different names. Every command runs as its own process, so the times include what a
+user waits for: imports, template loading, Ray's start. `BENCH_BATCH_OPTIONS` (build
+options, e.g. "--texture-size 256 --no-validate") changes the per-photo work; the default is
+`wakeup build`'s own defaults.
+
+``uv run python tools/bench_batch.py``: the JSON of the section.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+PHOTOS = [
+    ROOT / "samples" / "person",
+    ROOT / "tests" / "data" / "photos" / "pixabay_woman_standing_render",
+    ROOT / "tests" / "data" / "photos" / "coco_000000000785_skier",
+    ROOT / "tests" / "data" / "photos" / "pifu_ryota",
+]
+REPEATS = 3  # 4 photos x 3 = 12 items
+WAKEUP = [sys.executable, "-c", "import sys; from exporter.cli import main; sys.exit(main())"]
+
+
+def _env() -> dict:
+    return {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
+
+
+def manifest(folder: Path) -> Path:
+    """A JSONL manifest of the 12 items (each photo with its side files)."""
+    from exporter.batch.items import expand_sources
+
+    rows = []
+    for k in range(REPEATS):
+        for src in expand_sources([str(p) for p in PHOTOS]):
+            rows.append({"photo": str(src.photo), "name": f"{src.name}-{k}", **src.fields})
+    path = folder / "photos.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    return path
+
+
+def _rows(out: Path) -> list[dict]:
+    from exporter.batch.report import ROWS, read_rows
+
+    return read_rows(out / ROWS)
+
+
+def batch_run(items: Path, out: Path, options: list[str], engine: list[str]) -> dict:
+    cmd = [*WAKEUP, "batch", "build", str(items), "--out", str(out), "--quiet", *engine]
+    t = time.perf_counter()
+    proc = subprocess.run([*cmd, *options], env=_env(), capture_output=True, text=True)
+    seconds = time.perf_counter() - t
+    rows = _rows(out)
+    ok = sum(r["status"] == "ok" for r in rows)
+    peaks = [r["worker"]["peak_rss_mb"] for r in rows if r.get("worker")]
+    return {
+        "exit_code": proc.returncode,
+        "built": ok,
+        "seconds": round(seconds, 2),
+        "photos_per_minute": round(60 * ok / seconds, 2),
+        "mean_item_seconds": round(sum(r.get("seconds") or 0 for r in rows) / len(rows), 2),
+        "worker_peak_rss_mb": max(peaks, default=None),
+        "errors": [r["message"] for r in rows if r["status"] != "ok"][:3],
+    }
+
+
+def separate_processes(items: Path, out: Path, options: list[str]) -> dict:
+    """Each item as its own `wakeup build` process, one after the other."""
+    rows = [json.loads(line) for line in items.read_text().splitlines()]
+    t = time.perf_counter()
+    ok = 0
+    for r in rows:
+        cmd = [*WAKEUP, "build", r["photo"], "--out", str(out / r["name"]), "--quiet"]
+        for side in ("annotations", "mask"):
+            if side in r:
+                cmd += [f"--{side}", r[side]]
+        ok += subprocess.run([*cmd, *options], env=_env(), capture_output=True).returncode == 0
+    seconds = time.perf_counter() - t
+    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return {
+        "built": ok,
+        "seconds": round(seconds, 2),
+        "photos_per_minute": round(60 * ok / seconds, 2),
+        "process_peak_rss_mb": round(peak, 1),
+    }
+
+
+def validate_rates(folder: Path) -> dict:
+    from bench_validate import corpus
+
+    files = corpus()
+    out: dict = {"assets": len(files)}
+    t = time.perf_counter()
+    subprocess.run([*WAKEUP, "validate", *files, "--jobs", "2", "-f", "json", "-o",
+                    str(folder / "v.json")], env=_env(), capture_output=True)  # fmt: skip
+    dt = time.perf_counter() - t
+    out["validate_jobs2_assets_per_second"] = round(len(files) / dt, 2)
+    for workers in (1, 2):
+        t = time.perf_counter()
+        subprocess.run([*WAKEUP, "batch", "validate", *files, "--out",
+                        str(folder / f"bv{workers}"), "--workers", str(workers), "--quiet"],
+                       env=_env(), capture_output=True)  # fmt: skip
+        dt = time.perf_counter() - t
+        out[f"batch_validate_{workers}_workers_assets_per_second"] = round(len(files) / dt, 2)
+    peaks = [r["worker"]["peak_rss_mb"] for r in _rows(folder / "bv2") if r.get("worker")]
+    out["batch_validate_worker_peak_rss_mb"] = max(peaks, default=None)
+    return out
+
+
+def run() -> dict:
+    options = shlex.split(os.environ.get("BENCH_BATCH_OPTIONS", ""))
+    res: dict = {
+        "photos": REPEATS * len(PHOTOS),
+        "build_options": options,
+        "cpus": len(os.sched_getaffinity(0)),
+        "load_average_before": [round(x, 2) for x in os.getloadavg()],
+    }
+    with tempfile.TemporaryDirectory(prefix="bench-batch-") as d:
+        d = Path(d)
+        items = manifest(d)
+        res["local_1_worker"] = batch_run(items, d / "w1", options, ["--workers", "1"])
+        res["local_2_workers"] = batch_run(items, d / "w2", options, ["--workers", "2"])
+        res["ray_local_2_cpus"] = batch_run(
+            items, d / "ray", options, ["--engine", "ray", "--workers", "2"]
+        )
+        res["separate_processes"] = separate_processes(items, d / "sep", options)
+        sep = res["separate_processes"]["photos_per_minute"]
+        for k in ("local_1_worker", "local_2_workers", "ray_local_2_cpus"):
+            res[k]["speedup_vs_separate"] = round(res[k]["photos_per_minute"] / sep, 2)
+        res["validate"] = validate_rates(d)
+    res["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
+    return res
+
+
+if __name__ == "__main__":
+    print(json.dumps(run(), indent=2))
