@@ -285,3 +285,29 @@ def test_two_builds_into_one_folder(tmp_path):
     assert b.returncode == 4, b.stderr
     sha = hashlib.sha256((SAMPLE / "image.png").read_bytes()).hexdigest()
     assert f'inputSha256 = "{sha}"' in (out / "character.usda").read_text()[:5000]
+
+
+@pytest.mark.slow
+def test_ctrl_c_keeps_what_finished(tmp_path):
+    """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) after the first
+    item: exit 130, that item's folder complete, the one in flight cut off cleanly; a rerun
+    skips the first and builds the other."""
+    out = tmp_path / "out"
+    cmd = [*WAKEUP, "batch", "build", str(SAMPLE), str(GOOD["pifu_ryota"]), "--out", str(out)]
+    cmd += [*CHEAP, "--workers", "1", "--progress", "json"]
+    proc = subprocess.Popen(cmd, env=ENV, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)  # fmt: skip
+    for line in proc.stderr:
+        if line.startswith("{") and json.loads(line)["event"] == "done":
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+    rest = proc.stderr.read()
+    assert proc.wait(timeout=120) == 130, rest
+    assert "interrupted" in rest
+    rows = rows_by_name(out)
+    assert rows["person"]["status"] == "ok" and rows["pifu_ryota"]["status"] == "interrupted"
+    assert (out / "person" / "character.usdz").is_file() and not (out / "pifu_ryota").exists()
+    rerun = subprocess.run(cmd[:-2], env=ENV, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    rows = rows_by_name(out)
+    assert rows["person"]["skipped"] and not rows["pifu_ryota"]["skipped"]

@@ -9,6 +9,8 @@ returns the rows. The CLI (`wakeup batch`) turns sources and options into tasks.
 from __future__ import annotations
 
 import os
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -121,7 +123,7 @@ def run_batch(
             row = failed_row(task.name, task.key, _source(task), 130, why, "worker")
             return Result({**row, "status": "interrupted"})
 
-        interrupted = False
+        stop = _CtrlC()
         try:
             n = workers or default_workers(kind)
             if engine == "local":
@@ -135,21 +137,44 @@ def run_batch(
                     on_done,
                     on_died,
                     on_interrupt,
+                    stop.pressed,
                 )
             else:
                 from exporter.batch.ray_engine import run_ray
 
                 peak = BUILD_PEAK_MB if kind == "build" else VALIDATE_PEAK_MB
-                run_ray(todo, workers, peak, address, on_done, on_died, on_interrupt)
-        except KeyboardInterrupt:
-            interrupted = True
+                run_ray(todo, workers, peak, address, on_done, on_died, on_interrupt, stop.pressed)
         finally:
+            stop.restore()
             log.close()
             progress.close()
         seconds = time.monotonic() - t0
         ordered = sorted(rows.values(), key=lambda r: order.get(r["name"], len(order)))
         write_junit(out / JUNIT, kind, ordered, seconds)
-    return BatchResult(ordered, seconds, interrupted)
+    return BatchResult(ordered, seconds, stop.pressed())
+
+
+class _CtrlC:
+    """The first Ctrl-C asks the engine to stop after cleaning up (it checks `pressed()`
+    about once a second); a second one interrupts at once. Only in the main thread, where
+    Python delivers signals."""
+
+    def __init__(self) -> None:
+        self._pressed = False
+        self._previous = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum, frame) -> None:
+        self._pressed = True
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+    def pressed(self) -> bool:
+        return self._pressed
+
+    def restore(self) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
 
 
 def _source(task) -> str:

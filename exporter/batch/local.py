@@ -79,11 +79,12 @@ def run_local(
     on_done: Callable[[object, Result, int], None],
     on_died: Callable[[object, int, str], Result],
     on_interrupt: Callable[[object], Result],
+    stopped: Callable[[], bool],
 ) -> None:
     """Run `tasks` on `workers` processes; calls `on_start(task, pid)` when an item starts,
     `on_done(task, result, attempts)` when it ends. `on_died(task, code, why)` makes the row of
-    an item whose worker died twice, `on_interrupt(task)` that of one cut off by Ctrl-C
-    (KeyboardInterrupt is re-raised once the workers are stopped)."""
+    an item whose worker died twice. Once `stopped()` (Ctrl-C), the workers are stopped and
+    the items in flight end with `on_interrupt(task)`'s row; the others are not started."""
     if not tasks:
         return
     ctx = mp.get_context("spawn")
@@ -92,6 +93,13 @@ def run_local(
     pool = [_Worker(ctx, kind) for _ in range(max(1, min(workers, len(tasks))))]
     try:
         while pending or any(w.task is not None for w in pool):
+            if stopped():
+                for w in pool:
+                    if w.task is not None:
+                        on_done(w.task, on_interrupt(w.task), attempts[id(w.task)])
+                        w.stop(kill=True)
+                        w.task = None
+                return
             for w in pool:
                 if w.task is None and pending:
                     task, n = pending.popleft()
@@ -124,13 +132,6 @@ def run_local(
                     pending.appendleft((task, n + 1))
                 else:
                     on_done(task, on_died(task, code, f"the worker {why}, twice"), n)
-    except KeyboardInterrupt:
-        for w in pool:
-            if w.task is not None:
-                on_done(w.task, on_interrupt(w.task), attempts[id(w.task)])
-            w.stop(kill=True)
-        pool = []
-        raise
     finally:
         for w in pool:
-            w.stop()
+            w.stop(kill=w.task is not None)

@@ -38,9 +38,11 @@ def run_ray(
     on_done: Callable[[object, Result, int | None], None],
     on_died: Callable[[object, int, str], Result],
     on_interrupt: Callable[[object], Result],
+    stopped: Callable[[], bool],
 ) -> None:
     """Submit every task and report each as it finishes (see `run_local` for the callbacks;
-    Ray does not say how many attempts a task took, so `attempts` is None)."""
+    Ray does not say how many attempts a task took, so `attempts` is None). Once `stopped()`,
+    the tasks left are cancelled."""
     if address is None:
         # a private cluster on this machine: every process talks over 127.0.0.1 only
         os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
@@ -62,7 +64,7 @@ def run_ray(
     refs: dict = {}
     try:
         refs = {remote.remote(t): t for t in tasks}
-        while refs:
+        while refs and not stopped():
             ready, _ = ray.wait(list(refs), num_returns=len(refs), timeout=POLL_S)
             for ref in ready:
                 task = refs.pop(ref)
@@ -72,11 +74,9 @@ def run_ray(
                     why = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
                     result = on_died(task, 137, f"{type(exc).__name__}: {why}"[:300])
                 on_done(task, result, None)
-    except KeyboardInterrupt:
-        for ref, task in refs.items():
+        for ref, task in refs.items():  # left when stopped
             ray.cancel(ref, force=True)
             on_done(task, on_interrupt(task), None)
-        raise
     finally:
         if owned:
             ray.shutdown()

@@ -6,6 +6,7 @@ the item can cause; the row says what failed, where, and with which exit code.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import resource
@@ -58,7 +59,7 @@ class Result:
 
 def warm(kind: str) -> None:
     """Load once per worker what every item needs: the template and the build modules, or
-    the validator's rules."""
+    the validator's process (with every rule loaded)."""
     if kind == "build":
         import exporter.output
         import exporter.texture  # noqa: F401
@@ -66,9 +67,7 @@ def warm(kind: str) -> None:
 
         load_template()
     else:
-        from exporter.validate.registry import all_rules
-
-        all_rules()
+        _checker().start()
 
 
 def run_task(task: BuildTask | ValidateTask) -> Result:
@@ -217,15 +216,22 @@ def worker_info() -> dict:
     return {"pid": os.getpid(), "host": socket.gethostname(), "peak_rss_mb": round(peak, 1)}
 
 
+@functools.cache
+def _checker():
+    """This worker's validator process, started on first use and kept for the next assets."""
+    from exporter.validate.runner import Checker
+
+    return Checker()
+
+
 def validate_item(task: ValidateTask) -> Result:
-    """One asset through the validator's own runner (its worker process and time limit), so
-    the result is the one `wakeup validate` gives."""
+    """One asset through the validator's own worker process (with its time limit and crash
+    handling), so the result is the one `wakeup validate` gives."""
     from exporter.validate.model import Severity
-    from exporter.validate.runner import run_assets
 
     t0 = time.perf_counter()
     row = base_row(task, task.path)
-    (asset,) = run_assets([task.path], list(task.checks), task.options, jobs=1)
+    asset = _checker().check(task.path, list(task.checks), task.options)
     worst = Severity.WARNING if task.options.strict else Severity.ERROR
     first = next((i for i in asset.issues if i.severity >= worst), None)
     failed = asset.failed(task.options.strict)

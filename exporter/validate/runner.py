@@ -301,6 +301,64 @@ class _Worker:
         self.conn.close()
 
 
+def _died(w: _Worker, path: str, checks, options: Options) -> AssetReport:
+    w.proc.join(timeout=2)
+    msg = f"the worker process died while checking this asset (exit code {w.proc.exitcode})"
+    return _failure(
+        path, "validator.internal_error", msg, checks, options, time.monotonic() - w.started
+    )
+
+
+def _timed_out(w: _Worker, path: str, checks, options: Options) -> AssetReport:
+    msg = f"checking took longer than the {options.timeout:g} s time limit"
+    seconds = time.monotonic() - w.started
+    return _failure(path, "validator.time_limit", msg, checks, options, seconds)
+
+
+class Checker:
+    """One long-lived worker process checking assets one at a time, with the time limit and
+    crash handling of `run_assets` (for callers that hand out single assets themselves, like
+    `wakeup batch validate`). Use as a context manager, or call `close()`."""
+
+    def __init__(self) -> None:
+        self._ctx = _mp_context()
+        self._worker: _Worker | None = None
+
+    def check(self, path: str, checks: list[PlannedCheck], options: Options) -> AssetReport:
+        p = Path(path)
+        if not os.path.isfile(p) or not os.access(p, os.R_OK) or asset_format(p) == "unknown":
+            return check_asset(path, checks, options)
+        w = self.start()
+        w.started = time.monotonic()
+        w.conn.send((0, path, checks, options))
+        if wait([w.conn], timeout=options.timeout):
+            try:
+                return w.conn.recv()[1]
+            except (EOFError, OSError):
+                report = _died(w, path, checks, options)
+        else:
+            report = _timed_out(w, path, checks, options)
+        w.stop(kill=True)
+        self._worker = None
+        return report
+
+    def start(self) -> _Worker:
+        """The worker process (started now if it is not running)."""
+        self._worker = self._worker or _Worker(self._ctx)
+        return self._worker
+
+    def close(self) -> None:
+        if self._worker is not None:
+            self._worker.stop()
+            self._worker = None
+
+    def __enter__(self) -> Checker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def _mp_context():
     ctx = mp.get_context("forkserver")
     ctx.set_forkserver_preload(["exporter.validate.runner", "exporter.validate.warm"])
@@ -364,27 +422,9 @@ def run_assets(
                         w.task = None
                         continue
                     except (EOFError, OSError):
-                        msg = (
-                            "the worker process died while checking this asset "
-                            f"(exit code {w.proc.exitcode})"
-                        )
-                        results[i] = _failure(
-                            paths[i],
-                            "validator.internal_error",
-                            msg,
-                            checks,
-                            options,
-                            time.monotonic() - w.started,
-                        )
+                        results[i] = _died(w, paths[i], checks, options)
                 elif time.monotonic() - w.started >= options.timeout:
-                    results[i] = _failure(
-                        paths[i],
-                        "validator.time_limit",
-                        f"checking took longer than the {options.timeout:g} s time limit",
-                        checks,
-                        options,
-                        time.monotonic() - w.started,
-                    )
+                    results[i] = _timed_out(w, paths[i], checks, options)
                 else:
                     continue
                 w.stop(kill=True)
