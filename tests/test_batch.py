@@ -72,6 +72,7 @@ def check_first_run(out: Path, code: int, killed_pid: int) -> None:
     assert not (out / "broken").exists() and not (out / "missing").exists()
     person = rows["person"]
     assert person["worker"]["pid"] != killed_pid
+    assert person["took_over_from"]["pid"] == killed_pid  # the retry found the dead one's lock
     # nothing half-written: no temporaries or locks left beside the item folders
     assert sorted(p.name for p in out.iterdir() if p.name.startswith(".")) == []
     suite = ET.parse(out / JUNIT).getroot().find("testsuite")

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import shlex
 import subprocess
 import sys
@@ -60,11 +59,48 @@ def _rows(out: Path) -> list[dict]:
     return read_rows(out / ROWS)
 
 
+def _tree_rss_mb(root: int) -> float:
+    """Resident memory of `root` and all its descendants now (MB), from /proc."""
+    parents: dict[int, int] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            parents[int(stat.parent.name)] = int(fields[1])
+        except (OSError, IndexError, ValueError):
+            continue
+    tree, grew = {root}, True
+    while grew:
+        more = {p for p, pp in parents.items() if pp in tree} - tree
+        tree |= more
+        grew = bool(more)
+    total = 0.0
+    for pid in tree:
+        try:
+            for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1]) / 1024
+        except OSError:
+            continue
+    return total
+
+
+def timed(cmd: list[str]) -> tuple[subprocess.CompletedProcess, float, float]:
+    """Run `cmd`; (result, wall seconds, peak resident memory of its process tree in MB,
+    sampled every 0.5 s)."""
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    peak = 0.0
+    while proc.poll() is None:
+        peak = max(peak, _tree_rss_mb(proc.pid))
+        time.sleep(0.5)
+    out, err = proc.communicate()
+    seconds = time.perf_counter() - t
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err), seconds, peak
+
+
 def batch_run(items: Path, out: Path, options: list[str], engine: list[str]) -> dict:
     cmd = [*WAKEUP, "batch", "build", str(items), "--out", str(out), "--quiet", *engine]
-    t = time.perf_counter()
-    proc = subprocess.run([*cmd, *options], env=_env(), capture_output=True, text=True)
-    seconds = time.perf_counter() - t
+    proc, seconds, tree_peak = timed([*cmd, *options])
     rows = _rows(out)
     ok = sum(r["status"] == "ok" for r in rows)
     peaks = [r["worker"]["peak_rss_mb"] for r in rows if r.get("worker")]
@@ -75,6 +111,7 @@ def batch_run(items: Path, out: Path, options: list[str], engine: list[str]) -> 
         "photos_per_minute": round(60 * ok / seconds, 2),
         "mean_item_seconds": round(sum(r.get("seconds") or 0 for r in rows) / len(rows), 2),
         "worker_peak_rss_mb": max(peaks, default=None),
+        "process_tree_peak_rss_mb": round(tree_peak, 1),
         "errors": [r["message"] for r in rows if r["status"] != "ok"][:3],
     }
 
@@ -82,21 +119,21 @@ def batch_run(items: Path, out: Path, options: list[str], engine: list[str]) -> 
 def separate_processes(items: Path, out: Path, options: list[str]) -> dict:
     """Each item as its own `wakeup build` process, one after the other."""
     rows = [json.loads(line) for line in items.read_text().splitlines()]
-    t = time.perf_counter()
-    ok = 0
+    ok, seconds, peak = 0, 0.0, 0.0
     for r in rows:
         cmd = [*WAKEUP, "build", r["photo"], "--out", str(out / r["name"]), "--quiet"]
         for side in ("annotations", "mask"):
             if side in r:
                 cmd += [f"--{side}", r[side]]
-        ok += subprocess.run([*cmd, *options], env=_env(), capture_output=True).returncode == 0
-    seconds = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        proc, dt, tree_peak = timed([*cmd, *options])
+        ok += proc.returncode == 0
+        seconds += dt
+        peak = max(peak, tree_peak)
     return {
         "built": ok,
         "seconds": round(seconds, 2),
         "photos_per_minute": round(60 * ok / seconds, 2),
-        "process_peak_rss_mb": round(peak, 1),
+        "process_tree_peak_rss_mb": round(peak, 1),
     }
 
 

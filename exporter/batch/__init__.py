@@ -55,11 +55,19 @@ def default_workers(kind: str) -> int:
     """As many workers as cores, but no more than the free memory holds at a build's peak."""
     cores = len(os.sched_getaffinity(0))
     peak = BUILD_PEAK_MB if kind == "build" else VALIDATE_PEAK_MB
+    free = available_mb()
+    return cores if free is None else max(1, min(cores, int(free // peak)))
+
+
+def available_mb() -> float | None:
+    """Memory the kernel can give without swapping (MemAvailable), in MB; None if unknown."""
     try:
-        free = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except (ValueError, OSError):
-        return cores
-    return max(1, min(cores, int(free // peak)))
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) / 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
 
 
 def run_batch(

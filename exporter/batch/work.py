@@ -138,6 +138,7 @@ def build_item(task: BuildTask) -> Result:
             with folder_lock(task.out) as stale:
                 if stale is not None:  # an earlier attempt was killed mid-item
                     remove_leftovers(task.out)
+                    row["took_over_from"] = stale
                 report = _build_into(task, task.out, stages)
                 row.update(_built(report, stages, t0))
                 write_record(task.out, row)
