@@ -224,9 +224,10 @@ def test_manifest_rows_become_items(tmp_path):
     batch.add(sub)
     args = parser.parse_args(["batch", "build", str(tmp_path / "m.csv"), str(tmp_path / "m.jsonl"),
                               "--out", str(tmp_path / "out"), "--texture-size", "256"])  # fmt: skip
-    tasks, early = build_tasks(args)
+    tasks, early, names = build_tasks(args)
     by = {t.name: t for t in tasks}
     assert sorted(by) == ["a", "hero", "hero-2"] and sorted(early) == ["b", "bad"]
+    assert names == ["hero", "hero-2", "bad", "a", "b"]
     hero = by["hero"].build
     assert hero.mask == tmp_path / "mask.png" and hero.texture_size == 512
     assert hero.motion_paths == (tmp_path / "walk.bvh",) * 2 and hero.motion.foot_lock
@@ -237,7 +238,7 @@ def test_manifest_rows_become_items(tmp_path):
     assert early["b"]["exit_code"] == 3 and early["b"]["stage"] == "input"
     (tmp_path / "bad.jsonl").write_text('{"photo": "a.png", "colour": "red"}\n')
     args.sources = [str(tmp_path / "bad.jsonl")]
-    _, early = build_tasks(args)
+    _, early, _ = build_tasks(args)
     assert "unknown option 'colour'" in early["a"]["message"]
 
 
@@ -308,7 +309,22 @@ def test_ctrl_c_keeps_what_finished(tmp_path):
     rows = rows_by_name(out)
     assert rows["person"]["status"] == "ok" and rows["pifu_ryota"]["status"] == "interrupted"
     assert (out / "person" / "character.usdz").is_file() and not (out / "pifu_ryota").exists()
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]  # no lock, temporaries
     rerun = subprocess.run(cmd[:-2], env=ENV, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
     rows = rows_by_name(out)
     assert rows["person"]["skipped"] and not rows["pifu_ryota"]["skipped"]
+
+
+@pytest.mark.slow
+def test_ray_validate(ray_cluster, tmp_path):
+    """`batch validate` as Ray tasks gives `wakeup validate`'s results (a slice of the corpus:
+    good, failing and malformed assets)."""
+    from exporter.validate import validate
+
+    files = corpus()[::8]
+    want = {a.path: comparable(a.to_dict()) for a in validate(files).assets}
+    out = tmp_path / "val"
+    code = main(["batch", "validate", *files, "--out", str(out), "--engine", "ray", "--quiet"])
+    assert code == 1
+    assert {n: comparable(r["asset"]) for n, r in rows_by_name(out).items()} == want

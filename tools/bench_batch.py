@@ -142,20 +142,19 @@ def validate_rates(folder: Path) -> dict:
 
     files = corpus()
     out: dict = {"assets": len(files)}
-    t = time.perf_counter()
-    subprocess.run([*WAKEUP, "validate", *files, "--jobs", "2", "-f", "json", "-o",
-                    str(folder / "v.json")], env=_env(), capture_output=True)  # fmt: skip
-    dt = time.perf_counter() - t
+    _, dt, peak = timed([*WAKEUP, "validate", *files, "--jobs", "2", "-f", "json", "-o",
+                         str(folder / "v.json")])  # fmt: skip
     out["validate_jobs2_assets_per_second"] = round(len(files) / dt, 2)
+    out["validate_jobs2_process_tree_peak_rss_mb"] = round(peak, 1)
     for workers in (1, 2):
-        t = time.perf_counter()
-        subprocess.run([*WAKEUP, "batch", "validate", *files, "--out",
-                        str(folder / f"bv{workers}"), "--workers", str(workers), "--quiet"],
-                       env=_env(), capture_output=True)  # fmt: skip
-        dt = time.perf_counter() - t
-        out[f"batch_validate_{workers}_workers_assets_per_second"] = round(len(files) / dt, 2)
-    peaks = [r["worker"]["peak_rss_mb"] for r in _rows(folder / "bv2") if r.get("worker")]
-    out["batch_validate_worker_peak_rss_mb"] = max(peaks, default=None)
+        cmd = [*WAKEUP, "batch", "validate", *files, "--out", str(folder / f"bv{workers}")]
+        _, dt, peak = timed([*cmd, "--workers", str(workers), "--quiet"])
+        key = f"batch_validate_{workers}_workers"
+        out[f"{key}_assets_per_second"] = round(len(files) / dt, 2)
+        out[f"{key}_process_tree_peak_rss_mb"] = round(peak, 1)
+        rows = _rows(folder / f"bv{workers}")
+        in_worker = sum(r["seconds"] for r in rows) / max(workers, 1)
+        out[f"{key}_assets_per_second_in_workers"] = round(len(files) / in_worker, 2)
     return out
 
 

@@ -25,14 +25,15 @@ from exporter.batch.work import (
     write_record,
 )
 from exporter.errors import UsageError
-from exporter.lock import folder_lock
+from exporter.lock import folder_lock, lock_path
 
 ENGINES = ("local", "ray")
-#: Peak memory of one build with the default options (2048 px atlas, all formats, validation),
-#: measured by `tools/bench.py batch` (the worker's ru_maxrss, MB); sets how many builds fit.
-BUILD_PEAK_MB = 1500
-#: The same for one asset's validation (the worker plus its validator process).
-VALIDATE_PEAK_MB = 400
+#: Peak memory per worker building with the default options (2048 px atlas, all formats,
+#: validation): the worker and its validator processes, MB, measured by `tools/bench.py batch`
+#: (the batch's process tree peak over the workers: 3429 MB for 2); sets how many fit.
+BUILD_PEAK_MB = 1700
+#: The same for `batch validate` (the worker and its validator process: 925 MB for 2).
+VALIDATE_PEAK_MB = 460
 
 
 @dataclass
@@ -76,6 +77,7 @@ def run_batch(
     out: Path,
     *,
     early: dict[str, dict] | None = None,
+    names: list[str] | None = None,
     engine: str = "local",
     workers: int | None = None,
     address: str | None = None,
@@ -83,8 +85,8 @@ def run_batch(
     progress: BatchProgress | None = None,
 ) -> BatchResult:
     """Run a batch into `out` (see the module doc). `early` holds the rows of items that
-    failed before any work (a missing photo, a bad manifest value), by name; `tasks` and
-    `early` together are the items, in input order."""
+    failed before any work (a missing photo, a bad manifest value), by name; `names` orders
+    the rows of the result and the JUnit file (default: the tasks, then `early`)."""
     if engine not in ENGINES:
         raise UsageError(f"--engine must be one of {', '.join(ENGINES)}, not {engine!r}")
     if workers is not None and workers < 1:
@@ -95,8 +97,8 @@ def run_batch(
     with folder_lock(out):
         out.mkdir(parents=True, exist_ok=True)
         previous = {r.get("name"): r for r in read_rows(out / ROWS)}
-        order = {t.name: i for i, t in enumerate(tasks)}
-        order.update({name: len(order) + i for i, name in enumerate(early)})
+        names = names or [t.name for t in tasks] + list(early)
+        order = {name: i for i, name in enumerate(names)}
         progress = progress or BatchProgress(len(order), mode="quiet")
         log = RowLog(out / ROWS)
         rows: dict[str, dict] = {}
@@ -124,9 +126,12 @@ def run_batch(
             finish(row)
 
         def on_died(task, code: int, why: str) -> Result:
+            _after_dead_writer(task)
             return Result(failed_row(task.name, task.key, _source(task), code, why, "worker"))
 
         def on_interrupt(task) -> Result:
+            if engine == "local":  # its worker is gone (a cancelled Ray task may not be yet)
+                _after_dead_writer(task)
             why = "interrupted (Ctrl-C)"
             row = failed_row(task.name, task.key, _source(task), 130, why, "worker")
             return Result({**row, "status": "interrupted"})
@@ -183,6 +188,15 @@ class _CtrlC:
     def restore(self) -> None:
         if self._previous is not None:
             signal.signal(signal.SIGINT, self._previous)
+
+
+def _after_dead_writer(task) -> None:
+    """Remove what a killed worker left beside its item's folder: its lock, its temporaries."""
+    if isinstance(task, BuildTask) and not task.collect:
+        from exporter.fileio import remove_leftovers
+
+        remove_leftovers(task.out)
+        lock_path(task.out).unlink(missing_ok=True)
 
 
 def _source(task) -> str:

@@ -96,8 +96,8 @@ def run_local(
             if stopped():
                 for w in pool:
                     if w.task is not None:
-                        on_done(w.task, on_interrupt(w.task), attempts[id(w.task)])
                         w.stop(kill=True)
+                        on_done(w.task, on_interrupt(w.task), attempts[id(w.task)])
                         w.task = None
                 return
             for w in pool:

@@ -137,7 +137,8 @@ def row_argv(parser: argparse.ArgumentParser, fields: dict, base: Path) -> list[
 
 
 def build_tasks(args: argparse.Namespace):
-    """(tasks, early failed rows by name) for `batch build`."""
+    """(tasks, early failed rows by name, every item's name in input order) for
+    `batch build`."""
     from exporter.batch.items import content_key, expand_sources, unique_names
     from exporter.batch.work import BuildTask, failed_row
     from exporter.cli.build import item_options
@@ -149,7 +150,8 @@ def build_tasks(args: argparse.Namespace):
     parser = row_parser()
     item_options(args, None, None)  # bad batch-wide values are a usage error, not N rows
     tasks, early = [], {}
-    for src, name in zip(sources, unique_names(sources), strict=True):
+    names = unique_names(sources)
+    for src, name in zip(sources, names, strict=True):
         where = f"{src.photo}" if src.row is None else f"manifest line {src.row}"
         try:
             ns = parser.parse_args(row_argv(parser, src.fields, src.base), copy.copy(args))
@@ -164,7 +166,7 @@ def build_tasks(args: argparse.Namespace):
         except WakeupError as exc:
             message = str(exc) if src.row is None else f"{where}: {exc}"
             early[name] = failed_row(name, None, str(src.photo), exc.exit_code, message, "input")
-    return tasks, early
+    return tasks, early, names
 
 
 def _missing(path: Path):
@@ -194,15 +196,14 @@ def validate_tasks(args: argparse.Namespace):
 
 
 def run_build(args: argparse.Namespace) -> int:
-    tasks, early = build_tasks(args)
-    return _run("build", args, tasks, early)
+    return _run("build", args, *build_tasks(args))
 
 
 def run_validate(args: argparse.Namespace) -> int:
-    return _run("validate", args, validate_tasks(args), {})
+    return _run("validate", args, validate_tasks(args), {}, None)
 
 
-def _run(kind: str, args: argparse.Namespace, tasks: list, early: dict) -> int:
+def _run(kind: str, args, tasks: list, early: dict, names: list[str] | None) -> int:
     from exporter.batch import run_batch
     from exporter.batch.report import JUNIT, ROWS, BatchProgress, summary_table
 
@@ -214,6 +215,7 @@ def _run(kind: str, args: argparse.Namespace, tasks: list, early: dict) -> int:
         tasks,
         args.out,
         early=early,
+        names=names,
         engine=args.engine,
         workers=args.workers,
         address=args.address,
