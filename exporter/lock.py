@@ -39,8 +39,10 @@ def folder_lock(folder: Path) -> Iterator[dict | None]:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd = _acquire(path, Path(folder))
-    except PermissionError as exc:
-        raise OutputError(f"cannot write to {path.parent}: {exc.strerror}") from exc
+    except OSError as exc:  # not writable, or a file where a folder should be
+        raise OutputError(
+            f"cannot write to {path.parent}: folder is not writable ({exc.strerror})"
+        ) from exc
     try:
         stale = _read(fd)
         record = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.time()}
