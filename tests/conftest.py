@@ -37,6 +37,18 @@ def node() -> str:
 
 
 @pytest.fixture(scope="session")
+def three() -> Path:
+    """The npm package `three` the viewer serves (node_modules, or WAKEUP_THREE_DIR)."""
+    from exporter.errors import InputError
+    from exporter.viewer import find_three
+
+    try:
+        return find_three()
+    except InputError:
+        missing_consumer("three.js (the npm package the viewer serves)", "`npm ci`")
+
+
+@pytest.fixture(scope="session")
 def bpy_python() -> Path:
     """The interpreter of the Blender-as-a-module environment."""
     exe = Path(os.environ.get("WAKEUP_BPY_PYTHON", CONSUMERS / "bpy" / "bin" / "python"))

@@ -33,7 +33,7 @@ def get(url: str) -> tuple[int, str, bytes]:
 
 
 @pytest.fixture(scope="module")
-def served(tmp_path_factory):
+def served(tmp_path_factory, three):
     folder = tmp_path_factory.mktemp("served")
     c = synthetic_character()
     asset = write_glb(c, folder / "hero.glb")
@@ -96,8 +96,8 @@ def test_bad_assets(tmp_path):
         prepare(tmp_path / "a.obj")
 
 
-def test_three_is_found():
-    assert (find_three() / "build" / "three.module.js").is_file()
+def test_three_is_found(three):
+    assert find_three() == three and (three / "build" / "three.module.js").is_file()
 
 
 def test_three_missing_is_a_clear_error(monkeypatch, tmp_path):
@@ -128,7 +128,7 @@ def test_build_folder(tmp_path):
         prepare(tmp_path)
 
 
-def test_cli_view_prints_the_url_and_serves(tmp_path):
+def test_cli_view_prints_the_url_and_serves(tmp_path, three):
     import subprocess
     import sys
 
@@ -147,7 +147,7 @@ def test_cli_view_prints_the_url_and_serves(tmp_path):
         proc.wait(timeout=10)
 
 
-def test_vendored_three_serves_the_page(tmp_path, monkeypatch):
+def test_vendored_three_serves_the_page(tmp_path, monkeypatch, three):
     """`python -m exporter.viewer.vendor` copies every module the page imports."""
     import re
 
