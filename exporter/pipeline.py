@@ -23,6 +23,7 @@ from exporter.occlusion import PartLayout, body_layout, reconstruct_parts
 from exporter.photo import Subject, analyze
 from exporter.progress import Progress
 from exporter.surface import SkinnedMesh
+from exporter.surface.relax import relax_skin
 from exporter.surface.working import WorkingFrame, labels_to_working, to_working, working_frame
 from exporter.warp import PartWarp
 from exporter.warp.fiducials import FIDUCIALS, MIN_CONFIDENCE, FaceAlignment, align_face
@@ -239,6 +240,19 @@ def clip_stretch(character: Character, chunk: int = 8) -> dict[str, float]:
     return out
 
 
+#: Frames per clip at which the skin is checked for tearing (`relax_skin`).
+RELAX_FRAMES = 24
+
+
+def clip_poses(skeleton: Skeleton, clips, frames: int = RELAX_FRAMES) -> np.ndarray:
+    """(T, J, 4, 4) joint worlds at `frames` evenly spaced frames of every clip."""
+    out = [skeleton.bind_world[None]]
+    for clip in clips:
+        t = np.unique(np.linspace(0, clip.frame_count - 1, frames).round().astype(int))
+        out.append(forward_kinematics(skeleton.parents, _clip_locals(clip)[t]))
+    return np.concatenate(out)
+
+
 def _clip_locals(clip) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
@@ -308,10 +322,18 @@ def build(
         clips = clips_from_options(
             skeleton, options.motion_paths, options.clip_names, options.motion
         )
+    with progress.stage("relax"):
+        skin, relaxed = relax_skin(
+            textured.mesh.points,
+            textured.mesh.faces,
+            textured.skin,
+            skeleton.bind_world,
+            clip_poses(skeleton, clips),
+        )
     character = Character(
         name=_asset_name(photo),
         mesh=textured.mesh,
-        skin=textured.skin,
+        skin=skin,
         skeleton=skeleton,
         material=textured.material,
         clips=clips,
@@ -336,6 +358,7 @@ def build(
             "texture": dict(textured.metrics),
             "clip_max_deviation_m": clip_stretch(character),
             "contacts": [c.report(recon.frame.scale) for c in recon.layout.contacts],
+            "skin_relaxation": relaxed.to_dict(),
             "parts": [p.name for p in recon.layout.parts],
             "triangles": len(character.mesh.faces),
             "vertices": len(character.mesh.points),

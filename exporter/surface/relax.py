@@ -1,0 +1,171 @@
+"""Skin-weight relaxation where the character's own motion would tear its mesh.
+
+Cutting separates the parts the photo shows touching (`exporter.occlusion.contacts`), but a
+single part can still carry a hard weight step: a knee folded flat in the photo, a crotch
+where both thighs meet the pelvis, a forearm the label map could not tell from the chest. An
+edge across such a step stretches by the full distance the two bones move apart. Here the
+mesh is posed by linear blend skinning at sampled frames of its clips; wherever an edge
+lengthens by more than `target`, the weights around it are Laplacian-smoothed along the mesh,
+spreading the step over a few rings of vertices so the skin stretches like rubber instead
+of tearing. UV-seam copies of a vertex are relaxed as one vertex, so they keep equal weights.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from exporter.character import Skin
+from exporter.surface.skin import top_k
+
+#: Edge lengthening (m) above which the weights around an edge are relaxed: above what the
+#: template body itself reaches in the built-in clips (4.0 cm), below the 6 cm that tears.
+RELAX_TARGET = 0.045
+#: Most smoothing rounds; each grows the relaxed region by one ring where it still tears.
+RELAX_ROUNDS = 80
+#: Blend of a vertex's weights towards its neighbours' mean per round.
+RELAX_RATE = 0.5
+#: Rounds stop early once the worst lengthening improved by less than this fraction over the
+#: last `STALL_ROUNDS` rounds (a fold that smoothing cannot undo).
+STALL_GAIN = 0.02
+STALL_ROUNDS = 10
+
+
+@dataclass(frozen=True)
+class RelaxReport:
+    """How much relaxing was needed: worst lengthening before/after (m), vertices touched."""
+
+    before_m: float
+    after_m: float
+    vertices: int
+    rounds: int
+
+    def to_dict(self) -> dict:
+        return {
+            "max_edge_elongation_before_cm": round(100 * self.before_m, 2),
+            "max_edge_elongation_after_cm": round(100 * self.after_m, 2),
+            "vertices_relaxed": self.vertices,
+            "rounds": self.rounds,
+        }
+
+
+def weld(points: np.ndarray, tolerance: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """(welded id per vertex (V,), one representative vertex per welded id): vertices at the
+    same position (UV-seam copies) share an id."""
+    key = np.round(np.asarray(points, np.float64) / tolerance).astype(np.int64)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return inverse.ravel(), first
+
+
+def welded_edges(faces: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """(E, 2) unique edges of `faces` between welded ids (degenerate ones dropped)."""
+    f = ids[np.asarray(faces)]
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e = np.sort(e, axis=1)
+    return np.unique(e[e[:, 0] != e[:, 1]], axis=0)
+
+
+def pose_matrices(bind_world: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """(T, J, 3, 4) skinning matrices world_t · bind⁻¹ of posed joint worlds (T, J, 4, 4)."""
+    inv = np.linalg.inv(np.asarray(bind_world, np.float64))
+    return (np.asarray(poses, np.float64) @ inv)[..., :3, :]
+
+
+class PosedPoints:
+    """The mesh's points skinned at every pose, kept up to date as weights change."""
+
+    def __init__(self, points: np.ndarray, weights: np.ndarray, matrices: np.ndarray) -> None:
+        t, j = matrices.shape[:2]
+        self._homo = np.concatenate([points, np.ones((len(points), 1))], axis=1)
+        self._m = np.ascontiguousarray(matrices.transpose(1, 0, 2, 3).reshape(j, t * 12))
+        self._t = t
+        self.points = np.empty((t, len(points), 3))
+        self.update(weights, np.arange(len(points)))
+
+    def update(self, weights: np.ndarray, rows: np.ndarray) -> None:
+        """Re-skin the vertices `rows` with their (new) dense weights."""
+        blended = (weights[rows] @ self._m).reshape(len(rows), self._t, 3, 4)
+        self.points[:, rows] = np.einsum("vtij,vj->tvi", blended, self._homo[rows])
+
+
+def edge_elongation(posed: np.ndarray, edges: np.ndarray, rest: np.ndarray) -> np.ndarray:
+    """(E,) largest lengthening (m) of each edge over the posed points (T, V, 3)."""
+    d = posed[:, edges[:, 0]] - posed[:, edges[:, 1]]
+    return np.sqrt(np.einsum("tek,tek->te", d, d)).max(axis=0) - rest
+
+
+def relax_skin(
+    points: np.ndarray,
+    faces: np.ndarray,
+    skin: Skin,
+    bind_world: np.ndarray,
+    poses: np.ndarray,
+    target: float = RELAX_TARGET,
+    rounds: int = RELAX_ROUNDS,
+    rate: float = RELAX_RATE,
+) -> tuple[Skin, RelaxReport]:
+    """`skin` relaxed so that no edge of the mesh lengthens by more than `target` (m) in the
+    joint worlds `poses` (T, J, 4, 4), as far as `rounds` of smoothing get; vertices whose
+    edges never tear keep their weights bit for bit."""
+    ids, rep = weld(points)
+    p = np.asarray(points, np.float64)[rep]
+    edges = welded_edges(faces, ids)
+    n, k = len(rep), skin.indices.shape[1]
+    joints = len(bind_world)
+    rows = np.repeat(np.arange(n), k)
+    idx, wts = np.asarray(skin.indices)[rep], np.asarray(skin.weights, np.float64)[rep]
+    dense = sp.csr_matrix((wts.ravel(), (rows, idx.ravel())), shape=(n, joints)).toarray()
+    matrices = pose_matrices(bind_world, poses)
+    adjacency = sp.coo_matrix(
+        (np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n)
+    ).tocsr()
+    degree = np.maximum(np.asarray(adjacency.sum(axis=1)).ravel(), 1.0)
+    rest = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
+    posed = PosedPoints(p, dense, matrices)
+    stretch = edge_elongation(posed.points, edges, rest)
+    before = float(stretch.max(initial=0.0))
+    touched = np.zeros(n, bool)
+    history = [before]
+    done = 0
+    for done in range(1, rounds + 1):
+        bad = stretch > target
+        stalled = (
+            len(history) > STALL_ROUNDS
+            and history[-1] > (1 - STALL_GAIN) * history[-1 - STALL_ROUNDS]
+        )
+        if not bad.any() or stalled:
+            done -= 1
+            break
+        region = np.zeros(n, bool)
+        region[edges[bad].ravel()] = True
+        region |= np.asarray(adjacency @ region.astype(np.float64) > 0).ravel()
+        touched |= region
+        rows_r = np.flatnonzero(region)
+        dense[rows_r] = (1 - rate) * dense[rows_r] + rate * (adjacency[rows_r] @ dense) / degree[
+            rows_r, None
+        ]
+        posed.update(dense, rows_r)
+        near = region[edges].any(axis=1)
+        stretch[near] = edge_elongation(posed.points, edges[near], rest[near])
+        history.append(float(stretch.max()))
+    if not touched.any():
+        return skin, RelaxReport(before, before, 0, 0)
+    fixed = top_k(dense[touched], k)
+    out_idx, out_w = idx.copy(), np.asarray(skin.weights)[rep].copy()
+    out_idx[touched], out_w[touched] = fixed.indices, fixed.weights
+    final = sp.csr_matrix(
+        (out_w.astype(np.float64).ravel(), (rows, out_idx.ravel())), shape=(n, joints)
+    ).toarray()
+    after = float(
+        edge_elongation(PosedPoints(p, final, matrices).points, edges, rest).max(initial=0.0)
+    )
+    relaxed = Skin(
+        indices=np.ascontiguousarray(out_idx[ids]).astype(np.int32),
+        weights=np.ascontiguousarray(out_w[ids]).astype(np.float32),
+    )
+    unchanged = ~touched[ids]
+    relaxed.indices[unchanged] = skin.indices[unchanged]
+    relaxed.weights[unchanged] = skin.weights[unchanged]
+    return relaxed, RelaxReport(before, after, int(touched.sum()), done)

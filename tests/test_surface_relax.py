@@ -1,0 +1,70 @@
+"""Skin-weight relaxation: a hard weight step that tears in motion is spread out."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from exporter.character import Skin
+from exporter.surface.relax import edge_elongation, pose_matrices, relax_skin, weld, welded_edges
+
+
+def strip(n: int = 40):
+    """A 2 m strip along x (two rows of vertices), joint 0 at x=0, joint 1 at x=1 m; the
+    weights step from joint 0 to joint 1 at the middle, with a UV-seam copy of one vertex."""
+    x = np.linspace(0.0, 2.0, n)
+    pts = np.concatenate([np.stack([x, np.zeros(n), np.zeros(n)], 1),
+                          np.stack([x, np.full(n, 0.05), np.zeros(n)], 1)])  # fmt: skip
+    faces = []
+    for i in range(n - 1):
+        a, b, c, d = i, i + 1, n + i, n + i + 1
+        faces += [(a, b, d), (a, d, c)]
+    pts = np.vstack([pts, pts[5:6]])  # vertex 2n is a seam copy of vertex 5
+    faces = np.array([*faces, (2 * n, 6, n + 6)], np.int32)
+    side = (pts[:, 0] > 1.0).astype(np.int32)
+    skin = Skin(
+        indices=np.stack([side, 1 - side], 1).astype(np.int32),
+        weights=np.tile(np.array([1.0, 0.0], np.float32), (len(pts), 1)),
+    )
+    bind = np.tile(np.eye(4), (2, 1, 1))
+    bind[1, 0, 3] = 1.0
+    pose = bind.copy()
+    pose[1, :3, :3] = Rotation.from_rotvec([0, 0, 0.6]).as_matrix()  # joint 1 bends
+    pose[1, 1, 3] = 0.3  # and lifts 30 cm: the step between the joints tears
+    return pts, faces, skin, bind, np.stack([bind, pose])
+
+
+def worst(pts, faces, skin, bind, poses):
+    ids, rep = weld(pts)
+    edges = welded_edges(faces, ids)
+    dense = np.zeros((len(rep), len(bind)))
+    np.add.at(dense, (np.arange(len(rep))[:, None], skin.indices[rep]), skin.weights[rep])
+    p = pts[rep]
+    from exporter.surface.relax import PosedPoints
+
+    posed = PosedPoints(p, dense, pose_matrices(bind, poses)).points
+    rest = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
+    return float(edge_elongation(posed, edges, rest).max())
+
+
+def test_a_tearing_step_is_relaxed_below_the_target():
+    pts, faces, skin, bind, poses = strip()
+    before = worst(pts, faces, skin, bind, poses)
+    assert before > 0.045  # the step tears: the edge across it lengthens
+    relaxed, report = relax_skin(pts, faces, skin, bind, poses, target=0.02)
+    after = worst(pts, faces, relaxed, bind, poses)
+    assert after <= 0.02 + 1e-9
+    assert abs(report.before_m - before) < 1e-9 and abs(report.after_m - after) < 1e-9
+    np.testing.assert_allclose(relaxed.weights.sum(1), 1.0, atol=1e-6)
+    # vertices far from the step keep their weights bit for bit
+    far = np.abs(pts[:, 0] - 1.0) > 0.5
+    assert np.array_equal(relaxed.weights[far], skin.weights[far])
+    assert np.array_equal(relaxed.indices[far], skin.indices[far])
+    # the seam copy keeps the weights of its twin
+    assert np.array_equal(relaxed.weights[-1], relaxed.weights[5])
+
+
+def test_nothing_to_relax_returns_the_same_skin():
+    pts, faces, skin, bind, poses = strip()
+    relaxed, report = relax_skin(pts, faces, skin, bind, poses[:1])  # bind pose only
+    assert relaxed is skin and report.vertices == 0 and report.after_m == report.before_m
