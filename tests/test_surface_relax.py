@@ -9,9 +9,10 @@ from exporter.character import Skin
 from exporter.surface.relax import edge_elongation, pose_matrices, relax_skin, weld, welded_edges
 
 
-def strip(n: int = 40):
+def strip(n: int = 200):
     """A 2 m strip along x (two rows of vertices), joint 0 at x=0, joint 1 at x=1 m; the
-    weights step from joint 0 to joint 1 at the middle, with a UV-seam copy of one vertex."""
+    weights step from joint 0 to joint 1 at the middle, with a UV-seam copy of a vertex at
+    the step."""
     x = np.linspace(0.0, 2.0, n)
     pts = np.concatenate([np.stack([x, np.zeros(n), np.zeros(n)], 1),
                           np.stack([x, np.full(n, 0.05), np.zeros(n)], 1)])  # fmt: skip
@@ -19,8 +20,9 @@ def strip(n: int = 40):
     for i in range(n - 1):
         a, b, c, d = i, i + 1, n + i, n + i + 1
         faces += [(a, b, d), (a, d, c)]
-    pts = np.vstack([pts, pts[5:6]])  # vertex 2n is a seam copy of vertex 5
-    faces = np.array([*faces, (2 * n, 6, n + 6)], np.int32)
+    m = n // 2  # vertex 2n is a seam copy of vertex m, beside the step
+    pts = np.vstack([pts, pts[m : m + 1]])
+    faces = np.array([*faces, (2 * n, m + 1, n + m + 1)], np.int32)
     side = (pts[:, 0] > 1.0).astype(np.int32)
     skin = Skin(
         indices=np.stack([side, 1 - side], 1).astype(np.int32),
@@ -60,8 +62,11 @@ def test_a_tearing_step_is_relaxed_below_the_target():
     far = np.abs(pts[:, 0] - 1.0) > 0.5
     assert np.array_equal(relaxed.weights[far], skin.weights[far])
     assert np.array_equal(relaxed.indices[far], skin.indices[far])
-    # the seam copy keeps the weights of its twin
-    assert np.array_equal(relaxed.weights[-1], relaxed.weights[5])
+    # the seam copy was relaxed with its twin and keeps the same weights
+    m = (len(pts) - 1) // 4
+    assert not np.array_equal(relaxed.weights[m], skin.weights[m])
+    assert np.array_equal(relaxed.weights[-1], relaxed.weights[m])
+    assert np.array_equal(relaxed.indices[-1], relaxed.indices[m])
 
 
 def test_nothing_to_relax_returns_the_same_skin():

@@ -5,9 +5,11 @@ single part can still carry a hard weight step: a knee folded flat in the photo,
 where both thighs meet the pelvis, a forearm the label map could not tell from the chest. An
 edge across such a step stretches by the full distance the two bones move apart. Here the
 mesh is posed by linear blend skinning at sampled frames of its clips; wherever an edge
-lengthens by more than `target`, the weights around it are Laplacian-smoothed along the mesh,
-spreading the step over a few rings of vertices so the skin stretches like rubber instead
-of tearing. UV-seam copies of a vertex are relaxed as one vertex, so they keep equal weights.
+lengthens by more than `target`, the weights in a region around it are replaced by their
+harmonic interpolation from the region's border (the smoothest blend along the mesh), and
+the region grows while it still tears, spreading the step over enough rings of vertices that
+the skin stretches like rubber instead of tearing. UV-seam copies of a vertex are relaxed as
+one vertex, so they keep equal weights.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from exporter.character import Skin
 from exporter.surface.skin import top_k
@@ -23,14 +26,31 @@ from exporter.surface.skin import top_k
 #: Edge lengthening (m) above which the weights around an edge are relaxed: above what the
 #: template body itself reaches in the built-in clips (4.0 cm), below the 6 cm that tears.
 RELAX_TARGET = 0.045
-#: Most smoothing rounds; each grows the relaxed region by one ring where it still tears.
-RELAX_ROUNDS = 80
-#: Blend of a vertex's weights towards its neighbours' mean per round.
-RELAX_RATE = 0.5
-#: Rounds stop early once the worst lengthening improved by less than this fraction over the
-#: last `STALL_ROUNDS` rounds (a fold that smoothing cannot undo).
-STALL_GAIN = 0.02
-STALL_ROUNDS = 10
+#: Most rounds; each grows the relaxed region where it still tears and solves it again.
+RELAX_ROUNDS = 30
+#: Rings of neighbours added around the tearing edges per round.
+RING_GROWTH = 2
+#: At most this fraction of the mesh is relaxed: beyond it the character would move like
+#: jelly, and what still tears is left (and reported) for a better cut.
+MAX_RELAXED = 0.15
+
+
+def harmonic_weights(
+    adjacency: sp.csr_matrix, degree: np.ndarray, dense: np.ndarray, region: np.ndarray
+) -> np.ndarray:
+    """(|region|, J) the smoothest weights inside `region` given those outside: the discrete
+    harmonic (graph-Laplace) interpolation, each vertex the mean of its neighbours."""
+    inside = np.flatnonzero(region)
+    outside = np.flatnonzero(~region)
+    a_in = adjacency[inside]
+    lap = sp.diags(degree[inside]) - a_in[:, inside]
+    rhs = a_in[:, outside] @ dense[outside]
+    if rhs.shape[0] == 0:
+        return dense[inside]
+    solved = spla.splu(lap.tocsc()).solve(np.asarray(rhs))
+    solved = np.clip(solved, 0.0, None)
+    total = solved.sum(axis=1, keepdims=True)
+    return np.where(total > 0, solved / np.maximum(total, 1e-12), dense[inside])
 
 
 @dataclass(frozen=True)
@@ -104,7 +124,6 @@ def relax_skin(
     poses: np.ndarray,
     target: float = RELAX_TARGET,
     rounds: int = RELAX_ROUNDS,
-    rate: float = RELAX_RATE,
 ) -> tuple[Skin, RelaxReport]:
     """`skin` relaxed so that no edge of the mesh lengthens by more than `target` (m) in the
     joint worlds `poses` (T, J, 4, 4), as far as `rounds` of smoothing get; vertices whose
@@ -127,29 +146,35 @@ def relax_skin(
     stretch = edge_elongation(posed.points, edges, rest)
     before = float(stretch.max(initial=0.0))
     touched = np.zeros(n, bool)
-    history = [before]
     done = 0
+    budget = int(MAX_RELAXED * n)
     for done in range(1, rounds + 1):
-        bad = stretch > target
-        stalled = (
-            len(history) > STALL_ROUNDS
-            and history[-1] > (1 - STALL_GAIN) * history[-1 - STALL_ROUNDS]
-        )
-        if not bad.any() or stalled:
+        bad = np.flatnonzero(stretch > target)
+        room = budget - int(touched.sum())
+        if bad.size == 0 or room <= 0:
             done -= 1
             break
-        region = np.zeros(n, bool)
-        region[edges[bad].ravel()] = True
-        region |= np.asarray(adjacency @ region.astype(np.float64) > 0).ravel()
-        touched |= region
-        rows_r = np.flatnonzero(region)
-        dense[rows_r] = (1 - rate) * dense[rows_r] + rate * (adjacency[rows_r] @ dense) / degree[
-            rows_r, None
-        ]
+        worst_first = edges[bad[np.argsort(-stretch[bad], kind="stable")]].ravel()
+        seeds = worst_first[np.sort(np.unique(worst_first, return_index=True)[1])][:room]
+        fresh = np.zeros(n, bool)
+        fresh[seeds] = True
+        for _ in range(RING_GROWTH):
+            ring = fresh | np.asarray(adjacency @ fresh.astype(np.float64) > 0).ravel()
+            if (touched | ring).sum() > budget:
+                break
+            fresh = ring
+        grown = touched | fresh
+        if grown.sum() == touched.sum():
+            done -= 1
+            break
+        touched = grown
+        rows_r = np.flatnonzero(touched)
+        blend = top_k(harmonic_weights(adjacency, degree, dense, touched), k)
+        dense[rows_r] = 0.0
+        dense[rows_r[:, None], blend.indices] = blend.weights
         posed.update(dense, rows_r)
-        near = region[edges].any(axis=1)
+        near = touched[edges].any(axis=1)
         stretch[near] = edge_elongation(posed.points, edges[near], rest[near])
-        history.append(float(stretch.max()))
     if not touched.any():
         return skin, RelaxReport(before, before, 0, 0)
     fixed = top_k(dense[touched], k)
