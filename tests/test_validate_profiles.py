@@ -27,6 +27,7 @@ def test_shipped_profiles_validate():
         "blender",
         "omniverse",
         "gltf",
+        "godot",
     }
     for name in shipped_profiles():
         jsonschema.validate(

@@ -227,8 +227,15 @@ def write_usdz(stage: Usd.Stage, path: Path, texture: bytes | None = None) -> Pa
 # a good skinned GLB (pygltflib), for the glTF rules
 
 
-def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
-    """A skinned, textured, animated GLB of the same tube; returns a pygltflib.GLTF2."""
+def good_gltf(
+    n_joints: int = 4,
+    influences: int = 2,
+    bad_bounds: bool = False,
+    joint_names: tuple[str, ...] = (),
+    animation_names: tuple[str, ...] = ("wave",),
+):
+    """A skinned, textured, animated GLB of the same tube; returns a pygltflib.GLTF2.
+    `joint_names` renames the first joints; each of `animation_names` is the same clip."""
     import pygltflib as g
 
     points, _counts, indices, normals, uv = _tube()
@@ -311,7 +318,8 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
     for j in range(n_joints):
         parent_y = 0.0 if j == 0 else jy[min(j - 1, len(jy) - 1)]
         y = jy[j] if j < 4 else jy[3]
-        node = g.Node(name=f"joint{j}", translation=[0.0, float(y - parent_y), 0.0])
+        name = joint_names[j] if j < len(joint_names) else f"joint{j}"
+        node = g.Node(name=name, translation=[0.0, float(y - parent_y), 0.0])
         nodes.append(node)
         joint_nodes.append(len(nodes) - 1)
     for j in range(1, n_joints):  # chain for the first 4, then children of the last
@@ -342,7 +350,7 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
         images=[g.Image(bufferView=img_view, mimeType="image/png")],
         animations=[
             g.Animation(
-                name="wave",
+                name=name,
                 samplers=[g.AnimationSampler(input=tin, output=tout)],
                 channels=[
                     g.AnimationChannel(
@@ -351,6 +359,7 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
                     )
                 ],
             )
+            for name in animation_names
         ],
         accessors=accessors,
         bufferViews=views,
@@ -1003,6 +1012,8 @@ def r_duplicate_authorship(folder: Path) -> Path:
     return path
 
 
+LETTERED = tuple(f"joint_{a}{b}" for a in "abcdefghijklmnopqrstuvwxyz" for b in "abcdefghij")
+
 # rule id -> (kind, builder, options). kind: usda | usdc | usdz | raw | glb
 ONLY_OMNIVERSE = {
     "profiles": ["omniverse"],
@@ -1071,7 +1082,10 @@ FIXTURES: dict[str, tuple] = {
     "gltf.khronos": ("glb", {"bad_bounds": True}, {}),
     "gltf.parses": ("raw", r_truncated_glb, {}),
     "gltf.skin.max_influences": ("glb", {"influences": 5}, {}),
-    "gltf.skin.max_joints": ("glb", {"n_joints": 255}, {}),
+    # lettered joint names: Godot 3 would merge joint100 and joint10 (godot.skel.bone_names)
+    "gltf.skin.max_joints": ("glb", {"n_joints": 255, "joint_names": LETTERED[:255]}, {}),
+    "godot.anim.names": ("glb", {"animation_names": ("wave", "wave.")}, {}),
+    "godot.skel.bone_names": ("glb", {"joint_names": ("Root", "spine01", "spine_1")}, {}),
     # pxr.UsdValidation validators
     "usdGeomValidators:EncapsulationChecker": ("usda", m_nested_gprim, {}),
     "usdGeomValidators:StageMetadataChecker": ("usda", m_no_up_axis, {}),

@@ -79,6 +79,7 @@ def _load() -> None:
     from exporter.validate import (  # noqa: F401
         rules_engine,
         rules_gltf,
+        rules_godot,
         rules_pixar,
         rules_raw,
         rules_shade,
