@@ -55,6 +55,15 @@ def chromium() -> Path:
 
 
 @pytest.fixture(scope="session")
+def godot() -> Path:
+    """Debian's Godot 3 headless build (`godot3-server`), which imports and plays our .glb."""
+    exe = os.environ.get("WAKEUP_GODOT") or shutil.which("godot3-server")
+    if exe is None or not Path(exe).exists():
+        missing_consumer("Godot 3 (godot3-server)", "tools/setup_consumers.sh")
+    return Path(exe)
+
+
+@pytest.fixture(scope="session")
 def debug_dir() -> Path:
     """Where consumer tests keep the pictures a person should look at (build/consumers/)."""
     out = Path(os.environ.get("WAKEUP_DEBUG_DIR", REPO / "build" / "consumers"))
