@@ -68,7 +68,7 @@ def clip_times(character: Character) -> dict[str, list[float]]:
 
 
 def run_godot(godot: Path, args: list[str], project: Path) -> None:
-    env = {**os.environ, "LC_ALL": "C.UTF-8"}
+    env = dict(os.environ)
     for var in ("XDG_CONFIG_HOME", "XDG_DATA_HOME", "XDG_CACHE_HOME"):
         env[var] = str(project.parent / f"godot-{var.lower()}")  # no editor state in ~
     proc = subprocess.run(

@@ -2,8 +2,11 @@
 #
 # Run by the engine itself, headless, in a project whose .glb is already imported:
 #
+#     godot3-server --path PROJECT --export-pack PRESET OUT.pck   # imports, then exits
 #     godot3-server --path PROJECT -s res://godot_check.gd
 #
+# (`--export-pack` needs an export_presets.cfg naming PRESET; `-e --quit` imports too but the
+# editor never exits.)
 # It reads res://request.json: {"scene": "res://character.glb", "out": "res://report.json",
 # "times": {ANIMATION: [SECONDS, ...]}}, instances the scene, and writes to "out" every
 # Skeleton (bone names, parents), every MeshInstance (its skin and skeleton), every

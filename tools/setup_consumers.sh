@@ -2,9 +2,10 @@
 # Installs the real consumers the import tests drive (tests/test_consumers_*.py):
 #   * Blender as a Python module (`bpy` from PyPI) in its own venv, because bpy pins its own
 #     Python and numpy versions that differ from the project's;
-#   * Debian's `chromium` for the three.js viewer test (driven by playwright-core from npm).
+#   * Debian's `chromium` for the three.js viewer test (driven by playwright-core from npm);
+#   * Debian's `godot3-server` (Godot 3.2.3, headless) for the Godot import test.
 # Idempotent and cached under ~/.cache/wakeup/consumers/: a rerun on the same machine only
-# checks the stamp files. The gltf-validator comes from npm (`npm ci`), not from here.
+# checks the stamp files and the installed packages. The gltf-validator comes from npm (`npm ci`), not from here.
 set -euo pipefail
 
 CACHE="${WAKEUP_CONSUMERS_DIR:-$HOME/.cache/wakeup/consumers}"
@@ -13,6 +14,13 @@ BPY_PYTHON="${WAKEUP_BPY_PYTHON:-}"
 VENV="$CACHE/bpy-$BPY_VERSION"
 STAMP="$VENV/.wakeup-ok"
 mkdir -p "$CACHE"
+
+APT_UPDATED=0
+apt_install() {  # Debian packages, with one `apt-get update` per run
+  export DEBIAN_FRONTEND=noninteractive
+  if [ "$APT_UPDATED" = 0 ]; then apt-get update -qq; APT_UPDATED=1; fi
+  apt-get install -y -qq "$@" >/dev/null
+}
 
 # --- Blender as a module -----------------------------------------------------------------
 if [ -f "$STAMP" ] && "$VENV/bin/python" -c "import bpy" >/dev/null 2>&1; then
@@ -46,8 +54,15 @@ if [ -x /usr/bin/chromium ]; then
   echo "setup_consumers: chromium present"
 else
   echo "setup_consumers: installing Debian chromium"
-  export DEBIAN_FRONTEND=noninteractive
-  apt-get update -qq
-  apt-get install -y -qq chromium >/dev/null
+  apt_install chromium
 fi
 /usr/bin/chromium --version 2>/dev/null
+
+# --- Godot 3 (headless server build) -----------------------------------------------------
+if command -v godot3-server >/dev/null 2>&1; then
+  echo "setup_consumers: godot3-server present"
+else
+  echo "setup_consumers: installing Debian godot3-server"
+  apt_install godot3-server
+fi
+echo "setup_consumers: godot3-server $(godot3-server --version 2>/dev/null | tail -n 1)"
