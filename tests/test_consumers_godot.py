@@ -28,6 +28,7 @@ from exporter.character import Character
 from exporter.gltf import write_glb
 from exporter.usd import ExportOptions, write_character
 from exporter.usd.stage import clip_prim_names
+from exporter.validate import validate
 from exporter.validate.rules_godot import godot3_animation_name, godot3_bone_name
 
 pytestmark = [pytest.mark.consumers, pytest.mark.slow]
@@ -214,6 +215,8 @@ CHARACTERS = {
 def test_godot_plays_what_usdskel_plays(godot, tmp_path, name):
     character = CHARACTERS[name]()
     report, expected = play_in_godot(godot, character, tmp_path)
+    profile = validate([tmp_path / "character.glb"], ["godot"]).assets[0]
+    assert profile.profiles == {"godot": "pass"}, [i.to_dict() for i in profile.issues]
     check_scene(report, character)
     mm, deg = check_poses(report, expected, character)
     print(f"godot {name}: max {mm:.4f} mm, {deg:.4f} deg over {len(character.clips)} clips")

@@ -134,7 +134,7 @@ def test_list_and_explain(capsys):
     assert "arkit.up_axis_y" in arkit and "ue.skel.single_root" not in arkit
     assert main(["validate", "--explain", "skel.influence.max"]) == 0
     text = capsys.readouterr().out
-    assert "Source:" in text and "profiles:   arkit, gltf, unity, unreal" in text
+    assert "Source:" in text and "profiles:   arkit, gltf, godot, unity, unreal" in text
     assert main(["validate", "--explain", "skel.nope"]) == 2
     assert main(["validate", "--list-profiles"]) == 0
     assert "omniverse" in capsys.readouterr().out
