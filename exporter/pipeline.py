@@ -359,6 +359,7 @@ def build(
             "clip_max_deviation_m": clip_stretch(character),
             "contacts": [c.report(recon.frame.scale) for c in recon.layout.contacts],
             "skin_relaxation": relaxed.to_dict(),
+            "garment": None if recon.layout.garment is None else recon.layout.garment.report(),
             "parts": [p.name for p in recon.layout.parts],
             "triangles": len(character.mesh.faces),
             "vertices": len(character.mesh.points),

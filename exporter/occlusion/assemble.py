@@ -16,7 +16,7 @@ smoothed by `build_surface` before the parts are joined, as the paper does after
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage as ndi
@@ -29,6 +29,7 @@ from exporter.occlusion.part_skin import part_skinned
 from exporter.progress import Progress
 from exporter.surface import SkinnedMesh, build_surface
 from exporter.surface.adapters import side_input
+from exporter.surface.relax import blend_skin
 from exporter.warp import PartWarp, warp_part
 
 #: Clearance (m) kept between an arm's back surface and the body's front surface.
@@ -151,8 +152,6 @@ def depth_offset(
 
 def push_forward(mesh: SkinnedMesh, offset: np.ndarray, camera: PhotoCamera) -> SkinnedMesh:
     """`mesh` with each vertex moved `offset`[its pixel] towards the camera along its ray."""
-    from dataclasses import replace
-
     h, w = offset.shape
     px = np.asarray(mesh.pixel, np.float64)
     c = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
@@ -200,6 +199,17 @@ def merge_meshes(meshes: list[SkinnedMesh]) -> SkinnedMesh:
         back_depth=back.astype(np.float32),
         domain=np.logical_or.reduce([m.domain for m in meshes]),
     )
+
+
+def garment_skinned(mesh: SkinnedMesh, band: np.ndarray) -> SkinnedMesh:
+    """`mesh` with the skin of the vertices over a garment's `band` (H, W) blended
+    harmonically between the pelvis above and the legs below."""
+    h, w = band.shape
+    px = np.asarray(mesh.pixel, np.float64)
+    c = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
+    r = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+    skin = blend_skin(mesh.points, mesh.faces, mesh.skin, band[r, c])
+    return replace(mesh, skin=skin)
 
 
 #: Skins are limited to the labels' bones within this fraction of the person's height of a
@@ -288,6 +298,8 @@ def reconstruct_parts(
             )
             for w, b in zip(warped, budgets, strict=True)
         ]
+        if layout.garment is not None:  # the cloth between the legs stretches evenly
+            meshes[0] = garment_skinned(meshes[0], layout.garment.band)
         body, body_front = meshes[0], warped[0].views[0]
         out = [body]
         arms = set(_arm_ids())

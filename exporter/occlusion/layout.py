@@ -25,6 +25,7 @@ from exporter.occlusion.contacts import (
     find_contacts,
     slit,
 )
+from exporter.occlusion.garment import Garment, find_garment
 from exporter.occlusion.labels import initial_labels, refine_labels
 from exporter.occlusion.pairs import label_pair_distances
 
@@ -58,6 +59,7 @@ class PartLayout:
     completed: np.ndarray | None = None  # (H, W) bool completed B (None when not occluded)
     contacts: tuple[Contact, ...] = ()  # separable parts touching in the photo
     cut: np.ndarray | None = None  # (H, W) bool pixels removed to cut contacts inside a part
+    garment: Garment | None = None  # a dress or skirt over both legs: blended, not cut
 
 
 def render_part(
@@ -189,7 +191,22 @@ def body_layout(
         view, mask, l_init, vertex_labels, SEPARABLE, limit=max(threshold, contact_threshold)
     )
     contacts = find_contacts(distances, contact_threshold)
-    legs = contact_mask(tuple(c for c in contacts if set(c.parts) == {"leg_l", "leg_r"}))
+    template_legs = render_part(
+        view.points,
+        view.faces,
+        vertex_labels,
+        _ids(("leg_l", "leg_r")),
+        view.camera,
+        "front",
+        cull=False,
+    ).mask
+    garment = find_garment(mask, l_init, template_legs, given)
+    # Legs pressed together are cut apart inside the body part, unless a garment spans them.
+    legs = (
+        None
+        if garment is not None
+        else contact_mask(tuple(c for c in contacts if set(c.parts) == {"leg_l", "leg_r"}))
+    )
     cut = np.zeros_like(mask) if legs is None else mask & ~slit(mask, legs)
     touching = contact_mask(contacts, ARM_PARTS)
     none = np.zeros_like(mask)
@@ -207,6 +224,7 @@ def body_layout(
             notes=notes,
             contacts=contacts,
             cut=cut,
+            garment=garment,
         )
 
     crossing = max(template_crossings(view, vertex_labels).values()) >= min_crossing
@@ -273,4 +291,5 @@ def body_layout(
         completed=completed,
         contacts=contacts,
         cut=cut,
+        garment=garment,
     )

@@ -116,6 +116,62 @@ def edge_elongation(posed: np.ndarray, edges: np.ndarray, rest: np.ndarray) -> n
     return np.sqrt(np.einsum("tek,tek->te", d, d)).max(axis=0) - rest
 
 
+@dataclass(frozen=True)
+class SkinGraph:
+    """A mesh's welded vertex graph with dense weights (UV-seam copies as one vertex)."""
+
+    ids: np.ndarray  # (V,) welded id of each vertex
+    rep: np.ndarray  # (n,) a representative vertex per welded id
+    edges: np.ndarray  # (E, 2) welded edges
+    adjacency: sp.csr_matrix  # (n, n)
+    degree: np.ndarray  # (n,)
+    dense: np.ndarray  # (n, J) weights
+
+    @classmethod
+    def of(cls, points: np.ndarray, faces: np.ndarray, skin: Skin, joints: int) -> SkinGraph:
+        ids, rep = weld(points)
+        edges = welded_edges(faces, ids)
+        n, k = len(rep), skin.indices.shape[1]
+        rows = np.repeat(np.arange(n), k)
+        w = np.asarray(skin.weights, np.float64)[rep].ravel()
+        dense = sp.csr_matrix(
+            (w, (rows, np.asarray(skin.indices)[rep].ravel())), shape=(n, joints)
+        ).toarray()
+        adjacency = sp.coo_matrix(
+            (np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n)
+        ).tocsr()
+        degree = np.maximum(np.asarray(adjacency.sum(axis=1)).ravel(), 1.0)
+        return cls(ids, rep, edges, adjacency, degree, dense)
+
+    def skin(self, original: Skin, touched: np.ndarray) -> Skin:
+        """`original` with the welded vertices `touched` (n,) taking the graph's weights
+        (top influences, as many as `original` has); the others bit for bit."""
+        k = original.indices.shape[1]
+        idx, w = np.asarray(original.indices).copy(), np.asarray(original.weights).copy()
+        if not touched.any():
+            return original
+        fixed = top_k(self.dense[touched], k)
+        index = np.full(len(self.rep), -1)
+        index[np.flatnonzero(touched)] = np.arange(int(touched.sum()))
+        which = index[self.ids]
+        moved = which >= 0
+        idx[moved], w[moved] = fixed.indices[which[moved]], fixed.weights[which[moved]]
+        return Skin(indices=idx.astype(np.int32), weights=w.astype(np.float32))
+
+
+def blend_skin(points: np.ndarray, faces: np.ndarray, skin: Skin, region: np.ndarray) -> Skin:
+    """`skin` with the vertices of `region` (V,) bool given the harmonic blend of the weights
+    around them (a garment's cloth between pelvis and legs); the others unchanged."""
+    joints = int(np.asarray(skin.indices).max()) + 1
+    graph = SkinGraph.of(points, faces, skin, joints)
+    inside = np.zeros(len(graph.rep), bool)
+    inside[graph.ids[np.asarray(region, bool)]] = True
+    if not inside.any() or inside.all():
+        return skin
+    graph.dense[inside] = harmonic_weights(graph.adjacency, graph.degree, graph.dense, inside)
+    return graph.skin(skin, inside)
+
+
 def relax_skin(
     points: np.ndarray,
     faces: np.ndarray,
@@ -126,23 +182,15 @@ def relax_skin(
     rounds: int = RELAX_ROUNDS,
 ) -> tuple[Skin, RelaxReport]:
     """`skin` relaxed so that no edge of the mesh lengthens by more than `target` (m) in the
-    joint worlds `poses` (T, J, 4, 4), as far as `rounds` of smoothing get; vertices whose
-    edges never tear keep their weights bit for bit."""
-    ids, rep = weld(points)
-    p = np.asarray(points, np.float64)[rep]
-    edges = welded_edges(faces, ids)
-    n, k = len(rep), skin.indices.shape[1]
-    joints = len(bind_world)
-    rows = np.repeat(np.arange(n), k)
-    idx, wts = np.asarray(skin.indices)[rep], np.asarray(skin.weights, np.float64)[rep]
-    dense = sp.csr_matrix((wts.ravel(), (rows, idx.ravel())), shape=(n, joints)).toarray()
+    joint worlds `poses` (T, J, 4, 4), as far as `rounds` and the `MAX_RELAXED` budget get;
+    vertices whose edges never tear keep their weights bit for bit."""
+    g = SkinGraph.of(points, faces, skin, len(bind_world))
+    k = skin.indices.shape[1]
+    p = np.asarray(points, np.float64)[g.rep]
+    n, edges = len(g.rep), g.edges
     matrices = pose_matrices(bind_world, poses)
-    adjacency = sp.coo_matrix(
-        (np.ones(2 * len(edges)), (edges.ravel(), edges[:, ::-1].ravel())), shape=(n, n)
-    ).tocsr()
-    degree = np.maximum(np.asarray(adjacency.sum(axis=1)).ravel(), 1.0)
     rest = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
-    posed = PosedPoints(p, dense, matrices)
+    posed = PosedPoints(p, g.dense, matrices)
     stretch = edge_elongation(posed.points, edges, rest)
     before = float(stretch.max(initial=0.0))
     touched = np.zeros(n, bool)
@@ -159,38 +207,20 @@ def relax_skin(
         fresh = np.zeros(n, bool)
         fresh[seeds] = True
         for _ in range(RING_GROWTH):
-            ring = fresh | np.asarray(adjacency @ fresh.astype(np.float64) > 0).ravel()
+            ring = fresh | np.asarray(g.adjacency @ fresh.astype(np.float64) > 0).ravel()
             if (touched | ring).sum() > budget:
                 break
             fresh = ring
-        grown = touched | fresh
-        if grown.sum() == touched.sum():
+        if (touched | fresh).sum() == touched.sum():
             done -= 1
             break
-        touched = grown
-        rows_r = np.flatnonzero(touched)
-        blend = top_k(harmonic_weights(adjacency, degree, dense, touched), k)
-        dense[rows_r] = 0.0
-        dense[rows_r[:, None], blend.indices] = blend.weights
-        posed.update(dense, rows_r)
+        touched |= fresh
+        rows = np.flatnonzero(touched)
+        blend = top_k(harmonic_weights(g.adjacency, g.degree, g.dense, touched), k)
+        g.dense[rows] = 0.0
+        g.dense[rows[:, None], blend.indices] = blend.weights  # what will be shipped
+        posed.update(g.dense, rows)
         near = touched[edges].any(axis=1)
         stretch[near] = edge_elongation(posed.points, edges[near], rest[near])
-    if not touched.any():
-        return skin, RelaxReport(before, before, 0, 0)
-    fixed = top_k(dense[touched], k)
-    out_idx, out_w = idx.copy(), np.asarray(skin.weights)[rep].copy()
-    out_idx[touched], out_w[touched] = fixed.indices, fixed.weights
-    final = sp.csr_matrix(
-        (out_w.astype(np.float64).ravel(), (rows, out_idx.ravel())), shape=(n, joints)
-    ).toarray()
-    after = float(
-        edge_elongation(PosedPoints(p, final, matrices).points, edges, rest).max(initial=0.0)
-    )
-    relaxed = Skin(
-        indices=np.ascontiguousarray(out_idx[ids]).astype(np.int32),
-        weights=np.ascontiguousarray(out_w[ids]).astype(np.float32),
-    )
-    unchanged = ~touched[ids]
-    relaxed.indices[unchanged] = skin.indices[unchanged]
-    relaxed.weights[unchanged] = skin.weights[unchanged]
-    return relaxed, RelaxReport(before, after, int(touched.sum()), done)
+    after = float(stretch.max(initial=0.0))
+    return g.skin(skin, touched), RelaxReport(before, after, int(touched.sum()), done)
