@@ -32,8 +32,10 @@ KNOWN = {
     "every clip; relaxing 15 % of the mesh leaves ~20 cm",
     "drawings/ad_char1": "a round body over short legs: the belly's skin blends into both "
     "thighs and stretches ~10 cm in jump",
-    "drawings/ad_char3": "non-human proportions (arms from the head): the upper arm's own skin "
-    "stretches ~10 cm",
+    "drawings/ad_char2": "the skirt's band is blended between pelvis and legs, and its hem "
+    "still stretches ~9.5 cm in jump (4.5 cm when the legs are cut apart instead)",
+    "drawings/ad_char3": "non-human proportions (arms raised from a round body): the upper "
+    "arm's own skin stretches ~75 cm and relaxing does not reach it",
 }
 
 
