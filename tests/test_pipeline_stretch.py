@@ -29,7 +29,7 @@ KNOWN = {
     "photos/pixabay_businessman_suit": "arms crossed over the chest are fitted as arms at the "
     "sides: the forearms stay in the body part and the relaxed skin still stretches ~11 cm",
     "photos/pixabay_yoga_tree_pose": "the knee folded flat against the other leg unfolds in "
-    "every clip; relaxing 15 % of the mesh leaves ~20 cm",
+    "every clip; relaxing 20 % of the mesh leaves ~13 cm",
     "drawings/ad_char1": "a round body over short legs: the belly's skin blends into both "
     "thighs and stretches ~10 cm in jump",
     "drawings/ad_char2": "the skirt's band is blended between pelvis and legs, and its hem "

@@ -28,25 +28,29 @@ from exporter.surface.skin import top_k
 RELAX_TARGET = 0.045
 #: Most rounds; each grows the relaxed region where it still tears and solves it again.
 RELAX_ROUNDS = 30
-#: Rings of neighbours added around the tearing edges per round.
+#: Rings of neighbours added around the tearing edges per round (more while they add none).
 RING_GROWTH = 2
 #: At most this fraction of the mesh is relaxed: beyond it the character would move like
 #: jelly, and what still tears is left (and reported) for a better cut.
-MAX_RELAXED = 0.15
+MAX_RELAXED = 0.2
+
+
+#: Weight of a vertex's own weights against its neighbours' in the blend: small, so the
+#: blend is nearly harmonic, but it keeps a region with no border (a whole part mesh) posed.
+SCREEN = 0.05
 
 
 def harmonic_weights(
     adjacency: sp.csr_matrix, degree: np.ndarray, dense: np.ndarray, region: np.ndarray
 ) -> np.ndarray:
     """(|region|, J) the smoothest weights inside `region` given those outside: the discrete
-    harmonic (graph-Laplace) interpolation, each vertex the mean of its neighbours."""
+    harmonic (graph-Laplace) interpolation, each vertex the mean of its neighbours, screened
+    by `SCREEN` towards its own weights (well posed where the region has no border)."""
     inside = np.flatnonzero(region)
     outside = np.flatnonzero(~region)
     a_in = adjacency[inside]
-    lap = sp.diags(degree[inside]) - a_in[:, inside]
-    rhs = a_in[:, outside] @ dense[outside]
-    if rhs.shape[0] == 0:
-        return dense[inside]
+    lap = sp.diags(degree[inside] + SCREEN) - a_in[:, inside]
+    rhs = a_in[:, outside] @ dense[outside] + SCREEN * dense[inside]
     solved = spla.splu(lap.tocsc()).solve(np.asarray(rhs))
     solved = np.clip(solved, 0.0, None)
     total = solved.sum(axis=1, keepdims=True)
@@ -206,11 +210,12 @@ def relax_skin(
         seeds = worst_first[np.sort(np.unique(worst_first, return_index=True)[1])][:room]
         fresh = np.zeros(n, bool)
         fresh[seeds] = True
-        for _ in range(RING_GROWTH):
+        rings = 0  # at least RING_GROWTH rings, more until the region takes new vertices
+        while rings < RING_GROWTH or (touched | fresh).sum() == touched.sum():
             ring = fresh | np.asarray(g.adjacency @ fresh.astype(np.float64) > 0).ravel()
-            if (touched | ring).sum() > budget:
+            if (touched | ring).sum() > budget or ring.sum() == fresh.sum():
                 break
-            fresh = ring
+            fresh, rings = ring, rings + 1
         if (touched | fresh).sum() == touched.sum():
             done -= 1
             break
