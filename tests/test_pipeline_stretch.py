@@ -31,11 +31,9 @@ KNOWN = {
     "photos/pixabay_yoga_tree_pose": "the knee folded flat against the other leg unfolds in "
     "every clip; relaxing 20 % of the mesh leaves ~13 cm",
     "drawings/ad_char1": "a round body over short legs: the belly's skin blends into both "
-    "thighs and stretches ~10 cm in jump",
+    "thighs and stretches ~10 cm in run",
     "drawings/ad_char2": "the skirt's band is blended between pelvis and legs, and its hem "
-    "still stretches ~9.5 cm in jump (4.5 cm when the legs are cut apart instead)",
-    "drawings/ad_char3": "non-human proportions (arms raised from a round body): the upper "
-    "arm's own skin stretches ~75 cm and relaxing does not reach it",
+    "still stretches ~6.5 cm in run",
 }
 
 
