@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exporter.body.fit import BodyFit
 from exporter.body.parts import PART_INDEX, bone_part
 from exporter.body.template import load_template
 from exporter.character import Skin
@@ -38,16 +37,9 @@ def _iou(a: np.ndarray, b: np.ndarray) -> float:
 def scene():
     t = load_template()
     s = ms.synthetic("hands_on_thighs", size=(512, 768))
-    truth = BodyFit(
-        params=s.params,
-        body=s.body,
-        rotations=s.rotations,
-        root_translation=np.zeros(3),
-        posed_world=s.world,
-        points=s.points,
-        camera=s.camera,
+    rec = reconstruct(
+        s.mask, ms.true_fit(s), t, BuildOptions(), Progress(mode="quiet"), image=s.image
     )
-    rec = reconstruct(s.mask, truth, t, BuildOptions(), Progress(mode="quiet"), image=s.image)
     return t, s, rec
 
 

@@ -52,16 +52,7 @@ def dense_surface_samples(points: np.ndarray, faces: np.ndarray, per_face: int =
 def case(request):
     template = load_template()
     s = ms.synthetic(request.param, CASES[request.param], size=(768, 1152))
-    truth = BodyFit(
-        params=s.params,
-        body=s.body,
-        rotations=s.rotations,
-        root_translation=np.zeros(3),
-        posed_world=s.world,
-        points=s.points,
-        camera=s.camera,
-    )
-    recon = reconstruct(s.mask, truth, template, BuildOptions(), Progress(mode="quiet"))
+    recon = reconstruct(s.mask, ms.true_fit(s), template, BuildOptions(), Progress(mode="quiet"))
     return request.param, s, template, recon
 
 

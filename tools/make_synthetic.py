@@ -180,6 +180,21 @@ def synthetic(
     return Synthetic(image, mask, kp, params, rot, world, points, body, cam)
 
 
+def true_fit(s: Synthetic):
+    """The `BodyFit` a perfect fit of the synthetic photo would return (its truth)."""
+    from exporter.body.fit import BodyFit
+
+    return BodyFit(
+        params=s.params,
+        body=s.body,
+        rotations=s.rotations,
+        root_translation=np.zeros(3),
+        posed_world=s.world,
+        points=s.points,
+        camera=s.camera,
+    )
+
+
 def subject_of(s: Synthetic):
     """The synthetic render as a photo-room `Subject`."""
     from exporter.photo.subject import Subject
