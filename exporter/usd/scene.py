@@ -15,7 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from pxr import Gf, Sdf, UsdGeom, UsdShade, UsdSkel, Vt
+from pxr import Gf, Sdf, UsdGeom, UsdShade, Vt
 
 from exporter.character import Character, Material, PhotoCamera
 from exporter.errors import UsageError
@@ -23,7 +23,7 @@ from exporter.fileio import atomic_path, check_output
 from exporter.usd.material import TEXTURE_DIR, TextureFile, define_material, png_bytes
 from exporter.usd.material import texture_files as material_textures
 from exporter.usd.options import ExportOptions
-from exporter.usd.stage import MATERIALS, ROOT, build_stage
+from exporter.usd.stage import MATERIALS, ROOT, author_root_extent, build_stage
 from exporter.usd.writer import write_usdz
 
 BACKDROP = ROOT.AppendChild("Backdrop")
@@ -86,7 +86,7 @@ def write_ar_scene(character: Character, path: str | Path, overwrite: bool = Fal
     ):
         token = Sdf.ValueTypeNames.Token
         root.CreateAttribute(name, token, variability=Sdf.VariabilityUniform).Set(value)
-    _grow_extent(stage, pts)
+    author_root_extent(stage)  # again, now with the picture
     with atomic_path(path, overwrite) as tmp:
         write_usdz(stage, [*textures, plate], tmp)
     return path
@@ -99,6 +99,11 @@ def _define_backdrop(stage, pts: np.ndarray, uvs: np.ndarray, plate: TextureFile
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray([4]))
     # Counter-clockwise seen from the camera's side: the picture faces the viewer.
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 3, 2, 1]))
+    # the quad's normal, towards the camera (the winding's own normal), on every corner
+    normal = np.cross(pts[3] - pts[0], pts[1] - pts[0])
+    normal = normal / np.linalg.norm(normal)
+    mesh.CreateNormalsAttr(Vt.Vec3fArray([Gf.Vec3f(*normal.tolist())] * 4))
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     mesh.CreateDoubleSidedAttr(False)
     mesh.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*pts.min(0)), Gf.Vec3f(*pts.max(0))]))
@@ -109,11 +114,3 @@ def _define_backdrop(stage, pts: np.ndarray, uvs: np.ndarray, plate: TextureFile
     material = Material(name="Backdrop", base_color=(1.0, 1.0, 1.0), roughness=1.0)
     mat = define_material(stage, MATERIALS, material, [plate])
     UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(mat)
-
-
-def _grow_extent(stage, pts: np.ndarray) -> None:
-    """The root's extent (authored over the character's clips) grown to hold the picture."""
-    root = UsdSkel.Root(stage.GetPrimAtPath(ROOT))
-    lo, hi = np.array(root.GetExtentAttr().Get(), float)
-    lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
-    root.GetExtentAttr().Set(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))

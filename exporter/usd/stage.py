@@ -111,13 +111,11 @@ def build_stage(
             with vset.GetVariantEditContext():
                 root_binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
                 body_binding.CreateAnimationSourceRel().SetTargets([anim.GetPath()])
-        _author_root_extent(stage, root, vset, names)
         vset.SetVariantSelection(names[0])
-    else:
-        root.CreateExtentAttr(body.GetExtentAttr().Get())
 
     if character.camera is not None:
         define_camera(stage, CAMERA, character.camera, conv)
+    author_root_extent(stage)
     # variant opinions (over "Body") would otherwise put Body first in the composed order
     spec = stage.GetRootLayer().GetPrimAtPath(ROOT)
     spec.nameChildrenOrder = [c.name for c in spec.nameChildren]
@@ -173,27 +171,54 @@ def _check(character: Character) -> None:
         raise ValueError("clip names must be unique")
 
 
-def _author_root_extent(
-    stage: Usd.Stage, root: UsdSkel.Root, vset: Usd.VariantSet, names: list[str]
-) -> None:
-    """A static extent on the SkelRoot bounding the mesh in its bind pose and over every
-    frame of every clip as UsdSkel skins it, so consumers can cull and frame the character
-    without skinning."""
-    lo, hi = np.array(UsdGeom.Mesh.Get(stage, BODY.pathString).GetExtentAttr().Get(), float)
-    for name in names:
-        vset.SetVariantSelection(name)
-        cache = UsdSkel.Cache()
-        cache.Populate(root, Usd.TraverseInstanceProxies())
-        for binding in cache.ComputeSkelBindings(root, Usd.TraverseInstanceProxies()):
-            query = cache.GetSkelQuery(binding.GetSkeleton())
-            anim = query.GetAnimQuery()
-            times = anim.GetJointTransformTimeSamples() if anim else []
-            for skinning in binding.GetSkinningTargets():
-                rest = UsdGeom.Mesh(skinning.GetPrim()).GetPointsAttr().Get()
-                for t in times or [Usd.TimeCode.Default()]:
-                    points = Vt.Vec3fArray(rest)
-                    skinning.ComputeSkinnedPoints(query.ComputeSkinningTransforms(t), points, t)
-                    p = np.asarray(points)
-                    lo = np.minimum(lo, p.min(axis=0))
-                    hi = np.maximum(hi, p.max(axis=0))
-    root.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())]))
+def author_root_extent(stage: Usd.Stage) -> None:
+    """The SkelRoot's extent as UsdSkel computes it (`ComputeExtentFromPlugins`: the joints'
+    extent padded by the skinned points' reach), time-sampled at every frame of the bound
+    clip inside each variant of `clip` (so the extent is right whichever clip is selected,
+    as NVIDIA's ExtentsChecker and `skel.root.extent_samples` require), and the static union
+    of all of them as the model's `extentsHint`, which lets a consumer frame and cull the
+    asset with its payload unloaded. Without clips: one extent at the default time."""
+    prim = stage.GetPrimAtPath(ROOT)
+    root = UsdSkel.Root(prim)
+    boxes = []
+    vsets = prim.GetVariantSets()
+    if vsets.HasVariantSet(CLIP_VARIANT_SET):
+        vset = vsets.GetVariantSet(CLIP_VARIANT_SET)
+        selected = vset.GetVariantSelection()
+        for name in vset.GetVariantNames():
+            vset.SetVariantSelection(name)
+            samples = {t: _computed_extent(root, Usd.TimeCode(t)) for t in _anim_times(root)}
+            with vset.GetVariantEditContext():
+                attr = root.CreateExtentAttr()
+                for t, box in samples.items():
+                    attr.Set(box, Usd.TimeCode(t))
+            boxes += samples.values()
+        vset.SetVariantSelection(selected)
+    else:
+        box = _computed_extent(root, Usd.TimeCode.Default())
+        root.CreateExtentAttr(box)
+        boxes.append(box)
+    lo = np.min([np.asarray(b[0]) for b in boxes], axis=0)
+    hi = np.max([np.asarray(b[1]) for b in boxes], axis=0)
+    hint = Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())])
+    UsdGeom.ModelAPI.Apply(prim).SetExtentsHint(hint)
+
+
+def _computed_extent(root: UsdSkel.Root, time: Usd.TimeCode) -> Vt.Vec3fArray:
+    box = UsdGeom.Boundable.ComputeExtentFromPlugins(root, time)
+    if box is None:
+        raise ValueError(f"UsdSkel computes no extent for {root.GetPath()} at {time}")
+    return box
+
+
+def _anim_times(root: UsdSkel.Root) -> list[float]:
+    """Time codes of the joint animation bound under `root` (the current variant)."""
+    cache = UsdSkel.Cache()
+    cache.Populate(root, Usd.PrimAllPrimsPredicate)
+    times: set[float] = set()
+    for p in Usd.PrimRange(root.GetPrim()):
+        if p.IsA(UsdSkel.Skeleton):
+            anim = cache.GetSkelQuery(UsdSkel.Skeleton(p)).GetAnimQuery()
+            if anim:
+                times.update(anim.GetJointTransformTimeSamples())
+    return sorted(times)

@@ -18,6 +18,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdUtils
 from exporter.character import Character
 from exporter.errors import OutputError, UsageError
 from exporter.fileio import atomic_path, check_output
+from exporter.usd.layers import payload_names, split_layers
 from exporter.usd.material import TEXTURE_DIR, TextureFile, texture_files
 from exporter.usd.options import ExportOptions
 from exporter.usd.stage import (
@@ -40,6 +41,8 @@ def write_character(
 ) -> Path:
     """Write `character` to `path` (format from the extension) and return `path`.
 
+    A `.usda` is the asset's interface layer with its data in two binary payload layers
+    beside it (`exporter.usd.layers`); `.usdc` and `.usdz` are one self-contained file.
     With `options.split_clips`, also writes `<stem>_<clip>.usda` beside it for every clip.
     `stage`: the character's stage from an earlier call's `character_stage` with the same
     options and file stem (the .usdz and .usda of one build share it); its asset identifier
@@ -54,7 +57,9 @@ def write_character(
     textures = texture_files(character.material, path.stem)
     split = split_clip_paths(character, path) if options.split_clips else {}
     loose = [path.parent / t.relpath for t in textures] if ext != ".usdz" else []
-    for out in [path, *loose, *split.values()]:
+    payloads = [path.with_name(n) for n in payload_names(path.stem).values()]
+    payloads = payloads if ext == ".usda" else []
+    for out in [path, *loose, *payloads, *split.values()]:
         check_output(out, options.overwrite)
 
     if stage is None:
@@ -71,18 +76,29 @@ def write_character(
             for clip_name, clip_path in split.items():
                 tmp = stack.enter_context(atomic_path(clip_path, options.overwrite))
                 _write_clip_layer(character, options, path.name, clip_name, clip_path.name, tmp)
+            root_layer = stage.GetRootLayer()
+            if ext == ".usda":
+                root_layer, layers = split_layers(root_layer, path.stem)
+                for name, layer in layers.items():
+                    tmp = stack.enter_context(atomic_path(path.with_name(name), options.overwrite))
+                    _export(layer, tmp)
             tmp = stack.enter_context(atomic_path(path, options.overwrite))
             if ext == ".usdz":
                 write_usdz(stage, textures, tmp)
-            elif not stage.GetRootLayer().Export(str(tmp)):
-                raise OutputError(f"USD could not write {path}")
+            else:
+                _export(root_layer, tmp)
     except BaseException:
         if made_tex_dir:
             with contextlib.suppress(OSError):
                 tex_dir.rmdir()
         raise
-    _reload_open_layers([path, *split.values()])
+    _reload_open_layers([path, *payloads, *split.values()])
     return path
+
+
+def _export(layer: Sdf.Layer, target: Path) -> None:
+    if not layer.Export(str(target)):
+        raise OutputError(f"USD could not write {target}")
 
 
 def character_stage(
