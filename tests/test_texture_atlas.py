@@ -196,7 +196,9 @@ def _winding_fan(turns: float = 1.4, n: int = 10):
 
 def test_layers_are_separated_before_packing(monkeypatch):
     """Overlapping faces of a chart get own charts before xatlas runs: one layout pass;
-    with the geometric pre-check disabled the texel check still repairs the layout."""
+    with the geometric pre-check disabled the texel check still repairs the layout. One
+    band: the whole fan is one edge-connected piece (cut into bands, its turns would fall
+    into pieces touching only at the centre, which are separate charts anyway)."""
     import exporter.texture.charts as charts
 
     grid_xy, faces = _winding_fan()
@@ -205,12 +207,12 @@ def test_layers_are_separated_before_packing(monkeypatch):
     calls = []
     real = charts.uv_texels
     monkeypatch.setattr(charts, "uv_texels", lambda *a: calls.append(1) or real(*a))
-    p = charts.pack_charts(*args)
+    p = charts.pack_charts(*args, bands=1)
     assert p.overlap_texels == 0 and len(calls) == 1
     assert len(np.unique(p.face_chart)) > 1
     calls.clear()
     monkeypatch.setattr(charts, "overlapping_triangles", lambda *a: np.zeros(0, np.int64))
-    p = charts.pack_charts(*args)
+    p = charts.pack_charts(*args, bands=1)
     assert p.overlap_texels == 0 and len(calls) == 2  # the safety net re-packed once
 
 

@@ -112,7 +112,8 @@ def test_template_command_plumbing(tmp_path, monkeypatch):
     argv = ["template", "--out", str(out), "--up-axis", "Z", "--meters-per-unit", "0.01"]
     argv += ["--influences", "8", "--split-clips", "--debug-dir", str(tmp_path / "dbg")]
     assert main(argv) == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["dbg", "t.usda", "t_arm_swing.usda"]
+    names = ["dbg", "t.animation.usdc", "t.geometry.usdc", "t.usda", "t_arm_swing.usda"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == names
     assert sorted(p.name for p in (tmp_path / "dbg").iterdir()) == ["bind.png", "clip.png"]
     assert validation_errors(out) == []
     stage = Usd.Stage.Open(str(out))

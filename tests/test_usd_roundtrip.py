@@ -95,7 +95,12 @@ def test_overwrite_replaces_in_place(stick, tmp_path):
     write_character(smaller, path, ExportOptions(overwrite=True))
     assert path.read_bytes() != first
     assert [c.name for c in read_character(path).clips] == ["swing"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["c.usda", "textures"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "c.animation.usdc",
+        "c.geometry.usdc",
+        "c.usda",
+        "textures",
+    ]
 
 
 def test_per_clip_layer_holds_only_its_clip(stick, tmp_path):

@@ -208,22 +208,27 @@ def test_project_validator_profiles_pass(assets, key, profiles):
 
 
 def test_skel_root_extent_bounds_every_clip(assets):
+    """Each clip variant samples the SkelRoot's extent at every frame as UsdSkel computes it
+    (what NVIDIA's ExtentsChecker compares), and the static extentsHint holds every sample
+    of every clip and the skinned body at every frame (which UsdSkel's padded joint box
+    misses on this stick figure)."""
     from test_usd_support import usd_skinned_points
 
     stage = Usd.Stage.Open(str(assets["z.usda"]))
     root = stage.GetDefaultPrim()
-    lo, hi = np.array(UsdGeom.Boundable(root).GetExtentAttr().Get())
-    bind = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/Character/Body")).GetPointsAttr().Get())
-    assert np.all(lo <= bind.min(0)) and np.all(hi >= bind.max(0))
-    reached = bind.min(0), bind.max(0)
-    for name, frames in (("swing", range(0, 61, 5)), ("fast_swing", range(0, 31, 5))):
+    attr = UsdGeom.Boundable(root).GetExtentAttr()
+    hint = np.array(UsdGeom.ModelAPI(root).GetExtentsHint())
+    for name, frames in (("swing", 61), ("fast_swing", 25)):
         root.GetVariantSet("clip").SetVariantSelection(name)
-        for f in frames:
-            p = usd_skinned_points(stage, f)
-            assert np.all(p >= lo - 1e-3) and np.all(p <= hi + 1e-3), (name, f)
-            reached = np.minimum(reached[0], p.min(0)), np.maximum(reached[1], p.max(0))
-    # tight: the clips reach (almost) every face of the box, within 2 cm (in cm units)
-    assert np.abs(reached[0] - lo).max() < 2 and np.abs(reached[1] - hi).max() < 2
+        assert len(attr.GetTimeSamples()) == frames
+        for t in attr.GetTimeSamples():
+            lo, hi = np.array(attr.Get(t))
+            want = UsdGeom.Boundable.ComputeExtentFromPlugins(UsdGeom.Boundable(root), t)
+            assert np.array_equal([lo, hi], np.array(want)), (name, t)
+            assert np.all(hint[0] <= lo) and np.all(hint[1] >= hi)
+        for t in attr.GetTimeSamples()[::5]:
+            p = usd_skinned_points(stage, t)
+            assert np.all(p >= hint[0] - 1e-3) and np.all(p <= hint[1] + 1e-3), (name, t)
 
 
 def test_split_layer_runs_at_its_clip_rate(assets, stick):

@@ -34,6 +34,7 @@ from exporter.texture.metrics import (
     overlapping_triangles,
     uv_texels,
 )
+from exporter.topology import manifold_defects
 
 #: Largest side at which the layout's texels are enumerated (memory: 4096² counters).
 CHECK_MAX = 4096
@@ -280,17 +281,40 @@ def _cut(lo: np.ndarray, hi: np.ndarray, centre: np.ndarray, box: np.ndarray, st
 
 
 def _charts(faces: np.ndarray, piece: np.ndarray, own: np.ndarray) -> np.ndarray:
-    """Chart id per face: the connected components of each piece, and one per `own` face."""
+    """Chart id per face: the edge-connected components of each piece, and one per `own`
+    face. A chart's vertex must have one fan of faces (a manifold vertex): pieces touching
+    at a single vertex are separate charts, and the faces around a vertex where one chart
+    still pinches get charts of their own, so splitting the vertices by chart leaves no
+    bowtie vertex (NVIDIA's ManifoldChecker, `geom.manifold`) and no co-located twin with
+    the same UV (its WeldChecker)."""
     key = piece.copy()
     key[own] = piece.max() + 1 + np.arange(int(own.sum()))
+    while True:
+        chart = _edge_components(faces, key)
+        _vmap, sfaces, _side = split_by_chart(faces, chart, np.zeros(len(faces), np.int8))
+        n = int(sfaces.max()) + 1
+        pinched = manifold_defects(np.full(len(sfaces), 3), sfaces.ravel(), n).vertices
+        if not len(pinched):
+            return chart
+        alone = np.flatnonzero(np.isin(sfaces, pinched).any(axis=1))
+        key = chart.copy()
+        key[alone] = chart.max() + 1 + np.arange(len(alone))
+
+
+def _edge_components(faces: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """Chart id per face: faces of one `key` joined through the edges they share."""
     _vmap, sfaces, _side = split_by_chart(faces, key, np.zeros(len(faces), np.int8))
-    n_faces, n_verts = len(sfaces), int(sfaces.max()) + 1
-    incidence = coo_matrix(
-        (np.ones(3 * n_faces), (np.repeat(np.arange(n_faces), 3), n_faces + sfaces.ravel())),
-        shape=(n_faces + n_verts, n_faces + n_verts),
-    )
-    _n, label = connected_components(incidence, directed=False)
-    return np.unique(label[:n_faces], return_inverse=True)[1].astype(np.int64)
+    f = sfaces.astype(np.int64)
+    n_faces, n_verts = len(f), int(f.max()) + 1
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()
+    edge = np.minimum(a, b) * n_verts + np.maximum(a, b)
+    order = np.argsort(edge, kind="stable")
+    same = edge[order][1:] == edge[order][:-1]
+    face_of = np.repeat(np.arange(n_faces), 3)[order]
+    pairs = (face_of[:-1][same], face_of[1:][same])
+    adjacency = coo_matrix((np.ones(len(pairs[0])), pairs), shape=(n_faces, n_faces))
+    _n, label = connected_components(adjacency, directed=False)
+    return np.unique(label, return_inverse=True)[1].astype(np.int64)
 
 
 def _corner_uvs(

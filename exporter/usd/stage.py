@@ -175,9 +175,10 @@ def author_root_extent(stage: Usd.Stage) -> None:
     """The SkelRoot's extent as UsdSkel computes it (`ComputeExtentFromPlugins`: the joints'
     extent padded by the skinned points' reach), time-sampled at every frame of the bound
     clip inside each variant of `clip` (so the extent is right whichever clip is selected,
-    as NVIDIA's ExtentsChecker and `skel.root.extent_samples` require), and the static union
-    of all of them as the model's `extentsHint`, which lets a consumer frame and cull the
-    asset with its payload unloaded. Without clips: one extent at the default time."""
+    as NVIDIA's ExtentsChecker and `skel.root.extent_samples` require), and, as the model's
+    static `extentsHint`, the union of all of them and of the body as UsdSkel skins it at
+    every frame (the padded joint box can miss a limb): a consumer frames and culls the asset
+    with it, even with the payload unloaded. Without clips: one extent at the default time."""
     prim = stage.GetPrimAtPath(ROOT)
     root = UsdSkel.Root(prim)
     boxes = []
@@ -187,21 +188,40 @@ def author_root_extent(stage: Usd.Stage) -> None:
         selected = vset.GetVariantSelection()
         for name in vset.GetVariantNames():
             vset.SetVariantSelection(name)
-            samples = {t: _computed_extent(root, Usd.TimeCode(t)) for t in _anim_times(root)}
+            times = _anim_times(root)
+            samples = {t: _computed_extent(root, Usd.TimeCode(t)) for t in times}
+            boxes += [np.asarray(b, float) for b in samples.values()]
+            boxes.append(_skinned_bounds(root, times))
             with vset.GetVariantEditContext():
                 attr = root.CreateExtentAttr()
                 for t, box in samples.items():
                     attr.Set(box, Usd.TimeCode(t))
-            boxes += samples.values()
         vset.SetVariantSelection(selected)
     else:
         box = _computed_extent(root, Usd.TimeCode.Default())
         root.CreateExtentAttr(box)
-        boxes.append(box)
-    lo = np.min([np.asarray(b[0]) for b in boxes], axis=0)
-    hi = np.max([np.asarray(b[1]) for b in boxes], axis=0)
+        boxes += [np.asarray(box, float), _skinned_bounds(root, [])]
+    lo = np.min([b[0] for b in boxes], axis=0)
+    hi = np.max([b[1] for b in boxes], axis=0)
     hint = Vt.Vec3fArray([Gf.Vec3f(*lo.tolist()), Gf.Vec3f(*hi.tolist())])
     UsdGeom.ModelAPI.Apply(prim).SetExtentsHint(hint)
+
+
+def _skinned_bounds(root: UsdSkel.Root, times: list[float]) -> np.ndarray:
+    """(2, 3) box of every skinned mesh under `root` at `times` (the rest pose without)."""
+    cache = UsdSkel.Cache()
+    cache.Populate(root, Usd.PrimAllPrimsPredicate)
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for binding in cache.ComputeSkelBindings(root, Usd.PrimAllPrimsPredicate):
+        query = cache.GetSkelQuery(binding.GetSkeleton())
+        for skinning in binding.GetSkinningTargets():
+            rest = UsdGeom.Mesh(skinning.GetPrim()).GetPointsAttr().Get()
+            for t in [Usd.TimeCode(t) for t in times] or [Usd.TimeCode.Default()]:
+                points = Vt.Vec3fArray(rest)
+                skinning.ComputeSkinnedPoints(query.ComputeSkinningTransforms(t), points, t)
+                p = np.asarray(points)
+                lo, hi = np.minimum(lo, p.min(axis=0)), np.maximum(hi, p.max(axis=0))
+    return np.array([lo, hi])
 
 
 def _computed_extent(root: UsdSkel.Root, time: Usd.TimeCode) -> Vt.Vec3fArray:
