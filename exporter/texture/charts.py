@@ -135,8 +135,9 @@ def pack_charts(
     and a 2-texel pack padding), for 18-22 % more vertices than the unsplit mesh.
 
     With `points` (V, 3), faces seen almost edge-on (foreshortened below `SLIVER_COS` of the
-    chart's scale, e.g. at the silhouette) get their own chart holding the face's true shape
-    at the charts' texel density, so every UV triangle has a positive, usable area.
+    chart's scale, e.g. at the silhouette) or projecting to less than half a pixel get their
+    own chart holding the face's true shape at the charts' texel density, at least
+    `SLIVER_MIN_PX` across, so every UV triangle has a positive, usable area.
     Part labels only label the faces (`face_part`); charts cross part borders.
     """
     faces = np.asarray(faces, np.int64)
@@ -328,6 +329,8 @@ def _corner_uvs(
 
 #: Faces whose projected area is below SLIVER_COS x (true area x chart scale²) get own charts.
 SLIVER_COS = 0.05
+#: A sliver's own chart spans at least this many grid pixels along and across its base.
+SLIVER_MIN_PX = 1.0
 
 
 def _slivers(
@@ -350,7 +353,8 @@ def _slivers(
     proj = np.where(face_side == 1, _signed_area(back, f), _signed_area(front, f))
     ok = true_area > 0
     scale2 = float(np.median(proj[ok] / true_area[ok])) if ok.any() else 1.0
-    sliver = np.flatnonzero(ok & (proj < SLIVER_COS * scale2 * true_area))
+    tiny = proj < 0.5 * SLIVER_MIN_PX**2  # a needle, less than half a pixel in any view
+    sliver = np.flatnonzero(ok & ((proj < SLIVER_COS * scale2 * true_area) | tiny))
     s = np.sqrt(max(scale2, 1e-12))
     a, b = e1[sliver], e2[sliver]
     la = np.linalg.norm(a, axis=1)
@@ -358,9 +362,12 @@ def _slivers(
     bx = np.einsum("ij,ij->i", b, ua)
     by = np.linalg.norm(b - bx[:, None] * ua, axis=1)
     uv = np.zeros((len(sliver), 3, 2))
-    uv[:, 1, 0] = la * s
-    uv[:, 2, 0] = bx * s
-    uv[:, 2, 1] = np.maximum(by, 1e-9) * s
+    # at least SLIVER_MIN_PX across: a needle's true shape is a fraction of a texel wide,
+    # and xatlas stacks charts of (almost) no area on one spot, where the corners of two
+    # needles sharing a vertex get the same UV (twin vertices, NVIDIA's WeldChecker)
+    uv[:, 1, 0] = np.maximum(la * s, SLIVER_MIN_PX)
+    uv[:, 2, 0] = bx * s * uv[:, 1, 0] / np.maximum(la * s, 1e-12)
+    uv[:, 2, 1] = np.maximum(by * s, SLIVER_MIN_PX)
     return sliver, uv
 
 

@@ -208,7 +208,7 @@ def author_root_extent(stage: Usd.Stage) -> None:
 
 
 def _skinned_bounds(root: UsdSkel.Root, times: list[float]) -> np.ndarray:
-    """(2, 3) box of every skinned mesh under `root` at `times` (the rest pose without)."""
+    """(2, 3) box of every mesh under `root`: at rest, and skinned at `times`."""
     cache = UsdSkel.Cache()
     cache.Populate(root, Usd.PrimAllPrimsPredicate)
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
@@ -216,7 +216,10 @@ def _skinned_bounds(root: UsdSkel.Root, times: list[float]) -> np.ndarray:
         query = cache.GetSkelQuery(binding.GetSkeleton())
         for skinning in binding.GetSkinningTargets():
             rest = UsdGeom.Mesh(skinning.GetPrim()).GetPointsAttr().Get()
-            for t in [Usd.TimeCode(t) for t in times] or [Usd.TimeCode.Default()]:
+            lo, hi = np.minimum(lo, np.min(rest, axis=0)), np.maximum(hi, np.max(rest, axis=0))
+            if not skinning.HasJointInfluences():  # a prop under the root (the backdrop)
+                continue
+            for t in [Usd.TimeCode(t) for t in times]:
                 points = Vt.Vec3fArray(rest)
                 skinning.ComputeSkinnedPoints(query.ComputeSkinningTransforms(t), points, t)
                 p = np.asarray(points)
