@@ -65,8 +65,10 @@ def _translate(y: float) -> Gf.Matrix4d:
     return Gf.Matrix4d().SetTranslate(Gf.Vec3d(0.0, y, 0.0))
 
 
-def _tube(rings: int = 5, sides: int = 6, radius: float = 0.2, height: float = 1.8):
-    """An open cylinder along +y: points (V,3), counts, indices, normals (V,3), uv (V,2)."""
+def _tube(rings: int = 3, sides: int = 4, radius: float = 0.2, height: float = 1.8):
+    """An open cylinder along +y: points (V,3), counts, indices, normals (V,3), uv (V,2).
+    Small enough that no array of the good asset is longer than 64 values (the text-layer
+    limit of `stage.text_layer_size`), so the good .usda passes it."""
     ang = np.arange(sides) * (2 * np.pi / sides)
     ys = np.linspace(0.0, height, rings)
     px = np.tile(np.cos(ang) * radius, rings)
@@ -484,6 +486,8 @@ def m_many_vertices(s):
     m.CreateFaceVertexCountsAttr(Vt.IntArray([3]))
     m.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 256]))
     m.CreateSubdivisionSchemeAttr("none")
+    m.CreateNormalsAttr(Vt.Vec3fArray([Gf.Vec3f(0, 0, 1)]))  # one for its one face
+    m.SetNormalsInterpolation(UsdGeom.Tokens.uniform)
     m.CreateExtentAttr(
         Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))])
     )
@@ -543,7 +547,34 @@ def m_skel_outside(s):
 
 def m_small_root_extent(s):
     root = UsdGeom.Boundable(s.GetPrimAtPath("/Character"))
-    root.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.1, 0.0, -0.1), Gf.Vec3f(0.1, 1.0, 0.1)]))
+    attr = root.CreateExtentAttr()
+    for t in range(3):  # sampled at every animated time, but too small
+        attr.Set(Vt.Vec3fArray([Gf.Vec3f(-0.1, 0.0, -0.1), Gf.Vec3f(0.1, 1.0, 0.1)]), t)
+
+
+def m_static_root_extent(s):
+    root = UsdGeom.Boundable(s.GetPrimAtPath("/Character"))
+    box = UsdGeom.Boundable.ComputeExtentFromPlugins(root, Usd.TimeCode.Default())
+    root.CreateExtentAttr(box)  # right at rest, never sampled while the clip moves
+
+
+def m_no_normals(s):
+    _body(s).GetNormalsAttr().Clear()
+
+
+def m_bowtie(s):
+    body = _body(s)
+    counts = list(body.GetFaceVertexCountsAttr().Get())
+    indices = list(body.GetFaceVertexIndicesAttr().Get())
+    body.GetFaceVertexCountsAttr().Set(Vt.IntArray(counts + [3]))
+    body.GetFaceVertexIndicesAttr().Set(Vt.IntArray(indices + indices[:3]))  # face 0 twice
+
+
+def m_text_bulk(s):
+    attr = s.GetPrimAtPath("/Character").CreateAttribute(
+        "userProperties:samples", Sdf.ValueTypeNames.FloatArray
+    )
+    attr.Set(Vt.FloatArray([0.5] * 100))  # 100 floats in a text layer
 
 
 def m_sphere(s):
@@ -1047,6 +1078,10 @@ FIXTURES: dict[str, tuple] = {
     "blender.skel.leaf_names_unique": ("usda", m_leaf_dup, {}),
     "skel.root.encapsulation": ("usda", m_skel_outside, {}),
     "skel.root.extent": ("usda", m_small_root_extent, {}),
+    "skel.root.extent_samples": ("usda", m_static_root_extent, {}),
+    "geom.normals_exist": ("usda", m_no_normals, {}),
+    "geom.manifold": ("usda", m_bowtie, {}),
+    "stage.text_layer_size": ("usda", m_text_bulk, {}),
     "skel.joints.unique": ("usda", m_dup_joint, {}),
     "unity.unsupported_prims": ("usda", m_sphere, {}),
     "arkit.budget": ("usda", m_long_clip, {}),

@@ -696,80 +696,132 @@ class AnimBinding(Rule):
 class RootExtent(Rule):
     id = "skel.root.extent"
     severity = Severity.WARNING
-    summary = "An authored SkelRoot extent contains the skinned character at every animated time."
+    summary = "An authored SkelRoot extent is the one UsdSkel computes, at every authored time."
     doc = """
-    Renderers and engines cull a skinned character by its SkelRoot's extent. An extent
+    Renderers and engines cull and frame a skinned character by its SkelRoot's extent. One
     authored from the bind pose (or stale) is too small once the clip moves the limbs, and
-    the character pops out of view at some camera angles. The reference is UsdSkel's own
-    extent computation for the SkelRoot (UsdGeom.Boundable.ComputeExtentFromPlugins),
-    sampled over the stage's time range. NVIDIA's ExtentsChecker (VG.002) reports the same.
+    the character pops out of view at some camera angles; one too big frames it badly. The
+    reference is UsdSkel's own extent computation for the SkelRoot
+    (UsdGeom.Boundable.ComputeExtentFromPlugins), compared at each authored time sample (at
+    the default time for a static extent; whether an animated root is sampled at all is
+    skel.root.extent_samples). NVIDIA's ExtentsChecker (VG.002) compares the same values.
     Source: engine-rules.md P1c geom.extent, P6 ov.extents.
     """
-    hint = "Author the union of UsdSkel's computed extents over the clip (wakeup validate --fix)."
+    hint = "Author UsdSkel's computed extent at every frame of the clip (wakeup validate --fix)."
     params: ClassVar[dict] = {"tolerance": 1e-3, "max_samples": 48}
 
-    @staticmethod
-    def _times(stage, attr, max_samples: int) -> list:
-        from pxr import Usd
-
-        samples = attr.GetTimeSamples()
-        if samples:
-            return [Usd.TimeCode(t) for t in samples[:: max(1, len(samples) // max_samples)]]
-        times = [Usd.TimeCode.Default()]
-        if stage.HasAuthoredTimeCodeRange():
-            lo, hi = stage.GetStartTimeCode(), stage.GetEndTimeCode()
-            times += [
-                Usd.TimeCode(t) for t in np.linspace(lo, hi, min(max_samples, int(hi - lo) + 1))
-            ]
-        return times
-
     def check(self, ctx, params):
-        from pxr import UsdGeom, UsdSkel
+        from pxr import Usd, UsdGeom, UsdSkel
 
-        tol = float(params["tolerance"])
+        tol, most = float(params["tolerance"]), int(params["max_samples"])
         for p in ctx.prims:
             if not p.IsA(UsdSkel.Root):
                 continue
             attr = UsdGeom.Boundable(p).GetExtentAttr()
             if not attr.HasAuthoredValue():
                 continue
-            for t in self._times(ctx.stage, attr, int(params["max_samples"])):
+            samples = attr.GetTimeSamples()
+            times = [Usd.TimeCode(t) for t in samples[:: max(1, len(samples) // most)]]
+            for t in times or [Usd.TimeCode.Default()]:
                 have = attr.Get(t)
                 want = UsdGeom.Boundable.ComputeExtentFromPlugins(UsdGeom.Boundable(p), t)
                 if have is None or want is None or len(have) != 2 or len(want) != 2:
                     continue
                 h, w = arr(have).reshape(2, 3), arr(want).reshape(2, 3)
-                out = max(float((h[0] - w[0]).max()), float((w[1] - h[1]).max()))
-                if out > tol:
+                off = float(np.abs(h - w).max())
+                if off > tol:
                     when = "default time" if t.IsDefault() else f"time {t.GetValue():g}"
                     yield Finding(
-                        f"at {when} the skinned character extends {out:.3g} beyond the "
-                        f"authored extent (computed {w.round(4).tolist()})",
+                        f"at {when} the authored extent is {off:.3g} off the one UsdSkel "
+                        f"computes ({w.round(4).tolist()})",
                         prim=str(p.GetPath()),
                         hint=self.hint,
                     )
                     break
 
     def fix(self, stage, params):
-        from pxr import Gf, UsdGeom, UsdSkel, Vt
+        return author_computed_root_extents(stage)
 
-        n = 0
-        for p in stage.Traverse():
+
+@register
+class RootExtentSamples(Rule):
+    id = "skel.root.extent_samples"
+    severity = Severity.WARNING
+    summary = "An animated SkelRoot's authored extent is sampled at every time its animation is."
+    doc = """
+    A skinned character's bounds change every frame. A static extent on an animated
+    SkelRoot is right for one pose at most: engines and renderers that trust it cull the
+    character while a limb is still in view, and NVIDIA's ExtentsChecker (VG.002) fails the
+    asset ("Incorrect extent value for prim at multiple times"). The extent must be authored
+    at each time sample of the bound animation (in the clip's variant when the clip is a
+    variant); the model's extentsHint can carry the union for consumers that want one box.
+    Source: NVIDIA asset validator ExtentsChecker (engine-rules.md P6 ov.extents).
+    """
+    hint = (
+        "Author UsdSkel's computed extent at every time sample of the bound animation "
+        "(wakeup validate --fix)."
+    )
+
+    def check(self, ctx, params):
+        from pxr import UsdGeom, UsdSkel
+
+        for p in ctx.prims:
             if not p.IsA(UsdSkel.Root):
                 continue
             attr = UsdGeom.Boundable(p).GetExtentAttr()
             if not attr.HasAuthoredValue():
                 continue
-            boxes = [
-                UsdGeom.Boundable.ComputeExtentFromPlugins(UsdGeom.Boundable(p), t)
-                for t in self._times(stage, attr, int(params["max_samples"]))
-            ]
-            boxes = [arr(b).reshape(2, 3) for b in boxes if b is not None and len(b) == 2]
-            if not boxes:
+            anim = animation_times(p)
+            if len(anim) < 2:
                 continue
-            lo = np.min([b[0] for b in boxes], 0)
-            hi = np.max([b[1] for b in boxes], 0)
-            attr.Clear()
-            attr.Set(Vt.Vec3fArray([Gf.Vec3f(*map(float, lo)), Gf.Vec3f(*map(float, hi))]))
-            n += 1
-        return n
+            missing = sorted(set(anim) - set(attr.GetTimeSamples()))
+            if missing:
+                yield Finding(
+                    f"the bound animation has {len(anim)} time samples; the extent is not "
+                    f"authored at {len(missing)} of them (first {missing[0]:g})",
+                    prim=str(p.GetPath()),
+                    hint=self.hint,
+                )
+
+    def fix(self, stage, params):
+        return author_computed_root_extents(stage)
+
+
+def animation_times(root_prim) -> list[float]:
+    """Time samples of the joint animations bound to the skeletons under `root_prim`."""
+    from pxr import Usd, UsdSkel
+
+    cache = UsdSkel.Cache()
+    cache.Populate(UsdSkel.Root(root_prim), Usd.PrimAllPrimsPredicate)
+    times: set[float] = set()
+    for p in Usd.PrimRange(root_prim):
+        if p.IsA(UsdSkel.Skeleton):
+            query = cache.GetSkelQuery(UsdSkel.Skeleton(p))
+            anim = query.GetAnimQuery() if query else None
+            if anim:
+                times.update(anim.GetJointTransformTimeSamples())
+    return sorted(times)
+
+
+def author_computed_root_extents(stage) -> int:
+    """Replace every authored SkelRoot extent by UsdSkel's computed one, at each time sample
+    of its animation (at the default time without one); returns how many roots changed."""
+    from pxr import Usd, UsdGeom, UsdSkel
+
+    n = 0
+    for p in stage.Traverse():
+        if not p.IsA(UsdSkel.Root):
+            continue
+        attr = UsdGeom.Boundable(p).GetExtentAttr()
+        if not attr.HasAuthoredValue():
+            continue
+        times = [Usd.TimeCode(t) for t in animation_times(p)] or [Usd.TimeCode.Default()]
+        boxes = [
+            (t, UsdGeom.Boundable.ComputeExtentFromPlugins(UsdGeom.Boundable(p), t)) for t in times
+        ]
+        attr.Clear()
+        for t, box in boxes:
+            if box is not None:
+                attr.Set(box, t)
+        n += 1
+    return n

@@ -388,3 +388,168 @@ class MaxVertices(Rule):
             n = len(m.GetPointsAttr().Get() or [])
             if n > limit:
                 yield Finding(f"{n} vertices > {limit}", prim=str(m.GetPath()), hint=self.hint)
+
+
+@register
+class Manifold(Rule):
+    id = "geom.manifold"
+    severity = Severity.WARNING
+    summary = "Meshes are manifold: no edge has 3+ faces, no vertex joins two separate fans."
+    doc = """
+    A non-manifold edge (three or more faces) or vertex (two fans of faces touching at one
+    point, a "bowtie") breaks tangent generation, mesh simplification, physics cooking and
+    the half-edge structures engines and DCCs build on import; Blender's and Omniverse's
+    tools repair or reject them. Borders are fine: an open mesh is manifold when each border
+    vertex has one fan. NVIDIA's ManifoldChecker (VG.007) warns on the same definition.
+    Source: NVIDIA asset validator VG.007 (engine-rules.md P6 ov.manifold).
+    """
+    hint = (
+        "Split each bowtie vertex into one vertex per fan (or give the fans separate UV "
+        "charts) and remove duplicated or folded faces."
+    )
+
+    def check(self, ctx, params):
+        from exporter.topology import manifold_defects
+
+        for m in ctx.meshes:
+            if not topology_ok(m):
+                continue
+            counts = arr(m.GetFaceVertexCountsAttr().Get(), np.int64)
+            indices = arr(m.GetFaceVertexIndicesAttr().Get(), np.int64)
+            defects = manifold_defects(counts, indices, len(m.GetPointsAttr().Get()))
+            if not defects.ok:
+                yield Finding(
+                    f"{len(defects.vertices)} non-manifold vertices, {len(defects.edges)} "
+                    f"non-manifold edges (first vertices {defects.vertices[:5].tolist()})",
+                    prim=str(m.GetPath()),
+                    hint=self.hint,
+                )
+
+
+@register
+class NormalsExist(Rule):
+    id = "geom.normals_exist"
+    severity = Severity.WARNING
+    summary = "Polygonal meshes (subdivisionScheme none) author normals."
+    doc = """
+    A mesh that is not subdivided has no smooth surface to derive normals from: each
+    consumer makes up its own (flat facets in Hydra and AR Quick Look, smoothed by an angle
+    in Blender and Unity), so one asset shades differently everywhere. Subdivision surfaces
+    (catmullClark, loop) need none. NVIDIA's NormalsExistChecker fails such meshes.
+    Source: NVIDIA asset validator NormalsExistChecker (engine-rules.md P6 ov.normals).
+    """
+    hint = "Author vertex normals (wakeup validate --fix computes area-weighted ones)."
+
+    @staticmethod
+    def _missing(mesh) -> bool:
+        from pxr import UsdGeom
+
+        if mesh.GetSubdivisionSchemeAttr().Get() != UsdGeom.Tokens.none:
+            return False
+        pv = UsdGeom.PrimvarsAPI(mesh).GetPrimvar("normals")
+        return not (pv and pv.HasAuthoredValue()) and not mesh.GetNormalsAttr().HasValue()
+
+    def check(self, ctx, params):
+        for m in ctx.meshes:
+            if self._missing(m):
+                yield Finding("no normals authored", prim=str(m.GetPath()), hint=self.hint)
+
+    def fix(self, stage, params):
+        from pxr import UsdGeom, Vt
+
+        from exporter.geometry import vertex_normals
+
+        n = 0
+        for prim in stage.Traverse():
+            m = UsdGeom.Mesh(prim)
+            if not m or not self._missing(m) or not topology_ok(m):
+                continue
+            counts = arr(m.GetFaceVertexCountsAttr().Get(), np.int64)
+            indices = arr(m.GetFaceVertexIndicesAttr().Get(), np.int64)
+            start = np.repeat(np.cumsum(counts) - counts, np.maximum(counts - 2, 0))
+            k = np.concatenate([np.arange(1, c - 1) for c in counts]) if len(counts) else []
+            tris = np.stack([indices[start], indices[start + k], indices[start + k + 1]], 1)
+            if m.GetOrientationAttr().Get() == UsdGeom.Tokens.leftHanded:
+                tris = tris[:, ::-1]
+            normals = vertex_normals(arr(m.GetPointsAttr().Get()), tris)
+            m.CreateNormalsAttr(Vt.Vec3fArray.FromNumpy(normals))
+            m.SetNormalsInterpolation(UsdGeom.Tokens.vertex)
+            n += 1
+        return n
+
+
+@register
+class TextLayerSize(Rule):
+    id = "stage.text_layer_size"
+    severity = Severity.WARNING
+    summary = "Text (.usda) layers hold no long arrays and no long time-sample series."
+    doc = """
+    USD parses a text layer completely when it opens it, while a binary crate layer maps
+    its arrays and reads them on demand; a .usda with the mesh, skin and animation in it is
+    many times slower to open and to compose, and holds every sample in memory. Big data
+    belongs in .usdc layers (payloaded or referenced from a small text interface layer).
+    The thresholds are NVIDIA's: arrays longer than `max_array` values, attributes with more
+    than `max_time_samples` samples. Source: NVIDIA asset validator UsdAsciiPerformanceChecker
+    (engine-rules.md P6 ov.ascii_performance).
+    """
+    hint = (
+        "Move the arrays and animation into binary .usdc layers (usdcat -o data.usdc) "
+        "and payload or reference them from the text layer."
+    )
+    formats = frozenset({"usda", "usd", "usdz"})
+    params: ClassVar[dict] = {"max_array": 64, "max_time_samples": 4}
+
+    def check(self, ctx, params):
+        from pxr import Sdf
+
+        max_array, max_samples = int(params["max_array"]), int(params["max_time_samples"])
+        for layer in ctx.stage.GetUsedLayers():
+            if layer.anonymous or not _is_text(layer):
+                continue
+            long_arrays, long_series = [], []
+
+            def visit(path, layer=layer, long_arrays=long_arrays, long_series=long_series):
+                if not path.IsPropertyPath():
+                    return
+                spec = layer.GetAttributeAtPath(path)
+                if spec is None:
+                    return
+                times = layer.ListTimeSamplesForPath(path)
+                if len(times) > max_samples:
+                    long_series.append(path)
+                elif spec.typeName.isArray:
+                    values = [spec.default] if spec.HasDefaultValue() else []
+                    values += [layer.QueryTimeSample(path, t) for t in times]
+                    if any(_length(v) > max_array for v in values):
+                        long_arrays.append(path)
+
+            layer.Traverse(Sdf.Path.absoluteRootPath, visit)
+            if long_arrays or long_series:
+                first = [str(p) for p in (long_series + long_arrays)[:3]]
+                yield Finding(
+                    f"text layer {layer.GetDisplayName()} has {len(long_arrays)} array(s) "
+                    f"longer than {max_array} and {len(long_series)} attribute(s) with more "
+                    f"than {max_samples} time samples (e.g. {', '.join(first)})",
+                    hint=self.hint,
+                )
+
+
+def _is_text(layer) -> bool:
+    """Whether `layer` is stored as USD text (.usda, or a .usd whose bytes are text)."""
+    fmt = layer.GetFileFormat().formatId
+    if fmt == "usda":
+        return True
+    if fmt != "usd" or not layer.realPath:
+        return False
+    try:
+        with open(layer.realPath, "rb") as f:
+            return f.read(5) == b"#usda"
+    except OSError:
+        return False
+
+
+def _length(value) -> int:
+    try:
+        return len(value)
+    except TypeError:  # a value block or a scalar
+        return 0
