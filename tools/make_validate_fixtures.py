@@ -566,8 +566,8 @@ def m_bowtie(s):
     body = _body(s)
     counts = list(body.GetFaceVertexCountsAttr().Get())
     indices = list(body.GetFaceVertexIndicesAttr().Get())
-    body.GetFaceVertexCountsAttr().Set(Vt.IntArray(counts + [3]))
-    body.GetFaceVertexIndicesAttr().Set(Vt.IntArray(indices + indices[:3]))  # face 0 twice
+    body.GetFaceVertexCountsAttr().Set(Vt.IntArray([*counts, 3]))
+    body.GetFaceVertexIndicesAttr().Set(Vt.IntArray([*indices, *indices[:3]]))  # face 0 twice
 
 
 def m_text_bulk(s):
