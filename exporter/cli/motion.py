@@ -17,10 +17,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
-
-import numpy as np
 
 from exporter.cli.common import csv_list
 
@@ -89,7 +88,7 @@ def options_from_args(args: argparse.Namespace):
         raise UsageError(f"--units {args.units}: metres per unit must be positive")
     if not args.fps > 0:
         raise UsageError(f"--fps {args.fps}: the frame rate must be positive")
-    if not (args.pose_blend >= 0 and np.isfinite(args.pose_blend)):
+    if not (args.pose_blend >= 0 and math.isfinite(args.pose_blend)):
         raise UsageError(f"--pose-blend {args.pose_blend}: use zero or more seconds")
     if args.pose is not None:  # a bad pose file fails before any work (the rig's names)
         from exporter.body.template import load_template
@@ -210,6 +209,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 def run_preview(args: argparse.Namespace) -> int:
     import cv2
+    import numpy as np
 
     from exporter.errors import OutputError, UsageError
     from exporter.fileio import atomic_path, check_output

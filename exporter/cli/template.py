@@ -14,8 +14,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from exporter.cli.common import add_export_arguments, export_options
 from exporter.cli.motion import add_clip_options
 from exporter.errors import NotImplementedYet, OutputError, UsageError
@@ -78,6 +76,7 @@ def write_debug_renders(asset: Path, folder: Path, overwrite: bool) -> list[Path
     """Render the asset's bind pose and its bound clip's middle frame, as USD skins them,
     to `folder/bind.png` and `folder/clip.png`."""
     import cv2
+    import numpy as np
 
     from exporter.fileio import atomic_path
     from exporter.usd.preview import skinned_points_project_world

@@ -131,6 +131,11 @@ def _explain(rule_id: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.assets and not (args.explain or args.list_profiles or args.list_rules):
+        # the workers' forkserver imports USD while this process loads the rules
+        from exporter.validate.runner import start_workers_early
+
+        start_workers_early()
     from exporter.validate import validate
     from exporter.validate.formats import render, save_report, summary_table
     from exporter.validate.profiles import load_profiles, shipped_profiles

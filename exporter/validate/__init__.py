@@ -24,7 +24,7 @@ from exporter.validate.formats import render, save_report
 from exporter.validate.model import AssetReport, Issue, Report, Severity
 from exporter.validate.profiles import DEFAULT_PROFILES, Profile, load_profiles, plan
 from exporter.validate.registry import Rule, all_rules, get_rule
-from exporter.validate.runner import Options, PlannedCheck, run_assets
+from exporter.validate.runner import Options, PlannedCheck, run_assets, start_workers_early
 
 __all__ = [
     "DEFAULT_PROFILES",
@@ -106,6 +106,8 @@ def validate(
         raise UsageError("--timeout must be positive")
     if max_issues is not None and max_issues < 0:
         raise UsageError("--max-issues must be 0 or more")
+    if isolate:
+        start_workers_early()
     profs = load_profiles(
         list(profiles) if profiles and not isinstance(profiles, str) else profiles
     )

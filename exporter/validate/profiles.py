@@ -72,6 +72,8 @@ def _read(ref: str) -> tuple[dict, Path]:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise UsageError(f"cannot read profile {path}: {exc}") from exc
+    if path.parent == PROFILE_DIR:  # shipped: tests check them against the schema, and
+        return data, path  # importing jsonschema would cost a cold `validate` 0.3 s
     errors = sorted(_validator().iter_errors(data), key=lambda e: list(e.absolute_path))
     if errors:
         exc = errors[0]

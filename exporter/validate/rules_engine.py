@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-import numpy as np
-
 from exporter.validate.model import Finding, Severity
 from exporter.validate.registry import Rule, register
 from exporter.validate.rules_shade import bound_material
@@ -317,6 +315,7 @@ class RestMatchesBind(Rule):
     params: ClassVar[dict] = {"tolerance": 1e-4}
 
     def check(self, ctx, params):
+        import numpy as np
         from pxr import UsdSkel
 
         tol = float(params["tolerance"])
@@ -428,6 +427,8 @@ class Budget(Rule):
     params: ClassVar[dict] = {"max_triangles": 100000, "max_clip_seconds": 10.0}
 
     def check(self, ctx, params):
+        import numpy as np
+
         tris = 0
         for m in ctx.meshes:
             counts = arr(m.GetFaceVertexCountsAttr().Get(), np.int64)

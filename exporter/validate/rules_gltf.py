@@ -8,13 +8,13 @@ import shutil
 import struct
 import subprocess
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
-import numpy as np
-
-from exporter.gltf.container import unpack_glb
 from exporter.validate.model import Finding, Severity
 from exporter.validate.registry import GLTF_FORMATS, Rule, register
+
+if TYPE_CHECKING:
+    import numpy as np
 
 SCRIPT = Path(__file__).with_name("gltf_validator.mjs")
 KHRONOS_SEVERITY = {0: Severity.ERROR, 1: Severity.WARNING, 2: Severity.INFO, 3: Severity.INFO}
@@ -149,6 +149,8 @@ class GltfParses(Rule):
     supersedes: ClassVar[tuple[str, ...]] = ("gltf.khronos",)
 
     def check(self, ctx, params):
+        from exporter.gltf.container import unpack_glb
+
         try:
             data = ctx.path.read_bytes()
             doc = unpack_glb(data)[0] if ctx.format == "glb" else json.loads(data)
@@ -163,6 +165,8 @@ class GltfParses(Rule):
 
 def _accessor(gltf, index: int) -> np.ndarray | None:
     """Read an accessor with pygltflib's binary blob (GLB) as a (count, n) array."""
+    import numpy as np
+
     try:
         acc = gltf.accessors[index]
         view = gltf.bufferViews[acc.bufferView]
@@ -205,6 +209,8 @@ class GltfInfluences(Rule):
     params: ClassVar[dict] = {"max": 4}
 
     def check(self, ctx, params):
+        import numpy as np
+
         g = ctx.gltf
         if g is None:
             return

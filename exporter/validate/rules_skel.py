@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-import numpy as np
-
 from exporter.validate.model import Finding, Severity
 from exporter.validate.registry import Rule, register
 from exporter.validate.rules_stage import arr
@@ -14,6 +12,7 @@ from exporter.validate.rules_stage import arr
 
 def influences(prim):
     """(indices (V,k) int, weights (V,k) float, k, interpolations) of a skinned prim, or None."""
+    import numpy as np
     from pxr import UsdSkel
 
     api = UsdSkel.BindingAPI(prim)
@@ -178,6 +177,8 @@ class BindNoMirror(Rule):
     params: ClassVar[dict] = {"tolerance": 1e-3}
 
     def check(self, ctx, params):
+        import numpy as np
+
         tol = float(params["tolerance"])
         for s in ctx.skeletons:
             bind = s.GetBindTransformsAttr().Get()
@@ -356,6 +357,8 @@ class Normalized(_WeightRule):
     params: ClassVar[dict] = {"tolerance": 1e-5}
 
     def check(self, ctx, params):
+        import numpy as np
+
         tol = float(params["tolerance"])
         for prim, _idx, w, _k in self.each(ctx):
             err = np.abs(w.sum(1) - 1.0)
@@ -392,6 +395,8 @@ class Sorted(_WeightRule):
     hint = "Sort influences (wakeup validate --fix uses UsdSkel.SortInfluences)."
 
     def check(self, ctx, params):
+        import numpy as np
+
         for prim, _idx, w, k in self.each(ctx):
             if k < 2:
                 continue
@@ -612,6 +617,8 @@ class AnimValues(Rule):
     hint = "Re-bake the clip with one finite value per joint per frame."
 
     def check(self, ctx, params):
+        import numpy as np
+
         for a in ctx.animations:
             n = len(a.GetJointsAttr().Get() or [])
             for name, attr, width in (
@@ -711,6 +718,7 @@ class RootExtent(Rule):
     params: ClassVar[dict] = {"tolerance": 1e-3, "max_samples": 48}
 
     def check(self, ctx, params):
+        import numpy as np
         from pxr import Usd, UsdGeom, UsdSkel
 
         tol, most = float(params["tolerance"]), int(params["max_samples"])

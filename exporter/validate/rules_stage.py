@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
-
-import numpy as np
+from typing import TYPE_CHECKING, ClassVar
 
 from exporter.validate.model import Finding, Severity
 from exporter.validate.registry import Rule, register
 
+if TYPE_CHECKING:
+    import numpy as np
 
-def arr(value, dtype=np.float64) -> np.ndarray:
-    """A Vt array (or None) as numpy."""
+
+def arr(value, dtype=None) -> np.ndarray:
+    """A Vt array (or None) as numpy (float64 unless `dtype`)."""
+    import numpy as np
+
+    dtype = np.float64 if dtype is None else dtype
     if value is None:
         return np.zeros(0, dtype)
     return np.asarray(value, dtype=dtype)
@@ -146,6 +150,8 @@ class PointsFinite(Rule):
     hint = "Re-export; the source tool wrote NaN/inf vertex positions."
 
     def check(self, ctx, params):
+        import numpy as np
+
         for m in ctx.meshes:
             p = arr(m.GetPointsAttr().Get()).reshape(-1, 3) if m.GetPointsAttr().Get() else None
             if p is not None and not np.isfinite(p).all():
@@ -169,6 +175,8 @@ class Extent(Rule):
     params: ClassVar[dict] = {"tolerance": 1e-4}
 
     def check(self, ctx, params):
+        import numpy as np
+
         tol = float(params["tolerance"])
         for m in ctx.meshes:
             ext = m.GetExtentAttr().Get()
@@ -215,6 +223,7 @@ class Topology(Rule):
     hint = "Re-export the mesh; its index buffer is corrupt."
 
     def check(self, ctx, params):
+        import numpy as np
         from pxr import UsdGeom
 
         for m in ctx.meshes:
@@ -251,6 +260,7 @@ class Normals(Rule):
     params: ClassVar[dict] = {"unit_tolerance": 1e-3}
 
     def check(self, ctx, params):
+        import numpy as np
         from pxr import UsdGeom
 
         for m in ctx.meshes:
@@ -297,6 +307,7 @@ class PrimvarSizes(Rule):
     hint = "Re-export the primvar with one value per point/face/face-vertex as interpolated."
 
     def check(self, ctx, params):
+        import numpy as np
         from pxr import UsdGeom
 
         for m in ctx.meshes:
@@ -409,6 +420,8 @@ class Manifold(Rule):
     )
 
     def check(self, ctx, params):
+        import numpy as np
+
         from exporter.topology import manifold_defects
 
         for m in ctx.meshes:
@@ -455,6 +468,7 @@ class NormalsExist(Rule):
                 yield Finding("no normals authored", prim=str(m.GetPath()), hint=self.hint)
 
     def fix(self, stage, params):
+        import numpy as np
         from pxr import UsdGeom, Vt
 
         from exporter.geometry import vertex_normals

@@ -307,6 +307,17 @@ def _mp_context():
     return ctx
 
 
+def start_workers_early() -> None:
+    """Boot the forkserver now (it returns at once), so it imports USD and the rules while
+    this process loads the profiles and plans the checks: a cold `wakeup validate FILE`
+    then waits for about one interpreter's imports, not for two in a row."""
+    from multiprocessing import forkserver
+
+    _mp_context()
+    with contextlib.suppress(OSError):  # no process support: run_assets falls back
+        forkserver.ensure_running()
+
+
 def run_assets(
     paths: list[str],
     checks: list[PlannedCheck],

@@ -1,7 +1,9 @@
 """Imported once by the forkserver: load USD plugins and every rule before workers fork.
 
 Each worker then starts with Usd, UsdSkel, UsdValidation's validators and the rule registry
-already in memory, so checking the first asset costs no plugin loading.
+already in memory, so checking the first asset costs no plugin loading. pygltflib is left to
+the first glTF asset (a quarter of a second that a cold `wakeup validate FILE.usdz` would
+otherwise wait for).
 """
 
 from __future__ import annotations
@@ -9,7 +11,6 @@ from __future__ import annotations
 
 def warm() -> None:
     import numpy  # noqa: F401
-    import pygltflib  # noqa: F401
     from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel, UsdValidation  # noqa: F401
 
     from exporter.validate.registry import all_rules
