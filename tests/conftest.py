@@ -55,6 +55,17 @@ def chromium() -> Path:
 
 
 @pytest.fixture(scope="session")
+def nvidia_python() -> Path:
+    """The interpreter of NVIDIA's asset validator venv (usd-validation-nvidia pins an older
+    usd-core, so it cannot share ours)."""
+    venv = Path(os.environ.get("WAKEUP_NVVAL_VENV", Path.home() / ".cache/wakeup/nvval"))
+    exe = venv / "bin" / "python"
+    if not exe.exists():
+        missing_consumer(f"NVIDIA's asset validator ({venv})", "tools/setup_nvidia_validator.sh")
+    return exe
+
+
+@pytest.fixture(scope="session")
 def debug_dir() -> Path:
     """Where consumer tests keep the pictures a person should look at (build/consumers/)."""
     out = Path(os.environ.get("WAKEUP_DEBUG_DIR", REPO / "build" / "consumers"))

@@ -45,8 +45,12 @@ for path in sys.argv[1:]:
 """
 
 
-def run_nvidia(paths: list[str], timeout: float = 600) -> dict[str, dict]:
-    python = VENV / "bin" / "python"
+def run_nvidia(
+    paths: list[str], timeout: float = 600, python: Path | None = None
+) -> dict[str, dict]:
+    """NVIDIA's findings per path: {path: {"seconds", "issues", "exception"}}, from one
+    process of `python` (default: the venv's) running its default rules."""
+    python = python or VENV / "bin" / "python"
     if not python.exists():
         raise SystemExit(f"no NVIDIA venv at {VENV}: run tools/setup_nvidia_validator.sh first")
     out: dict[str, dict] = {}
