@@ -246,3 +246,37 @@ def test_split_layer_runs_at_its_clip_rate(assets, stick):
         usd = usd_skinned_points(stage, f) * 0.01
         ours = our_skinned_points(stick, stick.clips[1], f, opts) * 0.01
         assert np.abs(usd - ours).max() < 1e-4
+
+
+def test_usda_is_an_interface_over_binary_payloads(assets, stick):
+    """The .usda holds the asset's interface only (and the materials); unloaded it still
+    names the asset, its kind, clips and bounds; loaded it composes the same prims as the
+    .usdz."""
+    path = assets["y.usda"]
+    layer = Sdf.Layer.FindOrOpen(str(path))
+    root = layer.GetPrimAtPath("/Character")
+    assert [p.assetPath for p in root.payloadList.prependedItems] == [
+        "./stick.geometry.usdc",
+        "./stick.animation.usdc",
+    ]
+    assert [c.name for c in root.nameChildren] == ["Materials"]
+    for name in ("stick.geometry.usdc", "stick.animation.usdc"):
+        assert (path.parent / name).read_bytes()[:8] == b"PXR-USDC"
+    interface = Usd.Stage.Open(str(path), Usd.Stage.LoadNone)
+    prim = interface.GetDefaultPrim()
+    assert prim.GetName() == "Character" and not prim.IsLoaded()
+    assert Usd.ModelAPI(prim).GetKind() == Kind.Tokens.component
+    assert Usd.ModelAPI(prim).GetAssetName() == stick.name
+    assert prim.GetVariantSet("clip").GetVariantNames() == ["fast_swing", "swing"]
+    assert len(UsdGeom.ModelAPI(prim).GetExtentsHint()) == 2
+    full, packed = Usd.Stage.Open(str(path)), Usd.Stage.Open(str(assets["y.usdz"]))
+    loaded = {str(p.GetPath()) for p in full.Traverse()}
+    assert loaded == {str(p.GetPath()) for p in packed.Traverse()}
+    assert "/Character/Body" in loaded
+
+
+def test_validating_the_folder_checks_the_interface_not_its_payloads(assets):
+    from exporter.validate import expand_paths
+
+    found = {Path(p).name for p in expand_paths([assets["y.usda"].parent])}
+    assert found == {"stick.usda", "stick_swing.usda", "stick_fast_swing.usda"}

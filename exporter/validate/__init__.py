@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import glob
 import os
+import re
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -50,6 +51,9 @@ def expand_paths(paths: Iterable[str | os.PathLike]) -> list[str]:
     """Files, folders (searched recursively for assets) and glob patterns -> asset paths.
 
     A path that does not exist and matches no glob is kept, so it is reported as an I/O error.
+    A layer found in a folder that a text layer found with it payloads or sublayers (the
+    `.usdc` content layers of an interface `.usda`) is part of that asset, checked through
+    it, not an asset of its own; files named explicitly are always checked.
     """
     out: list[str] = []
     for raw in paths:
@@ -65,10 +69,31 @@ def expand_paths(paths: Iterable[str | os.PathLike]) -> list[str]:
                 and p.suffix.lower() in ASSET_SUFFIXES
                 and not any(part.startswith(".") for part in p.parts)
             )
-            out += found
+            out += _without_content_layers(found)
         else:
             out.append(s)
     return list(dict.fromkeys(out))
+
+
+_ARC = re.compile(rb"(?:payload|subLayers)\s*=\s*(\[[^\]]*\]|@[^@]*@)")
+_ASSET_PATH = re.compile(rb"@([^@]+)@")
+#: Text layers larger than this are not scanned for their payloads (an interface is small).
+_SCAN_BYTES = 1 << 20
+
+
+def _without_content_layers(found: list[str]) -> list[str]:
+    """`found` without the USD layers that a .usda among them payloads or sublayers (read as
+    text, never opened with USD outside a worker)."""
+    content = set()
+    for f in found:
+        if not f.lower().endswith(".usda") or os.path.getsize(f) > _SCAN_BYTES:
+            continue
+        text = Path(f).read_bytes()
+        for arc in _ARC.finditer(text):
+            for ref in _ASSET_PATH.findall(arc.group(1)):
+                content.add(os.path.normpath(Path(f).parent / os.fsdecode(ref)))
+    layers = (".usd", ".usda", ".usdc")
+    return [f for f in found if not (f.lower().endswith(layers) and os.path.normpath(f) in content)]
 
 
 def validate(
