@@ -1,7 +1,8 @@
 """NVIDIA's asset validator (usd-validation-nvidia, which Omniverse pipelines run on ingestion)
 finds nothing in what we write: the template, the sample build and every shared-photo build,
-as .usdz, .usda (the interface layer and its payloads) and the AR scene. Our validator, with
-every shipped profile, agrees on the same files.
+as .usdz, .usda (the interface layer and its payloads) and the AR scene, and the Unreal
+recipe's per-clip layers. Our validator, with every shipped profile, agrees on the same
+files.
 
 NVIDIA's package pins an older usd-core, so it runs from its own venv
 (tools/setup_nvidia_validator.sh), through the driver of tools/compare_validators.py.
@@ -16,7 +17,7 @@ import pytest
 from testdata import PHOTOS
 
 from exporter.errors import OperatingRangeError
-from exporter.usd import write_character
+from exporter.usd import ExportOptions, write_character
 from exporter.usd.scene import write_ar_scene
 from exporter.validate import validate
 from exporter.validate.profiles import shipped_profiles
@@ -61,6 +62,10 @@ def assets(tmp_path_factory) -> list[str]:
         write_character(template, folder / "template" / "character.usdz"),
         write_character(template, folder / "template" / "character.usda"),
     ]
+    unreal = ExportOptions(up_axis="Z", meters_per_unit=0.01, split_clips=True)
+    two = template_character(("run", "walk"))
+    main = write_character(two, folder / "unreal" / "character.usda", unreal)
+    paths += [main, main.with_name("character_run.usda"), main.with_name("character_walk.usda")]
     for name, (photo, extra) in _photo_inputs().items():
         try:
             character = build(photo, BuildOptions(**extra)).character
@@ -76,7 +81,7 @@ def assets(tmp_path_factory) -> list[str]:
 
 def test_nvidia_reports_nothing(nvidia_python, assets):
     found = _compare_tool().run_nvidia(assets, python=nvidia_python)
-    assert len(found) == len(assets) >= 3 * 5 + 2  # the template, the sample, 4+ photos
+    assert len(found) == len(assets) >= 2 + 3 + 3 * 5  # template, Unreal recipe, 5+ builds
     bad = {
         path: [(i["rule"], i["severity"], i["message"][:120]) for i in r["issues"]]
         + ([("exception", r["exception"])] if r["exception"] else [])

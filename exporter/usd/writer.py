@@ -181,6 +181,16 @@ def _write_clip_layer(
         anims = Sdf.PrimSpec(spec, ANIMATIONS.name, Sdf.SpecifierOver)
         for name in others:
             Sdf.PrimSpec(anims, name, Sdf.SpecifierOver).active = False
+        # selecting another clip here binds a deactivated animation: its variant's extent
+        # samples (for a clip that no longer plays) are blocked, so the root's extent is
+        # computed for what is bound (validators check every variant selection)
+        spec.variantSetNameList.prependedItems = [CLIP_VARIANT_SET]
+        vset = Sdf.VariantSetSpec(spec, CLIP_VARIANT_SET)
+        for name in others:
+            extent = Sdf.AttributeSpec(
+                Sdf.VariantSpec(vset, name).primSpec, "extent", Sdf.ValueTypeNames.Float3Array
+            )
+            extent.default = Sdf.ValueBlock()
     spec.assetInfo = {
         "name": f"{character.name}_{variant}",
         "identifier": Sdf.AssetPath(own_name),
