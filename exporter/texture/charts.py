@@ -135,8 +135,8 @@ def pack_charts(
     and a 2-texel pack padding), for 18-22 % more vertices than the unsplit mesh.
 
     With `points` (V, 3), faces seen almost edge-on (foreshortened below `SLIVER_COS` of the
-    chart's scale, e.g. at the silhouette) or projecting to less than half a pixel get their
-    own chart holding the face's true shape at the charts' texel density, at least
+    chart's scale, e.g. at the silhouette) or of (almost) no area (needles, `NEEDLE_AREA`)
+    get their own chart holding the face's true shape at the charts' texel density, at least
     `SLIVER_MIN_PX` across, so every UV triangle has a positive, usable area.
     Part labels only label the faces (`face_part`); charts cross part borders.
     """
@@ -331,6 +331,8 @@ def _corner_uvs(
 SLIVER_COS = 0.05
 #: A sliver's own chart spans at least this many grid pixels along and across its base.
 SLIVER_MIN_PX = 1.0
+#: Faces under this fraction of the median face area are needles (slivers too).
+NEEDLE_AREA = 0.01
 
 
 def _slivers(
@@ -353,7 +355,9 @@ def _slivers(
     proj = np.where(face_side == 1, _signed_area(back, f), _signed_area(front, f))
     ok = true_area > 0
     scale2 = float(np.median(proj[ok] / true_area[ok])) if ok.any() else 1.0
-    tiny = proj < 0.5 * SLIVER_MIN_PX**2  # a needle, less than half a pixel in any view
+    # a needle: a face of (almost) no area, which no view shows either
+    median = float(np.median(true_area)) if len(true_area) else 0.0
+    tiny = true_area < NEEDLE_AREA * median
     sliver = np.flatnonzero(ok & ((proj < SLIVER_COS * scale2 * true_area) | tiny))
     s = np.sqrt(max(scale2, 1e-12))
     a, b = e1[sliver], e2[sliver]
