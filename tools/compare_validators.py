@@ -8,6 +8,10 @@ validator reports something it does not report on the good asset, and compare th
 asset (measured inside each process, so interpreter start-up is not counted).
 
 Run: ``uv run python tools/compare_validators.py [--json out.json]``. Not part of the tests.
+
+``--cold FILE [--runs N]`` instead times both as a user runs them on one file, each a fresh
+process: ``wakeup validate FILE --profile core`` against NVIDIA's ``nvidia_usd_validate FILE``,
+alternated N times (default 9), and prints the medians and their ratio.
 """
 
 from __future__ import annotations
@@ -85,10 +89,40 @@ def _key(issue: dict) -> tuple:
     return (issue.get("rule"), issue.get("severity"))
 
 
+def cold_start(path: str, runs: int) -> dict:
+    """Median wall seconds of one cold `wakeup validate` and one cold NVIDIA driver run."""
+    import statistics
+
+    wakeup = Path(sys.executable).with_name("wakeup")
+    commands = {
+        "wakeup": [str(wakeup), "validate", path, "--profile", "core"],
+        "nvidia": [str(VENV / "bin" / "nvidia_usd_validate"), path],
+    }
+    seconds: dict[str, list[float]] = {name: [] for name in commands}
+    for _ in range(runs):
+        for name, cmd in commands.items():  # alternated: both see the same machine load
+            t = time.perf_counter()
+            subprocess.run(cmd, capture_output=True, check=False)
+            seconds[name].append(time.perf_counter() - t)
+    median = {name: statistics.median(v) for name, v in seconds.items()}
+    return {
+        "file": path,
+        "runs": runs,
+        "wakeup_median_s": round(median["wakeup"], 3),
+        "nvidia_median_s": round(median["nvidia"], 3),
+        "ratio_wakeup_over_nvidia": round(median["wakeup"] / median["nvidia"], 2),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="also write the comparison as JSON")
+    ap.add_argument("--cold", metavar="FILE", help="time cold whole-command runs on FILE")
+    ap.add_argument("--runs", type=int, default=9, help="with --cold: runs of each (9)")
     args = ap.parse_args(argv)
+    if args.cold:
+        print(json.dumps(cold_start(args.cold, args.runs), indent=2))
+        return 0
 
     from exporter.validate import validate
     from exporter.validate.profiles import shipped_profiles
