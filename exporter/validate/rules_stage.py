@@ -412,7 +412,7 @@ class Manifold(Rule):
     the half-edge structures engines and DCCs build on import; Blender's and Omniverse's
     tools repair or reject them. Borders are fine: an open mesh is manifold when each border
     vertex has one fan. NVIDIA's ManifoldChecker (VG.007) warns on the same definition.
-    Source: NVIDIA asset validator VG.007 (engine-rules.md P6 ov.manifold).
+    Source: NVIDIA asset validator VG.007 (engine-rules.md P6 ov.topology).
     """
     hint = (
         "Split each bowtie vertex into one vertex per fan (or give the fans separate UV "
@@ -504,7 +504,7 @@ class TextLayerSize(Rule):
     belongs in .usdc layers (payloaded or referenced from a small text interface layer).
     The thresholds are NVIDIA's: arrays longer than `max_array` values, attributes with more
     than `max_time_samples` samples. Source: NVIDIA asset validator UsdAsciiPerformanceChecker
-    (engine-rules.md P6 ov.ascii_performance).
+    (engine-rules.md P6, Layer rules).
     """
     hint = (
         "Move the arrays and animation into binary .usdc layers (usdcat -o data.usdc) "
