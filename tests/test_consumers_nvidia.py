@@ -92,7 +92,15 @@ def test_nvidia_reports_nothing(nvidia_python, assets):
 
 
 def test_our_validator_agrees(assets):
-    report = validate(assets, [*shipped_profiles()], jobs=2)
-    issues = {a.path: [f"{i.rule}: {i.message}" for i in a.issues] for a in report.assets}
+    """Every shipped profile, but ARKit's (+Y up, one animation) for the Z-up Unreal layers."""
+    unreal = [p for p in assets if "/unreal/" in p]
+    everything = [*shipped_profiles()]
+    reports = [
+        validate([p for p in assets if p not in unreal], everything, jobs=2),
+        validate(unreal, [p for p in everything if p != "arkit"], jobs=2),
+    ]
+    issues = {
+        a.path: [f"{i.rule}: {i.message}" for i in a.issues] for r in reports for a in r.assets
+    }
     assert {p: i for p, i in issues.items() if i} == {}
-    assert report.passed
+    assert all(r.passed for r in reports)
