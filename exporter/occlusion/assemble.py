@@ -152,10 +152,7 @@ def depth_offset(
 
 def push_forward(mesh: SkinnedMesh, offset: np.ndarray, camera: PhotoCamera) -> SkinnedMesh:
     """`mesh` with each vertex moved `offset`[its pixel] towards the camera along its ray."""
-    h, w = offset.shape
-    px = np.asarray(mesh.pixel, np.float64)
-    c = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
-    r = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+    r, c = mesh.pixel_cells(offset.shape)
     d = offset[r, c]
     p = np.asarray(mesh.points, np.float64)
     z = camera.depth(p)
@@ -204,10 +201,7 @@ def merge_meshes(meshes: list[SkinnedMesh]) -> SkinnedMesh:
 def garment_skinned(mesh: SkinnedMesh, band: np.ndarray) -> SkinnedMesh:
     """`mesh` with the skin of the vertices over a garment's `band` (H, W) blended
     harmonically between the pelvis above and the legs below."""
-    h, w = band.shape
-    px = np.asarray(mesh.pixel, np.float64)
-    c = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
-    r = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+    r, c = mesh.pixel_cells(band.shape)
     skin = blend_skin(mesh.points, mesh.faces, mesh.skin, band[r, c])
     return replace(mesh, skin=skin)
 

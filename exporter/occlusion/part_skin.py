@@ -62,17 +62,14 @@ def mirror_bones(bone_names: tuple[str, ...]) -> np.ndarray:
     )
 
 
-def vertex_labels(pixels: np.ndarray, labels: np.ndarray) -> np.ndarray:
-    """(V,) part label of each vertex: `labels` at its pixel, or at the nearest labelled pixel
-    (rim vertices sit on pixel corners, some just outside the labelled region)."""
+def vertex_labels(rows: np.ndarray, cols: np.ndarray, labels: np.ndarray) -> np.ndarray:
+    """(V,) part label of each vertex in pixel (rows, cols): `labels` there, or at the nearest
+    labelled pixel (rim vertices sit on pixel corners, some just outside the labelled region)."""
     known = labels >= 0
     if not known.any():
-        return np.full(len(pixels), -1, np.int16)
+        return np.full(len(rows), -1, np.int16)
     _, (ri, ci) = ndi.distance_transform_edt(~known, return_indices=True)
-    h, w = labels.shape
-    c = np.clip(np.floor(pixels[:, 0]).astype(np.int64), 0, w - 1)
-    r = np.clip(np.floor(pixels[:, 1]).astype(np.int64), 0, h - 1)
-    return labels[ri[r, c], ci[r, c]].astype(np.int16)
+    return labels[ri[rows, cols], ci[rows, cols]].astype(np.int16)
 
 
 def restrict_skin(skin: Skin, parts: np.ndarray, bone_names: tuple[str, ...]) -> Skin:
@@ -114,10 +111,7 @@ def part_skinned(
     if not near.any():
         return mesh
     own = np.where(np.isin(labels, np.asarray(part_labels)), labels, -1)
-    px = np.asarray(mesh.pixel, np.float64)
-    parts = vertex_labels(px, own)
-    h, w = near.shape
-    c = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
-    r = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+    r, c = mesh.pixel_cells(near.shape)
+    parts = vertex_labels(r, c, own)
     parts[~near[r, c]] = -1
     return replace(mesh, skin=restrict_skin(mesh.skin, parts, tuple(bone_names)))

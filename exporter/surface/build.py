@@ -75,6 +75,14 @@ class SkinnedMesh:
     back_depth: np.ndarray  # (H, W) float32 integrated camera depth, back image, NaN outside
     domain: np.ndarray  # (H, W) bool meshed pixels, front frame
 
+    def pixel_cells(self, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols) of the working-image pixel each vertex lies in, clipped to `shape`."""
+        h, w = shape
+        px = np.asarray(self.pixel, np.float64)
+        cols = np.clip(np.floor(px[:, 0]).astype(np.int64), 0, w - 1)
+        rows = np.clip(np.floor(px[:, 1]).astype(np.int64), 0, h - 1)
+        return rows, cols
+
     def mesh(self, uvs: np.ndarray | None = None) -> Mesh:
         """The geometry as an `exporter.character.Mesh` (skin travels separately)."""
         return Mesh(
