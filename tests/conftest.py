@@ -37,6 +37,18 @@ def node() -> str:
 
 
 @pytest.fixture(scope="session")
+def three() -> Path:
+    """The npm package `three` the viewer serves (node_modules, or WAKEUP_THREE_DIR)."""
+    from exporter.errors import InputError
+    from exporter.viewer import find_three
+
+    try:
+        return find_three()
+    except InputError:
+        missing_consumer("three.js (the npm package the viewer serves)", "`npm ci`")
+
+
+@pytest.fixture(scope="session")
 def bpy_python() -> Path:
     """The interpreter of the Blender-as-a-module environment."""
     exe = Path(os.environ.get("WAKEUP_BPY_PYTHON", CONSUMERS / "bpy" / "bin" / "python"))
@@ -51,6 +63,26 @@ def chromium() -> Path:
     exe = Path(os.environ.get("WAKEUP_CHROMIUM", "/usr/bin/chromium"))
     if not exe.exists() or not (REPO / "node_modules" / "playwright-core").is_dir():
         missing_consumer(f"chromium ({exe}) with playwright-core", "tools/setup_consumers.sh")
+    return exe
+
+
+@pytest.fixture(scope="session")
+def godot() -> Path:
+    """Debian's Godot 3 headless build (`godot3-server`), which imports and plays our .glb."""
+    exe = os.environ.get("WAKEUP_GODOT") or shutil.which("godot3-server")
+    if exe is None or not Path(exe).exists():
+        missing_consumer("Godot 3 (godot3-server)", "tools/setup_consumers.sh")
+    return Path(exe)
+
+
+@pytest.fixture(scope="session")
+def nvidia_python() -> Path:
+    """The interpreter of NVIDIA's asset validator venv (usd-validation-nvidia pins an older
+    usd-core, so it cannot share ours)."""
+    venv = Path(os.environ.get("WAKEUP_NVVAL_VENV", Path.home() / ".cache/wakeup/nvval"))
+    exe = venv / "bin" / "python"
+    if not exe.exists():
+        missing_consumer(f"NVIDIA's asset validator ({venv})", "tools/setup_nvidia_validator.sh")
     return exe
 
 

@@ -65,8 +65,10 @@ def _translate(y: float) -> Gf.Matrix4d:
     return Gf.Matrix4d().SetTranslate(Gf.Vec3d(0.0, y, 0.0))
 
 
-def _tube(rings: int = 5, sides: int = 6, radius: float = 0.2, height: float = 1.8):
-    """An open cylinder along +y: points (V,3), counts, indices, normals (V,3), uv (V,2)."""
+def _tube(rings: int = 3, sides: int = 4, radius: float = 0.2, height: float = 1.8):
+    """An open cylinder along +y: points (V,3), counts, indices, normals (V,3), uv (V,2).
+    Small enough that no array of the good asset is longer than 64 values (the text-layer
+    limit of `stage.text_layer_size`), so the good .usda passes it."""
     ang = np.arange(sides) * (2 * np.pi / sides)
     ys = np.linspace(0.0, height, rings)
     px = np.tile(np.cos(ang) * radius, rings)
@@ -227,8 +229,15 @@ def write_usdz(stage: Usd.Stage, path: Path, texture: bytes | None = None) -> Pa
 # a good skinned GLB (pygltflib), for the glTF rules
 
 
-def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
-    """A skinned, textured, animated GLB of the same tube; returns a pygltflib.GLTF2."""
+def good_gltf(
+    n_joints: int = 4,
+    influences: int = 2,
+    bad_bounds: bool = False,
+    joint_names: tuple[str, ...] = (),
+    animation_names: tuple[str, ...] = ("wave",),
+):
+    """A skinned, textured, animated GLB of the same tube; returns a pygltflib.GLTF2.
+    `joint_names` renames the first joints; each of `animation_names` is the same clip."""
     import pygltflib as g
 
     points, _counts, indices, normals, uv = _tube()
@@ -311,7 +320,8 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
     for j in range(n_joints):
         parent_y = 0.0 if j == 0 else jy[min(j - 1, len(jy) - 1)]
         y = jy[j] if j < 4 else jy[3]
-        node = g.Node(name=f"joint{j}", translation=[0.0, float(y - parent_y), 0.0])
+        name = joint_names[j] if j < len(joint_names) else f"joint{j}"
+        node = g.Node(name=name, translation=[0.0, float(y - parent_y), 0.0])
         nodes.append(node)
         joint_nodes.append(len(nodes) - 1)
     for j in range(1, n_joints):  # chain for the first 4, then children of the last
@@ -342,7 +352,7 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
         images=[g.Image(bufferView=img_view, mimeType="image/png")],
         animations=[
             g.Animation(
-                name="wave",
+                name=name,
                 samplers=[g.AnimationSampler(input=tin, output=tout)],
                 channels=[
                     g.AnimationChannel(
@@ -351,6 +361,7 @@ def good_gltf(n_joints: int = 4, influences: int = 2, bad_bounds: bool = False):
                     )
                 ],
             )
+            for name in animation_names
         ],
         accessors=accessors,
         bufferViews=views,
@@ -484,6 +495,8 @@ def m_many_vertices(s):
     m.CreateFaceVertexCountsAttr(Vt.IntArray([3]))
     m.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 256]))
     m.CreateSubdivisionSchemeAttr("none")
+    m.CreateNormalsAttr(Vt.Vec3fArray([Gf.Vec3f(0, 0, 1)]))  # one for its one face
+    m.SetNormalsInterpolation(UsdGeom.Tokens.uniform)
     m.CreateExtentAttr(
         Vt.Vec3fArray([Gf.Vec3f(*map(float, pts.min(0))), Gf.Vec3f(*map(float, pts.max(0)))])
     )
@@ -543,7 +556,34 @@ def m_skel_outside(s):
 
 def m_small_root_extent(s):
     root = UsdGeom.Boundable(s.GetPrimAtPath("/Character"))
-    root.CreateExtentAttr(Vt.Vec3fArray([Gf.Vec3f(-0.1, 0.0, -0.1), Gf.Vec3f(0.1, 1.0, 0.1)]))
+    attr = root.CreateExtentAttr()
+    for t in range(3):  # sampled at every animated time, but too small
+        attr.Set(Vt.Vec3fArray([Gf.Vec3f(-0.1, 0.0, -0.1), Gf.Vec3f(0.1, 1.0, 0.1)]), t)
+
+
+def m_static_root_extent(s):
+    root = UsdGeom.Boundable(s.GetPrimAtPath("/Character"))
+    box = UsdGeom.Boundable.ComputeExtentFromPlugins(root, Usd.TimeCode.Default())
+    root.CreateExtentAttr(box)  # right at rest, never sampled while the clip moves
+
+
+def m_no_normals(s):
+    _body(s).GetNormalsAttr().Clear()
+
+
+def m_bowtie(s):
+    body = _body(s)
+    counts = list(body.GetFaceVertexCountsAttr().Get())
+    indices = list(body.GetFaceVertexIndicesAttr().Get())
+    body.GetFaceVertexCountsAttr().Set(Vt.IntArray([*counts, 3]))
+    body.GetFaceVertexIndicesAttr().Set(Vt.IntArray([*indices, *indices[:3]]))  # face 0 twice
+
+
+def m_text_bulk(s):
+    attr = s.GetPrimAtPath("/Character").CreateAttribute(
+        "userProperties:samples", Sdf.ValueTypeNames.FloatArray
+    )
+    attr.Set(Vt.FloatArray([0.5] * 100))  # 100 floats in a text layer
 
 
 def m_sphere(s):
@@ -1003,6 +1043,8 @@ def r_duplicate_authorship(folder: Path) -> Path:
     return path
 
 
+LETTERED = tuple(f"joint_{a}{b}" for a in "abcdefghijklmnopqrstuvwxyz" for b in "abcdefghij")
+
 # rule id -> (kind, builder, options). kind: usda | usdc | usdz | raw | glb
 ONLY_OMNIVERSE = {
     "profiles": ["omniverse"],
@@ -1047,6 +1089,10 @@ FIXTURES: dict[str, tuple] = {
     "blender.skel.leaf_names_unique": ("usda", m_leaf_dup, {}),
     "skel.root.encapsulation": ("usda", m_skel_outside, {}),
     "skel.root.extent": ("usda", m_small_root_extent, {}),
+    "skel.root.extent_samples": ("usda", m_static_root_extent, {}),
+    "geom.normals_exist": ("usda", m_no_normals, {}),
+    "geom.manifold": ("usda", m_bowtie, {}),
+    "stage.text_layer_size": ("usda", m_text_bulk, {}),
     "skel.joints.unique": ("usda", m_dup_joint, {}),
     "unity.unsupported_prims": ("usda", m_sphere, {}),
     "arkit.budget": ("usda", m_long_clip, {}),
@@ -1071,7 +1117,10 @@ FIXTURES: dict[str, tuple] = {
     "gltf.khronos": ("glb", {"bad_bounds": True}, {}),
     "gltf.parses": ("raw", r_truncated_glb, {}),
     "gltf.skin.max_influences": ("glb", {"influences": 5}, {}),
-    "gltf.skin.max_joints": ("glb", {"n_joints": 255}, {}),
+    # lettered joint names: Godot 3 would merge joint100 and joint10 (godot.skel.bone_names)
+    "gltf.skin.max_joints": ("glb", {"n_joints": 255, "joint_names": LETTERED[:255]}, {}),
+    "godot.anim.names": ("glb", {"animation_names": ("wave", "wave.")}, {}),
+    "godot.skel.bone_names": ("glb", {"joint_names": ("Root", "spine01", "spine_1")}, {}),
     # pxr.UsdValidation validators
     "usdGeomValidators:EncapsulationChecker": ("usda", m_nested_gprim, {}),
     "usdGeomValidators:StageMetadataChecker": ("usda", m_no_up_axis, {}),

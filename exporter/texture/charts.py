@@ -34,6 +34,7 @@ from exporter.texture.metrics import (
     overlapping_triangles,
     uv_texels,
 )
+from exporter.topology import manifold_defects
 
 #: Largest side at which the layout's texels are enumerated (memory: 4096² counters).
 CHECK_MAX = 4096
@@ -134,8 +135,9 @@ def pack_charts(
     and a 2-texel pack padding), for 18-22 % more vertices than the unsplit mesh.
 
     With `points` (V, 3), faces seen almost edge-on (foreshortened below `SLIVER_COS` of the
-    chart's scale, e.g. at the silhouette) get their own chart holding the face's true shape
-    at the charts' texel density, so every UV triangle has a positive, usable area.
+    chart's scale, e.g. at the silhouette) or of (almost) no area (needles, `NEEDLE_AREA`)
+    get their own chart holding the face's true shape at the charts' texel density, at least
+    `SLIVER_MIN_PX` across, so every UV triangle has a positive, usable area.
     Part labels only label the faces (`face_part`); charts cross part borders.
     """
     faces = np.asarray(faces, np.int64)
@@ -280,17 +282,40 @@ def _cut(lo: np.ndarray, hi: np.ndarray, centre: np.ndarray, box: np.ndarray, st
 
 
 def _charts(faces: np.ndarray, piece: np.ndarray, own: np.ndarray) -> np.ndarray:
-    """Chart id per face: the connected components of each piece, and one per `own` face."""
+    """Chart id per face: the edge-connected components of each piece, and one per `own`
+    face. A chart's vertex must have one fan of faces (a manifold vertex): pieces touching
+    at a single vertex are separate charts, and the faces around a vertex where one chart
+    still pinches get charts of their own, so splitting the vertices by chart leaves no
+    bowtie vertex (NVIDIA's ManifoldChecker, `geom.manifold`) and no co-located twin with
+    the same UV (its WeldChecker)."""
     key = piece.copy()
     key[own] = piece.max() + 1 + np.arange(int(own.sum()))
+    while True:
+        chart = _edge_components(faces, key)
+        _vmap, sfaces, _side = split_by_chart(faces, chart, np.zeros(len(faces), np.int8))
+        n = int(sfaces.max()) + 1
+        pinched = manifold_defects(np.full(len(sfaces), 3), sfaces.ravel(), n).vertices
+        if not len(pinched):
+            return chart
+        alone = np.flatnonzero(np.isin(sfaces, pinched).any(axis=1))
+        key = chart.copy()
+        key[alone] = chart.max() + 1 + np.arange(len(alone))
+
+
+def _edge_components(faces: np.ndarray, key: np.ndarray) -> np.ndarray:
+    """Chart id per face: faces of one `key` joined through the edges they share."""
     _vmap, sfaces, _side = split_by_chart(faces, key, np.zeros(len(faces), np.int8))
-    n_faces, n_verts = len(sfaces), int(sfaces.max()) + 1
-    incidence = coo_matrix(
-        (np.ones(3 * n_faces), (np.repeat(np.arange(n_faces), 3), n_faces + sfaces.ravel())),
-        shape=(n_faces + n_verts, n_faces + n_verts),
-    )
-    _n, label = connected_components(incidence, directed=False)
-    return np.unique(label[:n_faces], return_inverse=True)[1].astype(np.int64)
+    f = sfaces.astype(np.int64)
+    n_faces, n_verts = len(f), int(f.max()) + 1
+    a, b = f.ravel(), f[:, [1, 2, 0]].ravel()
+    edge = np.minimum(a, b) * n_verts + np.maximum(a, b)
+    order = np.argsort(edge, kind="stable")
+    same = edge[order][1:] == edge[order][:-1]
+    face_of = np.repeat(np.arange(n_faces), 3)[order]
+    pairs = (face_of[:-1][same], face_of[1:][same])
+    adjacency = coo_matrix((np.ones(len(pairs[0])), pairs), shape=(n_faces, n_faces))
+    _n, label = connected_components(adjacency, directed=False)
+    return np.unique(label, return_inverse=True)[1].astype(np.int64)
 
 
 def _corner_uvs(
@@ -304,6 +329,10 @@ def _corner_uvs(
 
 #: Faces whose projected area is below SLIVER_COS x (true area x chart scale²) get own charts.
 SLIVER_COS = 0.05
+#: A sliver's own chart spans at least this many grid pixels along and across its base.
+SLIVER_MIN_PX = 1.0
+#: Faces under this fraction of the median face area are needles (slivers too).
+NEEDLE_AREA = 0.01
 
 
 def _slivers(
@@ -326,7 +355,10 @@ def _slivers(
     proj = np.where(face_side == 1, _signed_area(back, f), _signed_area(front, f))
     ok = true_area > 0
     scale2 = float(np.median(proj[ok] / true_area[ok])) if ok.any() else 1.0
-    sliver = np.flatnonzero(ok & (proj < SLIVER_COS * scale2 * true_area))
+    # a needle: a face of (almost) no area, which no view shows either
+    median = float(np.median(true_area)) if len(true_area) else 0.0
+    tiny = true_area < NEEDLE_AREA * median
+    sliver = np.flatnonzero(ok & ((proj < SLIVER_COS * scale2 * true_area) | tiny))
     s = np.sqrt(max(scale2, 1e-12))
     a, b = e1[sliver], e2[sliver]
     la = np.linalg.norm(a, axis=1)
@@ -334,9 +366,12 @@ def _slivers(
     bx = np.einsum("ij,ij->i", b, ua)
     by = np.linalg.norm(b - bx[:, None] * ua, axis=1)
     uv = np.zeros((len(sliver), 3, 2))
-    uv[:, 1, 0] = la * s
-    uv[:, 2, 0] = bx * s
-    uv[:, 2, 1] = np.maximum(by, 1e-9) * s
+    # at least SLIVER_MIN_PX across: a needle's true shape is a fraction of a texel wide,
+    # and xatlas stacks charts of (almost) no area on one spot, where the corners of two
+    # needles sharing a vertex get the same UV (twin vertices, NVIDIA's WeldChecker)
+    uv[:, 1, 0] = np.maximum(la * s, SLIVER_MIN_PX)
+    uv[:, 2, 0] = bx * s * uv[:, 1, 0] / np.maximum(la * s, 1e-12)
+    uv[:, 2, 1] = np.maximum(by * s, SLIVER_MIN_PX)
     return sliver, uv
 
 
