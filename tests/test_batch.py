@@ -272,14 +272,18 @@ def test_build_and_batch_refuse_a_held_folder(tmp_path):
 
 @pytest.mark.slow
 def test_two_builds_into_one_folder(tmp_path):
-    """The issue's measurement: two builds 0.3 s apart, same --out, different photos. The
-    second fails with exit 4; the folder holds the first one's character."""
+    """The issue's measurement: two builds 0.3 s apart, same --out, different photos (the
+    second started once the first is under way). The second fails with exit 4; the folder
+    holds the first one's character."""
     out = tmp_path / "out"
     first = [*WAKEUP, "build", str(SAMPLE / "image.png"), "--annotations",
              str(SAMPLE / "keypoints.json"), "--mask", str(SAMPLE / "mask.png")]  # fmt: skip
     other = PHOTOS / "pifu_ryota"
     second = [*WAKEUP, "build", str(other / "image.png"), "--mask", str(other / "mask.png")]
     a = subprocess.Popen([*first, "--out", str(out), *CHEAP], env=ENV, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 120  # the first is under way: it holds the folder's lock
+    while not lock_path(out).exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
     time.sleep(0.3)
     b = subprocess.run([*second, "--out", str(out), *CHEAP], env=ENV, capture_output=True,
                        text=True, timeout=300)  # fmt: skip
@@ -292,8 +296,8 @@ def test_two_builds_into_one_folder(tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_keeps_what_finished(tmp_path):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) after the first
-    item: exit 130, that item's folder complete, the one in flight cut off cleanly; a rerun
-    skips the first and builds the other."""
+    item: exit 130, that item's folder complete, the next one (in flight or not yet started)
+    an interrupted row with nothing written; a rerun skips the first and builds the other."""
     out = tmp_path / "out"
     cmd = [*WAKEUP, "batch", "build", str(SAMPLE), str(GOOD["pifu_ryota"]), "--out", str(out)]
     cmd += [*CHEAP, "--workers", "1", "--progress", "json"]

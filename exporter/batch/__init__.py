@@ -157,6 +157,11 @@ def run_batch(
 
                 peak = BUILD_PEAK_MB if kind == "build" else VALIDATE_PEAK_MB
                 run_ray(todo, workers, peak, address, on_done, on_died, on_interrupt, stop.pressed)
+            for t in todo:  # the items Ctrl-C kept from starting
+                if t.name not in rows:
+                    why = "not started (Ctrl-C)"
+                    row = failed_row(t.name, t.key, _source(t), 130, why, None)
+                    finish({**row, "status": "interrupted"}, worked=False)
         finally:
             stop.restore()
             log.close()
