@@ -1,8 +1,11 @@
-"""Small mesh geometry every room needs: face and vertex normals, and tangent frames."""
+"""Small mesh geometry every room needs: face and vertex normals, tangent frames, welding."""
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 
 def face_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -66,3 +69,15 @@ def vertex_tangents(
 def _unit(v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
+
+
+def weld_ids(points: np.ndarray, tolerance: float) -> np.ndarray:
+    """(V,) for each vertex the lowest index of the vertices within `tolerance` of it, chained
+    (UV-seam copies of a vertex share one id)."""
+    n = len(points)
+    pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    lowest = np.full(comp.max(initial=-1) + 1, n, np.int64)
+    np.minimum.at(lowest, comp, np.arange(n))
+    return lowest[comp]

@@ -116,8 +116,7 @@ def attachment_zone(layout: PartLayout, arm: Part, radius: float | None = None) 
     if not touch.any():
         return np.zeros_like(arm.mask)
     if radius is None:
-        rows = np.flatnonzero(layout.labels.max(axis=1) >= 0)
-        radius = 0.04 * (rows[-1] - rows[0] + 1)
+        radius = 0.04 * layout.height_px
     return arm.mask & (ndi.distance_transform_edt(~touch) <= radius)
 
 
@@ -216,8 +215,7 @@ def contact_zone(layout: PartLayout, fraction: float = CONTACT_ZONE) -> np.ndarr
     touching = [c.pixels for c in layout.contacts]
     if not touching:
         return np.zeros(layout.labels.shape, bool)
-    rows = np.flatnonzero(layout.labels.max(axis=1) >= 0)
-    radius = fraction * (rows[-1] - rows[0] + 1)
+    radius = fraction * layout.height_px
     return ndi.distance_transform_edt(~np.logical_or.reduce(touching)) <= radius
 
 

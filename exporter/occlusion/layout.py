@@ -61,6 +61,12 @@ class PartLayout:
     cut: np.ndarray | None = None  # (H, W) bool pixels removed to cut contacts inside a part
     garment: Garment | None = None  # a dress or skirt over both legs: blended, not cut
 
+    @property
+    def height_px(self) -> int:
+        """The person's height in working pixels (rows holding a label)."""
+        rows = np.flatnonzero(self.labels.max(axis=1) >= 0)
+        return int(rows[-1] - rows[0] + 1) if rows.size else 0
+
 
 def render_part(
     points: np.ndarray,

@@ -21,6 +21,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from exporter.character import Skin
+from exporter.geometry import weld_ids
 from exporter.surface.skin import top_k
 
 #: Edge lengthening (m) above which the weights around an edge are relaxed: above what the
@@ -76,11 +77,11 @@ class RelaxReport:
 
 
 def weld(points: np.ndarray, tolerance: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
-    """(welded id per vertex (V,), one representative vertex per welded id): vertices at the
-    same position (UV-seam copies) share an id."""
-    key = np.round(np.asarray(points, np.float64) / tolerance).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    return inverse.ravel(), first
+    """(welded id per vertex (V,), one representative vertex per welded id): vertices within
+    `tolerance` (m) of each other (UV-seam copies) share an id."""
+    lowest = weld_ids(np.asarray(points, np.float64), tolerance)
+    rep, ids = np.unique(lowest, return_inverse=True)
+    return ids.ravel(), rep
 
 
 def welded_edges(faces: np.ndarray, ids: np.ndarray) -> np.ndarray:

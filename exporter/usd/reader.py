@@ -33,6 +33,12 @@ def read_character(path: str | Path) -> Character:
     skinned triangle mesh bound to a skeleton.
     """
     path = Path(path)
+    return character_from_stage(open_stage(path), path.name)
+
+
+def open_stage(path: Path) -> Usd.Stage:
+    """The USD stage at `path`, every payload loaded; `InputError` when it is missing or USD
+    cannot open it."""
     if not path.is_file():
         raise InputError(f"{path} does not exist or is not a file")
     try:
@@ -41,7 +47,7 @@ def read_character(path: str | Path) -> Character:
         raise InputError(f"USD cannot open {path}: {str(exc).strip().splitlines()[-1]}") from exc
     if stage is None:
         raise InputError(f"USD cannot open {path}")
-    return character_from_stage(stage, path.name)
+    return stage
 
 
 def character_from_stage(stage: Usd.Stage, source: str = "<stage>") -> Character:

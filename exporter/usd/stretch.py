@@ -16,13 +16,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from pxr import Tf, Usd, UsdGeom, UsdSkel, Vt
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
+from pxr import Usd, UsdGeom, UsdSkel, Vt
 
 from exporter.body.parts import PART_NAMES
 from exporter.errors import InputError
+from exporter.geometry import weld_ids
+from exporter.usd.reader import open_stage
 
 SAMPLES = 24  # times per clip, first and last frame included
 OVER_CM = 5.0  # an edge lengthened by more than this counts in `edges_over_5cm`
@@ -112,14 +111,7 @@ def measure_stretch(path: str | Path) -> StretchReport:
     Raises `InputError` when the file cannot be opened or holds no skinned mesh.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path} does not exist or is not a file")
-    try:
-        stage = Usd.Stage.Open(str(path), Usd.Stage.LoadAll)
-    except Tf.ErrorException as exc:
-        raise InputError(f"USD cannot open {path}: {str(exc).strip().splitlines()[-1]}") from exc
-    if stage is None:
-        raise InputError(f"USD cannot open {path}")
+    stage = open_stage(path)
     cm = UsdGeom.GetStageMetersPerUnit(stage) * 100.0
     anims = [p for p in stage.Traverse() if p.IsA(UsdSkel.Animation)]
     skeletons = [p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)]
@@ -204,14 +196,8 @@ def _lengths(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
 def welded_edges(points: np.ndarray, counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
     """(E, 2) distinct undirected edges of the polygon mesh, vertices closer than `WELD` times
     the bounding-box diagonal merged into their lowest id (seam splits are one vertex)."""
-    n = len(points)
-    diag = float(np.linalg.norm(np.ptp(points, axis=0))) if n else 0.0
-    pairs = cKDTree(points).query_pairs(WELD * max(diag, 1e-12), output_type="ndarray")
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, comp = connected_components(graph, directed=False)
-    lowest = np.full(comp.max(initial=-1) + 1, n, np.int64)
-    np.minimum.at(lowest, comp, np.arange(n))
-    rep = lowest[comp]
+    diag = float(np.linalg.norm(np.ptp(points, axis=0))) if len(points) else 0.0
+    rep = weld_ids(points, WELD * max(diag, 1e-12))
     starts = np.cumsum(counts) - counts
     face = np.repeat(np.arange(len(counts)), counts)
     pos = np.arange(len(indices))
