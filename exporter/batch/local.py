@@ -15,15 +15,15 @@ from collections import deque
 from collections.abc import Callable
 from multiprocessing.connection import wait
 
-from exporter.batch.work import Result, run_task, warm
+from exporter.batch.work import Result, limit_threads, run_task, warm
 
 #: Attempts per item when its worker dies.
 ATTEMPTS = 2
 
 
-def _worker_main(conn, kind: str) -> None:
+def _worker_main(conn, kind: str, threads: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    limit_threads(threads)
     warm(kind)
     while True:
         try:
@@ -36,9 +36,9 @@ def _worker_main(conn, kind: str) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx, kind: str):
+    def __init__(self, ctx, kind: str, threads: int):
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child, kind), daemon=False)
+        self.proc = ctx.Process(target=_worker_main, args=(child, kind, threads), daemon=False)
         self.proc.start()
         child.close()
         self.task = None
@@ -90,7 +90,9 @@ def run_local(
     ctx = mp.get_context("spawn")
     pending = deque((t, 1) for t in tasks)
     attempts: dict[int, int] = {}
-    pool = [_Worker(ctx, kind) for _ in range(max(1, min(workers, len(tasks))))]
+    size = max(1, min(workers, len(tasks)))
+    threads = max(1, len(os.sched_getaffinity(0)) // size)
+    pool = [_Worker(ctx, kind, threads) for _ in range(size)]
     try:
         while pending or any(w.task is not None for w in pool):
             if stopped():
@@ -126,7 +128,7 @@ def run_local(
                 w.proc.join(timeout=5)
                 code, why = death_reason(w.proc.exitcode)
                 w.stop(kill=True)
-                pool[k] = _Worker(ctx, kind)
+                pool[k] = _Worker(ctx, kind, threads)
                 n = attempts[id(task)]
                 if n < ATTEMPTS:
                     pending.appendleft((task, n + 1))

@@ -11,11 +11,17 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 
-from exporter.batch.work import Result, run_task
+from exporter.batch.work import Result, limit_threads, run_task
 from exporter.errors import UsageError
 
 #: Seconds between looks at finished tasks (progress and ETA refresh this often).
 POLL_S = 1.0
+
+
+def one_cpu_task(task) -> Result:
+    """`run_task` on a Ray worker, its libraries held to the one CPU the task asked for."""
+    limit_threads(1)
+    return run_task(task)
 
 
 def import_ray():
@@ -58,7 +64,7 @@ def run_ray(
             ray.init(address=address, **kwargs)
         except (ConnectionError, ValueError, RuntimeError) as exc:
             raise UsageError(f"--address {address}: cannot join the Ray cluster: {exc}") from exc
-    remote = ray.remote(run_task).options(
+    remote = ray.remote(one_cpu_task).options(
         num_cpus=1, memory=memory_mb * 2**20, max_retries=1, retry_exceptions=False
     )
     refs: dict = {}

@@ -57,6 +57,18 @@ class Result:
     files: dict[str, bytes] | None = None
 
 
+def limit_threads(threads: int) -> None:
+    """Let this worker's libraries run `threads` threads each (OpenCV, OpenImageIO, and
+    OpenBLAS if numpy is not loaded yet): a pool's parallelism comes from its workers, and a
+    worker that threads over every core slows its neighbours down."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", str(threads))
+    import cv2
+    import OpenImageIO as oiio
+
+    cv2.setNumThreads(threads)
+    oiio.attribute("threads", threads)
+
+
 def warm(kind: str) -> None:
     """Load once per worker what every item needs: the template and the build modules, or
     the validator's process (with every rule loaded)."""
