@@ -8,12 +8,24 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 
-def face_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted (unnormalised) normals (F, 3) of counter-clockwise triangles."""
+def face_normals(points: np.ndarray, faces: np.ndarray, unit: bool = False) -> np.ndarray:
+    """Normals (F, 3) of counter-clockwise triangles: area-weighted (length twice the area)
+    or, with `unit`, of length 1 (zero for degenerate triangles).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> tri = np.array([[0.0, 0, 0], [2, 0, 0], [0, 1, 0]])
+    >>> face_normals(tri, [[0, 1, 2]]).tolist()
+    [[0.0, 0.0, 2.0]]
+    >>> face_normals(tri, [[0, 1, 2]], unit=True).tolist()
+    [[0.0, 0.0, 1.0]]
+    """
     p = np.asarray(points, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     a, b, c = p[f[:, 0]], p[f[:, 1]], p[f[:, 2]]
-    return np.cross(b - a, c - a)
+    n = np.cross(b - a, c - a)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30) if unit else n
 
 
 def vertex_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:

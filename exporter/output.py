@@ -323,10 +323,10 @@ def _warp_grid(rec) -> np.ndarray:
 def _posed_frame(character, frame: int, view: str | float) -> np.ndarray:
     """The textured character at `frame` of its first clip, seen from `view`."""
     from exporter.body.skinning import forward_kinematics, skin_points
-    from exporter.pipeline import _clip_locals
+    from exporter.motion.bake import clip_locals
     from exporter.render import shaded
 
-    world = forward_kinematics(character.skeleton.parents, _clip_locals(character.clips[0])[frame])
+    world = forward_kinematics(character.skeleton.parents, clip_locals(character.clips[0])[frame])
     pts = skin_points(character.mesh.points, character.skin, character.skeleton.bind_world, world)
     m = character.mesh
     tex = character.material.base_color_texture

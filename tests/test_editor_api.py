@@ -16,9 +16,9 @@ from scipy.spatial.transform import Rotation
 from exporter.body.parts import PART_INDEX, PART_NAMES
 from exporter.cli import main
 from exporter.editor import EditorServer, open_session, read_labels, read_pose
-from exporter.editor import labels as lab
 from exporter.editor import pose as ps
 from exporter.errors import InputError
+from exporter.occlusion import label_image as lab
 from exporter.photo import keypoints as kpt
 from exporter.photo import load_subject, read_mask
 from exporter.photo.annotations import read_annotations, subject_schema

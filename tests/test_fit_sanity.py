@@ -63,7 +63,8 @@ def torso_depth_ratio(points: np.ndarray, labels: np.ndarray, fit) -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("folder", FOLDERS, ids=lambda p: p.name)
 def test_fit_camera_and_depth_are_plausible(folder: Path, tmp_path, capsys):
-    from exporter.pipeline import BuildOptions, reconstruct, silhouette_iou
+    from exporter.maps.silhouette import silhouette_iou
+    from exporter.pipeline import BuildOptions, reconstruct
     from exporter.progress import Progress
     from exporter.render import grid, shaded
 

@@ -21,9 +21,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 from exporter.body.parts import PART_INDEX, PART_NAMES
 from exporter.body.template import load_template
 from exporter.cli import main
-from exporter.editor.labels import encode_labels, read_labels
 from exporter.maps import label_map, render
 from exporter.occlusion import body_layout
+from exporter.occlusion.label_image import encode_labels, read_labels
 from exporter.occlusion.labels import initial_labels
 from exporter.surface.working import WorkingFrame, labels_to_working
 

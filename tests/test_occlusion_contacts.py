@@ -21,9 +21,9 @@ from exporter.character import Skin
 from exporter.maps import rasterize
 from exporter.occlusion.contacts import slit
 from exporter.occlusion.layout import BODY_PARTS, render_part
-from exporter.occlusion.part_skin import allowed_bones, restrict_skin
 from exporter.pipeline import BuildOptions, reconstruct
 from exporter.progress import Progress
+from exporter.surface.part_skin import allowed_bones, restrict_skin
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 import make_synthetic as ms

@@ -21,7 +21,8 @@ from bench_occlusion import crossed_forearm_scene, iou
 from exporter.body.parts import PART_INDEX
 from exporter.body.template import load_template
 from exporter.maps import label_map, render
-from exporter.occlusion import body_layout, reconstruct_parts
+from exporter.occlusion import body_layout
+from exporter.surface import reconstruct_parts
 
 ARM_R = PART_INDEX["arm_r"]
 TORSO = PART_INDEX["torso"]

@@ -20,7 +20,9 @@ from test_usd_support import our_skinned_points, usd_skinned_points, validation_
 from testdata import mocap_files
 
 from exporter.body.skinning import forward_kinematics, skin_points
-from exporter.pipeline import BuildOptions, _clip_locals, build, clip_stretch
+from exporter.motion.bake import clip_locals
+from exporter.motion.frames import clip_stretch
+from exporter.pipeline import BuildOptions, build
 from exporter.usd import ExportOptions, write_character
 
 pytestmark = pytest.mark.slow
@@ -57,7 +59,7 @@ def _rigid_deviation_reference(character, clip, frames) -> float:
     pts = np.asarray(character.mesh.points, np.float64)
     main = character.skin.indices[:, 0]
     rel = np.einsum("vij,vj->vi", np.linalg.inv(sk.bind_world[main]), np.c_[pts, np.ones(len(pts))])
-    world = forward_kinematics(sk.parents, _clip_locals(clip))
+    world = forward_kinematics(sk.parents, clip_locals(clip))
     worst = 0.0
     for t in frames:
         skinned = skin_points(pts, character.skin, sk.bind_world, world[t])

@@ -17,17 +17,14 @@ from pathlib import Path
 import pytest
 from testdata import items
 
+from exporter.body.checks import check_fit_matches_mask
 from exporter.body.fit import fit_body
 from exporter.body.template import load_template
 from exporter.errors import OperatingRangeError
+from exporter.maps.silhouette import silhouette_iou
 from exporter.photo.analyze import analyze
-from exporter.pipeline import (
-    BuildOptions,
-    check_fit_matches_mask,
-    check_person_mask,
-    reconstruct,
-    silhouette_iou,
-)
+from exporter.photo.checks import check_person_mask
+from exporter.pipeline import BuildOptions, reconstruct
 from exporter.progress import Progress
 
 pytestmark = pytest.mark.slow

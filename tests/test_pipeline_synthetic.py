@@ -22,7 +22,8 @@ from exporter.body.macros import ShapeParams
 from exporter.body.parts import PART_INDEX
 from exporter.body.template import load_template
 from exporter.maps import label_map, render
-from exporter.pipeline import BuildOptions, reconstruct, silhouette_iou
+from exporter.maps.silhouette import silhouette_iou
+from exporter.pipeline import BuildOptions, reconstruct
 from exporter.progress import Progress
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))

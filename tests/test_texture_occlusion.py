@@ -21,7 +21,8 @@ from bench_occlusion import PART_COLOURS, crossed_forearm_scene
 
 from exporter.body.parts import PART_INDEX
 from exporter.body.template import load_template
-from exporter.occlusion import body_layout, reconstruct_parts
+from exporter.occlusion import body_layout
+from exporter.surface import reconstruct_parts
 from exporter.texture import texture_mesh
 from exporter.texture.metrics import render_unlit
 

@@ -76,7 +76,7 @@ def test_time_limit_is_a_reported_failure():
 
 
 def test_crashing_rule_is_reported_not_raised(monkeypatch):
-    from exporter.validate.registry import all_rules
+    from exporter.validate.catalogue import all_rules
 
     rule = all_rules()["geom.extent"]
 

@@ -100,7 +100,8 @@ def iou(a: np.ndarray, b: np.ndarray) -> float:
 
 def run(out_dir: str | None = None) -> dict:
     """Timings and quality numbers of the occlusion stage on the synthetic scene."""
-    from exporter.occlusion import body_layout, reconstruct_parts
+    from exporter.occlusion import body_layout
+    from exporter.surface import reconstruct_parts
 
     t = load_template()
     s = crossed_forearm_scene()

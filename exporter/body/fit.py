@@ -619,6 +619,7 @@ def silhouette_overlap(points, faces, camera: PhotoCamera, mask: np.ndarray) -> 
     import cv2
 
     from exporter.maps.raster import rasterize
+    from exporter.maps.silhouette import mask_iou
 
     ys = np.flatnonzero(mask.any(1))
     scale = min(1.0, fs.WORK_HEIGHT / max(float(ys[-1] - ys[0] + 1), 1.0))
@@ -627,9 +628,7 @@ def silhouette_overlap(points, faces, camera: PhotoCamera, mask: np.ndarray) -> 
     small = camera.cropped(0.0, 0.0, sw / w, sw, sh)
     tmask = rasterize(points, faces, small).mask
     m = cv2.resize(mask.astype(np.uint8) * 255, (sw, sh), interpolation=cv2.INTER_AREA) >= 128
-    inter = float((tmask & m).sum())
-    union = float((tmask | m).sum())
     return {
-        "silhouette_iou": inter / union if union else 0.0,
+        "silhouette_iou": mask_iou(tmask, m),
         "template_outside_mask": float((tmask & ~m).sum() / max(tmask.sum(), 1)),
     }

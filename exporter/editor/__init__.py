@@ -6,9 +6,9 @@ edits keypoints, the person mask, the body label map and the fitted pose, and sa
 `subject.json`, `mask.png`, `labels.png` and `pose.json` for `wakeup build`.
 """
 
-from exporter.editor.labels import PALETTE, read_labels
 from exporter.editor.pose import read_pose
 from exporter.editor.server import EditorServer, open_session
 from exporter.editor.session import EditorSession
+from exporter.occlusion.label_image import PALETTE, read_labels
 
 __all__ = ["PALETTE", "EditorServer", "EditorSession", "open_session", "read_labels", "read_pose"]

@@ -9,7 +9,7 @@ bones towards or away from the photo's camera the same way.
 Edits are kept as per-joint rotations D relative to the fitted pose, applied in each joint's
 frame (``local = rest_local @ R_fit @ D``, the `posed_locals` convention), so they are also
 rotations relative to the character's rest pose (the character is bound in the fitted pose,
-`pipeline.skeleton_from_fit`).
+`body.skeleton.skeleton_from_fit`).
 
 `pose.json`::
 

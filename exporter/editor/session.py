@@ -18,10 +18,10 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_NAMES
-from exporter.editor import labels as lab
 from exporter.editor import pose as ps
 from exporter.errors import UsageError
 from exporter.fileio import atomic_path
+from exporter.occlusion import label_image as lab
 from exporter.photo import keypoints as kpt
 from exporter.photo.annotations import relative_path, subject_json
 from exporter.photo.subject import Subject

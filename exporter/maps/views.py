@@ -27,8 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from exporter.character import PhotoCamera, Skin
-from exporter.geometry import vertex_normals
-from exporter.maps.geometry import face_normals
+from exporter.geometry import face_normals, vertex_normals
 from exporter.maps.raster import rasterize
 
 SIDES = ("front", "back")
@@ -128,7 +127,7 @@ def normals_at(
         vn = vertex_normals(view.points, view.faces).astype(np.float64)
         n = np.einsum("nk,nkc->nc", np.asarray(bary)[ok].astype(np.float64), vn[view.faces[t]])
     else:
-        n = face_normals(view.points, view.faces)[t]
+        n = face_normals(view.points, view.faces, unit=True)[t]
     n = n @ _camera_rotation(view).T
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     if frame == "view" and view.side == "back":

@@ -5,6 +5,7 @@ seamless loops and fixed joints. Clips hold absolute local transforms of the tar
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from exporter.body.skinning import forward_kinematics
 from exporter.character import Clip, Skeleton
@@ -137,6 +138,18 @@ def make_clip(
     )
 
 
+def clip_locals(clip: Clip) -> np.ndarray:
+    """(T, J, 4, 4) local joint transforms of a clip (rotation, scale, translation)."""
+    t, j = clip.rotations.shape[:2]
+    m = np.tile(np.eye(4), (t, j, 1, 1))
+    rot = Rotation.from_quat(clip.rotations.reshape(-1, 4).astype(np.float64), scalar_first=True)
+    m[..., :3, :3] = rot.as_matrix().reshape(t, j, 3, 3)
+    if clip.scales is not None:
+        m[..., :3, :3] *= clip.scales[..., None, :]
+    m[..., :3, 3] = clip.translations
+    return m
+
+
 def clip_world(clip: Clip, skeleton: Skeleton) -> np.ndarray:
     """(T, J, 4, 4) world joint transforms of a clip."""
     local = to_matrix4(quat_to_matrix(clip.rotations.astype(np.float64)), clip.translations)
@@ -264,3 +277,19 @@ def make_loop(clip: Clip, skeleton: Skeleton, mode: str, threshold_deg: float = 
 
 def blend_slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
     return slerp(q0, q1, w)
+
+
+def to_in_place(clip: Clip, skeleton: Skeleton) -> Clip:
+    """Drop the Root joint's path (Root back at rest); the pelvis keeps its sway."""
+    names = skeleton.names
+    trans = clip.translations.copy()
+    pel = names.index("pelvis")
+    if int(skeleton.parents[pel]) < 0:
+        # No separate root: remove the smoothed path from the pelvis itself.
+        xz = trans[:, pel][:, [0, 2]].astype(np.float64)
+        path = moving_average(xz - xz[:1], round(clip.fps))
+        trans[:, pel, 0] -= path[:, 0]
+        trans[:, pel, 2] -= path[:, 1]
+    else:
+        trans[:, 0] = skeleton.rest_local[0, :3, 3]
+    return Clip(clip.name, clip.fps, clip.rotations, trans, clip.scales, clip.loop)

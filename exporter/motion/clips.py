@@ -26,6 +26,7 @@ from exporter.motion import bake, contact, source
 from exporter.motion.bvh import Bvh, read_bvh
 from exporter.motion.dialects import JointMap, detect_dialect, load_map, unmapped_error
 from exporter.motion.limits import limit_rotations
+from exporter.motion.procedural import BUILTIN_CLIPS, builtin_clip
 from exporter.motion.retarget import SourceWorld, retarget_rotations
 
 
@@ -186,7 +187,7 @@ def finish(
         pose = start_pose_locals(skeleton, options)
     clip = bake.fix_joints(clip, skeleton, fixed, pose)
     if options.root == "in-place":
-        clip = to_in_place(clip, skeleton)
+        clip = bake.to_in_place(clip, skeleton)
     return clip
 
 
@@ -214,22 +215,6 @@ def cyclic_foot_lock(clip: Clip, skeleton: Skeleton) -> Clip:
     return bake.close_loop(out, skeleton, 0, out.frame_count - 1)
 
 
-def to_in_place(clip: Clip, skeleton: Skeleton) -> Clip:
-    """Drop the Root joint's path (Root back at rest); the pelvis keeps its sway."""
-    names = skeleton.names
-    trans = clip.translations.copy()
-    pel = names.index("pelvis")
-    if int(skeleton.parents[pel]) < 0:
-        # No separate root: remove the smoothed path from the pelvis itself.
-        xz = trans[:, pel][:, [0, 2]].astype(np.float64)
-        path = bake.moving_average(xz - xz[:1], round(clip.fps))
-        trans[:, pel, 0] -= path[:, 0]
-        trans[:, pel, 2] -= path[:, 1]
-    else:
-        trans[:, 0] = skeleton.rest_local[0, :3, 3]
-    return Clip(clip.name, clip.fps, clip.rotations, trans, clip.scales, clip.loop)
-
-
 def bvh_cycle(
     path: str | Path, skeleton: Skeleton, options: MotionOptions, pose: np.ndarray | None
 ) -> Clip:
@@ -246,8 +231,6 @@ def builtin_cycle(
     name: str, skeleton: Skeleton, options: MotionOptions, pose: np.ndarray | None
 ) -> Clip:
     """A built-in clip, fixed joints held in `pose` if given (else in the rest pose)."""
-    from exporter.motion.procedural import builtin_clip
-
     clip = builtin_clip(name, skeleton, fps=options.fps, options=options)
     if pose is None:
         return clip
@@ -295,7 +278,6 @@ def clips_from_options(
     (its name) and, for a loop, the cycle as ``<name>_loop``; then the one-frame ``pose``.
     """
     from exporter.motion.pose import STILL_NAME, still_clip
-    from exporter.motion.procedural import BUILTIN_CLIPS
 
     options = options or MotionOptions()
     if isinstance(clip_names, str):

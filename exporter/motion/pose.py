@@ -4,7 +4,7 @@ The paper's user interface lets the user "modify pose and have the model perform
 starting from the modified pose" and "keep some body parts fixed". A `pose.json` (written
 by `wakeup edit`, schema `schemas/pose.schema.json`) holds per joint a rotation D relative to
 the fitted pose, applied in the joint's frame (``local = rest_local @ R_fit @ D``). The
-character is bound in the fitted pose (`pipeline.skeleton_from_fit`), so in the character's
+character is bound in the fitted pose (`body.skeleton.skeleton_from_fit`), so in the character's
 joint frames the edited local rotation is ``rest_local[j, :3, :3] @ D[j]`` (`edited_locals`).
 On the plain template (`wakeup template`) the same edits apply to the template's rest pose.
 

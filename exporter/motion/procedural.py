@@ -582,7 +582,5 @@ def builtin_clip(name: str, skeleton: Skeleton, fps: float = 30, options=None) -
     if root not in bake.ROOT_MODES:
         raise UsageError(f"--root {root!r}: use one of {', '.join(bake.ROOT_MODES)}")
     if root == "in-place":
-        from exporter.motion.clips import to_in_place
-
-        clip = to_in_place(clip, skeleton)
+        clip = bake.to_in_place(clip, skeleton)
     return clip

@@ -1,11 +1,11 @@
 """Arm-over-body self-occlusion (Photo Wake-Up §4.2): body label maps, occlusion mask,
-occluded-region completion, and part-by-part reconstruction.
+contacts and occluded-region completion, all in 2D.
 
-`body_layout(image, mask, front_view, vertex_labels) -> PartLayout`, then
-`reconstruct_parts(layout, ...) -> PartsSurface` (one part when nothing crosses or touches).
+`body_layout(image, mask, front_view, vertex_labels) -> PartLayout` (one part when nothing
+crosses or touches); `exporter.surface.reconstruct_parts` meshes and assembles its parts.
+`label_image` reads and writes the user's `labels.png`.
 """
 
-from exporter.occlusion.assemble import reconstruct_parts
 from exporter.occlusion.layout import ARM_PARTS, BODY_PARTS, Part, PartLayout, body_layout
 
-__all__ = ["ARM_PARTS", "BODY_PARTS", "Part", "PartLayout", "body_layout", "reconstruct_parts"]
+__all__ = ["ARM_PARTS", "BODY_PARTS", "Part", "PartLayout", "body_layout"]

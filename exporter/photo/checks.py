@@ -1,11 +1,14 @@
 """Operating-range checks: the paper needs a whole, fairly frontal person of useful size.
 
 `check_operating_range` raises `OperatingRangeError` for what the method cannot do (no head,
-no feet, side view, tiny person, empty mask) and returns warnings for what it can do badly.
+no feet, side view, tiny person, empty mask) and returns warnings for what it can do badly;
+`check_person_mask` refuses a silhouette the warp cannot use (several pieces, cut-off feet,
+a mask much shorter than the person).
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 from exporter.errors import OperatingRangeError
@@ -81,3 +84,39 @@ def check_operating_range(kp: np.ndarray, mask: np.ndarray) -> list[str]:
     if mask[:BORDER_PX].any():
         warnings.append("the person touches the top edge of the photo: the head may be cut off")
     return warnings
+
+
+#: Pieces of the person mask outside its largest region, as a fraction of the mask, that the
+#: warp tolerates (specks); more means the silhouette is not one person.
+MAX_EXTRA_PIECES = 0.01
+#: The mask must be at least this fraction of the keypoints' person height.
+MIN_MASK_HEIGHT = 0.5
+
+
+def check_person_mask(mask: np.ndarray, keypoints: np.ndarray) -> None:
+    """The silhouette must be one region (the warp maps one boundary polygon), about as tall
+    as the person the keypoints describe, with the feet inside the image."""
+    count, _, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    order = np.argsort(stats[1:, cv2.CC_STAT_AREA])[::-1] + 1
+    areas = stats[order, cv2.CC_STAT_AREA]
+    if len(areas) > 1 and areas[1:].sum() > MAX_EXTRA_PIECES * areas.sum():
+        raise OperatingRangeError(
+            f"the person mask has {count - 1} separate components (the second largest is "
+            f"{areas[1]} px, the person {areas[0]} px); Photo Wake-Up needs one person as one "
+            "connected region: erase the other pieces or join them in the mask (--mask)"
+        )
+    if len(order):
+        bottom = stats[order[0], cv2.CC_STAT_TOP] + stats[order[0], cv2.CC_STAT_HEIGHT]
+        if bottom >= mask.shape[0]:
+            raise OperatingRangeError(
+                "the person's silhouette runs into the bottom edge of the image, so the feet "
+                "are cut off (Photo Wake-Up needs the whole body): use a photo with some space "
+                "below the feet, or pad the image and its mask"
+            )
+    tall = float(stats[order[0], cv2.CC_STAT_HEIGHT]) if len(order) else 0.0
+    person = kpt.person_height(np.asarray(keypoints))
+    if tall < MIN_MASK_HEIGHT * person:
+        raise OperatingRangeError(
+            f"the person mask is {tall:.0f} px tall but the keypoints describe a person "
+            f"{person:.0f} px tall; the mask must cover the whole person (check --mask)"
+        )

@@ -22,6 +22,7 @@ from exporter.character import PhotoCamera
 from exporter.geometry import vertex_tangents
 from exporter.maps.raster import Raster
 from exporter.sampling import sample_bilinear as sample
+from exporter.texture.texels import uv_texels
 
 
 @dataclass(frozen=True)
@@ -58,7 +59,7 @@ class Coverage:
 
 
 def texel_coverage(texels) -> Coverage:
-    """The `Coverage` of a `metrics.UVTexels` enumeration (one winner per texel)."""
+    """The `Coverage` of a `texels.UVTexels` enumeration (one winner per texel)."""
     n = texels.size * texels.size
     # Pairs are ordered by face: of a repeated texel's pairs the last (highest face) wins.
     pix = texels.pix
@@ -81,8 +82,6 @@ def texel_coverage(texels) -> Coverage:
 
 def layout_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> Coverage:
     """Texel-centre coverage of the UV layout at `size`."""
-    from exporter.texture.metrics import uv_texels
-
     return texel_coverage(uv_texels(uvs, faces, size))
 
 

@@ -28,12 +28,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from exporter.errors import OperatingRangeError
-from exporter.texture.metrics import (
-    UVTexels,
-    overlapping_faces,
-    overlapping_triangles,
-    uv_texels,
-)
+from exporter.texture.metrics import overlapping_faces, overlapping_triangles
+from exporter.texture.texels import UVTexels, uv_texels
 from exporter.topology import manifold_defects
 
 #: Largest side at which the layout's texels are enumerated (memory: 4096² counters).

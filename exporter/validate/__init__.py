@@ -21,10 +21,11 @@ from pathlib import Path
 
 from exporter import __version__
 from exporter.errors import UsageError
+from exporter.validate.catalogue import all_rules, get_rule
 from exporter.validate.formats import render, save_report
 from exporter.validate.model import AssetReport, Issue, Report, Severity
 from exporter.validate.profiles import DEFAULT_PROFILES, Profile, load_profiles, plan
-from exporter.validate.registry import Rule, all_rules, get_rule
+from exporter.validate.registry import Rule
 from exporter.validate.runner import Options, PlannedCheck, run_assets, start_workers_early
 
 __all__ = [

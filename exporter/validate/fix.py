@@ -18,9 +18,9 @@ import tempfile
 from pathlib import Path
 
 from exporter.fileio import atomic_path
+from exporter.validate.catalogue import all_rules
 from exporter.validate.context import AssetContext
 from exporter.validate.model import AssetReport
-from exporter.validate.registry import all_rules
 from exporter.validate.rules_raw import read_entries, write_usdz
 
 

@@ -8,8 +8,8 @@ import xml.etree.ElementTree as ET
 from collections import defaultdict
 from pathlib import Path
 
+from exporter.validate.catalogue import all_rules
 from exporter.validate.model import AssetReport, Report, Severity
-from exporter.validate.registry import all_rules
 
 FORMATS = ("text", "json", "junit", "sarif")
 REPORT_SCHEMA_URI = "https://github.com/wakeup/schemas/report.schema.json"

@@ -17,8 +17,9 @@ from pathlib import Path
 
 from exporter.errors import UsageError
 from exporter.resources import SCHEMAS
+from exporter.validate.catalogue import all_rules
 from exporter.validate.model import Severity
-from exporter.validate.registry import Rule, all_rules
+from exporter.validate.registry import Rule
 
 PROFILE_DIR = SCHEMAS / "profiles"
 DEFAULT_PROFILES = ("core", "arkit", "unreal", "unity", "blender", "gltf")

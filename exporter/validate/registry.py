@@ -1,5 +1,8 @@
 """The rule registry: one small class per rule, like OpenUSD's compliance checkers.
 
+Rule modules import `Rule` and `register` from here; `exporter.validate.catalogue` imports
+the rule modules and lists what they registered (so the arrow points one way).
+
 A rule has a stable id (``skel.influence.normalized``), a default severity, a one-line summary,
 a longer doc (why, which engine, source in ../shared/research/engine-rules.md), the formats it
 applies to, default parameters (thresholds that profiles override), and optionally a fixer that
@@ -11,7 +14,6 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 from typing import TYPE_CHECKING, ClassVar
 
-from exporter.errors import UsageError
 from exporter.validate.model import Finding, Severity
 
 if TYPE_CHECKING:
@@ -72,35 +74,6 @@ def register(cls: type[Rule]) -> type[Rule]:
         raise ValueError(f"duplicate rule id {cls.id}")
     _RULES[cls.id] = cls()
     return cls
-
-
-def _load() -> None:
-    # importing the rule modules registers their rules
-    from exporter.validate import (  # noqa: F401
-        rules_engine,
-        rules_gltf,
-        rules_godot,
-        rules_pixar,
-        rules_raw,
-        rules_shade,
-        rules_skel,
-        rules_stage,
-    )
-
-
-def all_rules() -> dict[str, Rule]:
-    """Every registered rule by id (sorted)."""
-    _load()
-    return dict(sorted(_RULES.items()))
-
-
-def get_rule(rule_id: str) -> Rule:
-    rules = all_rules()
-    if rule_id not in rules:
-        close = [r for r in rules if rule_id.lower() in r.lower()][:5]
-        extra = f" (did you mean {', '.join(close)}?)" if close else ""
-        raise UsageError(f"unknown rule {rule_id!r}{extra}; list them with --list-rules")
-    return rules[rule_id]
 
 
 def findings(*items: Finding | None) -> Iterator[Finding]:

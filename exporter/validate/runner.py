@@ -19,9 +19,9 @@ from dataclasses import dataclass
 from multiprocessing.connection import wait
 from pathlib import Path
 
+from exporter.validate.catalogue import all_rules
 from exporter.validate.context import AssetContext, asset_format
 from exporter.validate.model import AssetReport, CheckRun, Issue, Severity
-from exporter.validate.registry import all_rules
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ def warm() -> None:
     import numpy  # noqa: F401
     from pxr import Sdf, Usd, UsdGeom, UsdShade, UsdSkel, UsdValidation  # noqa: F401
 
-    from exporter.validate.registry import all_rules
+    from exporter.validate.catalogue import all_rules
 
     UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
     stage = Usd.Stage.CreateInMemory()

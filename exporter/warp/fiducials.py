@@ -17,12 +17,20 @@ its fiducials are not detected, or they disagree with the template by more than
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage as ndi
 
+from exporter.body.fit import BodyFit, posed_keypoints
+from exporter.body.parts import PART_INDEX
+from exporter.body.template import Template
+from exporter.character import PhotoCamera
+from exporter.maps.views import View
+from exporter.photo.keypoints import KEYPOINT_NAMES
 from exporter.sampling import sample_bilinear
+from exporter.warp.part import PartWarp
 
 #: The canonical keypoints used as facial fiducials (ears sit on the outline: the boundary
 #: matching already places them).
@@ -117,6 +125,42 @@ def align_face(
         return FaceAlignment(names, p, q, before, before, None, why)
     after = np.linalg.norm(q - sample_bilinear((f + offset).astype(np.float32), p), axis=1)
     return FaceAlignment(names, p, q, before, after, offset)
+
+
+def face_alignment(
+    warp: PartWarp,
+    view: View,
+    keypoints: np.ndarray,
+    fit: BodyFit,
+    template: Template,
+    camera: PhotoCamera,
+    to_working: Callable[[np.ndarray], np.ndarray],
+) -> FaceAlignment:
+    """The head pose correction of the front `warp` (of the template `view`) from the photo's
+    facial keypoints.
+
+    The head region is the person's pixels whose warped template point lies on the head
+    (holes take the nearest label); the template fiducials are the fitted body's landmark
+    vertices projected through the working `camera`; `to_working` takes photo pixels to
+    working pixels (`WorkingFrame.to_working`).
+    """
+    rows = [KEYPOINT_NAMES.index(n) for n in FIDUCIALS]
+    seen = [k for k in rows if keypoints[k, 2] >= MIN_CONFIDENCE]
+    names = tuple(KEYPOINT_NAMES[k] for k in seen)
+    image_pts = to_working(keypoints[seen, :2])
+    template_pts = camera.project(posed_keypoints(fit)[seen])
+    known = warp.tri >= 0
+    lab = np.full(warp.tri.shape, -1, np.int64)
+    lab[known] = template.part_labels[view.faces[warp.tri[known], 0]]
+    if known.any() and not known.all():
+        near = ndi.distance_transform_edt(~known, return_indices=True)[1]
+        lab = lab[near[0], near[1]]
+    head = warp.mask & (lab == PART_INDEX["head"])
+    comps, n = ndi.label(head)
+    if n > 1:  # the largest piece (a hand raised to the face can be a second one)
+        head = comps == 1 + int(np.argmax(ndi.sum(head, comps, range(1, n + 1))))
+    head = ndi.binary_fill_holes(head) & warp.mask
+    return align_face(warp.f, head, names, image_pts, template_pts)
 
 
 def face_picture(image: np.ndarray, face: FaceAlignment, zoom: int = 4) -> np.ndarray:

@@ -25,10 +25,10 @@ from exporter.body.parts import PART_INDEX
 from exporter.character import PhotoCamera, Skin
 from exporter.maps.views import View, depth_at, locate
 from exporter.occlusion.layout import ARM_PARTS, Part, PartLayout, render_part
-from exporter.occlusion.part_skin import part_skinned
 from exporter.progress import Progress
-from exporter.surface import SkinnedMesh, build_surface
 from exporter.surface.adapters import side_input
+from exporter.surface.build import SkinnedMesh, build_surface
+from exporter.surface.part_skin import part_skinned
 from exporter.surface.relax import blend_skin
 from exporter.warp import PartWarp, warp_part
 

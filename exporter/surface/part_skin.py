@@ -19,7 +19,7 @@ from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_NAMES, bone_part
 from exporter.character import Skin
-from exporter.surface import SkinnedMesh
+from exporter.surface.build import SkinnedMesh
 from exporter.surface.skin import top_k
 
 #: Limb bones that also move the torso beside them (the shoulder and the hip).

@@ -54,7 +54,7 @@ def rgb_to_labels(rgb: np.ndarray, what: str = "label image") -> np.ndarray:
         raise InputError(
             f"{what}: {int(far.sum())} pixel(s) match no palette colour (first at x={x}, y={y}: "
             f"{flat[i].astype(int).tolist()}); paint with the colours "
-            "listed in exporter/editor/labels.py"
+            "listed in exporter/occlusion/label_image.py"
         )
     labels = best.astype(np.int16)
     labels[labels == len(PART_NAMES)] = -1
