@@ -1,8 +1,8 @@
 """PNG encoding shared by every writer: deterministic bytes, encoded once per image.
 
 A build writes the same atlas into the .usda folder, the .usdz and the .glb; encoding a
-2048² texture costs about half a second, so the last few encodings are kept, keyed by the
-image's content (hashing is ~50x cheaper than encoding).
+large texture is slow and hashing it is cheap, so the last few encodings are kept, keyed by
+the image's content (timings in tools/BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import numpy as np
 
 _CACHE: OrderedDict[bytes, bytes] = OrderedDict()
 _CACHE_SIZE = 4
-#: zlib level: 4 encodes a 2048² atlas in half the time of 6 for ~10 % larger files.
+#: zlib level: 4 trades slightly larger files for faster encoding than 6 (tools/BENCHMARKS.md).
 PNG_LEVEL = 4
 
 

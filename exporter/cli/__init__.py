@@ -15,7 +15,7 @@ import sys
 import traceback
 
 # Multi-threaded OpenBLAS is slower than one thread for the small products of this program
-# (measured 10x on 2 cores); set before numpy loads. A user's own setting wins.
+# (tools/BENCHMARKS.md); set before numpy loads. A user's own setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from exporter import __version__

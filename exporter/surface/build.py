@@ -278,15 +278,15 @@ def build_surface(
     `rim_depth_iterations` (log-depth smoothing of Z_dS along the rim) and `normal_sigma`
     (pixels, Gaussian on N inside the silhouette) reduce the thin ridges that pixel-scale
     warp noise leaves beside the silhouette, but flatten the body (rim smoothing blurs the
-    real depth steps where limbs meet the torso: pelvis depth range -25 % on the template;
-    sigma 1 takes -5 % off the head), so the exact solution is the default.
+    real depth steps where limbs meet the torso; a Gaussian flattens the head; figures in
+    tools/BENCHMARKS.md), so the exact solution is the default.
     `rim_offset` (pixels): how far the shared rim vertices move out from the rim pixel
     centres, onto the mask's edge. `premerge`: contract the interior 2x2 pixel blocks
-    before the quadric decimation (`merge_interior_blocks`; about half the surface time at
-    the default budget; the decimator then keeps more vertices along the silhouette and
-    leaves ~25 % more triangles with an angle under 10 degrees, same surface distances and
-    silhouette). `timings`, when given, receives seconds per step (domain, integrate, mesh,
-    decimate, attributes).
+    before the quadric decimation (`merge_interior_blocks`; a large share of the surface
+    time saved; the decimator then keeps more vertices along the silhouette and leaves more
+    thin triangles, same surface distances and silhouette; tools/BENCHMARKS.md).
+    `timings`, when given, receives seconds per step (domain, integrate, mesh, decimate,
+    attributes).
     """
     clock = _Clock(timings)
     if triangles < 100:

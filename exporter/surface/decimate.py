@@ -9,8 +9,8 @@ order and stops when the budget is met, so a front-then-back face array comes ou
 coarse front and a fine back. A seeded shuffle removes that bias (deterministic); it shuffles
 small spatial blocks of faces (cubes of 16 median edge lengths), and the faces inside each
 block, rather than all faces at once, so the sweep stays within a cache-sized patch of
-vertices at a time (about 20 % less decimation time than a global permutation, same budget,
-no front/back or top/bottom bias). And it can, rarely, leave a pair of coincident opposite
+vertices at a time (faster than a global permutation, same budget, no front/back or
+top/bottom bias; tools/BENCHMARKS.md). And it can, rarely, leave a pair of coincident opposite
 triangles (a fin); such pairs are removed, and if the result is still not a closed
 2-manifold in its edges the decimation is retried less aggressively.
 """

@@ -125,10 +125,8 @@ def pack_charts(
     result by +-0.04), so at `TARGET_SIZE` and above a layout whose UV area covers less
     than `TARGET_UTILISATION` of the atlas is cut again with the band counts of
     `BAND_TRIES` and the best one kept (smaller atlases lose more to the fixed padding and
-    take the first layout: ~0.56 at 1024, ~0.52 at 512). On the sample build and the
-    shared photos this covers 0.61-0.66 of the atlas at 2048 px in one xatlas run (0.47-0.59
-    on the same meshes with the earlier per-part charts in bands of the whole mesh's height
-    and a 2-texel pack padding), for 18-22 % more vertices than the unsplit mesh.
+    take the first layout: ~0.56 at 1024, ~0.52 at 512). Atlas coverage and the vertex
+    count added by the split are in tools/BENCHMARKS.md.
 
     With `points` (V, 3), faces seen almost edge-on (foreshortened below `SLIVER_COS` of the
     chart's scale, e.g. at the silhouette) or of (almost) no area (needles, `NEEDLE_AREA`)
@@ -403,13 +401,13 @@ def _xatlas_pack(
     texel its triangles touch and a ring of 1 texel of padding; bitmaps do not overlap, so
     triangles of two charts are at least 2 pack texels apart, which is checked to be >=
     `padding` atlas texels (the box is ~0.75 of the bitmap side, a pack texel ~3 atlas
-    texels at 2048, more above; measured gaps are
-    >= 8 texels at 2048). xatlas' box is rarely square: when its sides differ by at most
-    `MAX_STRETCH`, u and v are scaled separately to fill the atlas (texels up to that much
-    longer one way than the other; the same on every chart, so front / back density keep
-    their ratio), otherwise uniformly. Charts are not rotated: xatlas "rotates" by
-    transposing, which mirrors a chart (negative UV area), and a proper rotation to each
-    chart's smallest box packed worse (interlocking band edges no longer match).
+    texels at 2048, more above; measured gaps in tools/BENCHMARKS.md). xatlas' box is
+    rarely square: when its sides differ by at most `MAX_STRETCH`, u and v are scaled
+    separately to fill the atlas (texels up to that much longer one way than the other; the
+    same on every chart, so front / back density keep their ratio), otherwise uniformly.
+    Charts are not rotated: xatlas "rotates" by transposing, which mirrors a chart (negative
+    UV area), and a proper rotation to each chart's smallest box packed worse (interlocking
+    band edges no longer match).
     """
     extent = uv.max(0) - uv.min(0)
     norm = ((uv - uv.min(0)) / max(float(extent.max()), 1e-9)).astype(np.float32)
