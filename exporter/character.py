@@ -12,6 +12,26 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from exporter.errors import UsageError
+
+#: Joint influences per vertex a character's skin may be limited to: 4 by default (what every
+#: engine reads), 8 on request.
+INFLUENCES = (4, 8)
+DEFAULT_INFLUENCES = 4
+
+
+def check_influences(k: int, option: str = "max_influences") -> int:
+    """`k` when it is one of `INFLUENCES`; UsageError naming `option` otherwise.
+
+    Examples
+    --------
+    >>> check_influences(8)
+    8
+    """
+    if k not in INFLUENCES:
+        raise UsageError(f"must be 4 or 8, not {k!r}", option=option)
+    return k
+
 
 @dataclass(frozen=True)
 class Mesh:

@@ -19,6 +19,7 @@ from exporter.fileio import atomic_path, check_output
 from exporter.pipeline import BuildResult
 from exporter.png import encode_png
 from exporter.progress import Progress
+from exporter.usd.options import check_meters_per_unit, check_up_axis
 
 FORMATS = ("usdz", "usda", "glb")
 SCENE = "scene.usdz"
@@ -40,9 +41,11 @@ class SaveOptions:
     ar_scene: bool = False  # also scene.usdz (`exporter.usd.scene`)
 
     def __post_init__(self) -> None:
+        check_up_axis(self.up_axis)
+        check_meters_per_unit(self.meters_per_unit)
         bad = [f for f in self.formats if f not in FORMATS]
         if bad or not self.formats:
-            raise UsageError(f"--format takes a comma list of {', '.join(FORMATS)}, not {bad}")
+            raise UsageError(f"takes a list of {', '.join(FORMATS)}, not {bad}", option="formats")
 
 
 def save_build(
@@ -277,7 +280,7 @@ def write_debug(
 ) -> None:
     """Every stage picture as its own PNG in `folder` (created or refreshed)."""
     if folder.exists() and not folder.is_dir():
-        raise UsageError(f"--debug-dir {folder} is a file, not a folder")
+        raise UsageError(f"{folder} is a file, not a folder", option="debug_dir")
     folder.mkdir(parents=True, exist_ok=True)
     pics = stage_pictures(result) if pics is None else pics
     for i, (name, img) in enumerate(pics.items()):

@@ -17,40 +17,80 @@ from exporter.body.checks import check_fit_matches_mask
 from exporter.body.fit import BodyFit, fit_body
 from exporter.body.skeleton import skeleton_from_fit
 from exporter.body.template import Template, load_template
-from exporter.character import Character, Material, Provenance
+from exporter.character import DEFAULT_INFLUENCES, Character, Material, Provenance, check_influences
+from exporter.errors import InputError, UsageError
 from exporter.maps import View, render
 from exporter.maps.silhouette import silhouette_iou
 from exporter.motion import MotionOptions, clips_from_options
 from exporter.motion.frames import clip_poses, clip_stretch
+from exporter.motion.procedural import check_clip_names
 from exporter.occlusion import PartLayout, body_layout
 from exporter.occlusion.label_image import read_labels
 from exporter.photo import Subject, analyze
 from exporter.photo.checks import check_person_mask
 from exporter.progress import Progress
-from exporter.surface import SkinnedMesh, reconstruct_parts
+from exporter.surface import DEFAULT_TRIANGLES, SkinnedMesh, check_triangles, reconstruct_parts
 from exporter.surface.relax import relax_skin
-from exporter.surface.working import WorkingFrame, labels_to_working, to_working, working_frame
-from exporter.texture import texture_mesh
+from exporter.surface.working import (
+    PERSON_PX,
+    WorkingFrame,
+    labels_to_working,
+    to_working,
+    working_frame,
+)
+from exporter.texture import (
+    DEFAULT_TEXTURE_SIZE,
+    check_back_mode,
+    check_texture_size,
+    texture_mesh,
+)
 from exporter.warp import PartWarp
 from exporter.warp.fiducials import FaceAlignment, face_alignment
 
 
 @dataclass(frozen=True)
 class BuildOptions:
-    """Everything `wakeup build` can be told, apart from where to write."""
+    """Everything `wakeup build` can be told, apart from where to write.
+
+    Each value is checked on construction against the limits of the room it concerns
+    (`exporter.surface.check_triangles`, `exporter.texture.check_texture_size`, ...); a bad
+    one raises `UsageError` naming the field (``error.option``). Files are checked when the
+    build starts.
+
+    Examples
+    --------
+    >>> BuildOptions(clip_names=("walk",), texture_size=1024).triangles
+    20000
+    >>> BuildOptions(triangles=100)
+    Traceback (most recent call last):
+    ...
+    exporter.errors.UsageError: triangles: must be at least 500, got 100
+    """
 
     annotations: Path | None = None  # a user-corrected subject / keypoint file
     mask: Path | None = None  # a user-corrected person mask
-    person: int | None = None  # which detected person, when several
-    motion_paths: tuple[Path, ...] = ()
-    clip_names: tuple[str, ...] = ()
+    person: int | None = None  # which detected person, when several (1 = leftmost)
+    motion_paths: tuple[Path, ...] = ()  # BVH files to retarget and bake
+    clip_names: tuple[str, ...] = ()  # built-in clips (default: run, unless motion_paths)
     motion: MotionOptions = field(default_factory=MotionOptions)
-    triangles: int = 20_000
-    max_influences: int = 4
-    texture_size: int = 2048
+    triangles: int = DEFAULT_TRIANGLES
+    max_influences: int = DEFAULT_INFLUENCES
+    texture_size: int = DEFAULT_TEXTURE_SIZE
     back: str = "mirror"  # back texture: "mirror" or "inpaint"
     labels: Path | None = None  # a user-corrected body label map (the editor's labels.png)
-    person_px: int = 512  # person height at the working resolution
+    person_px: int = PERSON_PX  # person height at the working resolution
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "motion_paths", tuple(self.motion_paths))
+        object.__setattr__(self, "clip_names", check_clip_names(self.clip_names))
+        if self.person is not None and self.person < 1:
+            raise UsageError(
+                f"must be 1 or more (1 = leftmost), got {self.person}", option="person"
+            )
+        check_triangles(self.triangles)
+        check_influences(self.max_influences)
+        check_texture_size(self.texture_size)
+        check_back_mode(self.back)
 
 
 @dataclass(frozen=True)
@@ -83,7 +123,7 @@ class BuildResult:
 def template_character(
     clip_names: tuple[str, ...] = (),
     motion_paths: tuple[Path, ...] = (),
-    max_influences: int = 4,
+    max_influences: int = DEFAULT_INFLUENCES,
     motion: MotionOptions | None = None,
 ) -> Character:
     """The default-shaped template body as a `Character` with the requested clips (the
@@ -165,7 +205,7 @@ def build(
 ) -> BuildResult:
     """Photo → rigged, skinned, textured, animated `Character` (Photo Wake-Up)."""
     options = options or BuildOptions()
-    check_options(options)
+    check_inputs(options)
     progress = progress or Progress(mode="quiet")
     notes: list[str] = []
     template = load_template()
@@ -262,21 +302,15 @@ def build(
     )
 
 
-def check_options(options: BuildOptions) -> None:
-    """Fail before any work on options that would only fail late (clip names, BVH paths)."""
-    from exporter.errors import InputError, UsageError
-    from exporter.motion.procedural import BUILTIN_CLIPS
-
-    for name in options.clip_names:
-        if name not in BUILTIN_CLIPS:
-            raise UsageError(
-                f"--clips: unknown clip {name!r}; built-in clips are {', '.join(BUILTIN_CLIPS)}"
-            )
+def check_inputs(options: BuildOptions) -> None:
+    """Fail before any work on input files that would only fail late (BVH, labels.png)."""
     for path in options.motion_paths:
         if not Path(path).is_file():
-            raise InputError(f"BVH file {path} does not exist (or is not a file)")
+            raise InputError(
+                f"BVH file {path} does not exist (or is not a file)", option="motion_paths"
+            )
     if options.labels is not None and not Path(options.labels).is_file():
-        raise InputError(f"--labels: {options.labels} does not exist (or is not a file)")
+        raise InputError(f"{options.labels} does not exist (or is not a file)", option="labels")
 
 
 def _asset_name(photo: str | Path) -> str:

@@ -306,7 +306,7 @@ def test_template_command_starts_in_the_pose(pose_file, tmp_path):
     from pxr import Usd, UsdSkel
 
     out = tmp_path / "x.usda"
-    assert main(["template", "--pose", str(pose_file), "--clip", "run", "--out", str(out)]) == 0
+    assert main(["template", "--pose", str(pose_file), "--clips", "run", "--out", str(out)]) == 0
     sk = template_skeleton()
     stage = Usd.Stage.Open(str(out))
     vset = stage.GetDefaultPrim().GetVariantSet("clip")
@@ -330,7 +330,7 @@ def test_template_command_starts_in_the_pose(pose_file, tmp_path):
 def test_template_command_bad_pose_writes_nothing(tmp_path, capsys):
     bad = _write(tmp_path, json.dumps({"format": "wakeup.pose", "joints": {"hip": [1, 0, 0, 0]}}))
     out = tmp_path / "x.usda"
-    code = main(["template", "--pose", str(bad), "--clip", "run", "--out", str(out)])
+    code = main(["template", "--pose", str(bad), "--clips", "run", "--out", str(out)])
     assert code == InputError.exit_code and not out.exists()
     assert "unknown joint 'hip'" in capsys.readouterr().err
     code = main(["template", "--pose", str(bad), "--pose-blend", "-2", "--out", str(out)])

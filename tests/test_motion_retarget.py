@@ -317,7 +317,7 @@ def test_resampling_and_trimming():
     # Same poses below the pelvis (the heading is re-taken from the trimmed start).
     assert np.degrees(quat_angle(t.rotations[0, 2:], c30.rotations[30, 2:]).max()) < 0.1
     for start, end in ((3.0, 2.0), (9.0, None), (-1.0, 1.0)):
-        with pytest.raises(UsageError, match="--start"):
+        with pytest.raises(UsageError, match=r"motion\.start"):
             bvh_clip(path, sk, replace(NO_LOOP, start=start, end=end))
 
 

@@ -165,7 +165,7 @@ def test_two_equal_people_is_ambiguous(tmp_path):
     assert left.mask[:, w:].sum() == 0 and right.mask[:, :w].sum() == 0
     shift = right.keypoints[:, 0] - left.keypoints[:, 0]  # the same body, one photo width on
     assert abs(np.median(shift) - w) < 2 and np.abs(shift - w).max() < 8
-    with pytest.raises(UsageError, match="--person 3"):
+    with pytest.raises(UsageError, match="person: 3"):
         analyze(twice, person=3)
 
 

@@ -49,7 +49,7 @@ def test_unwritable_output(tmp_path, capsys):
 
 
 def test_unknown_clip(tmp_path, capsys):
-    code = main(["template", "--out", str(tmp_path / "t.usdz"), "--clip", "moonwalk"])
+    code = main(["template", "--out", str(tmp_path / "t.usdz"), "--clips", "moonwalk"])
     err = capsys.readouterr().err
     if MOTION:
         assert code == 2
@@ -63,7 +63,7 @@ def test_unknown_clip(tmp_path, capsys):
 def test_template_command_end_to_end(tmp_path):
     out = tmp_path / "t.usdz"
     debug = tmp_path / "debug"
-    argv = ["template", "--out", str(out), "--clip", "walk", "--clip", "run"]
+    argv = ["template", "--out", str(out), "--clips", "walk,run"]
     argv += ["--up-axis", "Z", "--meters-per-unit", "0.01", "--split-clips"]
     assert main([*argv, "--debug-dir", str(debug)]) == 0
     assert validation_errors(out) == []

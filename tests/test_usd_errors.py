@@ -52,9 +52,9 @@ def test_unwritable_location(stick, tmp_path):
 def test_bad_extension_and_options(stick, tmp_path):
     with pytest.raises(UsageError, match=r"\.usda"):
         write_character(stick, tmp_path / "c.fbx")
-    with pytest.raises(UsageError, match="up axis"):
+    with pytest.raises(UsageError, match="up_axis"):
         ExportOptions(up_axis="X")
-    with pytest.raises(UsageError, match="meters per unit"):
+    with pytest.raises(UsageError, match="meters_per_unit"):
         ExportOptions(meters_per_unit=0.1)
     with pytest.raises(UsageError, match="influences"):
         ExportOptions(max_influences=6)

@@ -88,9 +88,9 @@ def run_batch(
     failed before any work (a missing photo, a bad manifest value), by name; `names` orders
     the rows of the result and the JUnit file (default: the tasks, then `early`)."""
     if engine not in ENGINES:
-        raise UsageError(f"--engine must be one of {', '.join(ENGINES)}, not {engine!r}")
+        raise UsageError(f"must be one of {', '.join(ENGINES)}, not {engine!r}", option="engine")
     if workers is not None and workers < 1:
-        raise UsageError(f"--workers must be at least 1, got {workers}")
+        raise UsageError(f"must be at least 1, got {workers}", option="workers")
     early = early or {}
     out = Path(out)
     t0 = time.monotonic()

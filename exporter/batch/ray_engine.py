@@ -57,7 +57,9 @@ def run_ray(
         try:
             ray.init(address=address, **kwargs)
         except (ConnectionError, ValueError, RuntimeError) as exc:
-            raise UsageError(f"--address {address}: cannot join the Ray cluster: {exc}") from exc
+            raise UsageError(
+                f"{address}: cannot join the Ray cluster: {exc}", option="address"
+            ) from exc
     remote = ray.remote(run_task).options(
         num_cpus=1, memory=memory_mb * 2**20, max_retries=1, retry_exceptions=False
     )

@@ -68,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except WakeupError as exc:
-        print(f"wakeup: error: {exc}", file=sys.stderr)
+        from exporter.cli.common import error_message
+
+        print(f"wakeup: error: {error_message(exc)}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("wakeup: interrupted", file=sys.stderr)

@@ -142,7 +142,7 @@ def build_tasks(args: argparse.Namespace):
     from exporter.batch.items import content_key, expand_sources, unique_names
     from exporter.batch.work import BuildTask, failed_row
     from exporter.cli.build import item_options
-    from exporter.cli.common import check_person_option
+    from exporter.cli.common import check_person_option, error_message
 
     sources = expand_sources([str(s) for s in args.sources])
     if not sources:
@@ -164,7 +164,8 @@ def build_tasks(args: argparse.Namespace):
                 BuildTask(name, src.photo, options, save, args.out / name, key, args.collect)
             )
         except WakeupError as exc:
-            message = str(exc) if src.row is None else f"{where}: {exc}"
+            text = error_message(exc)
+            message = text if src.row is None else f"{where}: {text}"
             early[name] = failed_row(name, None, str(src.photo), exc.exit_code, message, "input")
     return tasks, early, names
 

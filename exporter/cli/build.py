@@ -43,7 +43,7 @@ def add_item_options(p: argparse.ArgumentParser) -> None:
     """What to build from one photo: the options `build` shares with `batch build` (where
     they apply to every item and a manifest row may override them)."""
     from exporter.cli.common import add_export_arguments
-    from exporter.cli.motion import add_clip_options
+    from exporter.cli.motion import add_clip_options, add_clips_argument
 
     p.add_argument(
         "--motion",
@@ -53,19 +53,14 @@ def add_item_options(p: argparse.ArgumentParser) -> None:
         metavar="BVH",
         help="BVH mocap file to retarget and bake (repeatable)",
     )
-    p.add_argument(
-        "--clips",
-        default="",
-        metavar="NAMES",
-        help="built-in clips to bake, comma separated: run, walk, jump, idle "
-        "(default: run, unless --motion is given)",
-    )
-    p.add_argument("--triangles", type=int, default=20_000, help="triangle budget (default 20000)")
+    add_clips_argument(p)
+    # No defaults here: unset values take `BuildOptions`' (the figures in the help are
+    # checked against it by tests/test_api.py).
+    p.add_argument("--triangles", type=int, help="triangle budget, at least 500 (default 20000)")
     p.add_argument(
         "--texture-size",
         type=int,
-        default=2048,
-        help="atlas size in pixels, a power of two up to 8192 (default 2048)",
+        help="atlas size in pixels, a power of two from 64 to 8192 (default 2048)",
     )
     p.add_argument(
         "--back",
@@ -114,17 +109,13 @@ def add(sub: argparse._SubParsersAction) -> None:
 
 
 def item_options(args: argparse.Namespace, annotations, mask):
-    """(`BuildOptions`, `SaveOptions`) from parsed `add_item_options` arguments; UsageError
-    for values out of range."""
+    """(`BuildOptions`, `SaveOptions`) from parsed `add_item_options` arguments; the option
+    classes raise UsageError for values out of range."""
     from exporter.cli.motion import options_from_args
     from exporter.output import SaveOptions
     from exporter.pipeline import BuildOptions
 
-    if args.triangles < 500:
-        raise UsageError(f"--triangles must be at least 500, got {args.triangles}")
-    size = args.texture_size
-    if size < 64 or size > 8192 or size & (size - 1):
-        raise UsageError(f"--texture-size must be a power of two from 64 to 8192, got {size}")
+    given = {"triangles": args.triangles, "texture_size": args.texture_size}
     save = SaveOptions(
         formats=csv_list(args.format),
         profiles=csv_list(args.profile) or None,
@@ -143,11 +134,10 @@ def item_options(args: argparse.Namespace, annotations, mask):
         motion_paths=tuple(args.motion),
         clip_names=csv_list(args.clips),
         motion=options_from_args(args),
-        triangles=args.triangles,
         max_influences=args.influences,
-        texture_size=size,
         back=args.back,
         labels=getattr(args, "labels", None),
+        **{k: v for k, v in given.items() if v is not None},
     )
     return options, save
 

@@ -82,6 +82,39 @@ def check_person_option(args: argparse.Namespace) -> None:
         raise UsageError(f"--person must be 1 or more (1 = leftmost), got {args.person}")
 
 
+#: The flag of each library option whose name does not follow from its field's name
+#: (``texture_size`` -> ``--texture-size``); nested options by their path in `BuildOptions`.
+FLAGS = {
+    "clip_names": "--clips",
+    "motion_paths": "--motion",
+    "max_influences": "--influences",
+    "formats": "--format",
+    "profiles": "--profile",
+    "motion.meters_per_unit": "--units",
+    "motion.up_axis": "--bvh-up",
+    "motion.joint_map": "--motion-map",
+    "motion.start_pose": "--pose",
+}
+
+
+def flag(option: str) -> str:
+    """The CLI flag that sets a library option (`WakeupError.option`).
+
+    Examples
+    --------
+    >>> flag("texture_size"), flag("clip_names"), flag("motion.fps")
+    ('--texture-size', '--clips', '--fps')
+    """
+    return FLAGS.get(option, "--" + option.rpartition(".")[2].replace("_", "-"))
+
+
+def error_message(exc: Exception) -> str:
+    """The message of a library error as the command line says it: the option's flag in
+    place of its library name."""
+    option = getattr(exc, "option", None)
+    return str(exc) if option is None else f"{flag(option)}: {exc.problem}"
+
+
 def csv_list(text: str | None) -> tuple[str, ...]:
     """`a, b,c` -> ("a", "b", "c"): the comma lists of --clips, --format, --fix-joints, ..."""
     return tuple(s.strip() for s in (text or "").split(",") if s.strip())

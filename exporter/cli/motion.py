@@ -17,11 +17,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from dataclasses import replace
 from pathlib import Path
 
 from exporter.cli.common import csv_list
+
+
+def add_clips_argument(p: argparse.ArgumentParser) -> None:
+    """``--clips run,walk``: the built-in clips to bake (`build`, `template`, `batch`)."""
+    p.add_argument(
+        "--clips",
+        default="",
+        metavar="NAMES",
+        help="built-in clips to bake, comma separated: run, walk, jump, idle "
+        "(default: run, unless --motion is given)",
+    )
 
 
 def add_clip_options(p: argparse.ArgumentParser) -> None:
@@ -81,15 +91,8 @@ def add_clip_options(p: argparse.ArgumentParser) -> None:
 
 def options_from_args(args: argparse.Namespace):
     """A `MotionOptions` from parsed `add_clip_options` arguments."""
-    from exporter.errors import UsageError
     from exporter.motion import MotionOptions
 
-    if args.units is not None and not args.units > 0:
-        raise UsageError(f"--units {args.units}: metres per unit must be positive")
-    if not args.fps > 0:
-        raise UsageError(f"--fps {args.fps}: the frame rate must be positive")
-    if not (args.pose_blend >= 0 and math.isfinite(args.pose_blend)):
-        raise UsageError(f"--pose-blend {args.pose_blend}: use zero or more seconds")
     if args.pose is not None:  # a bad pose file fails before any work (the rig's names)
         from exporter.body.template import load_template
         from exporter.motion.pose import read_pose

@@ -1,10 +1,10 @@
 """`wakeup template`: export the template body as an animated UsdSkel character.
 
-    wakeup template --out PATH [--clip NAME]... [--motion BVH]... [--up-axis Y|Z]
+    wakeup template --out PATH [--clips run,walk,...] [--motion BVH]... [--up-axis Y|Z]
                     [--meters-per-unit 1|0.01] [--influences 4|8] [--split-clips]
                     [--overwrite] [--debug-dir D]
 
-The format follows the extension of PATH (.usda, .usdc, .usdz). Without --clip and --motion
+The format follows the extension of PATH (.usda, .usdc, .usdz). Without --clips and --motion
 the built-in run cycle is baked. --debug-dir writes `bind.png` and `clip.png` renders of the
 written asset as USD itself skins it.
 """
@@ -14,8 +14,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from exporter.cli.common import add_export_arguments, export_options
-from exporter.cli.motion import add_clip_options
+from exporter.cli.common import add_export_arguments, csv_list, export_options
+from exporter.cli.motion import add_clip_options, add_clips_argument
 from exporter.errors import NotImplementedYet, OutputError, UsageError
 from exporter.fileio import check_output
 
@@ -30,13 +30,7 @@ def add(sub: argparse._SubParsersAction) -> None:
         description=__doc__.split("\n\n")[0],
     )
     p.add_argument("--out", required=True, type=Path, help="output .usda, .usdc or .usdz")
-    p.add_argument(
-        "--clip",
-        action="append",
-        default=[],
-        metavar="NAME",
-        help="built-in clip to bake (repeatable; default: run, unless --motion is given)",
-    )
+    add_clips_argument(p)
     p.add_argument(
         "--motion", action="append", default=[], type=Path, metavar="BVH", help="BVH to bake"
     )
@@ -62,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
         for name in DEBUG_RENDERS:
             check_output(Path(args.debug_dir) / f"{name}.png", args.overwrite)
     character = template_character(
-        tuple(args.clip), tuple(args.motion), args.influences, options_from_args(args)
+        csv_list(args.clips), tuple(args.motion), args.influences, options_from_args(args)
     )
     path = write_character(character, out, options)
     print(f"wrote {path}")

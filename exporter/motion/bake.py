@@ -13,6 +13,7 @@ from exporter.errors import UsageError
 from exporter.motion.rotations import matrix_to_quat, quat_angle, quat_to_matrix, slerp, to_matrix4
 
 ROOT_MODES = ("in-place", "root-motion")
+LOOP_MODES = ("auto", "on", "off")
 
 # Body-part names accepted by --fix-joints besides joint names.
 PART_ALIASES: dict[str, tuple[str, ...]] = {
@@ -24,6 +25,13 @@ PART_ALIASES: dict[str, tuple[str, ...]] = {
     },
     **{f"leg_{s}": (f"thigh_{s}", f"calf_{s}", f"foot_{s}", f"ball_{s}") for s in ("l", "r")},
 }
+
+
+def check_root_mode(root: str) -> str:
+    """`root` when it is one of `ROOT_MODES`; UsageError naming ``motion.root`` otherwise."""
+    if root not in ROOT_MODES:
+        raise UsageError(f"{root!r}: use one of {', '.join(ROOT_MODES)}", option="motion.root")
+    return root
 
 
 def leg_length(skeleton: Skeleton) -> float:
@@ -67,8 +75,7 @@ def place_body(
     mode the Root joint carries the smoothed horizontal path (1 s moving average) and the
     pelvis the rest; in-place drops that path.
     """
-    if root_mode not in ROOT_MODES:
-        raise UsageError(f"root mode {root_mode!r}: use one of {', '.join(ROOT_MODES)}")
+    check_root_mode(root_mode)
     names = skeleton.names
     i = {n: k for k, n in enumerate(names)}
     rest = forward_kinematics(skeleton.parents, skeleton.rest_local)
@@ -162,7 +169,7 @@ def seam_degrees(clip: Clip) -> float:
 
 
 def resolve_fixed(names: tuple[str, ...], requested: tuple[str, ...]) -> list[int]:
-    """Joint indices for --fix-joints entries (joint names or body parts)."""
+    """Joint indices for `MotionOptions.fix_joints` entries (joint names or body parts)."""
     index = {n: k for k, n in enumerate(names)}
     out: list[int] = []
     for item in requested:
@@ -170,7 +177,9 @@ def resolve_fixed(names: tuple[str, ...], requested: tuple[str, ...]) -> list[in
         for jn in joints:
             if jn not in index:
                 known = ", ".join([*PART_ALIASES, "or a joint name such as upperarm_l"])
-                raise UsageError(f"--fix-joints: {item!r} is not a joint or body part ({known})")
+                raise UsageError(
+                    f"{item!r} is not a joint or body part ({known})", option="motion.fix_joints"
+                )
             out.append(index[jn])
     return sorted(set(out))
 
@@ -260,8 +269,8 @@ def make_loop(clip: Clip, skeleton: Skeleton, mode: str, threshold_deg: float = 
     """
     if mode == "off" or clip.frame_count < 4:
         return clip
-    if mode not in ("on", "auto"):
-        raise UsageError(f"loop mode {mode!r}: use on, off or auto")
+    if mode not in LOOP_MODES:
+        raise UsageError(f"{mode!r}: use one of {', '.join(LOOP_MODES)}", option="motion.loop")
     rot = clip.rotations.astype(np.float64)
     vel = np.diff(rot, axis=0, prepend=rot[:1])
     t = clip.frame_count

@@ -15,6 +15,7 @@ the edited pose.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -26,7 +27,7 @@ from exporter.motion import bake, contact, source
 from exporter.motion.bvh import Bvh, read_bvh
 from exporter.motion.dialects import JointMap, detect_dialect, load_map, unmapped_error
 from exporter.motion.limits import limit_rotations
-from exporter.motion.procedural import BUILTIN_CLIPS, builtin_clip
+from exporter.motion.procedural import builtin_clip, check_clip_names
 from exporter.motion.retarget import SourceWorld, retarget_rotations
 
 
@@ -47,6 +48,25 @@ class MotionOptions:
     name: str | None = None  # clip name (default: the file's stem)
     start_pose: Path | None = None  # pose.json (schemas/pose.schema.json): clips start there
     pose_blend: float = 0.5  # seconds of lead-in from the start pose into each clip
+
+    def __post_init__(self) -> None:
+        if not self.fps > 0:
+            raise UsageError(f"{self.fps}: the frame rate must be positive", option="motion.fps")
+        bake.check_root_mode(self.root)
+        if self.loop not in bake.LOOP_MODES:
+            raise UsageError(
+                f"{self.loop!r}: use one of {', '.join(bake.LOOP_MODES)}", option="motion.loop"
+            )
+        if self.meters_per_unit is not None and not self.meters_per_unit > 0:
+            raise UsageError(
+                f"{self.meters_per_unit}: metres per unit must be positive",
+                option="motion.meters_per_unit",
+            )
+        if not (math.isfinite(self.pose_blend) and self.pose_blend >= 0):
+            raise UsageError(
+                f"{self.pose_blend}: the lead-in must be zero or more seconds",
+                option="motion.pose_blend",
+            )
 
 
 @dataclass(frozen=True)
@@ -166,9 +186,8 @@ def start_pose_locals(skeleton: Skeleton, options: MotionOptions) -> np.ndarray 
     None without `options.start_pose`."""
     if options.start_pose is None:
         return None
-    from exporter.motion.pose import edited_locals, lead_in_frames, read_pose
+    from exporter.motion.pose import edited_locals, read_pose
 
-    lead_in_frames(options.pose_blend, options.fps)  # a bad --pose-blend fails before work
     return edited_locals(skeleton, read_pose(options.start_pose, skeleton.names))
 
 
@@ -177,8 +196,6 @@ def finish(
 ) -> Clip:
     """Loop, foot lock, fixed joints (held in the start pose when one is given, read from
     `options` unless passed as `pose`) and in-place, in that order."""
-    if options.root not in bake.ROOT_MODES:
-        raise UsageError(f"--root {options.root!r}: use one of {', '.join(bake.ROOT_MODES)}")
     clip = bake.make_loop(clip, skeleton, options.loop)
     if options.foot_lock:
         clip = cyclic_foot_lock(clip, skeleton) if clip.loop else contact.foot_lock(clip, skeleton)
@@ -282,12 +299,7 @@ def clips_from_options(
     options = options or MotionOptions()
     if isinstance(clip_names, str):
         clip_names = tuple(n.strip() for n in clip_names.split(",") if n.strip())
-    names = tuple(clip_names or ())
-    for n in names:
-        if n not in BUILTIN_CLIPS:
-            raise UsageError(
-                f"--clips: unknown clip {n!r}; built-in clips are {', '.join(BUILTIN_CLIPS)}"
-            )
+    names = check_clip_names(clip_names or ())
     if not motion_paths and not names:
         names = ("run",)
     out: list[Clip] = []

@@ -15,13 +15,12 @@ On the plain template (`wakeup template`) the same edits apply to the template's
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from exporter.character import Clip, Skeleton
-from exporter.errors import InputError, UsageError
+from exporter.errors import InputError
 from exporter.motion.rotations import matrix_to_quat, quat_to_matrix, slerp
 
 FORMAT = "wakeup.pose"
@@ -105,9 +104,8 @@ def edited_locals(skeleton: Skeleton, delta: np.ndarray) -> np.ndarray:
 
 
 def lead_in_frames(seconds: float, fps: float) -> int:
-    """Frames before the clip's first frame: at least one (the edited pose itself)."""
-    if not (math.isfinite(seconds) and seconds >= 0):
-        raise UsageError(f"--pose-blend {seconds}: the lead-in must be zero or more seconds")
+    """Frames before the clip's first frame: at least one (the edited pose itself);
+    `seconds` >= 0 (`MotionOptions.pose_blend`)."""
     return max(1, round(seconds * fps))
 
 

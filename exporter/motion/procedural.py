@@ -558,6 +558,25 @@ def _idle(skeleton: Skeleton, fps: float) -> tuple[Clip, np.ndarray]:
     ), None
 
 
+def check_clip_names(names) -> tuple[str, ...]:
+    """`names` as a tuple when every one is a built-in clip; UsageError naming
+    ``clip_names`` otherwise.
+
+    Examples
+    --------
+    >>> check_clip_names(["run", "walk"])
+    ('run', 'walk')
+    """
+    names = tuple(names)
+    for n in names:
+        if n not in BUILTIN_CLIPS:
+            raise UsageError(
+                f"unknown clip {n!r}; built-in clips are {', '.join(BUILTIN_CLIPS)}",
+                option="clip_names",
+            )
+    return names
+
+
 def builtin_clip(name: str, skeleton: Skeleton, fps: float = 30, options=None) -> Clip:
     """One of `BUILTIN_CLIPS`, made for `skeleton` at `fps`, looping (last frame = first).
 
@@ -579,8 +598,7 @@ def builtin_clip(name: str, skeleton: Skeleton, fps: float = 30, options=None) -
     root = "in-place" if options is None else options.root
     fixed = () if options is None else tuple(options.fix_joints)
     clip = bake.fix_joints(clip, skeleton, bake.resolve_fixed(skeleton.names, fixed))
-    if root not in bake.ROOT_MODES:
-        raise UsageError(f"--root {root!r}: use one of {', '.join(bake.ROOT_MODES)}")
+    bake.check_root_mode(root)
     if root == "in-place":
         clip = bake.to_in_place(clip, skeleton)
     return clip

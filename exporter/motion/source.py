@@ -82,13 +82,17 @@ def trim(src: SourceMotion, start: float | None, end: float | None) -> SourceMot
     e = duration if end is None else float(end)
     if s < 0 or e <= s or s > duration:
         raise UsageError(
-            f"--start {s:g} / --end {e:g} select no frames of {src.source} "
-            f"(the clip lasts {duration:.3f} s); give 0 <= start < end"
+            f"{s:g} (end {e:g}) selects no frames of {src.source} "
+            f"(the clip lasts {duration:.3f} s); give 0 <= start < end",
+            option="motion.start",
         )
     i0 = int(np.floor(s * src.fps + 1e-6))
     i1 = min(src.frame_count - 1, int(np.ceil(e * src.fps - 1e-6)))
     if i1 <= i0:
-        raise UsageError(f"--start {s:g} / --end {e:g} keep fewer than two frames of {src.source}")
+        raise UsageError(
+            f"{s:g} (end {e:g}) keeps fewer than two frames of {src.source}",
+            option="motion.start",
+        )
     sl = slice(i0, i1 + 1)
     return replace(src, rotations=src.rotations[sl], translations=src.translations[sl])
 

@@ -74,8 +74,9 @@ def choose_person(
     if person is not None:
         if not 1 <= person <= max(n, 1) or n == 0:
             raise UsageError(
-                f"--person {person}: the detector found {n} {'person' if n == 1 else 'people'}"
-                + (f"; choose 1 to {n} (1 = leftmost)" if n else "")
+                f"{person}: the detector found {n} {'person' if n == 1 else 'people'}"
+                + (f"; choose 1 to {n} (1 = leftmost)" if n else ""),
+                option="person",
             )
         return person - 1, []
     if annotated is not None:

@@ -7,18 +7,28 @@ per side (`exporter.surface.adapters.side_input` builds one from the warp's `Par
 and assembled into one `SkinnedMesh` (the one path of every build).
 """
 
-from exporter.surface.build import SideInput, SkinnedMesh, build_surface
+from exporter.surface.build import (
+    DEFAULT_TRIANGLES,
+    MIN_TRIANGLES,
+    SideInput,
+    SkinnedMesh,
+    build_surface,
+    check_triangles,
+)
 from exporter.surface.parts import PartsSurface, reconstruct_parts
 from exporter.surface.skin import PixelSkin
 from exporter.surface.working import WorkingFrame, to_working, working_frame
 
 __all__ = [
+    "DEFAULT_TRIANGLES",
+    "MIN_TRIANGLES",
     "PartsSurface",
     "PixelSkin",
     "SideInput",
     "SkinnedMesh",
     "WorkingFrame",
     "build_surface",
+    "check_triangles",
     "reconstruct_parts",
     "to_working",
     "working_frame",

@@ -254,11 +254,31 @@ def _rim_depth(
     return out
 
 
+#: Triangle budget of a build (the whole character).
+DEFAULT_TRIANGLES = 20_000
+#: Smallest budget a mesh is built with (the whole body, or one part of it).
+MIN_TRIANGLES = 500
+
+
+def check_triangles(triangles: int) -> int:
+    """`triangles` when it is a budget of at least `MIN_TRIANGLES`; UsageError naming
+    ``triangles`` otherwise.
+
+    Examples
+    --------
+    >>> check_triangles(20_000)
+    20000
+    """
+    if int(triangles) != triangles or triangles < MIN_TRIANGLES:
+        raise UsageError(f"must be at least {MIN_TRIANGLES}, got {triangles}", option="triangles")
+    return int(triangles)
+
+
 def build_surface(
     front: SideInput,
     back: SideInput,
     camera: PhotoCamera,
-    triangles: int = 20_000,
+    triangles: int = DEFAULT_TRIANGLES,
     max_influences: int = 4,
     integrate: bool = True,
     rim_iterations: int = 10,
@@ -289,8 +309,7 @@ def build_surface(
     attributes).
     """
     clock = _Clock(timings)
-    if triangles < 100:
-        raise UsageError(f"--triangles must be at least 100 (got {triangles})")
+    check_triangles(triangles)
     for name, sd in (("front", front), ("back", back)):
         hw = np.shape(sd.mask)
         if np.shape(sd.normals) != (*hw, 3) or np.shape(sd.template_depth) != hw:

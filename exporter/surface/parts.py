@@ -22,20 +22,18 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_INDEX
-from exporter.character import PhotoCamera, Skin
+from exporter.character import DEFAULT_INFLUENCES, PhotoCamera, Skin
 from exporter.maps.views import View, depth_at, locate
 from exporter.occlusion.layout import ARM_PARTS, Part, PartLayout, render_part
 from exporter.progress import Progress
 from exporter.surface.adapters import side_input
-from exporter.surface.build import SkinnedMesh, build_surface
+from exporter.surface.build import DEFAULT_TRIANGLES, MIN_TRIANGLES, SkinnedMesh, build_surface
 from exporter.surface.part_skin import part_skinned
 from exporter.surface.relax import blend_skin
 from exporter.warp import PartWarp, warp_part
 
 #: Clearance (m) kept between an arm's back surface and the body's front surface.
 DEPTH_MARGIN = 0.005
-#: Smallest triangle budget of one part.
-MIN_PART_TRIANGLES = 500
 
 
 @dataclass(frozen=True)
@@ -257,8 +255,8 @@ def reconstruct_parts(
     times the "warp" and "surface" stages.
     """
     progress = progress or Progress(mode="quiet")
-    triangles = int(getattr(options, "triangles", 20_000))
-    k = int(getattr(options, "max_influences", 4))
+    triangles = int(getattr(options, "triangles", DEFAULT_TRIANGLES))
+    k = int(getattr(options, "max_influences", DEFAULT_INFLUENCES))
     whole = (front_view, back_view) if len(layout.parts) == 1 else None
     head = PART_INDEX["head"]
     with progress.stage("warp"):
@@ -277,7 +275,7 @@ def reconstruct_parts(
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.round(triangles * areas / areas.sum())
     if len(layout.parts) > 1:
-        budgets = np.maximum(MIN_PART_TRIANGLES, budgets)
+        budgets = np.maximum(MIN_TRIANGLES, budgets)
     near = contact_zone(layout)
     with progress.stage("surface"):
         meshes = [

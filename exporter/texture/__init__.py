@@ -9,6 +9,7 @@ Entry: `texture_mesh(surface, image, mask, camera, work_camera, size=2048, back=
 
 from exporter.texture.debug import debug_pictures
 from exporter.texture.texture import (
+    DEFAULT_TEXTURE_SIZE,
     MAX_TEXTURE_SIZE,
     Textured,
     check_back_mode,
@@ -17,6 +18,7 @@ from exporter.texture.texture import (
 )
 
 __all__ = [
+    "DEFAULT_TEXTURE_SIZE",
     "MAX_TEXTURE_SIZE",
     "Textured",
     "check_back_mode",

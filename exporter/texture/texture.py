@@ -41,6 +41,8 @@ from exporter.texture.metrics import (
 )
 from exporter.texture.synth import BACK_MODES, SideImages, seam_blended, side_images
 
+#: Atlas side of a build, and the powers of two allowed.
+DEFAULT_TEXTURE_SIZE = 2048
 MAX_TEXTURE_SIZE = 8192
 MIN_TEXTURE_SIZE = 64
 #: Largest atlas side baked (and checked) texel by texel; larger atlases are upsampled.
@@ -61,22 +63,33 @@ class Textured:
 
 
 def check_texture_size(size: int) -> int:
-    """`size` as an int when it is a power of two in [64, 8192]; UsageError otherwise."""
+    """`size` as an int when it is a power of two in [64, 8192]; UsageError naming
+    ``texture_size`` otherwise.
+
+    Examples
+    --------
+    >>> check_texture_size(1024)
+    1024
+    """
     try:
         s = int(size)
     except (TypeError, ValueError):
-        raise UsageError(f"texture size {size!r} is not a number; use e.g. 2048") from None
+        raise UsageError(
+            f"{size!r} is not a number; use e.g. 2048", option="texture_size"
+        ) from None
     if s != size or s < MIN_TEXTURE_SIZE or s > MAX_TEXTURE_SIZE or s & (s - 1):
         raise UsageError(
-            f"texture size {size} must be a power of two between {MIN_TEXTURE_SIZE} and "
-            f"{MAX_TEXTURE_SIZE} (e.g. 1024, 2048, 4096)"
+            f"must be a power of two from {MIN_TEXTURE_SIZE} to {MAX_TEXTURE_SIZE} "
+            f"(e.g. 1024, 2048, 4096), got {size}",
+            option="texture_size",
         )
     return s
 
 
 def check_back_mode(back: str) -> str:
+    """`back` when it is one of `BACK_MODES`; UsageError naming ``back`` otherwise."""
     if back not in BACK_MODES:
-        raise UsageError(f"back texture mode {back!r} is unknown; use one of {BACK_MODES}")
+        raise UsageError(f"{back!r} is unknown; use one of {', '.join(BACK_MODES)}", option="back")
     return back
 
 
@@ -104,7 +117,7 @@ def texture_mesh(
     mask: np.ndarray,
     camera: PhotoCamera,
     work_camera: PhotoCamera,
-    size: int = 2048,
+    size: int = DEFAULT_TEXTURE_SIZE,
     back: str = "mirror",
     padding: int = 4,
 ) -> Textured:

@@ -13,15 +13,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from exporter.character import DEFAULT_INFLUENCES, check_influences
 from exporter.errors import UsageError
 
 UP_AXES = ("Y", "Z")
 METERS_PER_UNIT = (1.0, 0.01)
-INFLUENCES = (4, 8)
 
 # Y-up -> Z-up: +90 degrees about +X, so +Y goes to +Z and the character's facing
 # direction +Z goes to -Y (Blender's "front" view; what its own "Convert to Z up" does).
 _Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def check_up_axis(axis: str) -> str:
+    """`axis` when it is one of `UP_AXES`; UsageError naming ``up_axis`` otherwise."""
+    if axis not in UP_AXES:
+        raise UsageError(f"must be Y or Z, not {axis!r}", option="up_axis")
+    return axis
+
+
+def check_meters_per_unit(meters: float) -> float:
+    """`meters` when it is one of `METERS_PER_UNIT`; UsageError naming the option otherwise."""
+    if not any(abs(meters - m) < 1e-12 for m in METERS_PER_UNIT):
+        raise UsageError(f"must be 1 or 0.01, not {meters!r}", option="meters_per_unit")
+    return meters
 
 
 @dataclass(frozen=True)
@@ -38,17 +52,14 @@ class ExportOptions:
 
     up_axis: str = "Y"
     meters_per_unit: float = 1.0
-    max_influences: int = 4
+    max_influences: int = DEFAULT_INFLUENCES
     split_clips: bool = False
     overwrite: bool = False
 
     def __post_init__(self) -> None:
-        if self.up_axis not in UP_AXES:
-            raise UsageError(f"up axis must be Y or Z, not {self.up_axis!r}")
-        if not any(abs(self.meters_per_unit - m) < 1e-12 for m in METERS_PER_UNIT):
-            raise UsageError(f"meters per unit must be 1 or 0.01, not {self.meters_per_unit!r}")
-        if self.max_influences not in INFLUENCES:
-            raise UsageError(f"influences must be 4 or 8, not {self.max_influences!r}")
+        check_up_axis(self.up_axis)
+        check_meters_per_unit(self.meters_per_unit)
+        check_influences(self.max_influences)
 
     @property
     def units_per_meter(self) -> float:

@@ -127,7 +127,7 @@ def validate(
     if not files:
         raise UsageError("no assets given (pass files, folders or glob patterns)")
     if jobs < 1:
-        raise UsageError("--jobs must be at least 1")
+        raise UsageError("must be at least 1", option="jobs")
     if isolate:  # the forkserver imports USD and the rules while the checks are planned
         start_workers_early()
     profs, checks, options = prepare(
@@ -171,9 +171,9 @@ def prepare(
     """The profiles, planned checks and runner options of a validation (what `validate` and
     `wakeup batch validate` hand to their workers); UsageError for bad values."""
     if timeout <= 0:
-        raise UsageError("--timeout must be positive")
+        raise UsageError("must be positive", option="timeout")
     if max_issues is not None and max_issues < 0:
-        raise UsageError("--max-issues must be 0 or more")
+        raise UsageError("must be 0 or more", option="max_issues")
     profs = load_profiles(
         list(profiles) if profiles and not isinstance(profiles, str) else profiles
     )
@@ -184,7 +184,7 @@ def prepare(
         for c in plan(profs)
     ]
     if max_variants < 0:
-        raise UsageError("--max-variants must be 0 or more")
+        raise UsageError("must be 0 or more", option="max_variants")
     options = Options(
         allow_external=allow_external,
         timeout=float(timeout),
