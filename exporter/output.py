@@ -53,7 +53,9 @@ def save_build(
 ) -> dict:
     """Write the build into `out_dir`; returns the report that went into `report.json`.
 
-    Raises `ValidationFailed` (nothing written) when the asset fails a requested profile.
+    `progress` times the saving stages; the report's timings are the build's (kept in
+    `result`) followed by these. Raises `ValidationFailed` (nothing written) when the asset
+    fails a requested profile. `exporter.save` is the public entry.
     """
     from exporter.gltf import write_glb
     from exporter.usd import ExportOptions, write_character
@@ -116,7 +118,7 @@ def save_build(
                     write_debug(result, Path(options.debug_dir), pics)
         report = {
             "assets": written + ([SCENE] if options.ar_scene else []),
-            "timings_s": dict(progress.timings),
+            "timings_s": {**result.timings, **progress.timings},  # the build's, then ours
             "metrics": {**result.metrics, "stretch": stretch.to_dict() if stretch else None},
             "notes": notes,
             "validation": validation,
