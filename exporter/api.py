@@ -30,11 +30,27 @@ def save(
     """Write a build: one asset file when `path` ends in .usdz, .usda or .glb, else a whole
     build folder (assets, report.json, preview.png, background.png; validated).
 
-    `formats` (a folder only): the assets to write, as a list or a comma string (default all
-    of `FORMATS`); `options`: the rest of `SaveOptions` (its `formats` is replaced when
-    `formats` is given). `progress` reports the saving stages (quiet when None). Returns the
-    report: ``assets`` written and ``timings_s``, the build's stage timings (from `result`)
-    followed by the saving's; a folder's report is also its report.json.
+    Parameters
+    ----------
+    result : BuildResult
+        What `exporter.build` returned.
+    path : str or Path
+        An asset file (its suffix is the format) or a folder (created whole, atomically).
+    formats : str or sequence of str, optional
+        For a folder: the assets to write, ``"usdz,glb"`` or a list (default all of
+        `FORMATS`).
+    options : SaveOptions, optional
+        The rest of how to write (profiles, up axis, units, debug folder, overwrite); its
+        `formats` is replaced when `formats` is given.
+    progress : Progress, optional
+        Reports the saving stages (default: quiet).
+
+    Returns
+    -------
+    dict
+        The report: ``assets`` written and ``timings_s``, the build's stage timings (kept in
+        `result`) followed by the saving's; for a folder also metrics, notes and validation
+        (its report.json).
 
     Examples
     --------
@@ -88,6 +104,16 @@ def _save_asset(result: BuildResult, path: Path, options: SaveOptions, progress:
 
 def read_character(path: str | Path) -> Character:
     """The `Character` in a USD (.usda, .usdc, .usd, .usdz) or glTF (.glb) asset.
+
+    Parameters
+    ----------
+    path : str or Path
+        The asset; its suffix says how to read it.
+
+    Returns
+    -------
+    Character
+        Mesh, skin, skeleton, material, clips and (when the asset has one) photo camera.
 
     Examples
     --------

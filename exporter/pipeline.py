@@ -203,7 +203,39 @@ def reconstruct(
 def build(
     photo: str | Path, options: BuildOptions | None = None, progress: Progress | None = None
 ) -> BuildResult:
-    """Photo → rigged, skinned, textured, animated `Character` (Photo Wake-Up)."""
+    """Photo → rigged, skinned, textured, animated `Character` (Photo Wake-Up).
+
+    Runs the stages of DESIGN.md's flow in order (analyze, fit, maps, occlusion, warp,
+    surface, texture, motion, relax, metrics), each in its room, timing each.
+
+    Parameters
+    ----------
+    photo : str or Path
+        A photo, painting or drawing of one whole, fairly frontal person.
+    options : BuildOptions, optional
+        What to build (defaults: the built-in run clip, 20 000 triangles, a 2048 px atlas).
+    progress : Progress, optional
+        Reports each stage as it starts and ends (default: quiet).
+
+    Returns
+    -------
+    BuildResult
+        The `Character` with every intermediate result the report and debug pictures use,
+        the quality metrics, notes for the user and the stage timings.
+
+    Raises
+    ------
+    WakeupError
+        A subclass for each thing a user can get wrong: `InputError` for unreadable files,
+        `OperatingRangeError` for a photo the method cannot handle, ...
+
+    Examples
+    --------
+    >>> import exporter
+    >>> result = exporter.build("photo.jpg")  # doctest: +SKIP
+    >>> result.metrics["silhouette_iou"] >= 0.97, list(result.timings)[:2]  # doctest: +SKIP
+    (True, ['analyze', 'fit'])
+    """
     options = options or BuildOptions()
     check_inputs(options)
     progress = progress or Progress(mode="quiet")

@@ -183,7 +183,7 @@ def test_pose_blend_length(seconds, frames):
 
 def test_negative_pose_blend_is_a_usage_error(pose_file):
     sk = template_skeleton()
-    with pytest.raises(UsageError, match="pose-blend"):
+    with pytest.raises(UsageError, match="pose_blend"):
         clips_from_options(sk, [], ["run"], MotionOptions(start_pose=pose_file, pose_blend=-1))
 
 

@@ -93,12 +93,7 @@ def options_from_args(args: argparse.Namespace):
     """A `MotionOptions` from parsed `add_clip_options` arguments."""
     from exporter.motion import MotionOptions
 
-    if args.pose is not None:  # a bad pose file fails before any work (the rig's names)
-        from exporter.body.template import load_template
-        from exporter.motion.pose import read_pose
-
-        read_pose(args.pose, load_template().names)
-    return MotionOptions(
+    options = MotionOptions(
         fps=args.fps,
         root=args.root,
         start=args.start,
@@ -112,6 +107,12 @@ def options_from_args(args: argparse.Namespace):
         start_pose=args.pose,
         pose_blend=args.pose_blend,
     )
+    if args.pose is not None:  # a bad pose file fails before any work (the rig's names)
+        from exporter.body.template import load_template
+        from exporter.motion.pose import read_pose
+
+        read_pose(args.pose, load_template().names)
+    return options
 
 
 def add(sub: argparse._SubParsersAction) -> None:

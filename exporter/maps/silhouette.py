@@ -31,11 +31,17 @@ def silhouette_iou(
 
     Examples
     --------
-    >>> from exporter.body.template import load_template
-    >>> body = load_template().shape()
-    >>> mesh = body.mesh()  # doctest: +SKIP
-    >>> silhouette_iou(mesh.points, mesh.faces, camera, mask)  # doctest: +SKIP
-    0.98
+    A 2 m square 2 m in front of a 64 px camera (focal 32 px) covers the middle 32 px:
+
+    >>> import numpy as np
+    >>> from exporter.character import PhotoCamera
+    >>> camera = PhotoCamera(64, 64, 32.0, (32.0, 32.0), np.eye(4))
+    >>> square = np.array([[-1, -1, -2], [1, -1, -2], [1, 1, -2], [-1, 1, -2.0]])
+    >>> faces = np.array([[0, 1, 2], [0, 2, 3]])
+    >>> mask = np.zeros((64, 64), bool)
+    >>> mask[16:48, 16:32] = True
+    >>> silhouette_iou(square, faces, camera, mask)
+    0.5
     """
     seen = rasterize(points, faces, camera, closed=True).mask
     return mask_iou(seen, mask)

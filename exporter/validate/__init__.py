@@ -119,7 +119,32 @@ def validate(
     `fix_dir`; the original only with `in_place=True`) and reports that copy's path.
     Like usdchecker, the stage checks also run under up to `max_variants` other variant
     selections of the default prim (0: only the authored selection).
-    Raises UsageError for bad options or profiles; file problems are in the report.
+
+    Parameters
+    ----------
+    paths : path or iterable of paths
+        USD (.usda, .usdc, .usdz) or glTF (.glb, .gltf) files, folders or glob patterns.
+    profiles : str or iterable of str, optional
+        Engine profiles (``"arkit,unreal"`` or a list); default core, arkit, unreal, unity,
+        blender, gltf.
+
+    Returns
+    -------
+    Report
+        Per asset its findings; ``.passed``, ``.to_dict()`` and text, JSON, JUnit and SARIF
+        renderings.
+
+    Raises
+    ------
+    UsageError
+        For bad options or profiles (naming the option); file problems are in the report.
+
+    Examples
+    --------
+    >>> import exporter
+    >>> report = exporter.validate(["out/character.usdz"], "arkit")  # doctest: +SKIP
+    >>> report.passed  # doctest: +SKIP
+    True
     """
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
