@@ -1,8 +1,9 @@
-"""The whole job, in the order of DESIGN.md: photo → Subject → BodyFit → maps → warp →
-surface → texture → clips → Character, with progress, timings and quality metrics.
+"""The whole job, in the order of DESIGN.md: photo → Subject → BodyFit → maps → occlusion
+→ warp → surface → texture → clips → Character, with progress, timings and quality metrics.
 
-`build(photo, options)` returns a `BuildResult` (the `Character` plus every intermediate
-result the debug pictures and the report need); `exporter.output.save_build` writes it.
+This module only sequences the rooms (docs/architecture.md): each step is a call into the
+room that owns it. `build(photo, options)` returns a `BuildResult` (the `Character` plus
+every intermediate result the debug pictures and the report need); `exporter.save` writes it.
 """
 
 from __future__ import annotations

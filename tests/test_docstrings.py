@@ -24,6 +24,8 @@ RUNNABLE = (
     "exporter.character",
     "exporter.geometry",
     "exporter.maps.silhouette",
+    "exporter.maps.views",
+    "exporter.motion.clips",
     "exporter.cli.common",
     "exporter.pipeline",
     "exporter.surface.build",

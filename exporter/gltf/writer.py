@@ -42,6 +42,12 @@ def write_glb(
 
     `max_influences` (a multiple of 4) bounds the joints per vertex: 4 writes JOINTS_0 /
     WEIGHTS_0 only (what three.js and Scene Viewer read), 8 adds a second set.
+
+    Examples
+    --------
+    >>> from exporter.pipeline import template_character
+    >>> write_glb(template_character(("run",)), "out/run.glb")  # doctest: +SKIP
+    PosixPath('out/run.glb')
     """
     path = Path(path)
     data = glb_bytes(character, max_influences=max_influences)

@@ -61,7 +61,18 @@ class View:
 
 
 def render(points: np.ndarray, faces: np.ndarray, camera: PhotoCamera, side: str = "front") -> View:
-    """Rasterize the posed template through `camera`; ``side="back"`` keeps the farthest surface."""
+    """Rasterize the posed template through `camera`; ``side="back"`` keeps the farthest surface.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from exporter.character import PhotoCamera
+    >>> camera = PhotoCamera(64, 64, 32.0, (32.0, 32.0), np.eye(4))
+    >>> square = np.array([[-1, -1, -2], [1, -1, -2], [1, 1, -2], [-1, 1, -2.0]])
+    >>> view = render(square, np.array([[0, 1, 2], [0, 2, 3]]), camera)
+    >>> int(view.mask.sum()), float(view.depth[32, 32])
+    (1024, 2.0)
+    """
     if side not in SIDES:
         raise ValueError(f"side must be one of {SIDES}, not {side!r}")
     points = np.asarray(points, dtype=np.float64)

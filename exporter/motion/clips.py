@@ -293,6 +293,15 @@ def clips_from_options(
     With neither given, the paper's default: the built-in ``run``. Clip names stay unique
     (a suffix is added on clashes). With `options.start_pose`: per motion the lead-in clip
     (its name) and, for a loop, the cycle as ``<name>_loop``; then the one-frame ``pose``.
+
+    Examples
+    --------
+    >>> from exporter.body.template import load_template
+    >>> skeleton = load_template().shape().skeleton()
+    >>> [c.name for c in clips_from_options(skeleton, clip_names="walk,idle")]
+    ['walk', 'idle']
+    >>> [c.name for c in clips_from_options(skeleton)]
+    ['run']
     """
     from exporter.motion.pose import STILL_NAME, still_clip
 

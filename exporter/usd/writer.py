@@ -48,6 +48,14 @@ def write_character(
     options and file stem (the .usdz and .usda of one build share it); its asset identifier
     is set to this file. Raises `UsageError` for an unknown extension, `OutputError` when an
     output exists (without `overwrite`) or cannot be written.
+
+    Examples
+    --------
+    >>> from exporter.pipeline import template_character
+    >>> from exporter.usd import ExportOptions
+    >>> options = ExportOptions(up_axis="Z", meters_per_unit=0.01)  # Unreal
+    >>> write_character(template_character(("walk",)), "out/walk.usdz", options)  # doctest: +SKIP
+    PosixPath('out/walk.usdz')
     """
     options = options or ExportOptions()
     path = Path(path)
