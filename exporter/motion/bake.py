@@ -5,7 +5,6 @@ seamless loops and fixed joints. Clips hold absolute local transforms of the tar
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from exporter.body.skinning import forward_kinematics
 from exporter.character import Clip, Skeleton
@@ -147,20 +146,15 @@ def make_clip(
 
 def clip_locals(clip: Clip) -> np.ndarray:
     """(T, J, 4, 4) local joint transforms of a clip (rotation, scale, translation)."""
-    t, j = clip.rotations.shape[:2]
-    m = np.tile(np.eye(4), (t, j, 1, 1))
-    rot = Rotation.from_quat(clip.rotations.reshape(-1, 4).astype(np.float64), scalar_first=True)
-    m[..., :3, :3] = rot.as_matrix().reshape(t, j, 3, 3)
+    m = to_matrix4(quat_to_matrix(clip.rotations.astype(np.float64)), clip.translations)
     if clip.scales is not None:
         m[..., :3, :3] *= clip.scales[..., None, :]
-    m[..., :3, 3] = clip.translations
     return m
 
 
 def clip_world(clip: Clip, skeleton: Skeleton) -> np.ndarray:
     """(T, J, 4, 4) world joint transforms of a clip."""
-    local = to_matrix4(quat_to_matrix(clip.rotations.astype(np.float64)), clip.translations)
-    return forward_kinematics(skeleton.parents, local)
+    return forward_kinematics(skeleton.parents, clip_locals(clip))
 
 
 def seam_degrees(clip: Clip) -> float:
