@@ -6,7 +6,9 @@ wrong and what to do. The CLI prints the message (no traceback) and exits with `
 An error about one option value names the option as the library spells it (`option`, e.g.
 ``texture_size`` or ``motion.fps``, a field of `BuildOptions` and its parts); the message
 reads ``"texture_size: must be ..."`` and the CLI says its own flag instead
-(``--texture-size: must be ...``, `exporter.cli.common.FLAGS`).
+(``--texture-size: must be ...``, `exporter.cli.common.FLAGS`). An error that asks the user
+to check some inputs names them in `see` (``see=("mask", "annotations")``): the message
+ends ``(see: mask, annotations)``, on the command line ``(see: --mask, --annotations)``.
 
 Examples
 --------
@@ -24,15 +26,24 @@ class WakeupError(Exception):
     """Base of every error a user can cause; never raised for programming bugs.
 
     `option`: the option whose value is wrong (None when the error is not about one);
-    `problem`: the message without the option's name.
+    `problem`: the message without the option's name; `see`: the options whose inputs the
+    user should check.
     """
 
     exit_code = 2
 
-    def __init__(self, message: str = "", *, option: str | None = None) -> None:
-        super().__init__(message if option is None else f"{option}: {message}")
+    def __init__(
+        self, message: str = "", *, option: str | None = None, see: tuple[str, ...] = ()
+    ) -> None:
         self.option = option
         self.problem = message
+        self.see = tuple(see)
+        super().__init__(self.render(lambda name: name))
+
+    def render(self, name) -> str:
+        """The message with each option called `name(option)` (the CLI passes its flags)."""
+        text = self.problem if self.option is None else f"{name(self.option)}: {self.problem}"
+        return text + (f" (see: {', '.join(map(name, self.see))})" if self.see else "")
 
 
 class UsageError(WakeupError):

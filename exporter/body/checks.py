@@ -17,5 +17,6 @@ def check_fit_matches_mask(fit: BodyFit) -> None:
         raise OperatingRangeError(
             f"the person mask does not match the keypoints (the body fitted to the keypoints "
             f"covers the mask with IoU {iou:.2f}, at least {MIN_FIT_IOU} needed); check the "
-            "mask (--mask) and the keypoints (--annotations)"
+            "mask and the keypoints",
+            see=("mask", "annotations"),
         )

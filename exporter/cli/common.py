@@ -109,10 +109,17 @@ def flag(option: str) -> str:
 
 
 def error_message(exc: Exception) -> str:
-    """The message of a library error as the command line says it: the option's flag in
-    place of its library name."""
-    option = getattr(exc, "option", None)
-    return str(exc) if option is None else f"{flag(option)}: {exc.problem}"
+    """The message of a library error as the command line says it: the options' flags in
+    place of their library names.
+
+    Examples
+    --------
+    >>> from exporter.errors import OperatingRangeError
+    >>> error_message(OperatingRangeError("no overlap", see=("annotations", "mask")))
+    'no overlap (see: --annotations, --mask)'
+    """
+    render = getattr(exc, "render", None)
+    return str(exc) if render is None else render(flag)
 
 
 def csv_list(text: str | None) -> tuple[str, ...]:

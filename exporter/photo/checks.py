@@ -103,7 +103,8 @@ def check_person_mask(mask: np.ndarray, keypoints: np.ndarray) -> None:
         raise OperatingRangeError(
             f"the person mask has {count - 1} separate components (the second largest is "
             f"{areas[1]} px, the person {areas[0]} px); Photo Wake-Up needs one person as one "
-            "connected region: erase the other pieces or join them in the mask (--mask)"
+            "connected region: erase the other pieces or join them in the mask",
+            see=("mask",),
         )
     if len(order):
         bottom = stats[order[0], cv2.CC_STAT_TOP] + stats[order[0], cv2.CC_STAT_HEIGHT]
@@ -118,5 +119,6 @@ def check_person_mask(mask: np.ndarray, keypoints: np.ndarray) -> None:
     if tall < MIN_MASK_HEIGHT * person:
         raise OperatingRangeError(
             f"the person mask is {tall:.0f} px tall but the keypoints describe a person "
-            f"{person:.0f} px tall; the mask must cover the whole person (check --mask)"
+            f"{person:.0f} px tall; the mask must cover the whole person",
+            see=("mask",),
         )

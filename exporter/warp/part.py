@@ -151,7 +151,8 @@ def warp_part(
     if not known.any():
         raise OperatingRangeError(
             "the person's silhouette does not overlap the fitted template at all; check the "
-            "keypoints (--annotations) and the mask (--mask)"
+            "keypoints and the mask",
+            see=("annotations", "mask"),
         )
 
     normals = np.zeros((h, w, 3), dtype=np.float64)
