@@ -19,6 +19,7 @@ from exporter.fileio import atomic_path, check_output
 from exporter.pipeline import BuildResult
 from exporter.png import encode_png
 from exporter.progress import Progress
+from exporter.usd.options import check_meters_per_unit, check_up_axis
 
 FORMATS = ("usdz", "usda", "glb")
 SCENE = "scene.usdz"
@@ -40,9 +41,11 @@ class SaveOptions:
     ar_scene: bool = False  # also scene.usdz (`exporter.usd.scene`)
 
     def __post_init__(self) -> None:
+        check_up_axis(self.up_axis)
+        check_meters_per_unit(self.meters_per_unit)
         bad = [f for f in self.formats if f not in FORMATS]
         if bad or not self.formats:
-            raise UsageError(f"--format takes a comma list of {', '.join(FORMATS)}, not {bad}")
+            raise UsageError(f"takes a list of {', '.join(FORMATS)}, not {bad}", option="formats")
 
 
 def save_build(
@@ -50,7 +53,9 @@ def save_build(
 ) -> dict:
     """Write the build into `out_dir`; returns the report that went into `report.json`.
 
-    Raises `ValidationFailed` (nothing written) when the asset fails a requested profile.
+    `progress` times the saving stages; the report's timings are the build's (kept in
+    `result`) followed by these. Raises `ValidationFailed` (nothing written) when the asset
+    fails a requested profile. `exporter.save` is the public entry.
     """
     from exporter.gltf import write_glb
     from exporter.usd import ExportOptions, write_character
@@ -113,7 +118,7 @@ def save_build(
                     write_debug(result, Path(options.debug_dir), pics)
         report = {
             "assets": written + ([SCENE] if options.ar_scene else []),
-            "timings_s": dict(progress.timings),
+            "timings_s": {**result.timings, **progress.timings},  # the build's, then ours
             "metrics": {**result.metrics, "stretch": stretch.to_dict() if stretch else None},
             "notes": notes,
             "validation": validation,
@@ -277,7 +282,7 @@ def write_debug(
 ) -> None:
     """Every stage picture as its own PNG in `folder` (created or refreshed)."""
     if folder.exists() and not folder.is_dir():
-        raise UsageError(f"--debug-dir {folder} is a file, not a folder")
+        raise UsageError(f"{folder} is a file, not a folder", option="debug_dir")
     folder.mkdir(parents=True, exist_ok=True)
     pics = stage_pictures(result) if pics is None else pics
     for i, (name, img) in enumerate(pics.items()):
@@ -323,10 +328,10 @@ def _warp_grid(rec) -> np.ndarray:
 def _posed_frame(character, frame: int, view: str | float) -> np.ndarray:
     """The textured character at `frame` of its first clip, seen from `view`."""
     from exporter.body.skinning import forward_kinematics, skin_points
-    from exporter.pipeline import _clip_locals
+    from exporter.motion.bake import clip_locals
     from exporter.render import shaded
 
-    world = forward_kinematics(character.skeleton.parents, _clip_locals(character.clips[0])[frame])
+    world = forward_kinematics(character.skeleton.parents, clip_locals(character.clips[0])[frame])
     pts = skin_points(character.mesh.points, character.skin, character.skeleton.bind_world, world)
     m = character.mesh
     tex = character.material.base_color_texture

@@ -15,7 +15,7 @@ import sys
 import traceback
 
 # Multi-threaded OpenBLAS is slower than one thread for the small products of this program
-# (measured 10x on 2 cores); set before numpy loads. A user's own setting wins.
+# (tools/BENCHMARKS.md); set before numpy loads. A user's own setting wins.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from exporter import __version__
@@ -68,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return int(args.run(args) or 0)
     except WakeupError as exc:
-        print(f"wakeup: error: {exc}", file=sys.stderr)
+        from exporter.cli.common import error_message
+
+        print(f"wakeup: error: {error_message(exc)}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("wakeup: interrupted", file=sys.stderr)

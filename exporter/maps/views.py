@@ -27,8 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from exporter.character import PhotoCamera, Skin
-from exporter.geometry import vertex_normals
-from exporter.maps.geometry import face_normals
+from exporter.geometry import face_normals, vertex_normals
 from exporter.maps.raster import rasterize
 
 SIDES = ("front", "back")
@@ -62,7 +61,18 @@ class View:
 
 
 def render(points: np.ndarray, faces: np.ndarray, camera: PhotoCamera, side: str = "front") -> View:
-    """Rasterize the posed template through `camera`; ``side="back"`` keeps the farthest surface."""
+    """Rasterize the posed template through `camera`; ``side="back"`` keeps the farthest surface.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from exporter.character import PhotoCamera
+    >>> camera = PhotoCamera(64, 64, 32.0, (32.0, 32.0), np.eye(4))
+    >>> square = np.array([[-1, -1, -2], [1, -1, -2], [1, 1, -2], [-1, 1, -2.0]])
+    >>> view = render(square, np.array([[0, 1, 2], [0, 2, 3]]), camera)
+    >>> int(view.mask.sum()), float(view.depth[32, 32])
+    (1024, 2.0)
+    """
     if side not in SIDES:
         raise ValueError(f"side must be one of {SIDES}, not {side!r}")
     points = np.asarray(points, dtype=np.float64)
@@ -128,7 +138,7 @@ def normals_at(
         vn = vertex_normals(view.points, view.faces).astype(np.float64)
         n = np.einsum("nk,nkc->nc", np.asarray(bary)[ok].astype(np.float64), vn[view.faces[t]])
     else:
-        n = face_normals(view.points, view.faces)[t]
+        n = face_normals(view.points, view.faces, unit=True)[t]
     n = n @ _camera_rotation(view).T
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     if frame == "view" and view.side == "back":

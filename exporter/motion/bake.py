@@ -12,6 +12,7 @@ from exporter.errors import UsageError
 from exporter.motion.rotations import matrix_to_quat, quat_angle, quat_to_matrix, slerp, to_matrix4
 
 ROOT_MODES = ("in-place", "root-motion")
+LOOP_MODES = ("auto", "on", "off")
 
 # Body-part names accepted by --fix-joints besides joint names.
 PART_ALIASES: dict[str, tuple[str, ...]] = {
@@ -23,6 +24,13 @@ PART_ALIASES: dict[str, tuple[str, ...]] = {
     },
     **{f"leg_{s}": (f"thigh_{s}", f"calf_{s}", f"foot_{s}", f"ball_{s}") for s in ("l", "r")},
 }
+
+
+def check_root_mode(root: str) -> str:
+    """`root` when it is one of `ROOT_MODES`; UsageError naming ``motion.root`` otherwise."""
+    if root not in ROOT_MODES:
+        raise UsageError(f"{root!r}: use one of {', '.join(ROOT_MODES)}", option="motion.root")
+    return root
 
 
 def leg_length(skeleton: Skeleton) -> float:
@@ -66,8 +74,7 @@ def place_body(
     mode the Root joint carries the smoothed horizontal path (1 s moving average) and the
     pelvis the rest; in-place drops that path.
     """
-    if root_mode not in ROOT_MODES:
-        raise UsageError(f"root mode {root_mode!r}: use one of {', '.join(ROOT_MODES)}")
+    check_root_mode(root_mode)
     names = skeleton.names
     i = {n: k for k, n in enumerate(names)}
     rest = forward_kinematics(skeleton.parents, skeleton.rest_local)
@@ -137,10 +144,17 @@ def make_clip(
     )
 
 
+def clip_locals(clip: Clip) -> np.ndarray:
+    """(T, J, 4, 4) local joint transforms of a clip (rotation, scale, translation)."""
+    m = to_matrix4(quat_to_matrix(clip.rotations.astype(np.float64)), clip.translations)
+    if clip.scales is not None:
+        m[..., :3, :3] *= clip.scales[..., None, :]
+    return m
+
+
 def clip_world(clip: Clip, skeleton: Skeleton) -> np.ndarray:
     """(T, J, 4, 4) world joint transforms of a clip."""
-    local = to_matrix4(quat_to_matrix(clip.rotations.astype(np.float64)), clip.translations)
-    return forward_kinematics(skeleton.parents, local)
+    return forward_kinematics(skeleton.parents, clip_locals(clip))
 
 
 def seam_degrees(clip: Clip) -> float:
@@ -149,7 +163,7 @@ def seam_degrees(clip: Clip) -> float:
 
 
 def resolve_fixed(names: tuple[str, ...], requested: tuple[str, ...]) -> list[int]:
-    """Joint indices for --fix-joints entries (joint names or body parts)."""
+    """Joint indices for `MotionOptions.fix_joints` entries (joint names or body parts)."""
     index = {n: k for k, n in enumerate(names)}
     out: list[int] = []
     for item in requested:
@@ -157,7 +171,9 @@ def resolve_fixed(names: tuple[str, ...], requested: tuple[str, ...]) -> list[in
         for jn in joints:
             if jn not in index:
                 known = ", ".join([*PART_ALIASES, "or a joint name such as upperarm_l"])
-                raise UsageError(f"--fix-joints: {item!r} is not a joint or body part ({known})")
+                raise UsageError(
+                    f"{item!r} is not a joint or body part ({known})", option="motion.fix_joints"
+                )
             out.append(index[jn])
     return sorted(set(out))
 
@@ -247,8 +263,8 @@ def make_loop(clip: Clip, skeleton: Skeleton, mode: str, threshold_deg: float = 
     """
     if mode == "off" or clip.frame_count < 4:
         return clip
-    if mode not in ("on", "auto"):
-        raise UsageError(f"loop mode {mode!r}: use on, off or auto")
+    if mode not in LOOP_MODES:
+        raise UsageError(f"{mode!r}: use one of {', '.join(LOOP_MODES)}", option="motion.loop")
     rot = clip.rotations.astype(np.float64)
     vel = np.diff(rot, axis=0, prepend=rot[:1])
     t = clip.frame_count
@@ -264,3 +280,19 @@ def make_loop(clip: Clip, skeleton: Skeleton, mode: str, threshold_deg: float = 
 
 def blend_slerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
     return slerp(q0, q1, w)
+
+
+def to_in_place(clip: Clip, skeleton: Skeleton) -> Clip:
+    """Drop the Root joint's path (Root back at rest); the pelvis keeps its sway."""
+    names = skeleton.names
+    trans = clip.translations.copy()
+    pel = names.index("pelvis")
+    if int(skeleton.parents[pel]) < 0:
+        # No separate root: remove the smoothed path from the pelvis itself.
+        xz = trans[:, pel][:, [0, 2]].astype(np.float64)
+        path = moving_average(xz - xz[:1], round(clip.fps))
+        trans[:, pel, 0] -= path[:, 0]
+        trans[:, pel, 2] -= path[:, 1]
+    else:
+        trans[:, 0] = skeleton.rest_local[0, :3, 3]
+    return Clip(clip.name, clip.fps, clip.rotations, trans, clip.scales, clip.loop)

@@ -4,7 +4,7 @@ The paper's user interface lets the user "modify pose and have the model perform
 starting from the modified pose" and "keep some body parts fixed". A `pose.json` (written
 by `wakeup edit`, schema `schemas/pose.schema.json`) holds per joint a rotation D relative to
 the fitted pose, applied in the joint's frame (``local = rest_local @ R_fit @ D``). The
-character is bound in the fitted pose (`pipeline.skeleton_from_fit`), so in the character's
+character is bound in the fitted pose (`body.skeleton.skeleton_from_fit`), so in the character's
 joint frames the edited local rotation is ``rest_local[j, :3, :3] @ D[j]`` (`edited_locals`).
 On the plain template (`wakeup template`) the same edits apply to the template's rest pose.
 
@@ -15,13 +15,12 @@ On the plain template (`wakeup template`) the same edits apply to the template's
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from exporter.character import Clip, Skeleton
-from exporter.errors import InputError, UsageError
+from exporter.errors import InputError
 from exporter.motion.rotations import matrix_to_quat, quat_to_matrix, slerp
 
 FORMAT = "wakeup.pose"
@@ -105,9 +104,8 @@ def edited_locals(skeleton: Skeleton, delta: np.ndarray) -> np.ndarray:
 
 
 def lead_in_frames(seconds: float, fps: float) -> int:
-    """Frames before the clip's first frame: at least one (the edited pose itself)."""
-    if not (math.isfinite(seconds) and seconds >= 0):
-        raise UsageError(f"--pose-blend {seconds}: the lead-in must be zero or more seconds")
+    """Frames before the clip's first frame: at least one (the edited pose itself);
+    `seconds` >= 0 (`MotionOptions.pose_blend`)."""
     return max(1, round(seconds * fps))
 
 

@@ -254,11 +254,31 @@ def _rim_depth(
     return out
 
 
+#: Triangle budget of a build (the whole character).
+DEFAULT_TRIANGLES = 20_000
+#: Smallest budget a mesh is built with (the whole body, or one part of it).
+MIN_TRIANGLES = 500
+
+
+def check_triangles(triangles: int) -> int:
+    """`triangles` when it is a budget of at least `MIN_TRIANGLES`; UsageError naming
+    ``triangles`` otherwise.
+
+    Examples
+    --------
+    >>> check_triangles(20_000)
+    20000
+    """
+    if int(triangles) != triangles or triangles < MIN_TRIANGLES:
+        raise UsageError(f"must be at least {MIN_TRIANGLES}, got {triangles}", option="triangles")
+    return int(triangles)
+
+
 def build_surface(
     front: SideInput,
     back: SideInput,
     camera: PhotoCamera,
-    triangles: int = 20_000,
+    triangles: int = DEFAULT_TRIANGLES,
     max_influences: int = 4,
     integrate: bool = True,
     rim_iterations: int = 10,
@@ -278,19 +298,18 @@ def build_surface(
     `rim_depth_iterations` (log-depth smoothing of Z_dS along the rim) and `normal_sigma`
     (pixels, Gaussian on N inside the silhouette) reduce the thin ridges that pixel-scale
     warp noise leaves beside the silhouette, but flatten the body (rim smoothing blurs the
-    real depth steps where limbs meet the torso: pelvis depth range -25 % on the template;
-    sigma 1 takes -5 % off the head), so the exact solution is the default.
+    real depth steps where limbs meet the torso; a Gaussian flattens the head; figures in
+    tools/BENCHMARKS.md), so the exact solution is the default.
     `rim_offset` (pixels): how far the shared rim vertices move out from the rim pixel
     centres, onto the mask's edge. `premerge`: contract the interior 2x2 pixel blocks
-    before the quadric decimation (`merge_interior_blocks`; about half the surface time at
-    the default budget; the decimator then keeps more vertices along the silhouette and
-    leaves ~25 % more triangles with an angle under 10 degrees, same surface distances and
-    silhouette). `timings`, when given, receives seconds per step (domain, integrate, mesh,
-    decimate, attributes).
+    before the quadric decimation (`merge_interior_blocks`; a large share of the surface
+    time saved; the decimator then keeps more vertices along the silhouette and leaves more
+    thin triangles, same surface distances and silhouette; tools/BENCHMARKS.md).
+    `timings`, when given, receives seconds per step (domain, integrate, mesh, decimate,
+    attributes).
     """
     clock = _Clock(timings)
-    if triangles < 100:
-        raise UsageError(f"--triangles must be at least 100 (got {triangles})")
+    check_triangles(triangles)
     for name, sd in (("front", front), ("back", back)):
         hw = np.shape(sd.mask)
         if np.shape(sd.normals) != (*hw, 3) or np.shape(sd.template_depth) != hw:

@@ -21,10 +21,11 @@ from pathlib import Path
 
 from exporter import __version__
 from exporter.errors import UsageError
+from exporter.validate.catalogue import all_rules, get_rule
 from exporter.validate.formats import render, save_report
 from exporter.validate.model import AssetReport, Issue, Report, Severity
 from exporter.validate.profiles import DEFAULT_PROFILES, Profile, load_profiles, plan
-from exporter.validate.registry import Rule, all_rules, get_rule
+from exporter.validate.registry import Rule
 from exporter.validate.runner import Options, PlannedCheck, run_assets, start_workers_early
 
 __all__ = [
@@ -118,7 +119,32 @@ def validate(
     `fix_dir`; the original only with `in_place=True`) and reports that copy's path.
     Like usdchecker, the stage checks also run under up to `max_variants` other variant
     selections of the default prim (0: only the authored selection).
-    Raises UsageError for bad options or profiles; file problems are in the report.
+
+    Parameters
+    ----------
+    paths : path or iterable of paths
+        USD (.usda, .usdc, .usdz) or glTF (.glb, .gltf) files, folders or glob patterns.
+    profiles : str or iterable of str, optional
+        Engine profiles (``"arkit,unreal"`` or a list); default core, arkit, unreal, unity,
+        blender, gltf.
+
+    Returns
+    -------
+    Report
+        Per asset its findings; ``.passed``, ``.to_dict()`` and text, JSON, JUnit and SARIF
+        renderings.
+
+    Raises
+    ------
+    UsageError
+        For bad options or profiles (naming the option); file problems are in the report.
+
+    Examples
+    --------
+    >>> import exporter
+    >>> report = exporter.validate(["out/character.usdz"], "arkit")  # doctest: +SKIP
+    >>> report.passed  # doctest: +SKIP
+    True
     """
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
@@ -126,7 +152,7 @@ def validate(
     if not files:
         raise UsageError("no assets given (pass files, folders or glob patterns)")
     if jobs < 1:
-        raise UsageError("--jobs must be at least 1")
+        raise UsageError("must be at least 1", option="jobs")
     if isolate:  # the forkserver imports USD and the rules while the checks are planned
         start_workers_early()
     profs, checks, options = prepare(
@@ -170,9 +196,9 @@ def prepare(
     """The profiles, planned checks and runner options of a validation (what `validate` and
     `wakeup batch validate` hand to their workers); UsageError for bad values."""
     if timeout <= 0:
-        raise UsageError("--timeout must be positive")
+        raise UsageError("must be positive", option="timeout")
     if max_issues is not None and max_issues < 0:
-        raise UsageError("--max-issues must be 0 or more")
+        raise UsageError("must be 0 or more", option="max_issues")
     profs = load_profiles(
         list(profiles) if profiles and not isinstance(profiles, str) else profiles
     )
@@ -183,7 +209,7 @@ def prepare(
         for c in plan(profs)
     ]
     if max_variants < 0:
-        raise UsageError("--max-variants must be 0 or more")
+        raise UsageError("must be 0 or more", option="max_variants")
     options = Options(
         allow_external=allow_external,
         timeout=float(timeout),
