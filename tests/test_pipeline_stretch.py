@@ -26,14 +26,10 @@ ITEMS = {"sample/person": REPO / "samples" / "person"} | {
     if p.name != "mpii_060754485_man_by_truck"  # feet cut by the frame: build refuses it
 }
 KNOWN = {
-    "photos/pixabay_businessman_suit": "arms crossed over the chest are fitted as arms at the "
-    "sides: the forearms stay in the body part and the relaxed skin still stretches ~11 cm",
     "photos/pixabay_yoga_tree_pose": "the knee folded flat against the other leg unfolds in "
     "every clip; relaxing 20 % of the mesh leaves ~13 cm",
-    "drawings/ad_char1": "a round body over short legs: the belly's skin blends into both "
-    "thighs and stretches ~10 cm in run",
     "drawings/ad_char2": "the skirt's band is blended between pelvis and legs, and its hem "
-    "still stretches ~6.5 cm in run",
+    "still stretches ~6.1 cm in run",
 }
 
 

@@ -73,3 +73,33 @@ def test_nothing_to_relax_returns_the_same_skin():
     pts, faces, skin, bind, poses = strip()
     relaxed, report = relax_skin(pts, faces, skin, bind, poses[:1])  # bind pose only
     assert relaxed is skin and report.vertices == 0 and report.after_m == report.before_m
+
+
+def test_a_round_grows_around_the_worst_tear_first():
+    """Two steps: joint 1 lifts 30 cm from joint 0, joint 2 only 10 cm more. The first round
+    relaxes around the 30 cm step only; the milder one keeps its weights until it is the
+    worst."""
+    n = 300
+    x = np.linspace(0.0, 3.0, n)
+    pts = np.concatenate([np.stack([x, np.zeros(n), np.zeros(n)], 1),
+                          np.stack([x, np.full(n, 0.05), np.zeros(n)], 1)])  # fmt: skip
+    faces = np.array(
+        [f for i in range(n - 1) for f in ((i, i + 1, n + i + 1), (i, n + i + 1, n + i))],
+        np.int32,
+    )
+    joint = np.digitize(pts[:, 0], [1.0, 2.0]).astype(np.int32)
+    skin = Skin(
+        indices=np.stack([joint, (joint + 1) % 3], 1).astype(np.int32),
+        weights=np.tile(np.array([1.0, 0.0], np.float32), (len(pts), 1)),
+    )
+    bind = np.tile(np.eye(4), (3, 1, 1))
+    pose = bind.copy()
+    pose[1, 1, 3], pose[2, 1, 3] = 0.3, 0.4
+    poses = np.stack([bind, pose])
+    relaxed, report = relax_skin(pts, faces, skin, bind, poses, target=0.02, rounds=1)
+    changed = np.any(relaxed.weights != skin.weights, axis=1) | np.any(
+        relaxed.indices != skin.indices, axis=1
+    )
+    assert changed[np.abs(pts[:, 0] - 1.0) < 0.015].all()
+    assert not changed[np.abs(pts[:, 0] - 2.0) < 0.3].any()
+    assert report.rounds == 1 and report.after_m < report.before_m

@@ -8,8 +8,11 @@ mesh is posed by linear blend skinning at sampled frames of its clips; wherever 
 lengthens by more than `target`, the weights in a region around it are replaced by their
 harmonic interpolation from the region's border (the smoothest blend along the mesh), and
 the region grows while it still tears, spreading the step over enough rings of vertices that
-the skin stretches like rubber instead of tearing. UV-seam copies of a vertex are relaxed as
-one vertex, so they keep equal weights.
+the skin stretches like rubber instead of tearing. Each round grows the region around the worst
+tears only (within `FOCUS` of the worst edge), so the budget goes where the mesh tears most
+rather than to every edge barely over the target; and since re-solving a larger region can
+undo some of what a smaller one achieved, the best round's weights are kept. UV-seam copies of
+a vertex are relaxed as one vertex, so they keep equal weights.
 """
 
 from __future__ import annotations
@@ -34,6 +37,10 @@ RING_GROWTH = 2
 #: At most this fraction of the mesh is relaxed: beyond it the character would move like
 #: jelly, and what still tears is left (and reported) for a better cut.
 MAX_RELAXED = 0.2
+#: A round grows the region around the edges stretching at least this fraction of the worst
+#: one (and more than the target): on the businessman the worst tear (66 cm before) ends at
+#: 4.5 cm instead of 11 cm when the budget is not spread over the mild ones first.
+FOCUS = 0.7
 
 
 #: Weight of a vertex's own weights against its neighbours' in the blend: small, so the
@@ -188,7 +195,8 @@ def relax_skin(
 ) -> tuple[Skin, RelaxReport]:
     """`skin` relaxed so that no edge of the mesh lengthens by more than `target` (m) in the
     joint worlds `poses` (T, J, 4, 4), as far as `rounds` and the `MAX_RELAXED` budget get;
-    vertices whose edges never tear keep their weights bit for bit."""
+    the weights of the round with the least worst lengthening are returned (the report's
+    ``rounds`` is that round). Vertices whose edges never tear keep their weights bit for bit."""
     g = SkinGraph.of(points, faces, skin, len(bind_world))
     k = skin.indices.shape[1]
     p = np.asarray(points, np.float64)[g.rep]
@@ -199,13 +207,12 @@ def relax_skin(
     stretch = edge_elongation(posed.points, edges, rest)
     before = float(stretch.max(initial=0.0))
     touched = np.zeros(n, bool)
-    done = 0
     budget = int(MAX_RELAXED * n)
+    best = _Round(before, touched.copy(), np.zeros((0, g.dense.shape[1])), 0)
     for done in range(1, rounds + 1):
-        bad = np.flatnonzero(stretch > target)
+        bad = np.flatnonzero(stretch > max(target, FOCUS * stretch.max(initial=0.0)))
         room = budget - int(touched.sum())
         if bad.size == 0 or room <= 0:
-            done -= 1
             break
         worst_first = edges[bad[np.argsort(-stretch[bad], kind="stable")]].ravel()
         seeds = worst_first[np.sort(np.unique(worst_first, return_index=True)[1])][:room]
@@ -218,7 +225,6 @@ def relax_skin(
                 break
             fresh, rings = ring, rings + 1
         if (touched | fresh).sum() == touched.sum():
-            done -= 1
             break
         touched |= fresh
         rows = np.flatnonzero(touched)
@@ -228,5 +234,18 @@ def relax_skin(
         posed.update(g.dense, rows)
         near = touched[edges].any(axis=1)
         stretch[near] = edge_elongation(posed.points, edges[near], rest[near])
-    after = float(stretch.max(initial=0.0))
-    return g.skin(skin, touched), RelaxReport(before, after, int(touched.sum()), done)
+        if stretch.max(initial=0.0) < best.worst:
+            best = _Round(float(stretch.max()), touched.copy(), g.dense[rows].copy(), done)
+    g.dense[np.flatnonzero(best.touched)] = best.dense
+    relaxed = g.skin(skin, best.touched)
+    return relaxed, RelaxReport(before, best.worst, int(best.touched.sum()), best.round)
+
+
+@dataclass(frozen=True)
+class _Round:
+    """The relaxation after its best round: worst lengthening (m), region, its weights."""
+
+    worst: float
+    touched: np.ndarray  # (n,) bool
+    dense: np.ndarray  # (touched.sum(), J) weights of the touched vertices
+    round: int
