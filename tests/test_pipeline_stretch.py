@@ -28,8 +28,6 @@ ITEMS = {"sample/person": REPO / "samples" / "person"} | {
 KNOWN = {
     "photos/pixabay_yoga_tree_pose": "the knee folded flat against the other leg unfolds in "
     "every clip; relaxing 20 % of the mesh leaves ~13 cm",
-    "drawings/ad_char2": "the skirt's band is blended between pelvis and legs, and its hem "
-    "still stretches ~6.1 cm in run",
 }
 
 

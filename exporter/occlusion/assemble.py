@@ -205,20 +205,6 @@ def garment_skinned(mesh: SkinnedMesh, band: np.ndarray) -> SkinnedMesh:
     return replace(mesh, skin=skin)
 
 
-#: Skins are limited to the labels' bones within this fraction of the person's height of a
-#: contact (the warp blends the two sides of a cut about that far).
-CONTACT_ZONE = 0.05
-
-
-def contact_zone(layout: PartLayout, fraction: float = CONTACT_ZONE) -> np.ndarray:
-    """(H, W) bool: pixels within `fraction` of the person's height of any contact."""
-    touching = [c.pixels for c in layout.contacts]
-    if not touching:
-        return np.zeros(layout.labels.shape, bool)
-    radius = fraction * layout.height_px
-    return ndi.distance_transform_edt(~np.logical_or.reduce(touching)) <= radius
-
-
 def _arm_ids() -> tuple[int, ...]:
     return tuple(PART_INDEX[n] for n in ARM_PARTS)
 
@@ -278,7 +264,6 @@ def reconstruct_parts(
     budgets = np.round(triangles * areas / areas.sum())
     if len(layout.parts) > 1:
         budgets = np.maximum(MIN_PART_TRIANGLES, budgets)
-    near = contact_zone(layout)
     with progress.stage("surface"):
         meshes = [
             part_skinned(
@@ -286,7 +271,6 @@ def reconstruct_parts(
                 layout.labels,
                 w.part.labels,
                 bone_names,
-                near,
             )
             for w, b in zip(warped, budgets, strict=True)
         ]

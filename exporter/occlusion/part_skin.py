@@ -3,11 +3,15 @@
 Near a cut between two touching parts (legs pressed together, a hand against a thigh), the
 warp blends the template on both sides of the cut, so a vertex of the left leg can pick up
 weights of the right leg's bones, and the two sides still pull each other apart in motion.
-Around a contact the label map is the authority on which part a pixel shows: a vertex
-labelled ``leg_l`` there may be moved by the left leg's bones and by the torso's (its
-attachment), never by the other leg's or an arm's. A forbidden weight moves to the mirror
-bone on the vertex's own side (``calf_r`` → ``calf_l``) when that is allowed, else it is
-dropped.
+The same happens wherever one of the template's limbs hides another in the view a side is
+warped onto (feet overlapping, seen from behind; a raised foot against the other knee): the
+skin at f(x) is the hiding limb's. The label map is the authority on which part a pixel
+shows: a vertex labelled ``leg_l`` may be moved by the left leg's bones and by the torso's
+(its attachment), never by the other leg's or an arm's. A forbidden weight moves to the
+mirror bone on the vertex's own side (``calf_r`` → ``calf_l``) when that is allowed, else it
+is dropped. The template itself agrees: 32 of its 13380 vertices carry a forbidden weight,
+none above 0.1 (the head's and hands'), so its own blends across the crotch and the
+shoulders are kept.
 """
 
 from __future__ import annotations
@@ -101,17 +105,11 @@ def restrict_skin(skin: Skin, parts: np.ndarray, bone_names: tuple[str, ...]) ->
     return Skin(indices=out_idx.astype(np.int32), weights=out_w.astype(np.float32))
 
 
-def part_skinned(
-    mesh: SkinnedMesh, labels: np.ndarray, part_labels, bone_names, near: np.ndarray
-) -> SkinnedMesh:
+def part_skinned(mesh: SkinnedMesh, labels: np.ndarray, part_labels, bone_names) -> SkinnedMesh:
     """`mesh` of a part (labels `part_labels`) with its skin limited by the label map
-    `labels` (H, W), read only where it shows that part's labels, at the vertices whose pixel
-    lies in `near` (H, W) bool: around the contacts. Elsewhere the template's own blend
-    across a label boundary (the crotch, the shoulder) is kept."""
-    if not near.any():
-        return mesh
+    `labels` (H, W), read only where it shows that part's labels (elsewhere, at the
+    nearest pixel that does)."""
     own = np.where(np.isin(labels, np.asarray(part_labels)), labels, -1)
-    r, c = mesh.pixel_cells(near.shape)
+    r, c = mesh.pixel_cells(labels.shape)
     parts = vertex_labels(r, c, own)
-    parts[~near[r, c]] = -1
     return replace(mesh, skin=restrict_skin(mesh.skin, parts, tuple(bone_names)))
