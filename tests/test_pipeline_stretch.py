@@ -27,7 +27,9 @@ ITEMS = {"sample/person": REPO / "samples" / "person"} | {
 }
 KNOWN = {
     "photos/pixabay_yoga_tree_pose": "the knee folded flat against the other leg unfolds in "
-    "every clip; relaxing 20 % of the mesh leaves ~13 cm",
+    "every clip, and the fit crosses the forearms to the opposite shoulders where the photo "
+    "joins the hands at the sternum (forearm against upper arm in each arm part); relaxing "
+    "20 % of the mesh leaves ~12.6 cm",
 }
 
 
