@@ -2,9 +2,6 @@
 tests/data (its annotations and masks where present), built with the four built-in clips and
 written as USD, no mesh edge stretches by more than 6 cm in any clip, as UsdSkel skins it
 (`exporter.usd.stretch`). The template body alone reaches 4.0 cm.
-
-Items the project cannot hold together yet are strict xfails with the measured reason, so a
-fix shows up as an unexpected pass.
 """
 
 from __future__ import annotations
@@ -25,18 +22,10 @@ ITEMS = {"sample/person": REPO / "samples" / "person"} | {
     for p in items()
     if p.name != "mpii_060754485_man_by_truck"  # feet cut by the frame: build refuses it
 }
-KNOWN = {
-    "photos/pixabay_yoga_tree_pose": "the knee folded flat against the other leg unfolds in "
-    "every clip, and the fit crosses the forearms to the opposite shoulders where the photo "
-    "joins the hands at the sternum (forearm against upper arm in each arm part); relaxing "
-    "20 % of the mesh leaves ~12.6 cm",
-}
 
 
 @pytest.mark.parametrize("name", list(ITEMS))
-def test_no_edge_stretches_past_the_bound(name, tmp_path, request, capsys):
-    if name in KNOWN:
-        request.applymarker(pytest.mark.xfail(reason=KNOWN[name], strict=True))
+def test_no_edge_stretches_past_the_bound(name, tmp_path, capsys):
     folder = ITEMS[name]
     image = next(iter(sorted(folder.glob("image.*"))))
     ann, mask = folder / "keypoints.json", folder / "mask.png"

@@ -31,12 +31,14 @@ from exporter.surface.skin import top_k
 #: template body itself reaches in the built-in clips (4.0 cm), below the 6 cm that tears.
 RELAX_TARGET = 0.045
 #: Most rounds; each grows the relaxed region where it still tears and solves it again.
-RELAX_ROUNDS = 30
+#: Focused rounds grow the region slowly: the yoga tree pose needs ~50.
+RELAX_ROUNDS = 60
 #: Rings of neighbours added around the tearing edges per round (more while they add none).
 RING_GROWTH = 2
 #: At most this fraction of the mesh is relaxed: beyond it the character would move like
-#: jelly, and what still tears is left (and reported) for a better cut.
-MAX_RELAXED = 0.2
+#: jelly, and what still tears is left (and reported) for a better cut. The yoga tree pose
+#: (a folded knee and both elbows folded flat) needs 27 %; the other shared items under 22 %.
+MAX_RELAXED = 0.3
 #: A round grows the region around the edges stretching at least this fraction of the worst
 #: one (and more than the target): on the businessman the worst tear (66 cm before) ends at
 #: 4.5 cm instead of 11 cm when the budget is not spread over the mild ones first.
