@@ -2,6 +2,12 @@
 
 `check_operating_range` raises `OperatingRangeError` for what the method cannot do (no head,
 no feet, side view, tiny person, empty mask) and returns warnings for what it can do badly.
+
+A side view is told by two pieces of evidence together: the left and right joints close in
+the image (the wider of shoulder width and hip span, over the torso height) and a torso in
+the mask much wider than that spread (a body seen from the side still has its chest depth).
+Close joints alone do not make a side view: a stick figure or a narrow drawn body has them
+too, but its torso in the mask is no wider than its joints' spread, or only a stroke wide.
 """
 
 from __future__ import annotations
@@ -13,8 +19,16 @@ from exporter.photo import keypoints as kpt
 
 MIN_CONF = 0.3
 MIN_HEIGHT_PX = 200
-TURNED_ERROR = 0.2  # shoulder width / torso height below this: side view
+TURNED_ERROR = 0.2  # joints' spread / torso height below this: side view
 TURNED_WARNING = 0.4  # ... below this: strongly turned
+#: A turned body's torso in the mask is at least this many times as wide as its joints'
+#: spread (its depth shows); a frontal figure's torso is about as wide as its spread.
+SIDE_WIDTH = 1.5
+#: Torso width in the mask over torso height below which the torso is a drawn line: no real
+#: body seen from the side is that thin (chest depth is about 0.4 of neck-to-hip).
+THIN_TORSO = 0.15
+#: Levels along neck -> mid-hip where the torso width is measured (the median is used).
+TORSO_LEVELS = (0.3, 0.4, 0.5, 0.6, 0.7)
 BORDER_PX = 2
 
 _HEAD = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "head_top")
@@ -27,6 +41,33 @@ def _ok(kp: np.ndarray, name: str) -> bool:
 def _dist(kp: np.ndarray, a: str, b: str) -> float:
     pa, pb = kp[kpt.INDEX[a], :2], kp[kpt.INDEX[b], :2]
     return float(np.hypot(*(pa - pb)))
+
+
+def torso_width(kp: np.ndarray, mask: np.ndarray) -> float:
+    """Median width (px) of the mask's torso across the neck -> mid-hip axis.
+
+    At each of `TORSO_LEVELS` the mask is walked both ways along the axis' perpendicular
+    from the axis point to the first pixel outside; an axis point outside the mask counts 0.
+    """
+    neck, hip = kp[kpt.INDEX["neck"], :2], kp[kpt.INDEX["mid_hip"], :2]
+    axis = hip - neck
+    length = float(np.hypot(*axis))
+    across = np.array([-axis[1], axis[0]]) / max(length, 1e-6)
+    h, w = mask.shape
+    steps = np.arange(int(length) + 1, dtype=np.float64)
+    widths = []
+    for t in TORSO_LEVELS:
+        centre = neck + t * axis
+        run = 0
+        for sign in (1.0, -1.0):
+            pts = centre[None] + sign * steps[:, None] * across[None]
+            x, y = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
+            inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+            inside[inside] = mask[y[inside], x[inside]]
+            out = np.flatnonzero(~inside)
+            run += int(out[0]) if len(out) else len(steps)
+        widths.append(max(run - 1, 0))  # the axis pixel was counted both ways
+    return float(np.median(widths))
 
 
 def check_operating_range(kp: np.ndarray, mask: np.ndarray) -> list[str]:
@@ -56,16 +97,24 @@ def check_operating_range(kp: np.ndarray, mask: np.ndarray) -> list[str]:
     if not (_ok(kp, "left_shoulder") and _ok(kp, "right_shoulder")):
         raise OperatingRangeError(f"both shoulders must be visible; {hint}")
     if _ok(kp, "neck") and _ok(kp, "mid_hip"):
-        torso = _dist(kp, "neck", "mid_hip")
-        ratio = _dist(kp, "left_shoulder", "right_shoulder") / max(torso, 1e-6)
-        if ratio < TURNED_ERROR:
+        torso = max(_dist(kp, "neck", "mid_hip"), 1e-6)
+        spread = _dist(kp, "left_shoulder", "right_shoulder")
+        what = "shoulder width"
+        if _ok(kp, "left_hip") and _ok(kp, "right_hip"):
+            hips = _dist(kp, "left_hip", "right_hip")
+            if hips > spread:
+                spread, what = hips, "hip span"
+        ratio = spread / torso
+        width = torso_width(kp, mask)
+        turned = width >= SIDE_WIDTH * spread and width >= THIN_TORSO * torso
+        if ratio < TURNED_ERROR and turned:
             raise OperatingRangeError(
-                f"the body is turned sideways (shoulder width is {ratio:.2f} of the torso "
-                f"height); {hint}"
+                f"the body is turned sideways ({what} is {ratio:.2f} of the torso height, "
+                f"the torso {width / torso:.2f} of it wide in the mask); {hint}"
             )
-        if ratio < TURNED_WARNING:
+        if ratio < TURNED_WARNING and width >= THIN_TORSO * torso:
             warnings.append(
-                f"the body is strongly turned (shoulder width {ratio:.2f} of torso height); "
+                f"the body is strongly turned ({what} {ratio:.2f} of torso height); "
                 "the reconstruction assumes a frontal view"
             )
     rows = np.flatnonzero(mask.any(axis=1))

@@ -20,6 +20,11 @@ GRABCUT_MAX_SIDE = 640  # GrabCut runs on at most this many pixels along the per
 SEED_BAND = 0.015  # half-width of the undecided band, as a share of the person's height
 SMOOTH_SIGMA = 0.004  # contour smoothing, as a share of the person's height
 SMALL_HOLE = 0.003  # holes below this share of the person's area are filled
+#: A drawn line along a bone (a stick figure's limb) becomes a tube this wide, as a share of
+#: the person's height (a stick limb has no width of its own: about a thin wrist's).
+TUBE_WIDTH = 0.03
+#: Strokes within this share of the person's height of a bone are its limb's strokes.
+BONE_CORRIDOR = 0.04
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -258,7 +263,8 @@ def segment_drawing(image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
     Strokes are pixels darker or more saturated than the local paper (adaptive threshold),
     closed so that outlines are continuous; everything the paper around the border cannot
     reach through the strokes is the figure. The skeleton bones are added as strokes so stick
-    limbs stay connected.
+    limbs stay connected; lines along the bones too thin to be outlines of a limb (a stick
+    figure's arms and legs) are kept as tubes `TUBE_WIDTH` of the person's height wide.
     """
     h, w = image.shape[:2]
     gray = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
@@ -283,8 +289,21 @@ def segment_drawing(image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
     flood = padded.copy()
     ff = np.zeros((h + 4, w + 4), np.uint8)
     cv2.floodFill(flood, ff, (0, 0), 2)
-    figure = flood[1:-1, 1:-1] != 2
-    figure = cv2.morphologyEx(figure.astype(np.uint8), cv2.MORPH_OPEN, _disk(k))
+    filled = (flood[1:-1, 1:-1] != 2).astype(np.uint8)
+    figure = cv2.morphologyEx(filled, cv2.MORPH_OPEN, _disk(k))
+    # lines thinner than the opening along a bone are limbs drawn as single strokes (a stick
+    # figure): they come back as tubes of a thin limb's width
+    height = max(kpt.person_height(keypoints), _mask_height(filled))
+    corridor = skeleton_image(
+        (h, w),
+        keypoints,
+        min_conf=0.0,
+        thickness=max(3, round(2 * BONE_CORRIDOR * height)),
+        edges=kpt.SKELETON_EDGES,
+    )
+    lines = (filled > 0) & (figure == 0) & corridor
+    tube = cv2.dilate(lines.astype(np.uint8), _disk(round(TUBE_WIDTH * height / 2)))
+    figure |= tube
     # the outline's soft, anti-aliased outer edge belongs to the figure too
     figure = cv2.dilate(figure, _disk(max(1, k // 3))) > 0
     return clean(figure, keypoints)
