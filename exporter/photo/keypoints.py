@@ -9,6 +9,7 @@ mid_hip = mid-hips) only when the parts it is derived from are present.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 COCO17_NAMES: tuple[str, ...] = (
@@ -342,13 +343,58 @@ def _head_scale(kp: np.ndarray) -> float:
     return scale
 
 
+#: Neighbourhood (share of the person's height) of the neck in which the head region is
+#: looked for: the neck joint of a drawing may sit just outside the mask, on a thin neck.
+NECK_REACH = 0.05
+#: Least extent of the mask above the neck (share of the person's height) that is a head: an
+#: adult's nose-to-crown is about 0.065; a headless crop shows only the shoulders' top.
+MIN_HEAD = 0.04
+
+
+def head_above_neck(
+    mask: np.ndarray, neck: np.ndarray, up: np.ndarray, height: float
+) -> np.ndarray | None:
+    """Image point (2,) of the head top, the mask's head being its part above the neck.
+
+    For layouts without a head joint (an AnimatedDrawings `char_cfg.yaml`, whose "neck" is
+    any point of the head or the base of it): the mask beyond the line through `neck` across
+    the body's `up` is cut into connected pieces; the head is the piece with the most pixels
+    within `NECK_REACH` of the neck (raised hands above that line are pieces of their own).
+    Its top is the middle of its pixels within one pixel of its farthest extent along `up`,
+    among those within `NECK_REACH` of the body's axis (all of them if the head leans out of
+    that band). None when that extent is below `MIN_HEAD` of the height (no head shown).
+    """
+    h, w = mask.shape
+    ys, xs = np.mgrid[0:h, 0:w]
+    px, py = xs + 0.5 - neck[0], ys + 0.5 - neck[1]
+    along = px * up[0] + py * up[1]
+    above = (mask & (along > 0)).astype(np.uint8)
+    n, labels = cv2.connectedComponents(above, connectivity=8)
+    near = (px * px + py * py <= (NECK_REACH * height) ** 2) & (above > 0)
+    counts = np.bincount(labels[near], minlength=n)
+    counts[0] = 0
+    if n < 2 or counts.max() == 0:
+        return None
+    head = labels == int(np.argmax(counts))
+    # the crown is looked for in a band along the body's axis (pigtails, ears and hats off
+    # the axis reach higher), on the whole head if it leans out of that band
+    axial = head & (np.abs(px * up[1] - py * up[0]) <= NECK_REACH * height)
+    head = axial if axial.any() else head
+    extent = float(along[head].max())
+    if extent < MIN_HEAD * height:
+        return None
+    crown = head & (along >= extent - 1.0)
+    return np.array([xs[crown].mean() + 0.5, ys[crown].mean() + 0.5])
+
+
 def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """Keypoints with `head_top` filled in when missing.
 
-    With a mask: march from the face (eyes' midpoint, else nose, else neck) along the body's
-    up direction until the ray leaves the mask; that last inside pixel is the top of the head
-    (hair included, as the template's head must cover it). Without a mask: one step of about
-    0.6 head widths (head width = shoulder width / 1.6, adult proportions) up from the eyes.
+    With a mask: march from the face (eyes' midpoint, else nose) along the body's up
+    direction until the ray leaves the mask; that last inside pixel is the top of the head
+    (hair included, as the template's head must cover it). With no face point, the head is
+    the mask above the neck (`head_above_neck`). Without a mask: one step of about 0.6 head
+    widths (head width = shoulder width / 1.6, adult proportions) up from the eyes.
     """
     kp = np.array(kp, np.float32, copy=True)
     ht = INDEX["head_top"]
@@ -366,16 +412,20 @@ def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
     if start is None:
         return kp
     up = up_vector(kp)
+    if mask is not None and mask.any() and from_neck:
+        top = head_above_neck(mask, start, up, max(person_height(kp), 20.0))
+        if top is not None:
+            kp[ht] = (top[0], top[1], conf * 0.8)
+        return kp  # no face point and no head in the mask: leave the head top missing
     if mask is not None and mask.any():
         h, w = mask.shape
         height = max(person_height(kp), 20.0)
+        # a head reaches about half a shoulder width above the eyes: a mask that goes on
+        # much farther has leaked into the background (dark hair on a dark backdrop)
         reach = 0.6 * height
-        if not from_neck:
-            # a head reaches about half a shoulder width above the eyes: a mask that goes on
-            # much farther has leaked into the background (dark hair on a dark backdrop)
-            scale = _head_scale(kp)
-            if scale > 0:
-                reach = min(reach, (0.6 if which == "eyes" else 0.7) * scale)
+        scale = _head_scale(kp)
+        if scale > 0:
+            reach = min(reach, (0.6 if which == "eyes" else 0.7) * scale)
         steps = np.arange(0, int(reach) + 1)
         pts = start[None] + steps[:, None] * up[None]
         inframe = (pts[:, 0] >= 0) & (pts[:, 0] < w) & (pts[:, 1] >= 0) & (pts[:, 1] < h)
@@ -385,15 +435,11 @@ def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
         if inside[0]:
             outside = np.flatnonzero(~inside)
             last = (outside[0] - 1) if len(outside) else len(steps) - 1
-            if from_neck:
-                # no face point: only a head the mask clearly shows above the neck counts
-                if last < 0.08 * height or (len(outside) and not inframe[outside[0]]):
-                    return kp
             p = pts[last]
             kp[ht] = (p[0], p[1], conf * 0.8)
             return kp
     if from_neck:
-        return kp  # no face evidence at all: leave the head top missing
+        return kp  # no face evidence and no mask: leave the head top missing
     # geometric fallback: head scale from shoulder width (about 1.6 head widths across)
     sh = _mid(kp, "left_shoulder", "right_shoulder")
     ls, rs = kp[INDEX["left_shoulder"]], kp[INDEX["right_shoulder"]]

@@ -390,6 +390,11 @@ def build_surface(
     first[1:] = vmap[order][1:] != vmap[order][:-1]
     rep = np.empty(n_out, np.int64)
     rep[vmap[order][first]] = order[first]
+    # an output vertex no input vertex collapsed onto (the decimation can leave one on a
+    # thin strip) takes the input vertex nearest to it
+    orphan = np.bincount(vmap, minlength=n_out) == 0
+    if orphan.any():
+        rep[orphan] = cKDTree(points).query(p_out[orphan])[1]
     out_labels = labels[rep]
     skin = _rep_skin(front, back, rows[rep], cols[rep], bcols[rep], is_back[rep], p_out)
     skin = merged_skin(skin[0], skin[1], np.arange(n_out), n_out, max_influences)
