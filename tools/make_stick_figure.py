@@ -23,11 +23,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from exporter.fileio import atomic_path
 from exporter.png import encode_png
+
+ROOT = Path(__file__).resolve().parents[1]
 
 SIZE = (480, 640)  # (w, h)
 SEED = 15
