@@ -18,6 +18,8 @@ DATA = REPO / "tests" / "data"
 PHOTOS = DATA / "photos"
 DRAWINGS = DATA / "drawings"
 MOCAP = DATA / "mocap"
+#: Drawings the project makes itself (tools/), not part of `items()`.
+SYNTHETIC = DATA / "synthetic"
 GENERATED = REPO / "build" / "testdata"
 
 

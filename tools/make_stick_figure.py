@@ -11,7 +11,7 @@ torso height apart), as they do in every stick figure.
 Writes `image.png` and `keypoints.json` (`coco17`, the format of the shipped test data).
 Deterministic (a fixed random seed): the same code writes the same bytes.
 
-``uv run python tools/make_stick_figure.py [OUT_DIR]`` (default: tests/data/drawings/stick_figure).
+``uv run python tools/make_stick_figure.py [OUT_DIR]`` (default: tests/data/synthetic/stick_figure).
 """
 
 from __future__ import annotations
@@ -126,6 +126,6 @@ def write(out: Path) -> None:
 
 
 if __name__ == "__main__":
-    target = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "tests/data/drawings/stick_figure"
+    target = Path(sys.argv[1]) if len(sys.argv) > 1 else ROOT / "tests/data/synthetic/stick_figure"
     write(target)
     print(target)

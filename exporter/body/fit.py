@@ -16,11 +16,13 @@ least-squares (`least_squares`, method "trf"):
   30° portrait lens, the camera level with the body (`fit_prior.camera_prior`);
 - posture prior: pelvis and chest upright and within 15° of the image plane, legs (and knee
   folds) not turned far into depth (`fit_prior.upright_prior`, `tilt_prior`,
-  `stance_prior`). Without them a drawing's big head and short legs are "explained" by a
-  wide-angle camera looking down on a crouching template, and the front/back
-  reconstruction becomes a slanted slab; with them a drawing keeps larger keypoint
-  residuals instead. A given neck / mid-hip far from its pair's midpoint (an
-  AnimatedDrawings "neck" is the base of the head) is left out (`MIDPOINT_TOLERANCE`);
+  `stance_prior`); a torso drawn as a line (stick figure) also faces the camera
+  (`fit_prior.turn_prior`: its close shoulders are not a turn). Without them a drawing's
+  big head and short legs are "explained" by a wide-angle camera looking down on a
+  crouching template, and the front/back reconstruction becomes a slanted slab; with them
+  a drawing keeps larger keypoint residuals instead. A given neck / mid-hip far from its
+  pair's midpoint (an AnimatedDrawings "neck" is the base of the head) is left out
+  (`MIDPOINT_TOLERANCE`);
 - interpenetration: depth by which limb capsules enter the torso or each other;
 - silhouette: template vertices outside the mask, mask contour far from the template
   (`fit_silhouette`).
@@ -66,6 +68,7 @@ from exporter.body.skinning import forward_kinematics, posed_locals, skin_points
 from exporter.body.template import Body, Template, load_template
 from exporter.character import PhotoCamera
 from exporter.errors import OperatingRangeError
+from exporter.photo.checks import drawn_as_line
 from exporter.photo.keypoints import INDEX, KEYPOINT_NAMES, person_height
 
 __all__ = [
@@ -174,6 +177,8 @@ class _Problem:
         self.verts = _fit_vertices(template)
         self.kin = _kinematics(template)
         self.upright = np.array([template.names.index(n) for n in fp.UPRIGHT_JOINTS])
+        #: a stick figure's torso: held facing the camera (`fit_prior.turn_prior`)
+        self.drawn_torso = mask is not None and drawn_as_line(keypoints, mask)
         self.legs = fp.leg_segments(template.names)
         self.n_pose = self.layout.size
         self.n_shape = len(fp.SHAPE_NAMES)
@@ -248,6 +253,8 @@ class _Problem:
         parts.append(self.o.camera_weight * cp)
         parts.append(self.o.upright_weight * fp.upright_prior(world, rest_world, self.upright))
         parts.append(self.o.camera_weight * fp.tilt_prior(rc, world, rest_world, self.upright))
+        if self.drawn_torso:
+            parts.append(self.o.camera_weight * fp.turn_prior(rc, world, rest_world, self.upright))
         parts.append(self.o.camera_weight * fp.stance_prior(rc, world, self.legs))
         pen = fp.penetration(self.caps, world) / rest.height[which][:, None] * 100.0
         parts.append(self.o.penetration_weight * pen)

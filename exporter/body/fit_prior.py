@@ -309,6 +309,24 @@ def tilt_prior(
     return _hinge(tilt, TILT_LIMIT_DEG, TILT_STEEP_DEG)
 
 
+#: A torso drawn as a line (a stick figure) shows no turn: its close shoulders and hips are
+#: how it is drawn, not a side view. Its pelvis' and chest's left-right axes are then held
+#: within this of the image plane (else the fit turns the body to narrow its shoulders).
+TURN_LIMIT_DEG = 10.0
+
+
+def turn_prior(
+    cam_rot: np.ndarray, world: np.ndarray, rest_world: np.ndarray, joints: np.ndarray
+) -> np.ndarray:
+    """(…, len(joints)) hinge residuals on the turn of the posed left-right axes of `joints`
+    out of the image plane of camera_from_world rotations `cam_rot` (…, 3, 3)."""
+    r = world[..., joints, :3, :3] @ np.swapaxes(rest_world[..., joints, :3, :3], -1, -2)
+    side = r[..., :, 0]  # (…, n, 3) posed left-right axes (world X at rest)
+    d = (side @ cam_rot[..., 2, :, None])[..., 0]
+    turn = np.degrees(np.arcsin(np.clip(d, -1.0, 1.0)))
+    return _hinge(turn, TURN_LIMIT_DEG, TILT_STEEP_DEG)
+
+
 #: Leg directions out of the image plane (from joint pair(s), to joint pair(s), limit in
 #: degrees). Folding the legs towards or away from the camera shortens them in the picture,
 #: which is how a drawing's short legs would be "explained" by an adult template; a standing

@@ -28,6 +28,7 @@ from exporter.occlusion.contacts import (
 from exporter.occlusion.garment import Garment, find_garment
 from exporter.occlusion.labels import initial_labels, refine_labels
 from exporter.occlusion.pairs import label_pair_distances
+from exporter.surface.grid import MIN_CELLS, largest_meshable
 
 #: Region B of the paper: the parts an arm can cover.
 BODY_PARTS: tuple[str, ...] = ("torso", "head", "leg_l", "leg_r")
@@ -98,15 +99,22 @@ def render_part(
 
 def split_part(part: Part, min_fraction: float = 0.01) -> list[Part]:
     """A part in one piece per 8-connected region (the warp needs one region each); pieces
-    under `min_fraction` of the part are dropped as specks (kept, several of them could sum
-    past what the warp tolerates outside its one region). Extra pieces are named
-    ``name.2``, ``name.3``, … largest first."""
+    under `min_fraction` of the part, or too thin to mesh, are dropped as specks (kept,
+    several of them could sum past what the warp tolerates outside its one region). Extra
+    pieces are named ``name.2``, ``name.3``, … largest first."""
     pieces, n = ndi.label(part.mask, structure=np.ones((3, 3)))
     if n <= 1:
         return [part]
     sizes = np.bincount(pieces.ravel())[1:]
     order = np.argsort(-sizes, kind="stable")
-    big = [order[0]] + [k for k in order[1:] if sizes[k] >= min_fraction * sizes.sum()]
+    # a sliver the working grid cannot mesh (a mislabelled strip along another part's
+    # outline) is a speck too
+    big = [order[0]] + [
+        k
+        for k in order[1:]
+        if sizes[k] >= min_fraction * sizes.sum()
+        and largest_meshable(pieces == k + 1).sum() >= MIN_CELLS
+    ]
     out = [Part(part.name, pieces == big[0] + 1, part.labels)]
     out += [
         Part(f"{part.name}.{i + 2}", pieces == k + 1, part.labels) for i, k in enumerate(big[1:])

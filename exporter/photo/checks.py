@@ -70,6 +70,14 @@ def torso_width(kp: np.ndarray, mask: np.ndarray) -> float:
     return float(np.median(widths))
 
 
+def drawn_as_line(kp: np.ndarray, mask: np.ndarray) -> bool:
+    """Whether the torso in the mask is a drawn line (a stick figure): narrower than
+    `THIN_TORSO` of its neck -> mid-hip length. False without both torso keypoints."""
+    if not (_ok(kp, "neck") and _ok(kp, "mid_hip")):
+        return False
+    return torso_width(kp, mask) < THIN_TORSO * _dist(kp, "neck", "mid_hip")
+
+
 def check_operating_range(kp: np.ndarray, mask: np.ndarray) -> list[str]:
     """Raise OperatingRangeError when the person is outside the method's range; else warnings.
 

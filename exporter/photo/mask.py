@@ -301,8 +301,9 @@ def segment_drawing(image: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
         thickness=max(3, round(2 * BONE_CORRIDOR * height)),
         edges=kpt.SKELETON_EDGES,
     )
-    lines = (filled > 0) & (figure == 0) & corridor
-    tube = cv2.dilate(lines.astype(np.uint8), _disk(round(TUBE_WIDTH * height / 2)))
+    lines = ((filled > 0) & (figure == 0) & corridor).astype(np.uint8) * 255
+    centre = cv2.ximgproc.thinning(lines)  # the pencil line's middle, one pixel wide
+    tube = cv2.dilate((centre > 0).astype(np.uint8), _disk(round(TUBE_WIDTH * height / 2)))
     figure |= tube
     # the outline's soft, anti-aliased outer edge belongs to the figure too
     figure = cv2.dilate(figure, _disk(max(1, k // 3))) > 0

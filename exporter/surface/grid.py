@@ -43,8 +43,24 @@ def _largest_component(cells: np.ndarray) -> np.ndarray:
     return lab == int(np.argmax(sizes))
 
 
+#: Fewest grid cells a mesh is built from.
+MIN_CELLS = 4
+
+
 def meshable_cells(mask: np.ndarray, max_rounds: int = 50) -> GridDomain:
     """The largest closed-manifold-meshable cell set inside `mask` (H, W) bool."""
+    cells = largest_meshable(mask, max_rounds)
+    if cells.sum() < MIN_CELLS:
+        raise OperatingRangeError(
+            "the silhouette is too small or too thin to mesh at the working resolution; "
+            "check the mask or raise the working resolution"
+        )
+    count = _incident(cells).sum(-1)
+    return GridDomain(cells=cells, pixels=count > 0, rim=(count > 0) & (count < 4))
+
+
+def largest_meshable(mask: np.ndarray, max_rounds: int = 50) -> np.ndarray:
+    """(H-1, W-1) bool: the cells of `meshable_cells`, possibly fewer than `MIN_CELLS`."""
     m = np.asarray(mask, bool)
     cells = m[:-1, :-1] & m[:-1, 1:] & m[1:, :-1] & m[1:, 1:]
     for _ in range(max_rounds):
@@ -74,13 +90,7 @@ def meshable_cells(mask: np.ndarray, max_rounds: int = 50) -> GridDomain:
         if not kill.any():
             break
         cells = cells & ~kill
-    if cells.sum() < 4:
-        raise OperatingRangeError(
-            "the silhouette is too small or too thin to mesh at the working resolution; "
-            "check the mask or raise the working resolution"
-        )
-    count = _incident(cells).sum(-1)
-    return GridDomain(cells=cells, pixels=count > 0, rim=(count > 0) & (count < 4))
+    return cells
 
 
 def grid_faces(domain: GridDomain, vid: np.ndarray) -> np.ndarray:

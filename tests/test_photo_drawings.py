@@ -1,0 +1,135 @@
+"""Drawings the photo room must take, and the side view it must still refuse.
+
+- An AnimatedDrawings `char_cfg.yaml` with its mask is enough: the format has no head joint,
+  and its "neck" is wherever the annotator put it (AnimatedDrawings' own converter writes the
+  detector's nose there); the head is the mask above it (`keypoints.head_above_neck`).
+- A frontal pencil stick figure (tests/data/synthetic/stick_figure, made by
+  tools/make_stick_figure.py) is not a side view: its shoulders are close because it is drawn
+  so, and its torso in the mask is a line. Its single-stroke limbs are kept as tubes.
+- A real side view (the template rendered from its side) is still refused.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from testdata import DRAWINGS, REPO, SYNTHETIC
+
+from exporter.errors import OperatingRangeError
+from exporter.photo import keypoints as kpt
+from exporter.photo.analyze import analyze
+from exporter.photo.checks import check_operating_range, drawn_as_line, torso_width
+from exporter.photo.mask import TUBE_WIDTH, skeleton_image
+from exporter.png import encode_png
+
+sys.path.insert(0, str(REPO / "tools"))
+
+import make_stick_figure as sf
+import make_synthetic as ms
+
+AD_ITEMS = sorted(DRAWINGS.glob("ad_char*"))
+STICK = SYNTHETIC / "stick_figure"
+
+
+def _head_top_ok(subject) -> None:
+    top, neck = subject.keypoint("head_top"), subject.keypoint("neck")
+    assert top[2] > 0 and top[1] < neck[1]
+    x, y = top[:2].astype(int)
+    assert subject.mask[max(0, y - 2) : y + 3, max(0, x - 2) : x + 3].any()
+
+
+@pytest.mark.parametrize("d", AD_ITEMS, ids=lambda d: d.name)
+def test_char_cfg_with_its_mask_analyses_like_the_keypoints_file(d):
+    """The char_cfg.yaml alone (no keypoints.json) gives the same subject, head included."""
+    a = analyze(d / "image.png", d / "char_cfg.yaml", d / "mask.png").subject
+    b = analyze(d / "image.png", d / "keypoints.json", d / "mask.png").subject
+    np.testing.assert_array_equal(a.keypoints, b.keypoints)
+    np.testing.assert_array_equal(a.mask, b.mask)
+    _head_top_ok(a)
+
+
+def _animated_drawings_config(s: ms.Synthetic) -> dict:
+    """The char_cfg.yaml AnimatedDrawings' converter writes from COCO keypoints (its
+    examples/image_to_annotations.py: root and hip = mid-hips, torso = mid-shoulders,
+    neck = nose, hands = wrists, feet = ankles)."""
+
+    def at(*names: str) -> list[int]:
+        return [round(float(v)) for v in np.mean([s.keypoints[kpt.INDEX[n], :2] for n in names], 0)]
+
+    joints = {"root": at("left_hip", "right_hip"), "hip": at("left_hip", "right_hip")}
+    joints |= {"torso": at("left_shoulder", "right_shoulder"), "neck": at("nose")}
+    for side in ("left", "right"):
+        for ad, coco in (
+            ("shoulder", "shoulder"),
+            ("elbow", "elbow"),
+            ("hand", "wrist"),
+            ("hip", "hip"),
+            ("knee", "knee"),
+            ("foot", "ankle"),
+        ):
+            joints[f"{side}_{ad}"] = at(f"{side}_{coco}")
+    h, w = s.mask.shape
+    return {
+        "width": w,
+        "height": h,
+        "skeleton": [{"loc": v, "name": n, "parent": None} for n, v in joints.items()],
+    }
+
+
+@pytest.mark.parametrize("pose", ["natural", "arms_raised"])
+def test_char_cfg_of_a_realistic_body_finds_its_head_in_the_mask(pose, tmp_path):
+    """An adult's nose-to-crown is about 0.065 of its height: with the converter's "neck" on
+    the nose the head was refused ("no head found"). Raised hands above the neck are not the
+    head."""
+    s = ms.synthetic(pose, size=(400, 600))
+    (tmp_path / "char_cfg.yaml").write_text(yaml.safe_dump(_animated_drawings_config(s)))
+    cv2.imwrite(str(tmp_path / "image.png"), s.image[..., ::-1])
+    cv2.imwrite(str(tmp_path / "mask.png"), s.mask.astype(np.uint8) * 255)
+    got = analyze(tmp_path / "image.png", tmp_path / "char_cfg.yaml", tmp_path / "mask.png")
+    _head_top_ok(got.subject)
+    truth = s.keypoints[kpt.INDEX["head_top"], :2]
+    err = np.hypot(*(got.subject.keypoint("head_top")[:2] - truth))
+    assert err < 0.02 * kpt.person_height(s.keypoints), err
+
+
+def test_a_real_side_view_is_still_refused():
+    """The template seen from its side: close shoulders and hips and a torso as deep as a
+    body's in the mask. Seen from the front, the same body passes."""
+    side = ms.synthetic("natural", size=(400, 600), yaw_deg=90.0)
+    kp = kpt.estimate_head_top(side.keypoints, side.mask)
+    assert not drawn_as_line(kp, side.mask)
+    with pytest.raises(OperatingRangeError, match="turned sideways"):
+        check_operating_range(kp, side.mask)
+    front = ms.synthetic("natural", size=(400, 600))
+    warnings = check_operating_range(kpt.estimate_head_top(front.keypoints, front.mask), front.mask)
+    assert not any("turned" in w for w in warnings)
+
+
+def test_the_stick_figure_generator_rewrites_the_shipped_bytes():
+    image, doc = sf.stick_figure()
+    assert (STICK / "image.png").read_bytes() == encode_png(image)
+    assert json.loads((STICK / "keypoints.json").read_text()) == doc
+
+
+def test_a_stick_figure_is_not_a_side_view_and_keeps_its_limbs():
+    result = analyze(STICK / "image.png", STICK / "keypoints.json")
+    s = result.subject
+    assert result.mask_source == "drawing strokes"
+    assert not any("turned" in w for w in s.warnings)
+    kp = s.keypoints
+    assert drawn_as_line(kp, s.mask)
+    # shoulders this close refuse a body whose torso in the mask is as wide as a real one's
+    shoulders = np.hypot(
+        *(kp[kpt.INDEX["left_shoulder"], :2] - kp[kpt.INDEX["right_shoulder"], :2])
+    )
+    assert shoulders < 0.2 * np.hypot(*(kp[kpt.INDEX["neck"], :2] - kp[kpt.INDEX["mid_hip"], :2]))
+    # every limb bone lies in the mask, and the torso is a tube about TUBE_WIDTH wide
+    bones = skeleton_image(s.mask.shape, kp, min_conf=0.0, thickness=1)
+    assert s.mask[bones].mean() > 0.99
+    height = kpt.person_height(kp)
+    assert 0.8 * TUBE_WIDTH * height < torso_width(kp, s.mask) < 1.6 * TUBE_WIDTH * height
