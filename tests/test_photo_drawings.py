@@ -25,6 +25,7 @@ from exporter.photo import keypoints as kpt
 from exporter.photo.analyze import analyze
 from exporter.photo.checks import check_operating_range, drawn_as_line, torso_width
 from exporter.photo.mask import TUBE_WIDTH, skeleton_image
+from exporter.pipeline import BuildOptions, build
 from exporter.png import encode_png
 
 sys.path.insert(0, str(REPO / "tools"))
@@ -133,3 +134,28 @@ def test_a_stick_figure_is_not_a_side_view_and_keeps_its_limbs():
     assert s.mask[bones].mean() > 0.99
     height = kpt.person_height(kp)
     assert 0.8 * TUBE_WIDTH * height < torso_width(kp, s.mask) < 1.6 * TUBE_WIDTH * height
+
+
+#: Torso and leg segments whose cross-section is measured halfway along (joint pairs).
+TUBES = (("spine_01", "spine_03"), ("thigh_l", "calf_l"), ("calf_r", "foot_r"))
+
+
+@pytest.mark.slow
+def test_the_stick_figure_builds_as_a_thin_limbed_character():
+    """Built, the stick figure faces the camera, meets the silhouette and texture bars, and its
+    torso and legs are thin tubes: a few centimetres across, about as deep as wide."""
+    # the default texture size: the PSNR bar is met there, not at the tests' small 256
+    result = build(STICK / "image.png", BuildOptions(annotations=STICK / "keypoints.json"))
+    m = result.metrics
+    assert m["silhouette_iou"] >= 0.97 and m["texture"]["psnr_db"] >= 28.0
+    facing = result.character.camera.world_from_camera[:3, 2] @ (0.0, 0.0, 1.0)
+    assert facing > np.cos(np.radians(20.0))  # the camera sees the body's front
+    points, sk = result.character.mesh.points, result.character.skeleton
+    names = list(sk.names)
+    for a, b in TUBES:
+        mid = (sk.bind_world[names.index(a)][:3, 3] + sk.bind_world[names.index(b)][:3, 3]) / 2
+        ring = points[
+            (np.abs(points[:, 1] - mid[1]) < 0.01) & (np.abs(points[:, 0] - mid[0]) < 0.12)
+        ]
+        wide, deep = np.ptp(ring[:, 0]), np.ptp(ring[:, 2])
+        assert wide < 0.1 and 0.6 < deep / wide < 1.6, (a, b, wide, deep)
