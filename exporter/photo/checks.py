@@ -49,23 +49,14 @@ def torso_width(kp: np.ndarray, mask: np.ndarray) -> float:
     At each of `TORSO_LEVELS` the mask is walked both ways along the axis' perpendicular
     from the axis point to the first pixel outside; an axis point outside the mask counts 0.
     """
-    neck, hip = kp[kpt.INDEX["neck"], :2], kp[kpt.INDEX["mid_hip"], :2]
+    neck, hip = kp[kpt.INDEX["neck"], :2].astype(np.float64), kp[kpt.INDEX["mid_hip"], :2]
     axis = hip - neck
     length = float(np.hypot(*axis))
     across = np.array([-axis[1], axis[0]]) / max(length, 1e-6)
-    h, w = mask.shape
-    steps = np.arange(int(length) + 1, dtype=np.float64)
     widths = []
     for t in TORSO_LEVELS:
         centre = neck + t * axis
-        run = 0
-        for sign in (1.0, -1.0):
-            pts = centre[None] + sign * steps[:, None] * across[None]
-            x, y = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
-            inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
-            inside[inside] = mask[y[inside], x[inside]]
-            out = np.flatnonzero(~inside)
-            run += int(out[0]) if len(out) else len(steps)
+        run = sum(kpt.inside_run(mask, centre, s * across, int(length)) for s in (1.0, -1.0))
         widths.append(max(run - 1, 0))  # the axis pixel was counted both ways
     return float(np.median(widths))
 

@@ -343,6 +343,19 @@ def _head_scale(kp: np.ndarray) -> float:
     return scale
 
 
+def inside_run(mask: np.ndarray, start: np.ndarray, direction: np.ndarray, length: int) -> int:
+    """How many one-pixel steps from `start` along unit `direction` (start included, at most
+    `length` + 1) stay inside `mask` before the first pixel outside it or the frame; 0 when
+    `start` itself is outside."""
+    h, w = mask.shape
+    pts = np.asarray(start, np.float64)[None] + np.arange(length + 1)[:, None] * direction[None]
+    x, y = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
+    inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    inside[inside] = mask[y[inside], x[inside]]
+    out = np.flatnonzero(~inside)
+    return int(out[0]) if len(out) else length + 1
+
+
 #: Neighbourhood (share of the person's height) of the neck in which the head region is
 #: looked for: the neck joint of a drawing may sit just outside the mask, on a thin neck.
 NECK_REACH = 0.05
@@ -418,7 +431,6 @@ def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
             kp[ht] = (top[0], top[1], conf * 0.8)
         return kp  # no face point and no head in the mask: leave the head top missing
     if mask is not None and mask.any():
-        h, w = mask.shape
         height = max(person_height(kp), 20.0)
         # a head reaches about half a shoulder width above the eyes: a mask that goes on
         # much farther has leaked into the background (dark hair on a dark backdrop)
@@ -426,16 +438,9 @@ def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
         scale = _head_scale(kp)
         if scale > 0:
             reach = min(reach, (0.6 if which == "eyes" else 0.7) * scale)
-        steps = np.arange(0, int(reach) + 1)
-        pts = start[None] + steps[:, None] * up[None]
-        inframe = (pts[:, 0] >= 0) & (pts[:, 0] < w) & (pts[:, 1] >= 0) & (pts[:, 1] < h)
-        xi = np.clip(np.floor(pts[:, 0]).astype(int), 0, w - 1)
-        yi = np.clip(np.floor(pts[:, 1]).astype(int), 0, h - 1)
-        inside = mask[yi, xi] & inframe
-        if inside[0]:
-            outside = np.flatnonzero(~inside)
-            last = (outside[0] - 1) if len(outside) else len(steps) - 1
-            p = pts[last]
+        run = inside_run(mask, start, up, int(reach))
+        if run:
+            p = start + (run - 1) * up
             kp[ht] = (p[0], p[1], conf * 0.8)
             return kp
     if from_neck:
@@ -470,20 +475,14 @@ def estimate_heels(kp: np.ndarray, mask: np.ndarray) -> np.ndarray:
     the height (no foot end in sight).
     """
     kp = np.array(kp, np.float32, copy=True)
-    h, w = mask.shape
     reach = int(SOLE_REACH * max(person_height(kp), 20.0))
     down = -up_vector(kp)
     for side in ("left", "right"):
         ankle, heel = kp[INDEX[f"{side}_ankle"]], INDEX[f"{side}_heel"]
         if ankle[2] <= 0 or kp[heel, 2] > 0:
             continue
-        pts = ankle[None, :2].astype(np.float64) + np.arange(reach + 1)[:, None] * down[None]
-        xi, yi = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
-        inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-        inside[inside] = mask[yi[inside], xi[inside]]
-        out = np.flatnonzero(~inside)
-        if not inside[0] or not len(out):
-            continue
-        p = pts[out[0] - 1]
-        kp[heel] = (p[0], p[1], 0.5 * float(ankle[2]))
+        run = inside_run(mask, ankle[:2], down, reach)
+        if 0 < run <= reach:
+            p = ankle[:2] + (run - 1) * down
+            kp[heel] = (p[0], p[1], 0.5 * float(ankle[2]))
     return kp
