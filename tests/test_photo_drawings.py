@@ -86,24 +86,16 @@ def _animated_drawings_config(s: ms.Synthetic) -> dict:
 def test_char_cfg_of_a_realistic_body_finds_its_head_in_the_mask(pose, tmp_path):
     """An adult's nose-to-crown is about 0.065 of its height: with the converter's "neck" on
     the nose the head was refused ("no head found"). Raised hands above the neck are not the
-    head. The heels come from the mask under the "foot" (ankle) joints."""
+    head."""
     s = ms.synthetic(pose, size=(400, 600))
     (tmp_path / "char_cfg.yaml").write_text(yaml.safe_dump(_animated_drawings_config(s)))
     cv2.imwrite(str(tmp_path / "image.png"), s.image[..., ::-1])
     cv2.imwrite(str(tmp_path / "mask.png"), s.mask.astype(np.uint8) * 255)
     got = analyze(tmp_path / "image.png", tmp_path / "char_cfg.yaml", tmp_path / "mask.png")
     _head_top_ok(got.subject)
-    height = kpt.person_height(s.keypoints)
     truth = s.keypoints[kpt.INDEX["head_top"], :2]
     err = np.hypot(*(got.subject.keypoint("head_top")[:2] - truth))
-    assert err < 0.02 * height, err
-    # the heels the format lacks: on the foot under each "foot" (ankle) joint, between the
-    # render's heel and toe heights (its camera looks down on the feet, a drawing's does not)
-    for side in ("left", "right"):
-        heel = got.subject.keypoint(f"{side}_heel")
-        ankle, toe = (s.keypoints[kpt.INDEX[f"{side}_{n}"]] for n in ("ankle", "toe"))
-        assert heel[2] > 0 and abs(heel[0] - ankle[0]) < 0.01 * height
-        assert ankle[1] < heel[1] <= toe[1] + 2.0
+    assert err < 0.02 * kpt.person_height(s.keypoints), err
 
 
 def test_a_real_side_view_is_still_refused():

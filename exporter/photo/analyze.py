@@ -174,8 +174,6 @@ def analyze_photo(
         final = mk.upsample(refined, (w, h))
 
     keypoints = kpt.estimate_head_top(keypoints, final)
-    if annotations is not None and annotations.layout == "animated_drawings_char_cfg":
-        keypoints = kpt.estimate_heels(keypoints, final)  # its "foot" is the ankle
     warnings += check_operating_range(keypoints, final)
     subject = Subject(
         image=photo.image,

@@ -456,33 +456,3 @@ def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
     p = start + up * offset
     kp[ht] = (p[0], p[1], conf * 0.5)
     return kp
-
-
-#: How far below an ankle (share of the person's height) its foot's bottom is looked for: a
-#: drawn foot is a blob around the ankle joint, a real one reaches about 0.04 below it.
-SOLE_REACH = 0.15
-
-
-def estimate_heels(kp: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    """Keypoints with each missing heel put at the bottom of the mask under its ankle.
-
-    For layouts whose feet are one joint each (an AnimatedDrawings "foot" is the ankle): the
-    heel sits right under the ankle, on the sole, and a drawing is seen level with its feet,
-    so the heel is the last mask pixel going from the ankle down the body's axis (the toes
-    reach forward, in depth). On the three shipped AnimatedDrawings characters this raises the
-    fitted template's silhouette IoU from 0.53 / 0.38 / 0.55 to 0.57 / 0.65 / 0.56. Skipped
-    for a side whose ankle lies outside the mask or whose mask runs on past `SOLE_REACH` of
-    the height (no foot end in sight).
-    """
-    kp = np.array(kp, np.float32, copy=True)
-    reach = int(SOLE_REACH * max(person_height(kp), 20.0))
-    down = -up_vector(kp)
-    for side in ("left", "right"):
-        ankle, heel = kp[INDEX[f"{side}_ankle"]], INDEX[f"{side}_heel"]
-        if ankle[2] <= 0 or kp[heel, 2] > 0:
-            continue
-        run = inside_run(mask, ankle[:2], down, reach)
-        if 0 < run <= reach:
-            p = ankle[:2] + (run - 1) * down
-            kp[heel] = (p[0], p[1], 0.5 * float(ankle[2]))
-    return kp
