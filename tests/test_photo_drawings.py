@@ -27,6 +27,8 @@ from exporter.photo.checks import check_operating_range, drawn_as_line, torso_wi
 from exporter.photo.mask import TUBE_WIDTH, skeleton_image
 from exporter.pipeline import BuildOptions, build
 from exporter.png import encode_png
+from exporter.usd import write_character
+from exporter.usd.stretch import WARN_CM, measure_stretch
 
 sys.path.insert(0, str(REPO / "tools"))
 
@@ -141,13 +143,21 @@ TUBES = (("spine_01", "spine_03"), ("thigh_l", "calf_l"), ("calf_r", "foot_r"))
 
 
 @pytest.mark.slow
-def test_the_stick_figure_builds_as_a_thin_limbed_character():
-    """Built, the stick figure faces the camera, meets the silhouette and texture bars, and its
-    torso and legs are thin tubes: a few centimetres across, about as deep as wide."""
+def test_the_stick_figure_builds_as_a_thin_limbed_character(tmp_path):
+    """Built, the stick figure faces the camera, meets the silhouette, texture and stretch
+    bars, and its torso and legs are thin tubes: a few centimetres across, about as deep as
+    wide."""
     # the default texture size: the PSNR bar is met there, not at the tests' small 256
-    result = build(STICK / "image.png", BuildOptions(annotations=STICK / "keypoints.json"))
+    result = build(
+        STICK / "image.png",
+        BuildOptions(
+            clip_names=("run", "walk", "jump", "idle"), annotations=STICK / "keypoints.json"
+        ),
+    )
     m = result.metrics
     assert m["silhouette_iou"] >= 0.97 and m["texture"]["psnr_db"] >= 28.0
+    stretch = measure_stretch(write_character(result.character, tmp_path / "c.usdc"))
+    assert max(c.max_edge_elongation_cm for c in stretch.clips) <= WARN_CM
     facing = result.character.camera.world_from_camera[:3, 2] @ (0.0, 0.0, 1.0)
     assert facing > np.cos(np.radians(20.0))  # the camera sees the body's front
     points, sk = result.character.mesh.points, result.character.skeleton
