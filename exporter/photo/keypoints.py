@@ -373,15 +373,14 @@ def head_above_neck(
     any point of the head or the base of it): the mask beyond the line through `neck` across
     the body's `up` is cut into connected pieces; the head is the piece with the most pixels
     within `NECK_REACH` of the neck (raised hands above that line are pieces of their own).
-    Its top is the middle of its pixels within one pixel of its farthest extent along `up`,
-    among those within `NECK_REACH` of the body's axis (all of them if the head leans out of
-    that band). None when that extent is below `MIN_HEAD` of the height (no head shown).
+    The top is where a ray from the neck along `up` leaves that piece, having entered it
+    within `NECK_REACH` (a neck joint just outside the mask); a head cut by the frame ends
+    there. None when no piece is near or the ray rises less than `MIN_HEAD` of the height.
     """
     h, w = mask.shape
     ys, xs = np.mgrid[0:h, 0:w]
     px, py = xs + 0.5 - neck[0], ys + 0.5 - neck[1]
-    along = px * up[0] + py * up[1]
-    above = (mask & (along > 0)).astype(np.uint8)
+    above = (mask & (px * up[0] + py * up[1] > 0)).astype(np.uint8)
     n, labels = cv2.connectedComponents(above, connectivity=8)
     near = (px * px + py * py <= (NECK_REACH * height) ** 2) & (above > 0)
     counts = np.bincount(labels[near], minlength=n)
@@ -389,15 +388,14 @@ def head_above_neck(
     if n < 2 or counts.max() == 0:
         return None
     head = labels == int(np.argmax(counts))
-    # the crown is looked for in a band along the body's axis (pigtails, ears and hats off
-    # the axis reach higher), on the whole head if it leans out of that band
-    axial = head & (np.abs(px * up[1] - py * up[0]) <= NECK_REACH * height)
-    head = axial if axial.any() else head
-    extent = float(along[head].max())
+    gap = inside_run(~head, neck, up, int(NECK_REACH * height))
+    if gap > NECK_REACH * height:
+        return None
+    start = np.asarray(neck, np.float64) + gap * up
+    extent = gap + inside_run(head, start, up, int(height)) - 1
     if extent < MIN_HEAD * height:
         return None
-    crown = head & (along >= extent - 1.0)
-    return np.array([xs[crown].mean() + 0.5, ys[crown].mean() + 0.5])
+    return np.asarray(neck, np.float64) + extent * up
 
 
 def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
