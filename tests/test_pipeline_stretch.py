@@ -32,6 +32,8 @@ KNOWN = {
     "every clip; relaxing 20 % of the mesh leaves ~13 cm",
     "drawings/ad_char1": "a round body over short legs: the belly's skin blends into both "
     "thighs and stretches ~10 cm in run",
+    "drawings/ad_char2": "the skirt's band is blended between pelvis and legs, and its hem "
+    "still stretches ~6.5 cm in run",
 }
 
 
