@@ -11,7 +11,7 @@ from scipy.sparse.csgraph import connected_components
 
 from exporter.errors import OperatingRangeError
 from exporter.surface import PixelSkin, SideInput, build_surface
-from exporter.surface.grid import meshable_cells, stitch_grid
+from exporter.grid import meshable_cells, stitch_grid
 from exporter.surface.synthetic import (
     Ellipsoid,
     look_camera,
@@ -242,7 +242,7 @@ def test_pixels_without_skin_weights_take_the_nearest():
 
 def test_interior_premerge_keeps_a_closed_manifold_and_the_surface():
     """2x2 interior blocks contracted before decimation: closed, consistent, same shape."""
-    from exporter.surface.grid import merge_interior_blocks
+    from exporter.grid import merge_interior_blocks
 
     cam = look_camera((0.0, 0.9, 4.2), (0.0, 0.9, 0.0), 280, 520, 1150.0)
     fv = render_ellipsoids(person_ellipsoids(), cam, "front")

@@ -9,6 +9,7 @@ mid_hip = mid-hips) only when the parts it is derived from are present.
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 COCO17_NAMES: tuple[str, ...] = (
@@ -342,13 +343,69 @@ def _head_scale(kp: np.ndarray) -> float:
     return scale
 
 
+def inside_run(mask: np.ndarray, start: np.ndarray, direction: np.ndarray, length: int) -> int:
+    """How many one-pixel steps from `start` along unit `direction` (start included, at most
+    `length` + 1) stay inside `mask` before the first pixel outside it or the frame; 0 when
+    `start` itself is outside."""
+    h, w = mask.shape
+    pts = np.asarray(start, np.float64)[None] + np.arange(length + 1)[:, None] * direction[None]
+    x, y = np.floor(pts[:, 0]).astype(int), np.floor(pts[:, 1]).astype(int)
+    inside = (x >= 0) & (x < w) & (y >= 0) & (y < h)
+    inside[inside] = mask[y[inside], x[inside]]
+    out = np.flatnonzero(~inside)
+    return int(out[0]) if len(out) else length + 1
+
+
+#: Neighbourhood (share of the person's height) of the neck in which the head region is
+#: looked for: the neck joint of a drawing may sit just outside the mask, on a thin neck.
+NECK_REACH = 0.05
+#: Least extent of the mask above the neck (share of the person's height) that is a head: an
+#: adult's nose-to-crown is about 0.065; a headless crop shows only the shoulders' top.
+MIN_HEAD = 0.04
+
+
+def head_above_neck(
+    mask: np.ndarray, neck: np.ndarray, up: np.ndarray, height: float
+) -> np.ndarray | None:
+    """Image point (2,) of the head top, the mask's head being its part above the neck.
+
+    For layouts without a head joint (an AnimatedDrawings `char_cfg.yaml`, whose "neck" is
+    any point of the head or the base of it): the mask beyond the line through `neck` across
+    the body's `up` is cut into connected pieces; the head is the piece with the most pixels
+    within `NECK_REACH` of the neck (raised hands above that line are pieces of their own).
+    The top is where a ray from the neck along `up` leaves that piece, having entered it
+    within `NECK_REACH` (a neck joint just outside the mask); a head cut by the frame ends
+    there. None when no piece is near or the ray rises less than `MIN_HEAD` of the height.
+    """
+    h, w = mask.shape
+    ys, xs = np.mgrid[0:h, 0:w]
+    px, py = xs + 0.5 - neck[0], ys + 0.5 - neck[1]
+    above = (mask & (px * up[0] + py * up[1] > 0)).astype(np.uint8)
+    n, labels = cv2.connectedComponents(above, connectivity=8)
+    near = (px * px + py * py <= (NECK_REACH * height) ** 2) & (above > 0)
+    counts = np.bincount(labels[near], minlength=n)
+    counts[0] = 0
+    if n < 2 or counts.max() == 0:
+        return None
+    head = labels == int(np.argmax(counts))
+    gap = inside_run(~head, neck, up, int(NECK_REACH * height))
+    if gap > NECK_REACH * height:
+        return None
+    start = np.asarray(neck, np.float64) + gap * up
+    extent = gap + inside_run(head, start, up, int(height)) - 1
+    if extent < MIN_HEAD * height:
+        return None
+    return np.asarray(neck, np.float64) + extent * up
+
+
 def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
     """Keypoints with `head_top` filled in when missing.
 
-    With a mask: march from the face (eyes' midpoint, else nose, else neck) along the body's
-    up direction until the ray leaves the mask; that last inside pixel is the top of the head
-    (hair included, as the template's head must cover it). Without a mask: one step of about
-    0.6 head widths (head width = shoulder width / 1.6, adult proportions) up from the eyes.
+    With a mask: march from the face (eyes' midpoint, else nose) along the body's up
+    direction until the ray leaves the mask; that last inside pixel is the top of the head
+    (hair included, as the template's head must cover it). With no face point, the head is
+    the mask above the neck (`head_above_neck`). Without a mask: one step of about 0.6 head
+    widths (head width = shoulder width / 1.6, adult proportions) up from the eyes.
     """
     kp = np.array(kp, np.float32, copy=True)
     ht = INDEX["head_top"]
@@ -366,34 +423,26 @@ def estimate_head_top(kp: np.ndarray, mask: np.ndarray | None = None) -> np.ndar
     if start is None:
         return kp
     up = up_vector(kp)
+    if mask is not None and mask.any() and from_neck:
+        top = head_above_neck(mask, start, up, max(person_height(kp), 20.0))
+        if top is not None:
+            kp[ht] = (top[0], top[1], conf * 0.8)
+        return kp  # no face point and no head in the mask: leave the head top missing
     if mask is not None and mask.any():
-        h, w = mask.shape
         height = max(person_height(kp), 20.0)
+        # a head reaches about half a shoulder width above the eyes: a mask that goes on
+        # much farther has leaked into the background (dark hair on a dark backdrop)
         reach = 0.6 * height
-        if not from_neck:
-            # a head reaches about half a shoulder width above the eyes: a mask that goes on
-            # much farther has leaked into the background (dark hair on a dark backdrop)
-            scale = _head_scale(kp)
-            if scale > 0:
-                reach = min(reach, (0.6 if which == "eyes" else 0.7) * scale)
-        steps = np.arange(0, int(reach) + 1)
-        pts = start[None] + steps[:, None] * up[None]
-        inframe = (pts[:, 0] >= 0) & (pts[:, 0] < w) & (pts[:, 1] >= 0) & (pts[:, 1] < h)
-        xi = np.clip(np.floor(pts[:, 0]).astype(int), 0, w - 1)
-        yi = np.clip(np.floor(pts[:, 1]).astype(int), 0, h - 1)
-        inside = mask[yi, xi] & inframe
-        if inside[0]:
-            outside = np.flatnonzero(~inside)
-            last = (outside[0] - 1) if len(outside) else len(steps) - 1
-            if from_neck:
-                # no face point: only a head the mask clearly shows above the neck counts
-                if last < 0.08 * height or (len(outside) and not inframe[outside[0]]):
-                    return kp
-            p = pts[last]
+        scale = _head_scale(kp)
+        if scale > 0:
+            reach = min(reach, (0.6 if which == "eyes" else 0.7) * scale)
+        run = inside_run(mask, start, up, int(reach))
+        if run:
+            p = start + (run - 1) * up
             kp[ht] = (p[0], p[1], conf * 0.8)
             return kp
     if from_neck:
-        return kp  # no face evidence at all: leave the head top missing
+        return kp  # no face evidence and no mask: leave the head top missing
     # geometric fallback: head scale from shoulder width (about 1.6 head widths across)
     sh = _mid(kp, "left_shoulder", "right_shoulder")
     ls, rs = kp[INDEX["left_shoulder"]], kp[INDEX["right_shoulder"]]
