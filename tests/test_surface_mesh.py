@@ -10,8 +10,8 @@ import trimesh
 from scipy.sparse.csgraph import connected_components
 
 from exporter.errors import OperatingRangeError
-from exporter.surface import PixelSkin, SideInput, build_surface
 from exporter.grid import meshable_cells, stitch_grid
+from exporter.surface import PixelSkin, SideInput, build_surface
 from exporter.surface.synthetic import (
     Ellipsoid,
     look_camera,

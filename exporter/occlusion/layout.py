@@ -14,6 +14,7 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_INDEX, PART_NAMES
+from exporter.grid import MIN_CELLS, largest_meshable
 from exporter.maps.views import View, faces_of_parts, label_map, render
 from exporter.occlusion.boundaries import GEODESIC_THRESHOLD, occlusion_boundary
 from exporter.occlusion.completion import complete_region
@@ -28,7 +29,6 @@ from exporter.occlusion.contacts import (
 from exporter.occlusion.garment import Garment, find_garment
 from exporter.occlusion.labels import initial_labels, refine_labels
 from exporter.occlusion.pairs import label_pair_distances
-from exporter.grid import MIN_CELLS, largest_meshable
 
 #: Region B of the paper: the parts an arm can cover.
 BODY_PARTS: tuple[str, ...] = ("torso", "head", "leg_l", "leg_r")

@@ -27,8 +27,8 @@ from scipy.spatial import cKDTree
 from exporter.character import Mesh, PhotoCamera, Skin
 from exporter.errors import OperatingRangeError, UsageError
 from exporter.geometry import face_normals, vertex_normals
-from exporter.surface.decimate import decimate, edge_use_counts
 from exporter.grid import GridDomain, merge_interior_blocks, meshable_cells, stitch_grid
+from exporter.surface.decimate import decimate, edge_use_counts
 from exporter.surface.integrate import DepthSolver, edge_log_depth_steps
 from exporter.surface.skin import SkinLookup, merged_skin
 from exporter.surface.smooth import boundary_edges, smooth_pixels, taubin
