@@ -141,3 +141,34 @@ def test_depth_solver_matches_a_direct_double_precision_solve():
     ref[domain] = np.exp(g)
     assert np.nanmax(np.abs(z - ref) / ref) < 1e-10
     assert np.array_equal(np.isnan(z), ~domain)
+
+
+@pytest.mark.parametrize("side", ["front", "back"])
+def test_contour_steps_reach_the_rim_pixel_centres_of_a_sphere(side):
+    """From the sphere's occluding contour inwards to each rim pixel centre: the contour's
+    depth plus the step is the sphere's depth there, where the contour's depth alone is
+    centimetres off (the ledges a pixel staircase would leave on a wall). Exact (a circular
+    arc's chord) once the pixel is far enough in for the grazing clamp not to bind."""
+    from exporter.surface.integrate import contour_log_depth_steps
+
+    cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 320, 320, 560.0)
+    radius, dist = 0.5, 3.0
+    v = render_ellipsoids([Ellipsoid((0.0, 0.0, 0.0), (radius,) * 3)], cam, side)
+    rows, cols = np.nonzero(_rim(v.mask))
+    centre = np.asarray(cam.principal)
+    r_img = cam.focal_px * radius / np.sqrt(dist**2 - radius**2)
+    radial = np.stack([cols + 0.5, rows + 0.5], 1) - centre
+    outward = radial / np.linalg.norm(radial, axis=1, keepdims=True)
+    contour_xy = centre + r_img * outward
+    z_contour = (dist**2 - radius**2) / dist  # camera depth of the tangent circle
+    q = contour_log_depth_steps(
+        v.normals, v.mask, rows, cols, contour_xy, outward, cam.focal_px, cam.principal
+    )
+    truth = v.depth[rows, cols]
+    stepped = np.abs(z_contour * np.exp(q) - truth) * 1000.0
+    anchored = np.abs(z_contour - truth) * 1000.0
+    assert np.median(anchored) > 20.0  # mm: what a rim pixel anchored on the contour is off
+    assert np.median(stepped) < 0.2 * np.median(anchored)
+    inside = np.linalg.norm(radial, axis=1) < r_img - 0.5  # pixels: clamp not binding
+    assert inside.sum() > 100
+    assert stepped[inside].max() < 0.5

@@ -91,10 +91,13 @@ def silhouette_iou(points, faces, camera, mask, supersample: int = 4) -> float:
     return float((got & big).sum() / (got | big).sum())
 
 
-def test_sphere_stitched_mesh_is_closed_manifold():
+@pytest.mark.parametrize("anchored", [False, True])
+def test_sphere_stitched_mesh_is_closed_manifold(anchored):
+    """Both rim depths: the exact maps' own, and the contour's (the part meshes' choice)."""
     cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 200, 200, 400.0)
     front, back, _, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
-    m = build_surface(front, back, cam, triangles=4000, **EXACT)
+    kw = {"anchor_contour": True, "rim_depth_iterations": 10} if anchored else EXACT
+    m = build_surface(front, back, cam, triangles=4000, **kw)
     tm = check_closed(m.points, m.faces)
     assert tm.euler_number == 2
     assert len(m.faces) <= 4000

@@ -38,11 +38,22 @@ def _sides(scene, mask):
     return f, b
 
 
-def test_template_ground_truth(scene, record_property):
+#: Rim depth modes: the warped template depth (`build_surface`'s default), and the contour
+#: with smoothing along the rim (what the part meshes use), with the row relief each keeps
+#: of the truth's (the contour costs some: 0.89 through the pelvis and the waist, measured).
+RIM_MODES = {
+    "template": ({}, 0.93),
+    "contour": ({"anchor_contour": True, "rim_depth_iterations": 10}, 0.87),
+}
+
+
+@pytest.mark.parametrize("mode", list(RIM_MODES))
+def test_template_ground_truth(scene, mode, record_property):
     """Known pose/shape/camera, no clothing: front surface within 1.5 cm, not flatter."""
     template, _, cam, vf, _ = scene
     front, back = _sides(scene, vf.mask)
-    m = build_surface(front, back, cam)
+    kw, relief = RIM_MODES[mode]
+    m = build_surface(front, back, cam, **kw)
     check_closed(m.points, m.faces)
     iou = silhouette_iou(m.points, m.faces, cam, vf.mask)
     # Front vertices against the true template depth along their pixel ray.
@@ -62,7 +73,7 @@ def test_template_ground_truth(scene, record_property):
         true = vf.depth[r][vf.mask[r]]
         ratio = float(np.ptp(got) / np.ptp(true))
         record_property(f"depth_range_ratio_{name}", ratio)
-        assert ratio > 0.93, (name, ratio)
+        assert ratio > relief, (name, ratio)
     # Labels and skin came across.
     assert (m.part_labels >= 0).all()
     assert np.allclose(m.skin.weights.sum(1), 1.0, atol=1e-6)

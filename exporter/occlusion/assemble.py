@@ -36,6 +36,9 @@ from exporter.warp import PartWarp, warp_part
 DEPTH_MARGIN = 0.005
 #: Smallest triangle budget of one part.
 MIN_PART_TRIANGLES = 500
+#: Rounds of smoothing of the rim's depth along the rim (`build_surface`), with the rim
+#: pixels anchored on the contour: what removes the streaks and folds along the sides.
+RIM_DEPTH_ITERATIONS = 10
 
 
 @dataclass(frozen=True)
@@ -84,7 +87,12 @@ def part_mesh(
     triangles: int,
     max_influences: int = 4,
 ) -> SkinnedMesh:
-    """One part's closed skinned mesh from its warps: integration, stitching, decimation."""
+    """One part's closed skinned mesh from its warps: integration, stitching, decimation.
+
+    The rim pixels' depth comes from the contour where front and back meet, smoothed along
+    the rim (`build_surface`'s `anchor_contour`, `rim_depth_iterations`): the warped
+    template depth there is too noisy for a smooth surface beside the silhouette.
+    """
     (front, back), (wf, wb) = warped.views, warped.warps
     return build_surface(
         side_input(wf, front, skin, vertex_labels, max_influences),
@@ -92,6 +100,8 @@ def part_mesh(
         camera,
         triangles=triangles,
         max_influences=max_influences,
+        rim_depth_iterations=RIM_DEPTH_ITERATIONS,
+        anchor_contour=True,
     )
 
 

@@ -27,9 +27,14 @@ from scipy.spatial import cKDTree
 from exporter.character import Mesh, PhotoCamera, Skin
 from exporter.errors import OperatingRangeError, UsageError
 from exporter.geometry import face_normals, vertex_normals
+from exporter.sampling import sample_bilinear
 from exporter.surface.decimate import decimate, edge_use_counts
 from exporter.surface.grid import GridDomain, merge_interior_blocks, meshable_cells, stitch_grid
-from exporter.surface.integrate import DepthSolver, edge_log_depth_steps
+from exporter.surface.integrate import (
+    DepthSolver,
+    contour_log_depth_steps,
+    edge_log_depth_steps,
+)
 from exporter.surface.skin import SkinLookup, merged_skin
 from exporter.surface.smooth import boundary_edges, smooth_pixels, taubin
 
@@ -97,6 +102,17 @@ class SkinnedMesh:
         """(V, 2) coordinates of every vertex projected into the front (0) or back (1) view."""
         cam = front_camera if side == 0 else back_camera
         return cam.project(self.points.astype(np.float64)).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class RimContour:
+    """The rim pixels (front frame) and where the silhouette's edge lies from them."""
+
+    rows: np.ndarray  # (N,) rim pixel rows
+    cols: np.ndarray  # (N,) rim pixel columns
+    outward: np.ndarray  # (N, 2) unit outward image direction at the pixels
+    inside: np.ndarray  # (N,) pixels from the silhouette's edge to the centres, in [0, 1]
+    points: np.ndarray  # (N, 3) world: the shared rim vertices, where front and back meet
 
 
 def _to_front(a: np.ndarray, mirrored: bool) -> np.ndarray:
@@ -168,28 +184,41 @@ def _side_depth(
     camera: PhotoCamera,
     dom: GridDomain,
     solver: DepthSolver | None,
-    rim_depth: np.ndarray,
+    rim: RimContour,
+    rim_depth: np.ndarray | None,
     normal_sigma: float = 0.0,
 ) -> np.ndarray:
     """Camera depth of one side over the domain, in that side's own image.
 
-    `rim_depth` (H, W) holds the Dirichlet depth on the rim pixels (this side's image);
-    `solver` is the domain's factorised system (front frame), None for the template-depth
-    baseline. A mirrored side's edge steps are flipped into the front frame and back.
+    The rim pixels are fixed (Dirichlet) at `rim_depth` (N,), this side's warped template
+    depth there, or when None at the depth of the contour (`rim.points`) plus the step from
+    the silhouette's edge inwards to each pixel centre (`contour_log_depth_steps`). `solver`
+    is the domain's factorised system (front frame), None for the baseline (the warped
+    template depth itself, rim included). A mirrored side's edge steps are flipped into the
+    front frame and back.
     """
     pixels = _to_front(dom.pixels, side.mirrored)
-    rim = _to_front(dom.rim, side.mirrored)
+    rows, cols, outward = rim.rows, rim.cols, rim.outward
+    if side.mirrored:  # this side's image is the front frame flipped left-right
+        cols = pixels.shape[1] - 1 - cols
+        outward = outward * [-1.0, 1.0]
     if solver is None:
         zt = np.asarray(side.template_depth, np.float64)
         zgood = np.isfinite(zt) & (zt > 0)
-        z = np.where(pixels, _nearest_fill(zt, zgood, pixels), np.nan)
-        z[rim] = rim_depth[rim]
-        return z
+        return np.where(pixels, _nearest_fill(zt, zgood, pixels), np.nan)
     n = _unit_normals(side.normals, pixels, normal_sigma)
+    z_rim = np.full(pixels.shape, np.nan)
+    if rim_depth is None:
+        edge = np.stack([cols + 0.5, rows + 0.5], 1) + rim.inside[:, None] * outward
+        f, c = camera.focal_px, camera.principal
+        q = contour_log_depth_steps(n, pixels, rows, cols, edge, outward, f, c)
+        z_rim[rows, cols] = camera.depth(rim.points) * np.exp(q)
+    else:
+        z_rim[rows, cols] = rim_depth
     qx, qy = edge_log_depth_steps(n, camera.focal_px, camera.principal, pixels)
     if side.mirrored:  # x runs the other way in the front frame
         qx, qy = -qx[:, ::-1], qy[:, ::-1]
-    z = solver.solve(qx, qy, _to_front(rim_depth, side.mirrored))
+    z = solver.solve(qx, qy, _to_front(z_rim, side.mirrored))
     return _to_front(z, side.mirrored)
 
 
@@ -241,17 +270,11 @@ def _rim_depth(
     rim_edges: np.ndarray,
     iterations: int,
 ) -> np.ndarray:
-    """Z_dS of one side on its rim pixels (its own image), `iterations` of log-depth
-    Laplacian smoothing along the rim loops (0: the warped values as they are).
-
-    Each side keeps its own rim depth: half a pixel inside a round silhouette front and back
-    are centimetres apart, and fusing them before integrating would offset both sides.
-    """
+    """Z_dS (N,) of one side at its rim pixels (its own image), `iterations` of log-depth
+    Laplacian smoothing along the rim loops (0: the warped values as they are)."""
     d = _template_depth_at(side, rim_rows, rim_cols)
     logd = taubin(np.log(d)[:, None], rim_edges, np.ones(len(d), bool), iterations, 0.5, 0.0)
-    out = np.full(side.mask.shape, np.nan)
-    out[rim_rows, rim_cols] = np.exp(logd[:, 0])
-    return out
+    return np.exp(logd[:, 0])
 
 
 def build_surface(
@@ -268,25 +291,37 @@ def build_surface(
     timings: dict | None = None,
     rim_offset: float = 0.5,
     premerge: bool = True,
+    anchor_contour: bool = False,
 ) -> SkinnedMesh:
     """The closed skinned mesh from the warped front and back maps (see module docstring).
 
     `camera` is the front working camera. `integrate=False` uses the warped template depth
     directly (the paper's flatter baseline, for comparison only). `triangles`: face budget
     after decimation. `rim_iterations` / `band_rings`: image-plane smoothing of the
-    stair-cased silhouette. Optional denoising of the warped maps, off by default:
-    `rim_depth_iterations` (log-depth smoothing of Z_dS along the rim) and `normal_sigma`
-    (pixels, Gaussian on N inside the silhouette) reduce the thin ridges that pixel-scale
-    warp noise leaves beside the silhouette, but flatten the body (rim smoothing blurs the
-    real depth steps where limbs meet the torso: pelvis depth range -25 % on the template;
-    sigma 1 takes -5 % off the head), so the exact solution is the default.
+    stair-cased silhouette. `rim_depth_iterations`: log-depth smoothing of Z_dS along the
+    rim; the warp leaves row-to-row noise of ~1 cm there, which integrates into streaks
+    along the sides of head and body. With the template depth as the rim's depth it also
+    flattens the body (blurring the real depth steps where limbs meet the torso: pelvis row
+    relief 0.75 of the truth on the template), so it is off by default; with
+    `anchor_contour` it smooths only where front and back meet (the part meshes use 10
+    rounds: sharp edges on the sample 0.61 % -> 0.22 %). `normal_sigma` (pixels, Gaussian
+    on N inside the silhouette, off by default) takes -5 % off the head.
     `rim_offset` (pixels): how far the shared rim vertices move out from the rim pixel
     centres, onto the mask's edge. `premerge`: contract the interior 2x2 pixel blocks
     before the quadric decimation (`merge_interior_blocks`; about half the surface time at
     the default budget; the decimator then keeps more vertices along the silhouette and
     leaves ~25 % more triangles with an angle under 10 degrees, same surface distances and
-    silhouette). `timings`, when given, receives seconds per step (domain, integrate, mesh,
-    decimate, attributes).
+    silhouette). `anchor_contour`: fix the rim pixels' depth by the contour (the front and
+    back Z_dS met halfway at the mask's edge, plus the step inwards to each pixel centre,
+    `_side_depth`) instead of each side's warped template depth there. The warp takes a
+    rim pixel to a template point at its own, unrelated distance inside the template's
+    silhouette, and on the steep wall beside the silhouette the depth changes by centimetres
+    within a pixel: the raw Z_dS leaves ledges along the sides of head and body and front
+    and back folding into knife edges (the pipeline's builds: sharp edges on the sample
+    0.61 % -> 0.22 %). On exact maps it costs accuracy (template: front error 2.1 -> 5.9 mm,
+    row relief down to 0.89 of the truth), so it is off by default here and on in
+    `exporter.occlusion.assemble.part_mesh`. `timings`, when given, receives seconds per
+    step (domain, integrate, mesh, decimate, attributes).
     """
     clock = _Clock(timings)
     if triangles < 100:
@@ -318,35 +353,39 @@ def build_surface(
     w = mask.shape[1]
     bcols = (w - 1 - cols) if back.mirrored else cols
 
-    # Each side's Z_dS on the rim pixels (optionally smoothed along the rim), integrate.
-    rim_ids = np.flatnonzero(rim_v)
-    rim_index = np.full(len(side), -1, np.int64)
-    rim_index[rim_ids] = np.arange(len(rim_ids))
-    rim_edges = rim_index[boundary_edges(grid_front)]
-    rr, rc, rbc = rows[rim_ids], cols[rim_ids], bcols[rim_ids]
-    rim_f = _rim_depth(front, rr, rc, rim_edges, rim_depth_iterations)
-    rim_b = _rim_depth(back, rr, rbc, rim_edges, rim_depth_iterations)
-    solver = DepthSolver(dom.pixels, dom.rim) if integrate else None
-    z_front = _side_depth(front, cam_f, dom, solver, rim_f, normal_sigma)
-    z_back = _side_depth(back, cam_b, dom, solver, rim_b, normal_sigma)
-    clock.lap("integrate")
-
-    # Smooth the stair-cased silhouette in the image plane (front grid), then lift.
+    # The silhouette in the image plane: the stair-cased rim smoothed (front grid), and the
+    # rim vertices moved out onto the mask's edge (rim pixel centres lie half a pixel inside
+    # it; left there the silhouette would shrink by half a pixel all round, ~3 % IoU at 512 px).
     xy = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
     xy[:n] = smooth_pixels(xy[:n], grid_front, rim_v[:n], rim_iterations, band_rings)
     xy[n:] = xy[g.front_id[rows[n:], cols[n:]]]
+    rim_ids = np.flatnonzero(rim_v)
+    rr, rc, rbc = rows[rim_ids], cols[rim_ids], bcols[rim_ids]
+    outward, inside = edge_frame(dom.pixels, np.stack([rc + 0.5, rr + 0.5], 1))
+    edge_xy = xy[rim_ids] + rim_offset * outward
     xy_b = xy.copy()
     if back.mirrored:
         xy_b[:, 0] = w - xy[:, 0]
+    # Each side's Z_dS on the rim pixels (optionally smoothed along the rim), integrate.
+    rim_index = np.full(len(side), -1, np.int64)
+    rim_index[rim_ids] = np.arange(len(rim_ids))
+    rim_edges = rim_index[boundary_edges(grid_front)]
+    rim_f = _rim_depth(front, rr, rc, rim_edges, rim_depth_iterations)
+    rim_b = _rim_depth(back, rr, rbc, rim_edges, rim_depth_iterations)
+    # The contour: each side's Z_dS lifted at the mask's edge, the two met halfway.
+    edge_b = xy_b[rim_ids] + rim_offset * outward * ([-1.0, 1.0] if back.mirrored else 1.0)
+    meet = 0.5 * (cam_f.unproject(edge_xy, rim_f) + cam_b.unproject(edge_b, rim_b))
+    rim = RimContour(rr, rc, outward, np.clip(inside, 0.0, 1.0), meet)
+    own_f, own_b = (None, None) if anchor_contour else (rim_f, rim_b)
+    solver = DepthSolver(dom.pixels, dom.rim) if integrate else None
+    z_front = _side_depth(front, cam_f, dom, solver, rim, own_f, normal_sigma)
+    z_back = _side_depth(back, cam_b, dom, solver, rim, own_b, normal_sigma)
+    clock.lap("integrate")
+
     pf = cam_f.unproject(xy, z_front[rows, cols])
     pb = cam_b.unproject(xy_b, z_back[rows, bcols])
     points = np.where((side == 1)[:, None], pb, pf)
-    # The shared rim vertex: on the silhouette's edge, halfway in depth between the sides.
-    # Rim pixel centres lie half a pixel inside the binary mask's edge; left there the
-    # silhouette would shrink by half a pixel all round (~3 % IoU at 512 px).
-    mid_depth = cam_f.depth(0.5 * (pf[rim_ids] + pb[rim_ids]))
-    edge_xy = xy[rim_ids] + rim_offset * _outward(dom.pixels, rr, rc)
-    points[rim_ids] = cam_f.unproject(edge_xy, mid_depth)
+    points[rim_ids] = meet
     # Where the integrated front passes behind the back, meet in the middle.
     fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
     inner = fid != bid
@@ -439,12 +478,15 @@ class _Clock:
         self.t = now
 
 
-def _outward(domain: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    """Unit outward silhouette normals (N, 2) in image (x, y) at the given pixels."""
-    soft = cv2.GaussianBlur(domain.astype(np.float32), (0, 0), 1.0)
+def edge_frame(mask: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit outward silhouette normals (N, 2) in image (x, y) at points `xy` (N, 2, corner
+    origin) of `mask`, and how far (N,) pixels inside its edge they lie: the half level of
+    the blurred mask, to first order (unbiased on a pixel staircase, unlike its corners)."""
+    soft = cv2.GaussianBlur(np.asarray(mask, np.float32), (0, 0), 1.0)
     gy, gx = np.gradient(soft)
-    d = -np.stack([gx[rows, cols], gy[rows, cols]], 1).astype(np.float64)
-    return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    value, dx, dy = (sample_bilinear(a, xy).astype(np.float64) for a in (soft, gx, gy))
+    length = np.maximum(np.hypot(dx, dy), 1e-9)
+    return -np.stack([dx, dy], 1) / length[:, None], (value - 0.5) / length
 
 
 def _signed_volume(points: np.ndarray, faces: np.ndarray) -> float:

@@ -110,6 +110,62 @@ def edge_log_depth_steps(
     return out[0], out[1]
 
 
+def contour_normals(
+    contour_xy: np.ndarray, outward: np.ndarray, focal_px: float, principal: tuple[float, float]
+) -> np.ndarray:
+    """(N, 3) unit normals of the surface on the occluding contour: perpendicular to the view
+    ray through each contour point (`contour_xy`, image coordinates) and pointing along its
+    outward image direction `outward` (N, 2, image x right, y down)."""
+    xy = np.asarray(contour_xy, np.float64)
+    ray = np.stack(
+        [
+            (xy[:, 0] - principal[0]) / focal_px,
+            -(xy[:, 1] - principal[1]) / focal_px,
+            -np.ones(len(xy)),
+        ],
+        1,
+    )
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    out = np.stack([outward[:, 0], -outward[:, 1], np.zeros(len(xy))], 1)
+    n = out - np.einsum("ij,ij->i", out, ray)[:, None] * ray
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+
+
+def contour_log_depth_steps(
+    normals: np.ndarray,
+    domain: np.ndarray,
+    rows: np.ndarray,
+    cols: np.ndarray,
+    contour_xy: np.ndarray,
+    outward: np.ndarray,
+    focal_px: float,
+    principal: tuple[float, float],
+    eps: float = GRAZING_EPS,
+) -> np.ndarray:
+    """(N,) log-depth differences from contour points to the rim pixels (rows, cols) inside.
+
+    A rim pixel's centre lies up to a pixel inside the silhouette's (smoothed) contour, and on
+    the steep wall there the depth changes by centimetres over that distance: anchoring the
+    depth at the pixel centre as if it were on the contour leaves a ledge wherever the pixel
+    staircase steps. As in `edge_log_depth_steps`, the step uses the normalised mean of the
+    pixel's normal (`normals` (H, W, 3), facing decided over `domain`) and the contour's
+    (`contour_normals`, from the `outward` image directions) on the ray through the midpoint.
+    """
+    n = np.asarray(normals, np.float64)
+    u_all, v_all = _rays(*n.shape[:2], focal_px, principal)
+    s = _facing_sign(n, u_all, v_all, np.asarray(domain, bool))
+    pixel_xy = np.stack([cols + 0.5, rows + 0.5], 1).astype(np.float64)
+    contour_xy = np.asarray(contour_xy, np.float64)
+    ne = n[rows, cols] + contour_normals(contour_xy, outward, focal_px, principal)
+    ne /= np.maximum(np.linalg.norm(ne, axis=1, keepdims=True), 1e-12)
+    mid = 0.5 * (pixel_xy + contour_xy)
+    u = (mid[:, 0] - principal[0]) / focal_px
+    v = -(mid[:, 1] - principal[1]) / focal_px
+    gx, gy = _slope(ne, u, v, focal_px, s, eps)
+    d = pixel_xy - contour_xy
+    return gx * d[:, 0] + gy * d[:, 1]
+
+
 class DepthSolver:
     """The integration system of one domain, factorised once, solved for several sides.
 
