@@ -10,6 +10,7 @@ import trimesh
 from scipy.sparse.csgraph import connected_components
 
 from exporter.errors import OperatingRangeError
+from exporter.occlusion.assemble import RIM_DEPTH_ITERATIONS
 from exporter.surface import PixelSkin, SideInput, build_surface
 from exporter.surface.grid import meshable_cells, stitch_grid
 from exporter.surface.synthetic import (
@@ -96,7 +97,11 @@ def test_sphere_stitched_mesh_is_closed_manifold(anchored):
     """Both rim depths: the exact maps' own, and the contour's (the part meshes' choice)."""
     cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 200, 200, 400.0)
     front, back, _, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
-    kw = {"anchor_contour": True, "rim_depth_iterations": 10} if anchored else EXACT
+    kw = (
+        {"anchor_contour": True, "rim_depth_iterations": RIM_DEPTH_ITERATIONS}
+        if anchored
+        else EXACT
+    )
     m = build_surface(front, back, cam, triangles=4000, **kw)
     tm = check_closed(m.points, m.faces)
     assert tm.euler_number == 2

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from test_surface_mesh import check_closed, silhouette_iou
 
+from exporter.occlusion.assemble import RIM_DEPTH_ITERATIONS
 from exporter.surface import build_surface
 from exporter.surface.synthetic import look_camera
 from exporter.surface.working import working_frame
@@ -43,7 +44,7 @@ def _sides(scene, mask):
 #: of the truth's (the contour costs some: 0.89 through the pelvis and the waist, measured).
 RIM_MODES = {
     "template": ({}, 0.93),
-    "contour": ({"anchor_contour": True, "rim_depth_iterations": 10}, 0.87),
+    "contour": ({"anchor_contour": True, "rim_depth_iterations": RIM_DEPTH_ITERATIONS}, 0.87),
 }
 
 

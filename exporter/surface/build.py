@@ -303,8 +303,8 @@ def build_surface(
     along the sides of head and body. With the template depth as the rim's depth it also
     flattens the body (blurring the real depth steps where limbs meet the torso: pelvis row
     relief 0.75 of the truth on the template), so it is off by default; with
-    `anchor_contour` it smooths only where front and back meet (the part meshes use 10
-    rounds: sharp edges on the sample 0.61 % -> 0.22 %). `normal_sigma` (pixels, Gaussian
+    `anchor_contour` it smooths only where front and back meet (the part meshes use 7
+    rounds: sharp edges on the sample 0.61 % -> 0.26 %). `normal_sigma` (pixels, Gaussian
     on N inside the silhouette, off by default) takes -5 % off the head.
     `rim_offset` (pixels): how far the shared rim vertices move out from the rim pixel
     centres, onto the mask's edge. `premerge`: contract the interior 2x2 pixel blocks
@@ -318,8 +318,9 @@ def build_surface(
     silhouette, and on the steep wall beside the silhouette the depth changes by centimetres
     within a pixel: the raw Z_dS leaves ledges along the sides of head and body and front
     and back folding into knife edges (the pipeline's builds: sharp edges on the sample
-    0.61 % -> 0.22 %). On exact maps it costs accuracy (template: front error 2.1 -> 5.9 mm,
-    row relief down to 0.89 of the truth), so it is off by default here and on in
+    0.54 % -> 0.26 %, folded edges 10 -> 0, with the rim smoothing). On exact maps it costs
+    accuracy (template: front error 2.1 -> 5.9 mm, row relief down to 0.89 of the truth),
+    so it is off by default here and on in
     `exporter.occlusion.assemble.part_mesh`. `timings`, when given, receives seconds per
     step (domain, integrate, mesh, decimate, attributes).
     """
