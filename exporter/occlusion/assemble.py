@@ -38,7 +38,7 @@ DEPTH_MARGIN = 0.005
 MIN_PART_TRIANGLES = 500
 #: Rounds of smoothing of the rim's depth along the rim (`build_surface`), with the rim
 #: pixels anchored on the contour: what removes the streaks and folds along the sides
-#: (sample: sharp edges 0.61 % with none, 0.28 % with 5, 0.26 % with 7, 0.22 % with 10).
+#: (sample: sharp edges 0.56 % with none, 0.28 % with 5, 0.26 % with 7, 0.22 % with 10).
 #: 10 moves the drawing ad_char3's skin into tearing (6.3 cm in run, 4.4 with 7).
 RIM_DEPTH_ITERATIONS = 7
 

@@ -304,7 +304,7 @@ def build_surface(
     flattens the body (blurring the real depth steps where limbs meet the torso: pelvis row
     relief 0.75 of the truth on the template), so it is off by default; with
     `anchor_contour` it smooths only where front and back meet (the part meshes use 7
-    rounds: sharp edges on the sample 0.61 % -> 0.26 %). `normal_sigma` (pixels, Gaussian
+    rounds: sharp edges on the sample 0.56 % -> 0.26 %). `normal_sigma` (pixels, Gaussian
     on N inside the silhouette, off by default) takes -5 % off the head.
     `rim_offset` (pixels): how far the shared rim vertices move out from the rim pixel
     centres, onto the mask's edge. `premerge`: contract the interior 2x2 pixel blocks
