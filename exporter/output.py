@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,13 +57,14 @@ def save_build(
     from exporter.usd import ExportOptions, write_character
     from exporter.usd.stretch import measure_stretch
     from exporter.usd.writer import character_stage
+    from exporter.validate.rules_gltf import khronos_started
 
     out_dir = Path(out_dir)
     check_output(out_dir, options.overwrite)
     if options.debug_dir is not None:
         check_output(Path(options.debug_dir), True)
     report: dict = {}
-    with atomic_path(out_dir, overwrite=options.overwrite) as tmp:
+    with atomic_path(out_dir, overwrite=options.overwrite) as tmp, ExitStack() as running:
         tmp.mkdir()
         with progress.stage("export"):
             usd_opts = ExportOptions(
@@ -71,15 +73,17 @@ def save_build(
                 max_influences=4 if result.character.skin.max_influences <= 4 else 8,
                 split_clips=options.split_clips,
             )
-            written, stage = [], None
+            written = [f"character.{fmt}" for fmt in options.formats]
+            if "glb" in options.formats:  # first: the Khronos validator runs while USD writes
+                write_glb(result.character, tmp / "character.glb")
+                if options.validate:
+                    running.enter_context(khronos_started(tmp / "character.glb"))
+            stage = None
             for fmt in options.formats:
-                path = tmp / f"character.{fmt}"
-                if fmt == "glb":
-                    write_glb(result.character, path)
-                else:  # one stage serves the .usdz and the .usda
+                if fmt != "glb":  # one stage serves the .usdz and the .usda
+                    path = tmp / f"character.{fmt}"
                     stage = stage or character_stage(result.character, path, usd_opts)
                     write_character(result.character, path, usd_opts, stage=stage)
-                written.append(path.name)
             if result.character.background is not None:
                 _write_rgb(tmp / "background.png", result.character.background)
             if options.ar_scene:
@@ -129,9 +133,12 @@ def save_build(
 
 
 def _validate(folder: Path, written: list[str], profiles) -> dict:
+    """Validate our own just-written assets in this process: USD is loaded already, and
+    worker processes (their start-up, their own USD import) guard only against foreign
+    files that crash or hang the checks."""
     from exporter.validate import validate
 
-    rep = validate([folder / w for w in written], profiles=profiles, jobs=min(2, len(written)))
+    rep = validate([folder / w for w in written], profiles=profiles, isolate=False)
     data = rep.to_dict()
     failures = []
     for asset in data.get("assets", []):

@@ -105,6 +105,23 @@ def test_khronos_fires_alone(node, fixture_paths):
     assert {i.rule for i in report.assets[1].issues} == {"gltf.khronos"}
 
 
+def test_khronos_started_early_gives_the_same_report(node, fixture_paths):
+    """A Khronos run started ahead (`khronos_started`) is what the in-process check reports,
+    the same findings as a run of its own; one nobody collects is stopped at the end."""
+    from exporter.validate.rules_gltf import _STARTED, khronos_started
+
+    bad = fixture_paths["gltf.khronos"]
+    plain = validate([bad], ["gltf"], isolate=False).assets[0].issues
+    with khronos_started(bad):
+        (proc,) = _STARTED.values()
+        early = validate([bad], ["gltf"], isolate=False).assets[0].issues
+        assert not _STARTED and proc.returncode is not None  # collected by the check
+    assert early == plain and {i.rule for i in early} == {"gltf.khronos"}
+    with khronos_started(bad):
+        (proc,) = _STARTED.values()
+    assert not _STARTED and proc.returncode is not None
+
+
 def test_thresholds_come_from_profiles(fixture_paths):
     """The 5-influence mesh fails the 4-influence profiles and passes unreal's 8."""
     report = validate([fixture_paths["skel.influence.max"]], ["arkit", "unreal", "unity"])

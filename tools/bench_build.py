@@ -9,7 +9,13 @@ resized sample with the `wakeup build` defaults (annotations and mask given, so 
 reporting the fastest build with the median beside it. Reports wall and CPU seconds and the
 load average, since the machine may be shared.
 
-``uv run python tools/bench_build.py [--profile SIZE]``: JSON, or a cProfile of one build.
+`cold` is what a user waits for: whole `wakeup build` processes on the 1024 px sample (usdz,
+usda, glb, preview, report, validated) beside whole `wakeup template` processes (the same
+imports and USD export, no photo work), run in turns, and the ratio build / template of their
+fastest runs, which machine load mostly cancels.
+
+``uv run python tools/bench_build.py [--profile SIZE | --cold]``: JSON, or a cProfile of
+one build, or only the cold section.
 """
 
 from __future__ import annotations
@@ -95,9 +101,61 @@ def one(long_side: int, repeats: int = REPEATS) -> dict:
     return out
 
 
+#: Cold processes of each command in `cold` (after one untimed run of each).
+COLD_REPEATS = 3
+
+
+def _wall(cmd: list[str], env: dict) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    return time.perf_counter() - t
+
+
+def cold(long_side: int = 1024, repeats: int = COLD_REPEATS) -> dict:
+    """Wall seconds of whole `wakeup build` and `wakeup template` processes, in turns.
+
+    One untimed run of each first, so both find the byte-code caches and the files in the OS
+    page cache as an installed copy's second run does (PYTHONDONTWRITEBYTECODE is dropped).
+    """
+    import shutil
+    import statistics
+
+    env = _env()
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    wakeup = str(Path(sys.executable).with_name("wakeup"))
+    build_s, template_s = [], []
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        photo, mask, kp = resized_sample(long_side, folder)
+        out, usdz = folder / "out", folder / "template.usdz"
+        build = [wakeup, "build", str(photo), "--annotations", str(kp), "--mask", str(mask)]
+        build += ["--out", str(out), "--overwrite", "--quiet"]
+        template = [wakeup, "template", "--out", str(usdz), "--overwrite"]
+        for k in range(repeats + 1):
+            shutil.rmtree(out, ignore_errors=True)
+            t_build, t_template = _wall(build, env), _wall(template, env)
+            if k:
+                build_s.append(round(t_build, 3))
+                template_s.append(round(t_template, 3))
+    return {
+        "photo_long_side": long_side,
+        "build_s": build_s,
+        "template_s": template_s,
+        "build_best_s": min(build_s),
+        "template_best_s": min(template_s),
+        "ratio_best": round(min(build_s) / min(template_s), 2),
+        "ratio_median": round(statistics.median(build_s) / statistics.median(template_s), 2),
+        "load_average": [round(x, 2) for x in os.getloadavg()],
+    }
+
+
+def _env() -> dict:
+    return {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1")}
+
+
 def run() -> dict:
     out: dict = {"load_average_before": [round(x, 2) for x in os.getloadavg()]}
-    env = {**os.environ, "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS", "1")}
+    env = _env()
     for side in SIZES:
         proc = subprocess.run(
             [sys.executable, __file__, "--one", str(side)],
@@ -110,6 +168,7 @@ def run() -> dict:
             out[f"{side}px"] = {"error": proc.stderr.strip().splitlines()[-1:]}
             continue
         out[f"{side}px"] = json.loads(proc.stdout.strip().splitlines()[-1])
+    out["cold"] = cold()
     out["load_average_after"] = [round(x, 2) for x in os.getloadavg()]
     out["cpus"] = len(os.sched_getaffinity(0))
     return out
@@ -138,5 +197,7 @@ if __name__ == "__main__":
         print(json.dumps(one(int(sys.argv[2]))))
     elif len(sys.argv) == 3 and sys.argv[1] == "--profile":
         profile(int(sys.argv[2]))
+    elif sys.argv[1:] == ["--cold"]:
+        print(json.dumps(cold(), indent=1))
     else:
         print(json.dumps(run(), indent=1))

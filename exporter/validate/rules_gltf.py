@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -59,6 +60,64 @@ def khronos_missing() -> str | None:
     return f"the Khronos glTF-Validator needs Node.js: {why}; to enable it, {enable_hint()}"
 
 
+#: Khronos runs started ahead of their check (`start_khronos`), by (path, allow_external).
+_STARTED: dict[tuple[str, bool], subprocess.Popen] = {}
+
+
+def _khronos_command(path: Path, allow_external: bool) -> list[str]:
+    return [
+        shutil.which("node"),
+        str(SCRIPT),
+        str(node_modules()),
+        str(path),
+        "0",
+        "1" if allow_external else "0",
+    ]
+
+
+@contextlib.contextmanager
+def khronos_started(path: str | os.PathLike, allow_external: bool = False):
+    """Start the Khronos validator on the file `path` now, so node's start-up and the
+    validation overlap the caller's other work; the gltf.khronos check of that file in this
+    process (an in-process `validate`) collects the report. A run nobody collected by the
+    end of the block is stopped. Does nothing without node."""
+    if khronos_missing() is not None:
+        yield
+        return
+    key = (str(Path(path).resolve()), allow_external)
+    _STARTED[key] = subprocess.Popen(
+        _khronos_command(Path(path), allow_external),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        yield
+    finally:
+        left = _STARTED.pop(key, None)
+        if left is not None:
+            left.kill()
+            left.communicate()
+
+
+def _run_khronos(path: Path, allow_external: bool, timeout: float) -> dict:
+    proc = _STARTED.pop((str(path.resolve()), allow_external), None)
+    if proc is None:
+        proc = subprocess.Popen(
+            _khronos_command(path, allow_external), stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        return {"fatal": "the Khronos validator ran out of time"}
+    try:
+        report = json.loads(out.decode("utf-8") or "{}")
+    except json.JSONDecodeError:
+        return {"fatal": "the Khronos validator printed no JSON"}
+    return report or {"fatal": err.decode("utf-8", "replace")[-400:]}
+
+
 def khronos_report(ctx, timeout: float | None = None) -> dict:
     cached = getattr(ctx, "_khronos", None)
     if cached is not None:
@@ -67,27 +126,7 @@ def khronos_report(ctx, timeout: float | None = None) -> dict:
     if missing is not None:
         report = {"fatal": missing, "missing": True}
     else:
-        try:
-            run = subprocess.run(
-                [
-                    shutil.which("node"),
-                    str(SCRIPT),
-                    str(node_modules()),
-                    str(ctx.path),
-                    "0",
-                    "1" if ctx.allow_external else "0",
-                ],
-                capture_output=True,
-                timeout=timeout or ctx.timeout or 60,
-                check=False,
-            )
-            report = json.loads(run.stdout.decode("utf-8") or "{}")
-            if not report:
-                report = {"fatal": run.stderr.decode("utf-8", "replace")[-400:]}
-        except subprocess.TimeoutExpired:
-            report = {"fatal": "the Khronos validator ran out of time"}
-        except json.JSONDecodeError:
-            report = {"fatal": "the Khronos validator printed no JSON"}
+        report = _run_khronos(Path(ctx.path), ctx.allow_external, timeout or ctx.timeout or 60)
     ctx._khronos = report
     return report
 
