@@ -6,6 +6,7 @@ failed build (a stage error, or the asset failing its own validation) leaves not
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import ExitStack
@@ -202,6 +203,27 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     return out
 
 
+#: Long side (px) of the stage pictures drawn on the photo: a larger photo is drawn
+#: downscaled to it (the sheet shows them 360 px tall; a 15 MP photo's full-size overlays and
+#: photo-view render took longer than the whole 1024 px build).
+SCREEN_PX = 1024
+
+
+def _screen_sized(image: np.ndarray, mask: np.ndarray, keypoints: np.ndarray):
+    """(image, mask, keypoints, scale): the photo, its person mask and keypoints scaled
+    so the long side is at most `SCREEN_PX` (unchanged, scale 1, when it already is)."""
+    h, w = mask.shape
+    scale = SCREEN_PX / max(h, w)
+    if scale >= 1.0:
+        return image, mask, keypoints, 1.0
+    size = (max(1, round(w * scale)), max(1, round(h * scale)))
+    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    small_mask = cv2.resize(mask.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA)
+    kp = np.array(keypoints, dtype=np.float64, copy=True)
+    kp[:, :2] *= (size[0] / w, size[1] / h)
+    return small, small_mask >= 128, kp, size[0] / w
+
+
 def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     """Named RGB pictures of each stage, for the preview sheet and `--debug-dir`."""
     from exporter.body.fit_io import draw_fit_overlay
@@ -210,9 +232,15 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     from exporter.render import shaded
 
     ch, subj, rec = result.character, result.subject, result.recon
-    pics: dict[str, np.ndarray] = {"photo": subj.image}
-    pics["mask_skeleton"] = draw_overlay(subj.image, subj.mask, subj.keypoints)
-    pics["fit"] = draw_fit_overlay(subj.image, result.fit, subj.keypoints)
+    image, mask, keypoints, scale = _screen_sized(subj.image, subj.mask, subj.keypoints)
+    fit, camera = result.fit, ch.camera
+    if scale < 1.0:  # the photo's pictures at screen size: its camera scaled with it
+        h, w = mask.shape
+        fit = dataclasses.replace(fit, camera=fit.camera.cropped(0, 0, scale, w, h))
+        camera = None if camera is None else camera.cropped(0, 0, scale, w, h)
+    pics: dict[str, np.ndarray] = {"photo": image}
+    pics["mask_skeleton"] = draw_overlay(image, mask, keypoints)
+    pics["fit"] = draw_fit_overlay(image, fit, keypoints)
     pics["template_normals_front"] = normal_image(normal_map(rec.front))
     pics["template_normals_back"] = normal_image(normal_map(rec.back))
     pics["warped_normals_front"] = normal_image(rec.warps[0].normals)
@@ -236,9 +264,9 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
             pics[f"textured_{view}"] = shaded(
                 m.points, m.faces, view=view, size=512, uvs=m.uvs, texture=tex, closed=True
             )
-    if ch.camera is not None and tex is not None and m.uvs is not None:
+    if camera is not None and tex is not None and m.uvs is not None:
         pics["textured_photo_view"] = shaded(
-            m.points, m.faces, camera=ch.camera, uvs=m.uvs, texture=tex, closed=True
+            m.points, m.faces, camera=camera, uvs=m.uvs, texture=tex, closed=True
         )
     if tex is not None:
         pics["atlas"] = np.asarray(tex)[..., :3]

@@ -210,11 +210,13 @@ def silhouette_iou(
     points: np.ndarray, faces: np.ndarray, camera: PhotoCamera, mask: np.ndarray
 ) -> float:
     """IoU of the closed mesh seen through `camera` and the person mask (same image size)."""
-    from exporter.maps import rasterize
+    from exporter.maps.raster import rasterize_box
 
-    seen = rasterize(points, faces, camera, closed=True).mask
-    union = np.count_nonzero(seen | mask)
-    return float(np.count_nonzero(seen & mask) / union) if union else 0.0
+    raster, (x0, y0) = rasterize_box(points, faces, camera, closed=True)
+    seen = raster.mask  # the box the mesh projects into
+    both = np.count_nonzero(seen & mask[y0 : y0 + seen.shape[0], x0 : x0 + seen.shape[1]])
+    union = np.count_nonzero(seen) + np.count_nonzero(mask) - both
+    return float(both / union) if union else 0.0
 
 
 def clip_stretch(character: Character, chunk: int = 8) -> dict[str, float]:

@@ -6,7 +6,7 @@ import numpy as np
 import trimesh
 
 from exporter.character import PhotoCamera
-from exporter.maps.raster import rasterize, rasterize_reference, rasterize_screen
+from exporter.maps.raster import rasterize, rasterize_box, rasterize_reference, rasterize_screen
 
 
 def _camera(width=160, height=120, focal=200.0, distance=3.0) -> PhotoCamera:
@@ -60,6 +60,24 @@ def test_closed_mesh_culling_changes_nothing_but_the_work():
     m = near.mask
     assert np.array_equal(inverted.mask, m)
     assert (inverted.depth[m] > near.depth[m] + 0.05).mean() > 0.9
+
+
+def test_the_box_raster_is_the_full_raster_bit_for_bit():
+    """`rasterize_box` gives the full raster's box exactly (shifting the projected points by
+    whole pixels is exact), also when the mesh runs off the image; outside it is empty."""
+    pts, faces = _two_spheres()
+    for cam in (_camera(), _camera(width=997, height=1301, focal=2101.3), _camera(focal=600.0)):
+        for farthest in (False, True):
+            full = rasterize(pts, faces, cam, farthest=farthest, closed=True)
+            box, (x0, y0) = rasterize_box(pts, faces, cam, farthest=farthest, closed=True)
+            h, w = box.tri.shape
+            inside = (slice(y0, y0 + h), slice(x0, x0 + w))
+            assert np.array_equal(full.tri[inside], box.tri)
+            assert np.array_equal(full.bary[inside], box.bary)
+            assert np.array_equal(full.depth[inside], box.depth)
+            assert full.mask.sum() == box.mask.sum()
+            if cam.focal_px < 500:  # the mesh is small in this image: a real box
+                assert h * w < 0.6 * cam.width * cam.height
 
 
 def test_sphere_depth_is_analytic():

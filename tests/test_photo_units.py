@@ -169,6 +169,21 @@ def test_background_plate_removes_the_person():
     np.testing.assert_array_equal(plate[~grown], person[~grown])  # untouched elsewhere
 
 
+@pytest.mark.parametrize("r", [2, 5, 13, 49])
+def test_grown_is_the_ellipse_dilation(r):
+    """The rectangle-union dilation gives OpenCV's ellipse dilation bit for bit, also for
+    mask pixels at the image border."""
+    from exporter.photo.background import grown
+
+    rng = np.random.default_rng(r)
+    mask = rng.random((240, 180)) > 0.997
+    mask[0, 7] = mask[-1, -1] = True
+    mask[100:140, 60:90] = True
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    np.testing.assert_array_equal(grown(mask, r), cv2.dilate(mask.astype(np.uint8), kernel))
+    assert not grown(np.zeros((8, 8), bool), r).any()
+
+
 def test_background_plate_on_a_large_photo_is_fast_and_clean():
     import time
 

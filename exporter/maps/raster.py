@@ -85,21 +85,53 @@ def rasterize(
     before rasterizing (about half the work). ``draw`` (F,) bool draws only those faces
     (see `rasterize_screen`).
     """
+    return rasterize_box(
+        points, faces, camera, farthest=farthest, closed=closed, draw=draw, whole=True
+    )[0]
+
+
+def rasterize_box(
+    points: np.ndarray,
+    faces: np.ndarray,
+    camera: PhotoCamera,
+    *,
+    farthest: bool = False,
+    closed: bool = False,
+    draw: np.ndarray | None = None,
+    whole: bool = False,
+) -> tuple[Raster, tuple[int, int]]:
+    """`rasterize` on the box of the image the mesh projects into: (the box's raster, its
+    top-left pixel (x0, y0)); `whole=True` rasterizes the whole image (box at (0, 0)).
+
+    The box's raster is the full raster's, bit for bit (which is empty outside it): the
+    projected points move by whole pixels, a shift that is exact for non-negative pixel
+    coordinates, so every later step computes the same numbers. For the metrics of a big
+    photo, whose full-size z-buffer and barycentric images cost seconds and ~0.5 GB.
+    """
     points = np.asarray(points, dtype=np.float64)
     if closed:
         towards = facing_camera(points, faces, camera)
         culled = ~towards if farthest else towards
         draw = culled if draw is None else draw & culled
-    return rasterize_screen(
-        camera.project(points),
+    xy = camera.project(points)
+    x0, y0, x1, y1 = 0, 0, camera.width, camera.height
+    used = xy[np.unique(np.asarray(faces, np.int64))] if not whole and len(faces) else xy[:0]
+    used = used[np.isfinite(used).all(axis=1)]
+    if len(used):
+        lo, hi = np.floor(used.min(0)), np.floor(used.max(0)) + 1
+        x0, y0 = int(np.clip(lo[0], 0, x1)), int(np.clip(lo[1], 0, y1))
+        x1, y1 = int(np.clip(hi[0], x0, x1)), int(np.clip(hi[1], y0, y1))
+    raster = rasterize_screen(
+        xy - (x0, y0),
         camera.depth(points),
         faces,
-        camera.width,
-        camera.height,
+        x1 - x0,
+        y1 - y0,
         perspective=True,
         farthest=farthest,
         draw=draw,
     )
+    return raster, (x0, y0)
 
 
 def rasterize_screen(

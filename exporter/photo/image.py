@@ -83,10 +83,14 @@ def read_photo(path: str | Path) -> Photo:
     spec = buf.spec()
     alpha_ch = _alpha_channel(spec)
     is_float = str(spec.format) in _FLOAT_TYPES
-    data = buf.get_pixels(oiio.FLOAT)
+    # 8-bit without alpha (JPEG, most PNGs): the bytes as they are, the same values the float
+    # round trip gives, without its ~1 GB of float32 copies for a 15 MP photo.
+    as_bytes = spec.format == oiio.UINT8 and alpha_ch < 0
+    data = buf.get_pixels(oiio.UINT8 if as_bytes else oiio.FLOAT)
     if data is None or buf.has_error:
         raise InputError(f"photo {path} could not be decoded: {buf.geterror().strip()}")
-    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, spec.nchannels)
+    data = np.asarray(data, np.uint8 if as_bytes else np.float32)
+    data = data.reshape(spec.height, spec.width, spec.nchannels)
     alpha = None
     if alpha_ch >= 0:
         alpha = np.clip(data[..., alpha_ch], 0.0, 1.0)
@@ -101,6 +105,8 @@ def read_photo(path: str | Path) -> Photo:
     if colour.shape[2] == 1 or colour.shape[2] == 2:
         colour = np.repeat(colour[..., :1], 3, axis=2)
     colour = colour[..., :3]
+    if as_bytes:
+        return Photo(np.ascontiguousarray(colour), alpha, str(path), orientation)
     if is_float:  # scene-linear data (EXR, float TIFF): encode with the sRGB curve
         colour = np.clip(colour, 0.0, 1.0)
         colour = np.where(

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from exporter.character import PhotoCamera
-from exporter.maps.raster import rasterize
+from exporter.maps.raster import rasterize_box
 from exporter.sampling import sample_bilinear as sample
 from exporter.texture.bake import interpolate
 
@@ -265,14 +265,31 @@ def render_unlit(
     camera: PhotoCamera,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The textured mesh seen through `camera` without lighting: (image uint8, covered mask)."""
-    r = rasterize(np.asarray(points, np.float64), faces, camera, closed=True)
+    render, seen, box = render_unlit_box(points, faces, uvs, texture, camera)
+    out = np.zeros((camera.height, camera.width, 3), np.uint8)
+    covered = np.zeros((camera.height, camera.width), bool)
+    out[box] = render
+    covered[box] = seen
+    return out, covered
+
+
+def render_unlit_box(
+    points: np.ndarray,
+    faces: np.ndarray,
+    uvs: np.ndarray,
+    texture: np.ndarray,
+    camera: PhotoCamera,
+) -> tuple[np.ndarray, np.ndarray, tuple[slice, slice]]:
+    """`render_unlit` on the box of the image the mesh covers: (image, covered mask, the
+    box as (rows, columns) slices of the camera's image); nothing is seen outside it."""
+    r, (x0, y0) = rasterize_box(np.asarray(points, np.float64), faces, camera, closed=True)
     m = r.mask
     uv = interpolate(r.tri[m], r.bary[m], faces, uvs)
     size_y, size_x = texture.shape[:2]
     xy = np.stack([uv[:, 0] * size_x, (1.0 - uv[:, 1]) * size_y], 1)
-    out = np.zeros((camera.height, camera.width, 3), np.uint8)
+    out = np.zeros((*m.shape, 3), np.uint8)
     out[m] = sample(texture, xy)
-    return out, m
+    return out, m, (slice(y0, y0 + m.shape[0]), slice(x0, x0 + m.shape[1]))
 
 
 def psnr(a: np.ndarray, b: np.ndarray, where: np.ndarray) -> float:

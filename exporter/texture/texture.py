@@ -34,7 +34,7 @@ from exporter.texture.charts import PackedCharts, face_parts, pack_charts
 from exporter.texture.metrics import (
     atlas_colours,
     psnr,
-    render_unlit,
+    render_unlit_box,
     seam_difference,
     texel_density,
     uv_areas,
@@ -258,8 +258,8 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
     blended = float(np.abs(front_band - sides.back[band]).mean()) if band.any() else 0.0
     # ... and through the baked atlas: what the front and back copies of rim vertices show.
     in_atlas = seam_difference(atlas_colours(colour, mesh.uvs), packed.vmap, packed.vertex_side)
-    render, seen = render_unlit(mesh.points, mesh.faces, mesh.uvs, colour, camera)
-    where = seen & np.asarray(mask, bool)
+    render, seen, box = render_unlit_box(mesh.points, mesh.faces, mesh.uvs, colour, camera)
+    where = seen & np.asarray(mask, bool)[box]  # PSNR over the same pixels, in the same order
     return {
         "texture_size": size,
         "utilisation": round(covered / check**2, 4),
@@ -271,7 +271,7 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
         "seam_difference": round(blended, 3),
         "seam_difference_unblended": round(unblended, 3),
         "seam_difference_atlas": round(in_atlas, 3),
-        "psnr_db": round(psnr(render, np.asarray(image), where), 3),
+        "psnr_db": round(psnr(render, np.asarray(image)[box], where), 3),
         "front_filled_fraction": round(
             float((sides.front_filled & sides.covered).sum() / max(sides.covered.sum(), 1)), 4
         ),
