@@ -19,7 +19,7 @@ import numpy as np
 from exporter.errors import UsageError, ValidationFailed
 from exporter.fileio import atomic_path, check_output
 from exporter.pipeline import BuildResult
-from exporter.png import encode_png
+from exporter.png import encode_ahead, encode_png
 from exporter.progress import Progress
 
 FORMATS = ("usdz", "usda", "glb")
@@ -54,11 +54,7 @@ def save_build(
 
     Raises `ValidationFailed` (nothing written) when the asset fails a requested profile.
     """
-    from exporter.gltf import write_glb
-    from exporter.usd import ExportOptions, write_character
     from exporter.usd.stretch import measure_stretch
-    from exporter.usd.writer import character_stage
-    from exporter.validate.rules_gltf import khronos_started
 
     out_dir = Path(out_dir)
     check_output(out_dir, options.overwrite)
@@ -67,55 +63,33 @@ def save_build(
     report: dict = {}
     with atomic_path(out_dir, overwrite=options.overwrite) as tmp, ExitStack() as running:
         tmp.mkdir()
+        # The pictures render in a worker thread while the assets are written and validated;
+        # the "preview" stage then only waits for what is left of them.
+        pool = running.enter_context(ThreadPoolExecutor(1))
+        pictures = pool.submit(stage_pictures, result)
         with progress.stage("export"):
-            usd_opts = ExportOptions(
-                up_axis=options.up_axis,
-                meters_per_unit=options.meters_per_unit,
-                max_influences=4 if result.character.skin.max_influences <= 4 else 8,
-                split_clips=options.split_clips,
-            )
-            written = [f"character.{fmt}" for fmt in options.formats]
-            if "glb" in options.formats:  # first: the Khronos validator runs while USD writes
-                write_glb(result.character, tmp / "character.glb")
-                if options.validate:
-                    running.enter_context(khronos_started(tmp / "character.glb"))
-            stage = None
-            for fmt in options.formats:
-                if fmt != "glb":  # one stage serves the .usdz and the .usda
-                    path = tmp / f"character.{fmt}"
-                    stage = stage or character_stage(result.character, path, usd_opts)
-                    write_character(result.character, path, usd_opts, stage=stage)
-            if result.character.background is not None:
-                _write_rgb(tmp / "background.png", result.character.background)
-            if options.ar_scene:
-                from exporter.usd.scene import write_ar_scene
-
-                write_ar_scene(result.character, tmp / SCENE)
+            written = _export(result, tmp, options, running)
         validation = None
-        # The pictures render in a worker thread while the validator's processes run; the
-        # "preview" stage then only waits for what is left of them.
-        with ThreadPoolExecutor(1) as pool:
-            pictures = pool.submit(stage_pictures, result)
-            if options.validate:
-                with progress.stage("validate"):
-                    validation = _validate(tmp, written, options.profiles)
-                    if options.ar_scene:  # the scene is for AR viewers: Apple's rules
-                        _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
-            # the UsdSkel asset as consumers skin it: the .usdz (binary, quicker to open) or .usda
-            stretch, notes = None, list(result.notes)
-            usd = next((w for w in ("character.usdz", "character.usda") if w in written), None)
-            if usd is not None:
-                with progress.stage("stretch"):
-                    stretch = measure_stretch(tmp / usd)
-                warning = stretch.warning()
-                if warning is not None:
-                    progress.warn(warning)
-                    notes.append(warning)
-            with progress.stage("preview"):
-                pics = pictures.result()  # rendered once for the sheet and the debug folder
-                _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
-                if options.debug_dir is not None:
-                    write_debug(result, Path(options.debug_dir), pics)
+        if options.validate:
+            with progress.stage("validate"):
+                validation = _validate(tmp, written, options.profiles)
+                if options.ar_scene:  # the scene is for AR viewers: Apple's rules
+                    _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
+        # the UsdSkel asset as consumers skin it: the .usdz (binary, quicker to open) or .usda
+        stretch, notes = None, list(result.notes)
+        usd = next((w for w in ("character.usdz", "character.usda") if w in written), None)
+        if usd is not None:
+            with progress.stage("stretch"):
+                stretch = measure_stretch(tmp / usd)
+            warning = stretch.warning()
+            if warning is not None:
+                progress.warn(warning)
+                notes.append(warning)
+        with progress.stage("preview"):
+            pics = pictures.result()  # rendered once for the sheet and the debug folder
+            _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
+            if options.debug_dir is not None:
+                write_debug(result, Path(options.debug_dir), pics)
         report = {
             "assets": written + ([SCENE] if options.ar_scene else []),
             "timings_s": dict(progress.timings),
@@ -131,6 +105,49 @@ def save_build(
                 "Run `wakeup validate` on a --debug-dir build for details."
             )
     return report
+
+
+def _export(result: BuildResult, tmp: Path, options: SaveOptions, running: ExitStack) -> list:
+    """Write the assets and the background plate into `tmp`; returns the asset names.
+
+    The .glb goes first so the Khronos validator (entered into `running`) checks it while
+    the USD assets are written; the textures and the plate are PNG-encoded ahead, two at a
+    time, while the writers pack their meshes and animation.
+    """
+    from exporter.gltf import write_glb
+    from exporter.usd import ExportOptions, write_character
+    from exporter.usd.writer import character_stage
+    from exporter.validate.rules_gltf import khronos_started
+
+    ch = result.character
+    usd_opts = ExportOptions(
+        up_axis=options.up_axis,
+        meters_per_unit=options.meters_per_unit,
+        max_influences=4 if ch.skin.max_influences <= 4 else 8,
+        split_clips=options.split_clips,
+    )
+    with ThreadPoolExecutor(2) as encoder:
+        encode_ahead(
+            encoder,
+            (ch.material.base_color_texture, ch.material.normal_texture, ch.background),
+        )
+        if "glb" in options.formats:
+            write_glb(ch, tmp / "character.glb")
+            if options.validate:
+                running.enter_context(khronos_started(tmp / "character.glb"))
+        stage = None
+        for fmt in options.formats:
+            if fmt != "glb":  # one stage serves the .usdz and the .usda
+                path = tmp / f"character.{fmt}"
+                stage = stage or character_stage(ch, path, usd_opts)
+                write_character(ch, path, usd_opts, stage=stage)
+        if ch.background is not None:
+            _write_rgb(tmp / "background.png", ch.background)
+        if options.ar_scene:
+            from exporter.usd.scene import write_ar_scene
+
+            write_ar_scene(ch, tmp / SCENE)
+    return [f"character.{fmt}" for fmt in options.formats]
 
 
 def _validate(folder: Path, written: list[str], profiles) -> dict:

@@ -2,12 +2,15 @@
 
 A build writes the same atlas into the .usda folder, the .usdz and the .glb; encoding a
 2048² texture costs about half a second, so the last few encodings are kept, keyed by the
-image's content (hashing is ~50x cheaper than encoding).
+image's content (hashing is ~50x cheaper than encoding). Threads share them: an image one
+thread is encoding is waited for, not encoded twice (so a writer can have its textures
+encoded ahead, in parallel, by `encode_ahead`).
 """
 
 from __future__ import annotations
 
 import hashlib
+import threading
 from collections import OrderedDict
 
 import cv2
@@ -15,6 +18,9 @@ import numpy as np
 
 _CACHE: OrderedDict[bytes, bytes] = OrderedDict()
 _CACHE_SIZE = 4
+#: Images being encoded by some thread right now: a second caller waits for those bytes.
+_ENCODING: dict[bytes, threading.Event] = {}
+_LOCK = threading.Lock()
 #: zlib level: 4 encodes a 2048² atlas in half the time of 6 for ~10 % larger files.
 PNG_LEVEL = 4
 
@@ -34,16 +40,40 @@ def encode_png(image: np.ndarray) -> bytes:
         )
     img = np.ascontiguousarray(img)
     key = hashlib.blake2b(img.data, digest_size=16, person=str(img.shape).encode()[:16]).digest()
-    if key in _CACHE:
-        _CACHE.move_to_end(key)
-        return _CACHE[key]
+    while True:
+        with _LOCK:
+            if key in _CACHE:
+                _CACHE.move_to_end(key)
+                return _CACHE[key]
+            busy = _ENCODING.get(key)
+            if busy is None:
+                _ENCODING[key] = threading.Event()
+                break
+        busy.wait()  # another thread is encoding this image: take its bytes
+    try:
+        data = _encode(img)
+        with _LOCK:
+            _CACHE[key] = data
+            while len(_CACHE) > _CACHE_SIZE:
+                _CACHE.popitem(last=False)
+    finally:
+        with _LOCK:
+            _ENCODING.pop(key).set()
+    return data
+
+
+def _encode(img: np.ndarray) -> bytes:
     if img.ndim == 3 and img.shape[2] in (3, 4):
         img = cv2.cvtColor(img, cv2.COLOR_RGB2BGR if img.shape[2] == 3 else cv2.COLOR_RGBA2BGRA)
     ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, PNG_LEVEL])
     if not ok:
         raise ValueError("PNG encoding failed")
-    data = buf.tobytes()
-    _CACHE[key] = data
-    while len(_CACHE) > _CACHE_SIZE:
-        _CACHE.popitem(last=False)
-    return data
+    return buf.tobytes()
+
+
+def encode_ahead(pool, images) -> None:
+    """Start encoding `images` on the executor `pool` (OpenCV encodes without the GIL); a
+    later `encode_png` of one of them takes the bytes, waiting if it is still being encoded."""
+    for image in images:
+        if image is not None:
+            pool.submit(encode_png, image)

@@ -260,10 +260,14 @@ def rasterize_screen(
 
 
 def _finish(tri, bary, zbuf, width, height, farthest) -> Raster:
-    depth = -zbuf if farthest else zbuf
-    depth = np.where(tri >= 0, depth, np.inf).astype(np.float32)
-    bsum = bary.sum(axis=1, keepdims=True)
-    bary = np.where(bsum > 0, bary / np.maximum(bsum, 1e-30), 0.0).astype(np.float32)
+    """The raster images from the flat buffers: depth and renormalised barycentrics are
+    computed on the covered pixels only (the others stay +inf and 0)."""
+    hit = np.flatnonzero(tri >= 0)
+    depth = np.full(height * width, np.inf, np.float32)
+    depth[hit] = -zbuf[hit] if farthest else zbuf[hit]
+    b = bary[hit]
+    bsum = b.sum(axis=1, keepdims=True)
+    bary[hit] = np.where(bsum > 0, b / np.maximum(bsum, 1e-30), 0.0)
     return Raster(
         tri=tri.reshape(height, width),
         bary=bary.reshape(height, width, 3),
