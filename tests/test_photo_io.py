@@ -261,3 +261,40 @@ def test_multi_person_files_pick_the_largest_or_the_asked_one(tmp_path):
     assert read_annotations(path, person=1).keypoints[0, 0] == 10
     with pytest.raises(InputError, match="--person 3"):
         read_annotations(path, person=3)
+
+
+def test_8bit_photos_read_as_their_bytes(tmp_path):
+    """8-bit RGB and grey photos without alpha come back byte for byte (read as bytes, the
+    values the float round trip gives)."""
+    rng = np.random.default_rng(5)
+    rgb = rng.integers(0, 256, (37, 53, 3), dtype=np.uint8)
+    grey = rng.integers(0, 256, (20, 30), dtype=np.uint8)
+    np.testing.assert_array_equal(read_photo(_write(tmp_path / "rgb.png", rgb)).image, rgb)
+    got = read_photo(_write(tmp_path / "grey.png", grey)).image
+    np.testing.assert_array_equal(got, np.repeat(grey[..., None], 3, axis=2))
+
+
+def test_an_image_encoded_by_two_threads_at_once_is_encoded_once(monkeypatch):
+    import threading
+    import time
+
+    import exporter.png as png
+
+    calls = []
+    encode = png._encode
+
+    def slow(img):
+        calls.append(1)
+        time.sleep(0.2)
+        return encode(img)
+
+    monkeypatch.setattr(png, "_encode", slow)
+    image = np.random.default_rng(9).integers(0, 256, (64, 48, 3), dtype=np.uint8)
+    out: list[bytes] = []
+    threads = [threading.Thread(target=lambda: out.append(encode_png(image))) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(calls) == 1 and len(set(out)) == 1 and len(out) == 3
+    assert not png._ENCODING
