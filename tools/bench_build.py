@@ -14,8 +14,8 @@ usda, glb, preview, report, validated) beside whole `wakeup template` processes 
 imports and USD export, no photo work), run in turns, and the ratio build / template of their
 fastest runs, which machine load mostly cancels.
 
-``uv run python tools/bench_build.py [--profile SIZE | --cold]``: JSON, or a cProfile of
-one build, or only the cold section.
+``uv run python tools/bench_build.py [--profile SIZE | --cold [SIZE]]``: JSON, or a cProfile
+of one build, or only the cold section (at another photo size, e.g. 4032 for a phone photo).
 """
 
 from __future__ import annotations
@@ -105,10 +105,16 @@ def one(long_side: int, repeats: int = REPEATS) -> dict:
 COLD_REPEATS = 3
 
 
-def _wall(cmd: list[str], env: dict) -> float:
+def _wall(cmd: list[str], env: dict) -> tuple[float, float]:
+    """(wall seconds, peak RSS in MB) of one process running `cmd`."""
     t = time.perf_counter()
-    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    return time.perf_counter() - t
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _pid, status, usage = os.wait4(proc.pid, 0)
+    seconds = time.perf_counter() - t
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise subprocess.CalledProcessError(proc.returncode, cmd)
+    return seconds, usage.ru_maxrss / 1024
 
 
 def cold(long_side: int = 1024, repeats: int = COLD_REPEATS) -> dict:
@@ -123,7 +129,7 @@ def cold(long_side: int = 1024, repeats: int = COLD_REPEATS) -> dict:
     env = _env()
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     wakeup = str(Path(sys.executable).with_name("wakeup"))
-    build_s, template_s = [], []
+    build_s, template_s, rss = [], [], []
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         photo, mask, kp = resized_sample(long_side, folder)
@@ -133,10 +139,11 @@ def cold(long_side: int = 1024, repeats: int = COLD_REPEATS) -> dict:
         template = [wakeup, "template", "--out", str(usdz), "--overwrite"]
         for k in range(repeats + 1):
             shutil.rmtree(out, ignore_errors=True)
-            t_build, t_template = _wall(build, env), _wall(template, env)
+            (t_build, mb), (t_template, _mb) = _wall(build, env), _wall(template, env)
             if k:
                 build_s.append(round(t_build, 3))
                 template_s.append(round(t_template, 3))
+                rss.append(mb)
     return {
         "photo_long_side": long_side,
         "build_s": build_s,
@@ -145,6 +152,7 @@ def cold(long_side: int = 1024, repeats: int = COLD_REPEATS) -> dict:
         "template_best_s": min(template_s),
         "ratio_best": round(min(build_s) / min(template_s), 2),
         "ratio_median": round(statistics.median(build_s) / statistics.median(template_s), 2),
+        "build_peak_rss_mb": round(max(rss), 1),
         "load_average": [round(x, 2) for x in os.getloadavg()],
     }
 
@@ -197,7 +205,7 @@ if __name__ == "__main__":
         print(json.dumps(one(int(sys.argv[2]))))
     elif len(sys.argv) == 3 and sys.argv[1] == "--profile":
         profile(int(sys.argv[2]))
-    elif sys.argv[1:] == ["--cold"]:
-        print(json.dumps(cold(), indent=1))
+    elif sys.argv[1:2] == ["--cold"] and len(sys.argv) <= 3:
+        print(json.dumps(cold(*map(int, sys.argv[2:])), indent=1))
     else:
         print(json.dumps(run(), indent=1))

@@ -42,9 +42,12 @@ def grown(mask: np.ndarray, r: int) -> np.ndarray:
     """uint8 0/1: bool `mask` dilated by OpenCV's (2r+1)-square ellipse, exactly as
     `cv2.dilate` with that kernel gives it, only faster on a big photo.
 
-    The ellipse is the union of one rectangle per row half-width a (a wide, as tall as the
-    rows at least that wide), and OpenCV dilates rectangles separably; only the mask's box
-    grown by r is worked on. On a 11 MP photo (r = 49) a third of the direct dilation's time.
+    The ellipse is the union over its row half-widths a of rectangles R_a (2a+1 wide, as tall
+    as the rows at least that wide: 2b_a+1, b shrinking as a grows). Dilating by it is
+    U = union of V_b_a(H_a), H_a the mask grown a pixels sideways, V_b b pixels up and down;
+    since V_b_a is V_(b_a - b_a') after V_b_a' (a' the next width), U is one pass over the
+    widths: grow sideways, take the union, grow vertically by the difference. OpenCV does
+    each step as a 1-D line dilation; only the mask's box grown by r is worked on.
     """
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     h, w = mask.shape
@@ -54,11 +57,19 @@ def grown(mask: np.ndarray, r: int) -> np.ndarray:
         return out
     r0, r1 = max(rows[0] - r, 0), min(rows[-1] + r + 1, h)
     c0, c1 = max(cols[0] - r, 0), min(cols[-1] + r + 1, w)
-    crop = mask[r0:r1, c0:c1].astype(np.uint8)
-    region = out[r0:r1, c0:c1]
     half = kernel.sum(axis=1).astype(np.int64) // 2  # the rows are centred runs
     dy = np.abs(np.arange(2 * r + 1) - r)
-    for a in np.unique(half):
-        b = int(dy[half >= a].max())
-        np.maximum(region, cv2.dilate(crop, np.ones((2 * b + 1, 2 * a + 1), np.uint8)), out=region)
+    widths = np.unique(half)
+    tall = [int(dy[half >= a].max()) for a in widths] + [0]
+    sideways = mask[r0:r1, c0:c1].astype(np.uint8)
+    union, prev = None, 0
+    for i, a in enumerate(widths):
+        if a > prev:
+            sideways = cv2.dilate(sideways, np.ones((1, 2 * (a - prev) + 1), np.uint8))
+            prev = a
+        union = sideways if union is None else cv2.max(union, sideways)
+        d = tall[i] - tall[i + 1]
+        if d:
+            union = cv2.dilate(union, np.ones((2 * d + 1, 1), np.uint8))
+    out[r0:r1, c0:c1] = union
     return out
