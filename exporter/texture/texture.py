@@ -16,7 +16,6 @@ from __future__ import annotations
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from functools import partial
 
 import cv2
 import numpy as np
@@ -40,13 +39,7 @@ from exporter.texture.metrics import (
     texel_density,
     uv_areas,
 )
-from exporter.texture.synth import (
-    BACK_MODES,
-    SideImages,
-    grid_frame,
-    seam_blended,
-    side_images,
-)
+from exporter.texture.synth import BACK_MODES, SideImages, seam_blended, side_images
 
 MAX_TEXTURE_SIZE = 8192
 MIN_TEXTURE_SIZE = 64
@@ -129,36 +122,33 @@ def texture_mesh(
     _check_photo(image, mask, camera)
     t0 = time.perf_counter()
     photo, pmask = np.asarray(image), np.asarray(mask, bool)
-    # Independent jobs run beside the main chain (numpy, OpenCV and xatlas release the GIL):
-    # the background plate and the UV packing (it needs only the grid's camera) beside the
-    # side images, the seam blend after them, the normal map beside the colour atlas and
-    # the metrics.
-    with ThreadPoolExecutor(2) as pool:
+    # Independent jobs run beside the main chain (numpy and OpenCV release the GIL): the
+    # background plate from the start, the seam blend beside the packing, the normal map
+    # beside the colour atlas and the metrics.
+    with ThreadPoolExecutor(1) as pool:
         plate_job = pool.submit(_timed, background_plate, photo, pmask)
         points = np.asarray(surface.points, np.float64)
         faces = np.asarray(surface.faces, np.int64)
         normals = np.asarray(surface.normals, np.float64)
-        grid = grid_frame(camera, work_camera).camera  # the side images' camera
-        pack_job = pool.submit(
-            _timed,
-            partial(pack_charts, points=points),
-            grid.project(points),
-            faces,
-            surface.face_side,
-            surface.part_labels,
-            grid.width,
-            size,
-            padding,
-        )
         parts = face_parts(surface.part_labels, faces)
         sides = side_images(
             points, faces, normals, parts, photo, mask, camera, work_camera, back, blend=False
         )
+        t1 = time.perf_counter()
         blend_job = pool.submit(seam_blended, sides)  # only the bake needs the blended back
-        packed, packing_s = pack_job.result()
-        sides = blend_job.result()
+        packed = pack_charts(
+            sides.camera.project(points),
+            faces,
+            surface.face_side,
+            surface.part_labels,
+            sides.camera.width,
+            size,
+            padding,
+            points=points,
+        )
         t2 = time.perf_counter()
-        timings: dict[str, float] = {**sides.timings, "packing_s": packing_s}
+        sides = blend_job.result()
+        timings: dict[str, float] = {**sides.timings, "packing_s": t2 - t1}
         sp, sn = points[packed.vmap], normals[packed.vmap]
         normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
         colour = _colour_atlas(packed, sides, photo, size)
