@@ -6,8 +6,10 @@ failed build (a stage error, or the asset failing its own validation) leaves not
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -17,7 +19,7 @@ import numpy as np
 from exporter.errors import UsageError, ValidationFailed
 from exporter.fileio import atomic_path, check_output
 from exporter.pipeline import BuildResult
-from exporter.png import encode_png
+from exporter.png import encode_ahead, encode_png
 from exporter.progress import Progress
 from exporter.usd.options import check_meters_per_unit, check_up_axis
 
@@ -57,65 +59,42 @@ def save_build(
     `result`) followed by these. Raises `ValidationFailed` (nothing written) when the asset
     fails a requested profile. `exporter.save` is the public entry.
     """
-    from exporter.gltf import write_glb
-    from exporter.usd import ExportOptions, write_character
     from exporter.usd.stretch import measure_stretch
-    from exporter.usd.writer import character_stage
 
     out_dir = Path(out_dir)
     check_output(out_dir, options.overwrite)
     if options.debug_dir is not None:
         check_output(Path(options.debug_dir), True)
     report: dict = {}
-    with atomic_path(out_dir, overwrite=options.overwrite) as tmp:
+    with atomic_path(out_dir, overwrite=options.overwrite) as tmp, ExitStack() as running:
         tmp.mkdir()
+        # The pictures render in a worker thread while the assets are written and validated;
+        # the "preview" stage then only waits for what is left of them.
+        pool = running.enter_context(ThreadPoolExecutor(1))
+        pictures = pool.submit(stage_pictures, result)
         with progress.stage("export"):
-            usd_opts = ExportOptions(
-                up_axis=options.up_axis,
-                meters_per_unit=options.meters_per_unit,
-                max_influences=4 if result.character.skin.max_influences <= 4 else 8,
-                split_clips=options.split_clips,
-            )
-            written, stage = [], None
-            for fmt in options.formats:
-                path = tmp / f"character.{fmt}"
-                if fmt == "glb":
-                    write_glb(result.character, path)
-                else:  # one stage serves the .usdz and the .usda
-                    stage = stage or character_stage(result.character, path, usd_opts)
-                    write_character(result.character, path, usd_opts, stage=stage)
-                written.append(path.name)
-            if result.character.background is not None:
-                _write_rgb(tmp / "background.png", result.character.background)
-            if options.ar_scene:
-                from exporter.usd.scene import write_ar_scene
-
-                write_ar_scene(result.character, tmp / SCENE)
+            written = _export(result, tmp, options, running)
         validation = None
-        # The pictures render in a worker thread while the validator's processes run; the
-        # "preview" stage then only waits for what is left of them.
-        with ThreadPoolExecutor(1) as pool:
-            pictures = pool.submit(stage_pictures, result)
-            if options.validate:
-                with progress.stage("validate"):
-                    validation = _validate(tmp, written, options.profiles)
-                    if options.ar_scene:  # the scene is for AR viewers: Apple's rules
-                        _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
-            # the UsdSkel asset as consumers skin it: the .usdz (binary, quicker to open) or .usda
-            stretch, notes = None, list(result.notes)
-            usd = next((w for w in ("character.usdz", "character.usda") if w in written), None)
-            if usd is not None:
-                with progress.stage("stretch"):
-                    stretch = measure_stretch(tmp / usd)
-                warning = stretch.warning()
-                if warning is not None:
-                    progress.warn(warning)
-                    notes.append(warning)
-            with progress.stage("preview"):
-                pics = pictures.result()  # rendered once for the sheet and the debug folder
-                _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
-                if options.debug_dir is not None:
-                    write_debug(result, Path(options.debug_dir), pics)
+        if options.validate:
+            with progress.stage("validate"):
+                validation = _validate(tmp, written, options.profiles)
+                if options.ar_scene:  # the scene is for AR viewers: Apple's rules
+                    _merge(validation, _validate(tmp, [SCENE], ("arkit",)))
+        # the UsdSkel asset as consumers skin it: the .usdz (binary, quicker to open) or .usda
+        stretch, notes = None, list(result.notes)
+        usd = next((w for w in ("character.usdz", "character.usda") if w in written), None)
+        if usd is not None:
+            with progress.stage("stretch"):
+                stretch = measure_stretch(tmp / usd)
+            warning = stretch.warning()
+            if warning is not None:
+                progress.warn(warning)
+                notes.append(warning)
+        with progress.stage("preview"):
+            pics = pictures.result()  # rendered once for the sheet and the debug folder
+            _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
+            if options.debug_dir is not None:
+                write_debug(result, Path(options.debug_dir), pics)
         report = {
             "assets": written + ([SCENE] if options.ar_scene else []),
             "timings_s": {**result.timings, **progress.timings},  # the build's, then ours
@@ -133,10 +112,56 @@ def save_build(
     return report
 
 
+def _export(result: BuildResult, tmp: Path, options: SaveOptions, running: ExitStack) -> list:
+    """Write the assets and the background plate into `tmp`; returns the asset names.
+
+    The .glb goes first so the Khronos validator (entered into `running`) checks it while
+    the USD assets are written; the textures and the plate are PNG-encoded ahead, two at a
+    time, while the writers pack their meshes and animation.
+    """
+    from exporter.gltf import write_glb
+    from exporter.usd import ExportOptions, write_character
+    from exporter.usd.writer import character_stage
+    from exporter.validate.rules_gltf import khronos_started
+
+    ch = result.character
+    usd_opts = ExportOptions(
+        up_axis=options.up_axis,
+        meters_per_unit=options.meters_per_unit,
+        max_influences=4 if ch.skin.max_influences <= 4 else 8,
+        split_clips=options.split_clips,
+    )
+    with ThreadPoolExecutor(2) as encoder:
+        encode_ahead(
+            encoder,
+            (ch.material.base_color_texture, ch.material.normal_texture, ch.background),
+        )
+        if "glb" in options.formats:
+            write_glb(ch, tmp / "character.glb")
+            if options.validate:
+                running.enter_context(khronos_started(tmp / "character.glb"))
+        stage = None
+        for fmt in options.formats:
+            if fmt != "glb":  # one stage serves the .usdz and the .usda
+                path = tmp / f"character.{fmt}"
+                stage = stage or character_stage(ch, path, usd_opts)
+                write_character(ch, path, usd_opts, stage=stage)
+        if ch.background is not None:
+            _write_rgb(tmp / "background.png", ch.background)
+        if options.ar_scene:
+            from exporter.usd.scene import write_ar_scene
+
+            write_ar_scene(ch, tmp / SCENE)
+    return [f"character.{fmt}" for fmt in options.formats]
+
+
 def _validate(folder: Path, written: list[str], profiles) -> dict:
+    """Validate our own just-written assets in this process: USD is loaded already, and
+    worker processes (their start-up, their own USD import) guard only against foreign
+    files that crash or hang the checks."""
     from exporter.validate import validate
 
-    rep = validate([folder / w for w in written], profiles=profiles, jobs=min(2, len(written)))
+    rep = validate([folder / w for w in written], profiles=profiles, isolate=False)
     data = rep.to_dict()
     failures = []
     for asset in data.get("assets", []):
@@ -200,6 +225,27 @@ def _label(img: np.ndarray, text: str) -> np.ndarray:
     return out
 
 
+#: Long side (px) of the stage pictures drawn on the photo: a larger photo is drawn
+#: downscaled to it (the sheet shows them 360 px tall; a 15 MP photo's full-size overlays and
+#: photo-view render took longer than the whole 1024 px build).
+SCREEN_PX = 1024
+
+
+def _screen_sized(image: np.ndarray, mask: np.ndarray, keypoints: np.ndarray):
+    """(image, mask, keypoints, scale): the photo, its person mask and keypoints scaled
+    so the long side is at most `SCREEN_PX` (unchanged, scale 1, when it already is)."""
+    h, w = mask.shape
+    scale = SCREEN_PX / max(h, w)
+    if scale >= 1.0:
+        return image, mask, keypoints, 1.0
+    size = (max(1, round(w * scale)), max(1, round(h * scale)))
+    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    small_mask = cv2.resize(mask.astype(np.uint8) * 255, size, interpolation=cv2.INTER_AREA)
+    kp = np.array(keypoints, dtype=np.float64, copy=True)
+    kp[:, :2] *= (size[0] / w, size[1] / h)
+    return small, small_mask >= 128, kp, size[0] / w
+
+
 def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     """Named RGB pictures of each stage, for the preview sheet and `--debug-dir`."""
     from exporter.body.fit_io import draw_fit_overlay
@@ -208,9 +254,15 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
     from exporter.render import shaded
 
     ch, subj, rec = result.character, result.subject, result.recon
-    pics: dict[str, np.ndarray] = {"photo": subj.image}
-    pics["mask_skeleton"] = draw_overlay(subj.image, subj.mask, subj.keypoints)
-    pics["fit"] = draw_fit_overlay(subj.image, result.fit, subj.keypoints)
+    image, mask, keypoints, scale = _screen_sized(subj.image, subj.mask, subj.keypoints)
+    fit, camera = result.fit, ch.camera
+    if scale < 1.0:  # the photo's pictures at screen size: its camera scaled with it
+        h, w = mask.shape
+        fit = dataclasses.replace(fit, camera=fit.camera.cropped(0, 0, scale, w, h))
+        camera = None if camera is None else camera.cropped(0, 0, scale, w, h)
+    pics: dict[str, np.ndarray] = {"photo": image}
+    pics["mask_skeleton"] = draw_overlay(image, mask, keypoints)
+    pics["fit"] = draw_fit_overlay(image, fit, keypoints)
     pics["template_normals_front"] = normal_image(normal_map(rec.front))
     pics["template_normals_back"] = normal_image(normal_map(rec.back))
     pics["warped_normals_front"] = normal_image(rec.warps[0].normals)
@@ -234,9 +286,9 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
             pics[f"textured_{view}"] = shaded(
                 m.points, m.faces, view=view, size=512, uvs=m.uvs, texture=tex, closed=True
             )
-    if ch.camera is not None and tex is not None and m.uvs is not None:
+    if camera is not None and tex is not None and m.uvs is not None:
         pics["textured_photo_view"] = shaded(
-            m.points, m.faces, camera=ch.camera, uvs=m.uvs, texture=tex, closed=True
+            m.points, m.faces, camera=camera, uvs=m.uvs, texture=tex, closed=True
         )
     if tex is not None:
         pics["atlas"] = np.asarray(tex)[..., :3]

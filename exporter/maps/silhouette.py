@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from exporter.character import PhotoCamera
-from exporter.maps.raster import rasterize
+from exporter.maps.raster import rasterize_box
 
 
 def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -43,5 +43,8 @@ def silhouette_iou(
     >>> silhouette_iou(square, faces, camera, mask)
     0.5
     """
-    seen = rasterize(points, faces, camera, closed=True).mask
-    return mask_iou(seen, mask)
+    raster, (x0, y0) = rasterize_box(points, faces, camera, closed=True)
+    seen = raster.mask  # the box the mesh projects into
+    both = np.count_nonzero(seen & mask[y0 : y0 + seen.shape[0], x0 : x0 + seen.shape[1]])
+    union = np.count_nonzero(seen) + np.count_nonzero(mask) - both
+    return float(both / union) if union else 0.0
