@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from exporter import __version__
-from exporter.body.fit import BodyFit, fit_body
+from exporter.body.fit import BodyFit, FitOptions, fit_body
+from exporter.body.fit_gender import body_gender
 from exporter.body.skinning import forward_kinematics
 from exporter.body.template import Template, load_template
 from exporter.character import Character, Material, PhotoCamera, Provenance, Skeleton
@@ -43,6 +44,8 @@ class BuildOptions:
     max_influences: int = 4
     texture_size: int = 2048
     back: str = "mirror"  # back texture: "mirror" or "inpaint"
+    body: str = "auto"  # body shape: "auto" (neutral unless the silhouette decides), "neutral",
+    # "female" or "male" (`exporter.body.fit_gender`)
     labels: Path | None = None  # a user-corrected body label map (the editor's labels.png)
     person_px: int = 512  # person height at the working resolution
 
@@ -288,7 +291,7 @@ def build(
         check_person_mask(subject.mask, subject.keypoints)
         user_labels = _user_labels(options, subject)
     with progress.stage("fit"):
-        fit = fit_body(subject, template)
+        fit = fit_body(subject, template, FitOptions(gender=body_gender(options.body)))
         check_fit_matches_mask(fit)
     recon = reconstruct(
         subject.mask,
@@ -353,7 +356,11 @@ def build(
                 ),
                 4,
             ),
-            "fit": {k: v for k, v in fit.residuals.items() if np.isscalar(v)},
+            "fit": {
+                **{k: v for k, v in fit.residuals.items() if np.isscalar(v)},
+                "shape": {k: round(v, 4) for k, v in fit.params.as_dict().items()},
+                "gender_evidence": fit.residuals.get("gender_evidence"),
+            },
             "face": None if recon.face is None else recon.face.report(),
             "texture": dict(textured.metrics),
             "clip_max_deviation_m": clip_stretch(character),
@@ -382,6 +389,7 @@ def check_options(options: BuildOptions) -> None:
     for path in options.motion_paths:
         if not Path(path).is_file():
             raise InputError(f"BVH file {path} does not exist (or is not a file)")
+    body_gender(options.body)
     if options.labels is not None and not Path(options.labels).is_file():
         raise InputError(f"--labels: {options.labels} does not exist (or is not a file)")
 

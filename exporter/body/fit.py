@@ -27,8 +27,11 @@ least-squares (`least_squares`, method "trf"):
 
 Stages: (1) camera from the torso keypoints, rest pose; (2) upper arms and thighs turned in
 the image plane onto their 2D bones, then camera, focal length and pose; (3) shape joins;
-(4) shape (but gender), camera and pose refined with the silhouette. Everything is
-deterministic (no random starts; forward-difference Jacobians with fixed steps).
+(4) shape, camera and pose refined with the silhouette. The gender slider is never fitted
+(keypoints carry no evidence for sex): it is given, or neutral (0.5) unless the silhouette's
+width ratios clearly favour a female or male body (`fit_gender`), which refits at that
+gender. Everything is deterministic (no random starts; forward-difference Jacobians with fixed
+steps).
 
 Speed: the residuals read only what they need (`fit_model`): about 2,100 template
 vertices (landmarks, 1,000 silhouette samples, bone ends, floor and crown) shaped through
@@ -49,7 +52,7 @@ and the result is shifted so the posed body's lowest point rests on the floor.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cache, lru_cache
 
 import numpy as np
@@ -60,6 +63,7 @@ from exporter.body import fit_camera as fc
 from exporter.body import fit_model as fm
 from exporter.body import fit_prior as fp
 from exporter.body import fit_silhouette as fs
+from exporter.body.fit_gender import gender_evidence
 from exporter.body.fit_landmarks import MIDPOINT_KEYPOINTS, Landmarks, template_landmarks
 from exporter.body.macros import ShapeParams
 from exporter.body.skinning import forward_kinematics, posed_locals, skin_points
@@ -100,8 +104,8 @@ class FitOptions:
     shape_weight: float = 0.6
     penetration_weight: float = 3.0
     fit_shape: bool = True
-    #: gender slider to use instead of fitting it (0 female … 1 male); the keypoints decide
-    #: it otherwise, and the silhouette never moves it (clothes say little about sex)
+    #: gender slider (0 female … 1 male); None: neutral 0.5 unless the silhouette's
+    #: proportions give evidence (`fit_gender.gender_evidence`)
     gender: float | None = None
     use_silhouette: bool = True
     silhouette_weight: float = 2.0
@@ -522,8 +526,7 @@ def _fit_body(subject, template: Template | None, options: FitOptions | None) ->
     cam = idx < 6
     camf = idx < (6 if options.focal_px else 7)
     pose = (idx >= prob.pose0) & (idx < prob.shape0)
-    shape = (idx >= prob.shape0) & ((idx != gi) | (options.gender is None))
-    body_shape = shape & (idx != gi)
+    shape = (idx >= prob.shape0) & (idx != gi)
     stages: list[tuple[str, np.ndarray, bool]] = [
         ("camera", cam, False),
         ("pose", camf | pose, False),
@@ -531,9 +534,7 @@ def _fit_body(subject, template: Template | None, options: FitOptions | None) ->
     if options.fit_shape:
         stages.append(("shape", camf | pose | shape, False))
     if prob.sil is not None:
-        stages.append(
-            ("silhouette", camf | pose | (body_shape if options.fit_shape else False), True)
-        )
+        stages.append(("silhouette", camf | pose | (shape if options.fit_shape else False), True))
     report: dict = {}
     for name, active, sil in stages:
         prob.use_sil = sil
@@ -550,6 +551,11 @@ def _fit_body(subject, template: Template | None, options: FitOptions | None) ->
 
     fit = _result(prob, x, kp, subject.mask, report, time.perf_counter() - started)
     fit.residuals["dropped_keypoints"] = list(dropped)
+    if options.gender is None:
+        evidence = gender_evidence(fit, template, kp, subject.mask)
+        if evidence.verdict != "none":
+            fit = _fit_body(subject, template, replace(options, gender=evidence.gender))
+        fit.residuals["gender_evidence"] = evidence.report()
     return fit
 
 

@@ -2,7 +2,8 @@
 
     wakeup build PHOTO --out DIR [--annotations F] [--mask M] [--labels L] [--person N]
                  [--motion BVH]... [--clips run,walk,...] [--triangles N]
-                 [--texture-size N] [--back mirror|inpaint] [--format usdz,usda,glb]
+                 [--texture-size N] [--back mirror|inpaint] [--body auto|neutral|female|male]
+                 [--format usdz,usda,glb]
                  [--profile core,arkit,...] [--up-axis Y|Z] [--meters-per-unit 1|0.01]
                  [--influences 4|8] [--split-clips] [--ar-scene] [--debug-dir D]
                  [--overwrite] [--quiet | --progress text|json]
@@ -72,6 +73,13 @@ def add_item_options(p: argparse.ArgumentParser) -> None:
         choices=("mirror", "inpaint"),
         default="mirror",
         help="back texture: mirrored front (default) or inpainted per body part",
+    )
+    p.add_argument(
+        "--body",
+        choices=("auto", "neutral", "female", "male"),
+        default="auto",
+        help="body shape: neutral unless the silhouette's proportions clearly say female or "
+        "male (auto, default), or the one given",
     )
     p.add_argument(
         "--format",
@@ -147,6 +155,7 @@ def item_options(args: argparse.Namespace, annotations, mask):
         max_influences=args.influences,
         texture_size=size,
         back=args.back,
+        body=args.body,
         labels=getattr(args, "labels", None),
     )
     return options, save
