@@ -12,7 +12,6 @@ from exporter.photo import keypoints as kpt
 from exporter.photo import mask as mk
 from exporter.photo.analyze import analyze
 from exporter.photo.annotations import read_annotations
-from exporter.photo.background import background_plate
 from exporter.photo.checks import check_operating_range
 from exporter.photo.image import read_photo
 from exporter.photo.overlay import draw_overlay
@@ -152,34 +151,6 @@ def test_iou():
     b[:, :5] = True
     assert mk.iou(a, b) == pytest.approx(25 / 75)
     assert mk.iou(a & False, b & False) == 1.0
-
-
-def test_background_plate_removes_the_person():
-    rng = np.random.default_rng(3)
-    img = np.full((300, 200, 3), (40, 120, 200), np.uint8)
-    img = np.clip(img + rng.normal(0, 2, img.shape), 0, 255).astype(np.uint8)
-    mask = np.zeros((300, 200), bool)
-    mask[60:260, 70:130] = True
-    person = img.copy()
-    person[mask] = (250, 20, 20)
-    plate = background_plate(person, mask)
-    assert plate.shape == img.shape and plate.dtype == np.uint8
-    assert np.abs(plate[mask].astype(int) - (40, 120, 200)).max() < 20  # filled from around
-    grown = cv2.dilate(mask.astype(np.uint8), np.ones((15, 15), np.uint8)) > 0
-    np.testing.assert_array_equal(plate[~grown], person[~grown])  # untouched elsewhere
-
-
-def test_background_plate_on_a_large_photo_is_fast_and_clean():
-    import time
-
-    d = DATA / "photos" / "pifu_ryota"
-    photo = read_photo(d / "image.png").image
-    big = cv2.resize(photo, (2048, 2048), interpolation=cv2.INTER_CUBIC)
-    mask = cv2.resize(cv2.imread(str(d / "mask.png"), 0), (2048, 2048)) > 127
-    t = time.perf_counter()
-    plate = background_plate(big, mask)
-    assert time.perf_counter() - t < 3.0
-    assert plate[mask].mean() < 20  # black studio background continues where he stood
 
 
 def test_huge_photo_is_analysed_downscaled_but_kept_full_size(tmp_path):

@@ -30,10 +30,10 @@ def run(repeats: int = 3, sizes: tuple[int, ...] = SIZES) -> dict:
     """Timings in seconds per size: decode, detect, refine, background, total analyze."""
     from exporter.photo import mask as mk
     from exporter.photo.analyze import analyze
-    from exporter.photo.background import background_plate
     from exporter.photo.detect import default_backend
     from exporter.photo.image import analysis_scale, read_photo, resize
     from exporter.photo.keypoints import scaled
+    from exporter.texture.background import background_plate
 
     source = read_photo(DATA / "photos" / "pifu_ryota" / "image.png").image
     backend = default_backend()

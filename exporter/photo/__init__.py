@@ -1,14 +1,13 @@
 """Person analysis: a photo becomes a `Subject` (image, person mask, 2D keypoints).
 
 Public entry points: `analyze(path, annotations=None, mask=None, person=None) -> Analysis`
-(`.subject` is the `Subject`), `background_plate(image, mask)`, `read_photo`, `read_mask`,
+(`.subject` is the `Subject`), `read_photo`, `read_mask`,
 `read_annotations`, `subject_json`, `load_subject`, `draw_overlay`, and the keypoint layout
 in `exporter.photo.keypoints`.
 """
 
 from exporter.photo.analyze import Analysis, analyze, analyze_photo
 from exporter.photo.annotations import load_subject, read_annotations, subject_json
-from exporter.photo.background import background_plate
 from exporter.photo.detect import PersonCandidate, PoseBackend, RegionPoseBackend
 from exporter.photo.image import Photo, read_mask, read_photo
 from exporter.photo.keypoints import KEYPOINT_NAMES
@@ -25,7 +24,6 @@ __all__ = [
     "Subject",
     "analyze",
     "analyze_photo",
-    "background_plate",
     "draw_overlay",
     "load_subject",
     "read_annotations",

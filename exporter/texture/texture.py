@@ -23,6 +23,7 @@ from scipy import ndimage as ndi
 
 from exporter.character import Material, Mesh, PhotoCamera, Skin
 from exporter.errors import InputError, UsageError
+from exporter.texture.background import background_plate, plate_metrics
 from exporter.texture.bake import (
     bake_colour,
     bake_normals,
@@ -115,8 +116,6 @@ def texture_mesh(
     "mirror" (front colours seen through the body; hair on the back of the head) or "inpaint"
     (each part's back synthesised from its own front outline band).
     """
-    from exporter.photo import background_plate
-
     size = check_texture_size(size)
     back = check_back_mode(back)
     _check_photo(image, mask, camera)
@@ -173,6 +172,7 @@ def texture_mesh(
         base_color_texture=colour,
         normal_texture=normal_tex,
     )
+    metrics.update({f"background_{k}": v for k, v in plate_metrics(plate, pmask).items()})
     metrics.update({k: round(v, 4) for k, v in timings.items()})
     metrics["total_s"] = round(time.perf_counter() - t0, 4)
     return Textured(mesh, skin, material, plate, metrics, packed, sides)
