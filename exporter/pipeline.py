@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from exporter import __version__
+from exporter.body.chest import chest_depths
 from exporter.body.fit import BodyFit, FitOptions, fit_body
 from exporter.body.fit_gender import body_gender
 from exporter.body.skinning import forward_kinematics
@@ -360,6 +361,7 @@ def build(
                 **{k: v for k, v in fit.residuals.items() if np.isscalar(v)},
                 "shape": {k: round(v, 4) for k, v in fit.params.as_dict().items()},
                 "gender_evidence": fit.residuals.get("gender_evidence"),
+                "chest_depth": chest_depths(recon, fit, subject.keypoints),
             },
             "face": None if recon.face is None else recon.face.report(),
             "texture": dict(textured.metrics),

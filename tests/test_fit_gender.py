@@ -84,3 +84,27 @@ def test_report_names_the_fitted_shape(tmp_path):
     assert all(0.0 <= v <= 1.0 for v in fit["shape"].values())
     assert fit["shape"]["gender"] == 1.0
     assert fit["gender_evidence"] is None  # given, not looked for
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", MEN)
+def test_mens_chest_is_no_deeper_than_the_fitted_body(name):
+    from exporter.pipeline import BuildOptions, build
+
+    d = PHOTOS / name
+    ann, mask = d / "keypoints.json", d / "mask.png"
+    result = build(
+        next(iter(sorted(d.glob("image.*")))),
+        BuildOptions(
+            annotations=ann if ann.is_file() else None,
+            mask=mask if mask.is_file() else None,
+            clip_names=("idle",),
+            texture_size=256,
+        ),
+    )
+    fit = result.metrics["fit"]
+    assert fit["shape"]["gender"] >= 0.5
+    chest = fit["chest_depth"]
+    # the integrated normals add no depth to the template's chest (measured 0.79 … 1.02)
+    assert chest["built_m"] <= 1.1 * chest["fitted_m"], chest
+    assert result.metrics["silhouette_iou"] >= 0.97
