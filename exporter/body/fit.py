@@ -30,8 +30,8 @@ the image plane onto their 2D bones, then camera, focal length and pose; (3) sha
 (4) shape, camera and pose refined with the silhouette. The gender slider is never fitted
 (keypoints carry no evidence for sex): it is given, or neutral (0.5) unless the silhouette's
 width ratios clearly favour a female or male body (`fit_gender`), which refits at that
-gender. Everything is deterministic (no random starts; forward-difference Jacobians with fixed
-steps).
+gender; a body of gender 0.5 or more gets the male body's chest relief (`chest_relief`).
+Everything is deterministic (no random starts; forward-difference Jacobians with fixed steps).
 
 Speed: the residuals read only what they need (`fit_model`): about 2,100 template
 vertices (landmarks, 1,000 silhouette samples, bone ends, floor and crown) shaped through
@@ -63,6 +63,7 @@ from exporter.body import fit_camera as fc
 from exporter.body import fit_model as fm
 from exporter.body import fit_prior as fp
 from exporter.body import fit_silhouette as fs
+from exporter.body.chest_relief import flat_chest
 from exporter.body.fit_gender import gender_evidence
 from exporter.body.fit_landmarks import MIDPOINT_KEYPOINTS, Landmarks, template_landmarks
 from exporter.body.macros import ShapeParams
@@ -564,6 +565,8 @@ def _result(prob: _Problem, x, kp, mask, stages: dict, seconds: float) -> BodyFi
     pose, shape = x[prob.pose0 : prob.shape0], x[prob.shape0 :]
     params = fp.shape_params(shape)
     body = prob.t.shape(params)
+    if params.gender >= 0.5:  # no evidence for a bust: the male body's chest relief
+        body = flat_chest(body, prob.t)
     rotations = prob.layout.rotations(pose)
     world0 = forward_kinematics(body.parents, posed_locals(body.rest_local, rotations))
     points0 = skin_points(body.points, body.skin, body.rest_world, world0)

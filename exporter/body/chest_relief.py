@@ -1,0 +1,88 @@
+"""The chest of a body without evidence for a bust: the male body's relief, at this body's size.
+
+MakeHuman's gender slider mixes the female and male targets, so the neutral body (0.5) keeps
+half a bust: in the fitted template's normals, hence in the built mesh, three men of the
+shared photos showed breasts and an under-bust fold. Its chest is not deeper than a male
+chest of the same width (front-to-back thickness over width at the bust: female 0.74, neutral
+0.72, male 0.68): the bust is relief, bumps and folds of the neutral front surface less the
+male's (scaled by the torso widths, relative to the chest joint) on a smooth offset.
+
+`flat_chest` removes that relief: over the front of the chest it subtracts the high-pass part
+(the difference less its Gaussian average over `RADIUS`) of the depth offset from the male body
+with the same other sliders, weighted by a smooth window (the chest band in height, the front
+of the torso, inside its sides), so the chest keeps this body's overall depth and width and
+gets the male body's relief. Only depth (z, the body's forward axis in the rest pose) moves;
+joints, skin weights and the frontal silhouette stay. On the default neutral body the chest
+moves by -5.8 … +8.4 mm (the breasts back, the fold under them forward); a body of gender 1
+is unchanged. The fit applies it to bodies of gender 0.5 and more: only a female verdict
+(silhouette evidence or `--body female`) keeps the template's bust.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy import sparse
+from scipy.spatial import cKDTree
+
+from exporter.body.parts import PART_INDEX
+
+CHEST_JOINT = "spine_03"
+#: Gaussian averaging radius (m) of the offset: wider than a breast, narrower than the torso.
+RADIUS = 0.12
+#: The chest band, metres above the chest joint (default body; scaled by torso width):
+#: weight rising over the first pair, falling over the second.
+BAND = ((-0.06, 0.0), (0.2, 0.26))
+FRONT_RAMP = 0.03  # weight rises over this depth (m) ahead of the chest joint
+#: Sides: full weight inside this share of the torso's half width, none beyond the second.
+SIDES = (0.95, 1.25)
+
+
+def _smoothstep(t: np.ndarray) -> np.ndarray:
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _half_width(p: np.ndarray, torso: np.ndarray) -> float:
+    """Half the torso's width (m) in the row of the chest joint, points relative to it."""
+    row = torso & (np.abs(p[:, 1]) < 0.01)
+    return 0.5 * float(np.ptp(p[row, 0]))
+
+
+def flat_chest(body, template):
+    """`body` (a shaped rest `Body`) with the male body's chest relief (module docstring)."""
+    if body.params.gender >= 1.0:
+        return body
+    male = template.shape(replace(body.params, gender=1.0))
+    j = body.names.index(CHEST_JOINT)
+    p = body.points - body.heads[j]
+    pm = male.points - male.heads[j]
+    torso = body.part_labels == PART_INDEX["torso"]
+    half = _half_width(p, torso)
+    scale = half / _half_width(pm, torso)
+    (a0, a1), (b0, b1) = ((lo * scale, hi * scale) for lo, hi in BAND)
+    w = (
+        _smoothstep((p[:, 1] - a0) / (a1 - a0))
+        * _smoothstep((b1 - p[:, 1]) / (b1 - b0))
+        * _smoothstep(p[:, 2] / FRONT_RAMP)
+        * _smoothstep((SIDES[1] * half - np.abs(p[:, 0])) / ((SIDES[1] - SIDES[0]) * half))
+    )
+    w[~torso] = 0.0
+    near = np.flatnonzero(torso & (w > 0))
+    if not len(near):
+        return body
+    # the offset is averaged over the torso around the window, so the window's edge sees
+    # the same smooth offset on both sides
+    tree = cKDTree(p[torso])
+    around = np.flatnonzero(torso)
+    dz = p[:, 2] - scale * pm[:, 2]
+    pairs = tree.sparse_distance_matrix(cKDTree(p[near]), RADIUS, output_type="coo_matrix")
+    k = np.exp(-((pairs.data / (0.5 * RADIUS)) ** 2))
+    kernel = sparse.coo_matrix((k, (pairs.col, pairs.row)), shape=(len(near), len(around)))
+    kernel = kernel.tocsr()
+    total = np.asarray(kernel.sum(axis=1)).ravel() + 1.0  # zero distances are not stored:
+    average = (kernel @ dz[around] + dz[near]) / total  # ... the centre's own weight is 1
+    points = body.points.copy()
+    points[near, 2] -= w[near] * (dz[near] - average)
+    return replace(body, points=points)
