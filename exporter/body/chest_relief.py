@@ -2,20 +2,24 @@
 
 MakeHuman's gender slider mixes the female and male targets, so the neutral body (0.5) keeps
 half a bust: in the fitted template's normals, hence in the built mesh, three men of the
-shared photos showed breasts and an under-bust fold. Its chest is not deeper than a male
-chest of the same width (front-to-back thickness over width at the bust: female 0.74, neutral
-0.72, male 0.68): the bust is relief, bumps and folds of the neutral front surface less the
-male's (scaled by the torso widths, relative to the chest joint) on a smooth offset.
+shared photos showed breasts and an under-bust fold. Its chest is only a little deeper than
+a male chest of the same width (front-to-back thickness over width at the bust: female 0.74,
+neutral 0.72, male 0.68); what reads as a bust is relief, bumps and folds of the neutral front
+surface less the male's (scaled by the torso widths, relative to the chest joint) on a smooth
+offset.
 
-`flat_chest` removes that relief: over the front of the chest it subtracts the high-pass part
-(the difference less its Gaussian average over `RADIUS`) of the depth offset from the male body
-with the same other sliders, weighted by a smooth window (the chest band in height, the front
-of the torso, inside its sides), so the chest keeps this body's overall depth and width and
-gets the male body's relief. Only depth (z, the body's forward axis in the rest pose) moves;
-joints, skin weights and the frontal silhouette stay. On the default neutral body the chest
-moves by -5.8 … +8.4 mm (the breasts back, the fold under them forward); a body of gender 1
-is unchanged. The fit applies it to bodies of gender 0.5 and more: only a female verdict
-(silhouette evidence or `--body female`) keeps the template's bust.
+`flat_chest` removes the bumps of that relief: over the front of the chest it pushes back the
+positive high-pass part (the difference less its Gaussian average over `RADIUS`, through a
+smooth max(0, ·)) of the depth offset from the male body with the same other sliders, weighted
+by a smooth window (the chest band in height, the front of the torso, inside its sides). The
+chest keeps this body's overall depth and width and ends no deeper anywhere (forward moves
+are under a millimetre); the folds are left, as filling them moved the torso's front in
+front of crossed forearms and broke the businessman's arm parts. Only depth (z, the body's
+forward axis in the rest pose) moves; joints, skin weights and the frontal silhouette stay.
+On the default neutral body the breasts move back by up to 5.2 mm and the bust relief
+(`tests/test_chest_relief.py`) drops from 4.2 to 2.7 mm; a body of gender 1 is unchanged.
+The fit applies it to bodies of gender 0.5 and more: only a female verdict (silhouette
+evidence or `--body female`) keeps the template's bust.
 """
 
 from __future__ import annotations
@@ -34,6 +38,7 @@ RADIUS = 0.12
 #: The chest band, metres above the chest joint (default body; scaled by torso width):
 #: weight rising over the first pair, falling over the second.
 BAND = ((-0.06, 0.0), (0.2, 0.26))
+SOFT = 0.001  # m, the softness of the max(0, relief) that keeps only the bumps
 FRONT_RAMP = 0.03  # weight rises over this depth (m) ahead of the chest joint
 #: Sides: full weight inside this share of the torso's half width, none beyond the second.
 SIDES = (0.95, 1.25)
@@ -83,6 +88,10 @@ def flat_chest(body, template):
     kernel = kernel.tocsr()
     total = np.asarray(kernel.sum(axis=1)).ravel() + 1.0  # zero distances are not stored:
     average = (kernel @ dz[around] + dz[near]) / total  # ... the centre's own weight is 1
+    relief = dz[near] - average
+    # only the bumps go: the chest ends no deeper than it was (a smooth max(0, relief), so the
+    # surface keeps its continuity where the relief changes sign)
+    bumps = SOFT * np.logaddexp(0.0, relief / SOFT) - SOFT * np.log(2.0)
     points = body.points.copy()
-    points[near, 2] -= w[near] * (dz[near] - average)
+    points[near, 2] -= w[near] * bumps
     return replace(body, points=points)
