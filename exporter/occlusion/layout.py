@@ -14,6 +14,7 @@ import numpy as np
 from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_INDEX, PART_NAMES
+from exporter.errors import OperatingRangeError
 from exporter.maps.views import View, faces_of_parts, label_map, render
 from exporter.occlusion.boundaries import GEODESIC_THRESHOLD, occlusion_boundary
 from exporter.occlusion.completion import complete_region
@@ -28,6 +29,7 @@ from exporter.occlusion.contacts import (
 from exporter.occlusion.garment import Garment, find_garment
 from exporter.occlusion.labels import initial_labels, refine_labels
 from exporter.occlusion.pairs import label_pair_distances
+from exporter.surface.grid import meshable_cells
 
 #: Region B of the paper: the parts an arm can cover.
 BODY_PARTS: tuple[str, ...] = ("torso", "head", "leg_l", "leg_r")
@@ -96,17 +98,31 @@ def render_part(
     return render(p, sub[keep], camera, side)
 
 
+def _meshable(mask: np.ndarray) -> bool:
+    """Whether the surface room can mesh `mask` at all (a closed grid of 4 cells or more)."""
+    try:
+        meshable_cells(mask)
+    except OperatingRangeError:
+        return False
+    return True
+
+
 def split_part(part: Part, min_fraction: float = 0.01) -> list[Part]:
     """A part in one piece per 8-connected region (the warp needs one region each); pieces
-    under `min_fraction` of the part are dropped as specks (kept, several of them could sum
-    past what the warp tolerates outside its one region). Extra pieces are named
-    ``name.2``, ``name.3``, … largest first."""
+    under `min_fraction` of the part, or too thin to mesh (a sliver of a hand on the hip),
+    are dropped as specks (kept, several of them could sum past what the warp tolerates
+    outside its one region). Extra pieces are named ``name.2``, ``name.3``, … largest
+    first."""
     pieces, n = ndi.label(part.mask, structure=np.ones((3, 3)))
     if n <= 1:
         return [part]
     sizes = np.bincount(pieces.ravel())[1:]
     order = np.argsort(-sizes, kind="stable")
-    big = [order[0]] + [k for k in order[1:] if sizes[k] >= min_fraction * sizes.sum()]
+    big = [order[0]] + [
+        k
+        for k in order[1:]
+        if sizes[k] >= min_fraction * sizes.sum() and _meshable(pieces == k + 1)
+    ]
     out = [Part(part.name, pieces == big[0] + 1, part.labels)]
     out += [
         Part(f"{part.name}.{i + 2}", pieces == k + 1, part.labels) for i, k in enumerate(big[1:])

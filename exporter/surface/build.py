@@ -35,6 +35,8 @@ from exporter.surface.smooth import boundary_edges, smooth_pixels, taubin
 
 #: Holes in the silhouette smaller than this (working pixels) are filled as mask noise.
 MIN_HOLE_PX = 16
+#: Front-to-back gap (m) where the integrated front would pass behind the back.
+MEET_GAP = 0.001
 
 
 @dataclass(frozen=True)
@@ -347,15 +349,19 @@ def build_surface(
     mid_depth = cam_f.depth(0.5 * (pf[rim_ids] + pb[rim_ids]))
     edge_xy = xy[rim_ids] + rim_offset * _outward(dom.pixels, rr, rc)
     points[rim_ids] = cam_f.unproject(edge_xy, mid_depth)
-    # Where the integrated front passes behind the back, meet in the middle.
+    # Where the integrated front passes behind the back, meet in the middle, `MEET_GAP`
+    # apart along the ray: coincident front and back vertices let the decimator collapse
+    # both sheets onto one edge (used by four faces, not a closed mesh).
     fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
     inner = fid != bid
     fi, bi = fid[inner], bid[inner]
     cross = cam_f.depth(points[fi]) > cam_f.depth(points[bi])
     if cross.any():
         mid = 0.5 * (points[fi[cross]] + points[bi[cross]])
-        points[fi[cross]] = mid
-        points[bi[cross]] = mid
+        ray = mid - cam_f.world_from_camera[:3, 3]
+        ray *= 0.5 * MEET_GAP / np.linalg.norm(ray, axis=1, keepdims=True)
+        points[fi[cross]] = mid - ray
+        points[bi[cross]] = mid + ray
 
     faces = g.faces
     # Orientation: outward normals give positive volume.
