@@ -119,3 +119,15 @@ def test_completion_restores_a_covered_rectangle():
         outlines[0], outlines[0], np.arange(len(outlines[0])), np.zeros(len(outlines[0]), bool)
     )
     assert len(poly) == len(outlines[0])
+
+
+def test_split_part_drops_pieces_too_thin_to_mesh():
+    from exporter.occlusion.layout import Part, split_part
+
+    mask = np.zeros((80, 80), bool)
+    mask[5:45, 5:45] = True  # the arm: 1600 px
+    mask[55:61, 5:45] = True  # a second, meshable piece of 240 px
+    mask[70, 5:75] = True  # a one-pixel sliver of 70 px (3.5 %): nothing to mesh
+    pieces = split_part(Part("arm_l", mask, (2,)))
+    assert [p.name for p in pieces] == ["arm_l", "arm_l.2"]
+    assert pieces[1].mask.sum() == 240
