@@ -15,7 +15,9 @@ import numpy as np
 
 from exporter import __version__
 from exporter.body.checks import check_fit_matches_mask
-from exporter.body.fit import BodyFit, fit_body
+from exporter.body.chest import chest_depths
+from exporter.body.fit import BodyFit, FitOptions, fit_body
+from exporter.body.fit_gender import body_gender
 from exporter.body.skeleton import skeleton_from_fit
 from exporter.body.template import Template, load_template
 from exporter.character import DEFAULT_INFLUENCES, Character, Material, Provenance, check_influences
@@ -78,6 +80,8 @@ class BuildOptions:
     max_influences: int = DEFAULT_INFLUENCES
     texture_size: int = DEFAULT_TEXTURE_SIZE
     back: str = "mirror"  # back texture: "mirror" or "inpaint"
+    body: str = "auto"  # body shape: "auto" (neutral unless the silhouette decides), "neutral",
+    # "female" or "male" (`exporter.body.fit_gender`)
     labels: Path | None = None  # a user-corrected body label map (the editor's labels.png)
     person_px: int = PERSON_PX  # person height at the working resolution
 
@@ -92,6 +96,7 @@ class BuildOptions:
         check_influences(self.max_influences)
         check_texture_size(self.texture_size)
         check_back_mode(self.back)
+        body_gender(self.body)
 
 
 @dataclass(frozen=True)
@@ -254,7 +259,7 @@ def build(
         h, w = subject.image.shape[:2]
         user_labels = None if options.labels is None else read_labels(options.labels, (w, h))
     with progress.stage("fit"):
-        fit = fit_body(subject, template)
+        fit = fit_body(subject, template, FitOptions(gender=body_gender(options.body)))
         check_fit_matches_mask(fit)
     recon = reconstruct(
         subject.mask,
@@ -319,7 +324,12 @@ def build(
                 ),
                 4,
             ),
-            "fit": {k: v for k, v in fit.residuals.items() if np.isscalar(v)},
+            "fit": {
+                **{k: v for k, v in fit.residuals.items() if np.isscalar(v)},
+                "shape": {k: round(v, 4) for k, v in fit.params.as_dict().items()},
+                "gender_evidence": fit.residuals.get("gender_evidence"),
+                "chest_depth": chest_depths(recon, fit, subject.keypoints),
+            },
             "face": None if recon.face is None else recon.face.report(),
             "texture": dict(textured.metrics),
             "clip_max_deviation_m": clip_stretch(character),

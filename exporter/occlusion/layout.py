@@ -99,9 +99,10 @@ def render_part(
 
 def split_part(part: Part, min_fraction: float = 0.01) -> list[Part]:
     """A part in one piece per 8-connected region (the warp needs one region each); pieces
-    under `min_fraction` of the part, or too thin to mesh, are dropped as specks (kept,
-    several of them could sum past what the warp tolerates outside its one region). Extra
-    pieces are named ``name.2``, ``name.3``, … largest first."""
+    under `min_fraction` of the part, or too thin to mesh (a sliver of a hand on the hip),
+    are dropped as specks (kept, several of them could sum past what the warp tolerates
+    outside its one region). Extra pieces are named ``name.2``, ``name.3``, … largest
+    first."""
     pieces, n = ndi.label(part.mask, structure=np.ones((3, 3)))
     if n <= 1:
         return [part]
