@@ -27,8 +27,10 @@ REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
 REACHED = {
     "sample/person": None,
-    "photos/pifu_ryota": (0.0035, 12),
-    "photos/pixabay_woman_standing_render": (0.0060, 9),
+    "photos/pifu_ryota": (0.0032, 6),
+    # 0.53 % / 5 with the old female-leaning fit; the neutral body (her hands on her hips
+    # leave the silhouette no evidence) gives 0.62 % / 12
+    "photos/pixabay_woman_standing_render": (0.0065, 13),
 }
 
 

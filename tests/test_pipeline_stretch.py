@@ -39,7 +39,7 @@ def test_no_edge_stretches_past_the_bound(name, tmp_path, capsys):
         ),
     )
     report = measure_stretch(write_character(result.character, tmp_path / "c.usdc"))
-    worst = {c.clip: round(c.max_edge_elongation_cm, 1) for c in report.clips}
+    worst = {c.clip: round(c.max_edge_elongation_cm, 2) for c in report.clips}
     with capsys.disabled():
         print(f"\n[stretch] {name:40s} {worst} relaxed {result.metrics['skin_relaxation']}")
     assert result.metrics["silhouette_iou"] >= 0.97

@@ -98,18 +98,8 @@ def test_torso_depth_not_flatter_than_truth(case, capsys):
     assert ratio >= MIN_RANGE_RATIO
 
 
-def test_head_depth_not_flatter_than_truth(case, capsys, request):
+def test_head_depth_not_flatter_than_truth(case, capsys):
     name, s, template, recon = case
-    if name == "walk":
-        request.applymarker(
-            pytest.mark.xfail(
-                reason="measured 0.925 (0.938 at person_px=768) while the warped template "
-                "depth Z_template(f(x)) gives 1.006: in the walk pose (body yawed 7 degrees) the "
-                "normal integration itself flattens the head by ~7 %; the torso is fine. For the "
-                "surface room (integration on the turned head)",
-                strict=False,
-            )
-        )
     ratio = depth_range_ratio(s, template, recon, "head")
     with capsys.disabled():
         print(f"\n[synthetic {name}] head depth range per row, ours / truth: {ratio:.3f}")

@@ -40,9 +40,9 @@ RING_GROWTH = 2
 #: (a folded knee and both elbows folded flat) needs 27 %; the other shared items under 22 %.
 MAX_RELAXED = 0.3
 #: A round grows the region around the edges stretching at least this fraction of the worst
-#: one (and more than the target): on the businessman the worst tear (66 cm before) ends at
-#: 4.5 cm instead of 11 cm when the budget is not spread over the mild ones first.
-FOCUS = 0.7
+#: one (and more than the target): the budget goes to the worst tears before the mild ones
+#: (figures in tools/BENCHMARKS.md).
+FOCUS = 0.8
 
 
 #: Weight of a vertex's own weights against its neighbours' in the blend: small, so the
