@@ -499,6 +499,13 @@ def fit_body(subject, template: Template | None = None, options: FitOptions | No
     """Fit the template to a `Subject` (image size, mask and keypoints are used): `BodyFit`.
 
     Raises OperatingRangeError when too few keypoints are present to constrain the body.
+
+    Examples
+    --------
+    >>> from exporter.photo import analyze
+    >>> fit = fit_body(analyze("photo.jpg").subject)  # doctest: +SKIP
+    >>> fit.residuals["silhouette_iou"] > 0.5, fit.params.as_dict()["gender"]  # doctest: +SKIP
+    (True, 0.5)
     """
     with _one_blas_thread():
         return _fit_body(subject, template, options)

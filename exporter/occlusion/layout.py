@@ -185,6 +185,12 @@ def body_layout(
     (pixels it leaves at -1 keep the MRF's labels), and the occlusion stage always runs:
     an arm the user painted over the torso is rebuilt as its own part even when the fitted
     template's arm does not cross its body.
+
+    Examples
+    --------
+    >>> layout = body_layout(image, mask, front_view, template.part_labels)  # doctest: +SKIP
+    >>> [p.name for p in layout.parts], [c.parts for c in layout.contacts]  # doctest: +SKIP
+    (['body', 'arm_l', 'arm_r'], [('torso', 'arm_l'), ('torso', 'arm_r')])
     """
     mask = np.asarray(mask, bool)
     if mask.shape != view.shape or (image is not None and image.shape[:2] != mask.shape):

@@ -128,6 +128,12 @@ def texture_mesh(
     the surface's depth maps live in. `size`: atlas side (power of two, <= 8192). `back`:
     "mirror" (front colours seen through the body; hair on the back of the head) or "inpaint"
     (each part's back synthesised from its own front outline band).
+
+    Examples
+    --------
+    >>> textured = texture_mesh(mesh, photo, mask, camera, frame.camera)  # doctest: +SKIP
+    >>> textured.metrics["psnr_db"] >= 28  # doctest: +SKIP
+    True
     """
     size = check_texture_size(size)
     back = check_back_mode(back)
