@@ -29,9 +29,9 @@ from exporter.lock import folder_lock, lock_path
 
 ENGINES = ("local", "ray")
 #: Peak memory per worker building with the default options (2048 px atlas, all formats,
-#: validation): the worker and its validator processes, MB, measured by `tools/bench.py batch`
-#: (the batch's process tree peak over the workers: 3429 MB for 2); sets how many fit.
-BUILD_PEAK_MB = 1700
+#: validation in the worker's own process), MB, measured by `tools/bench.py batch` (a local
+#: worker 1084 MB, a Ray worker 1511 MB); sets how many fit and what a Ray task asks for.
+BUILD_PEAK_MB = 1500
 #: The same for `batch validate` (the worker and its validator process: 925 MB for 2).
 VALIDATE_PEAK_MB = 460
 
