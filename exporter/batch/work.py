@@ -58,10 +58,11 @@ class Result:
 
 
 def limit_threads(threads: int) -> None:
-    """Let this worker's libraries run `threads` threads each (OpenCV, OpenImageIO, and
-    OpenBLAS if numpy is not loaded yet): a pool's parallelism comes from its workers, and a
-    worker that threads over every core slows its neighbours down."""
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", str(threads))
+    """Let this worker's OpenCV and OpenImageIO run `threads` threads each: a pool's
+    parallelism comes from its workers, and a worker that threads over every core slows its
+    neighbours down. OpenBLAS keeps one thread, as in the CLI (its threads only slow this
+    program's small products down; tools/BENCHMARKS.md)."""
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     import cv2
     import OpenImageIO as oiio
 
