@@ -8,18 +8,24 @@ from testdata import PHOTOS
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "name",
+    ("name", "shipped"),
     [
-        "pixabay_businessman_suit/image.jpg",
-        "pifu_ryota/image.png",
-        "coco_000000000785_skier/image.jpg",
-        "pixabay_yoga_tree_pose/image.jpg",
+        ("pixabay_businessman_suit/image.jpg", False),
+        ("pifu_ryota/image.png", False),
+        ("coco_000000000785_skier/image.jpg", False),
+        # with its shipped keypoints and mask: a small person whose edge is mostly grazing band
+        # (27.24 dB when that band was filled at 256 px, `FILL_SIDE`)
+        ("coco_000000000785_skier/image.jpg", True),
+        ("pixabay_yoga_tree_pose/image.jpg", False),
     ],
 )
-def test_texture_metrics_on_a_photo(name):
+def test_texture_metrics_on_a_photo(name, shipped):
     from exporter.pipeline import BuildOptions, build
 
-    r = build(PHOTOS / name, BuildOptions(clip_names=("idle",), texture_size=2048))
+    photo = PHOTOS / name
+    given = {"annotations": photo.with_name("keypoints.json"), "mask": photo.with_name("mask.png")}
+    options = BuildOptions(clip_names=("idle",), texture_size=2048, **(given if shipped else {}))
+    r = build(photo, options)
     m = r.metrics["texture"]
     assert m["utilisation"] >= 0.6  # issue 6's target, at the default 2048 px
     assert m["psnr_db"] >= 28.0

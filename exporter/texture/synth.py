@@ -63,9 +63,10 @@ ARMS = (PART_NAMES.index("arm_l"), PART_NAMES.index("arm_r"))
 BACK_MODES = ("mirror", "inpaint")
 #: Width (grid pixels) of the band inside the silhouette the seam blend spreads over.
 BLEND_BAND = 24
-#: The grazing band is filled at most at this resolution (it is a few pixels wide; 384 px
-#: looked the same in side views, cost twice the time and gained 0.3 dB of PSNR on the sample).
-FILL_SIDE = 256
+#: The grazing band (and the hidden parts) are filled at most at this resolution. The band is
+#: one to three pixels wide: filled any coarser, it is resampled below a pixel and its colours
+#: bleed in from the interior, which costs a small person's edge most (tools/BENCHMARKS.md).
+FILL_SIDE = 512
 #: The back's synthesised regions (back of the head, inpaint mode's parts) are filled at most
 #: at this resolution, `BACK_RING` pixels per FSR round: they are deep, smooth regions.
 BACK_SIDE = 128

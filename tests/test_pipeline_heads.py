@@ -1,0 +1,81 @@
+"""Heads that read as faces: for the sample and every shared photo and drawing the build
+writes 3/4 close-ups of the head (bind pose and a run frame, textured and plain) to
+build/consumers/heads/ for a person to look at, and its face-likeness figures
+(`tools/measure_heads.py`) hold: no folded triangles on the head, and where the photo shows
+the face (nose and eyes detected) the nose stands ahead of the eyes about as far as on the
+fitted template, no fold across the eyes, no step on the mouth, and the geometry's nose lies
+where the texture's is.
+
+Items that do not reach a bound yet carry the figure they reach in `REACHED` (measured), so
+a regression fails and an improvement shows in the printout.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+from testdata import items
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+
+from measure_creases import build_item
+from measure_heads import contact_sheet, face_figures
+
+pytestmark = pytest.mark.slow
+REPO = Path(__file__).resolve().parents[1]
+#: Refused by design (its feet run into the image's edge), so it has no head to look at.
+REFUSED = {"mpii_060754485_man_by_truck"}
+FOLDERS = [REPO / "samples" / "person", *(p for p in items() if p.name not in REFUSED)]
+#: The nose ahead of the eyes: at least this fraction of the fitted template's relief, and at
+#: most this multiple of it.
+RELIEF = (0.6, 1.6)
+#: Largest dihedral angle (degrees) on the head around the eye line: creases, not a fold.
+EYE_FOLD_DEG = 75.0
+#: Largest depth jump (mm) between neighbouring pixel rows on the mouth's profile (the
+#: builds reach 2.6-4.5 mm; a step at the mouth is a centimetre).
+MOUTH_STEP_MM = 6.0
+#: How much farther (eye distances) the geometry's nose may lie from the keypoint than the
+#: template's from its landmark.
+NOSE_OFFSET = 0.25
+#: item -> {figure: bound reached}, where an item does not meet the bound above yet.
+REACHED: dict[str, dict[str, float]] = {
+    # The drawings' heads fold where the drawn outline (hair strands, a pigtail) leaves the
+    # template's head outline: the warp squeezes it into the silhouette's rim.
+    "ad_char1": {"folded": 4},
+    "ad_char2": {"folded": 29},
+    "ad_char3": {"folded": 2},
+    # Her hair makes the head's silhouette much wider than the template's head: the face
+    # comes out flat (nose 8.7 mm ahead of the eyes, the template's 22.4 mm).
+    "pixabay_woman_standing_render": {"relief_low": 8.6},
+}
+
+
+def _within(name: str, figure: str, value: float, bound: float, above: bool = False) -> bool:
+    reached = REACHED.get(name, {}).get(figure)
+    limit = bound if reached is None else reached
+    return value >= limit if above else value <= limit
+
+
+@pytest.mark.parametrize("folder", FOLDERS, ids=lambda p: p.name)
+def test_head_reads_as_a_face(folder, debug_dir, capsys):
+    import cv2
+
+    result = build_item(folder, texture_size=512)
+    out = debug_dir / "heads"
+    out.mkdir(exist_ok=True)
+    cv2.imwrite(str(out / f"{folder.name}.png"), contact_sheet(result.character)[..., ::-1])
+    fig = face_figures(result)
+    with capsys.disabled():
+        print(f"\n[head] {folder.name:32s} {fig.rounded()}")
+    name = folder.name
+    assert _within(name, "folded", fig.folded, 0)
+    if fig.relief_mm is None:  # a drawing: no facial keypoints to measure the face by
+        return
+    assert _within(name, "relief_low", fig.relief_mm, RELIEF[0] * fig.template_relief_mm, True)
+    assert _within(name, "relief_high", fig.relief_mm, RELIEF[1] * fig.template_relief_mm)
+    assert _within(name, "eye_fold_deg", fig.eye_fold_deg, EYE_FOLD_DEG)
+    assert _within(name, "mouth_step_mm", fig.mouth_step_mm, MOUTH_STEP_MM)
+    nose = fig.template_nose_offset + NOSE_OFFSET
+    assert _within(name, "nose_offset", fig.nose_offset, nose)
