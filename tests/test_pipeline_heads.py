@@ -41,13 +41,15 @@ MOUTH_STEP_MM = 6.0
 NOSE_OFFSET = 0.25
 #: item -> {figure: bound reached}, where an item does not meet the bound above yet.
 REACHED: dict[str, dict[str, float]] = {
-    # The drawings' heads fold where the drawn outline (hair strands, a pigtail) leaves the
-    # template's head outline: the warp squeezes it into the silhouette's rim.
+    # The drawings' heads fold at their outline (ad_char2: cracks at the crown beside its drawn
+    # pigtail; ad_char1: flaps at the sides), where front and back meet.
     "ad_char1": {"folded": 4},
     "ad_char2": {"folded": 29},
     "ad_char3": {"folded": 2},
-    # Her hair makes the head's silhouette much wider than the template's head: the face
-    # comes out flat (nose 8.7 mm ahead of the eyes, the template's 22.4 mm).
+    # The warped template depth has the nose 22.7 mm ahead of the eyes; the integrated front
+    # keeps 9.7 mm (13.1 mm with the rim at the warped template depth, not the contour): her
+    # hair makes the head's outline far wider than the template's head on one side, and the
+    # integration tilts and flattens the face between the rims.
     "pixabay_woman_standing_render": {"relief_low": 8.6},
 }
 
