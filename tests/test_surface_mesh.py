@@ -10,9 +10,11 @@ import trimesh
 from scipy.sparse.csgraph import connected_components
 
 from exporter.errors import OperatingRangeError
+from exporter.geometry import face_normals
 from exporter.grid import meshable_cells, stitch_grid
 from exporter.surface import PixelSkin, SideInput, build_surface
 from exporter.surface.parts import RIM_DEPTH_ITERATIONS
+from exporter.surface.smooth import edge_face_pairs, relax_creases
 from exporter.surface.synthetic import (
     Ellipsoid,
     look_camera,
@@ -285,3 +287,34 @@ def test_interior_premerge_keeps_a_closed_manifold_and_the_surface():
         both = np.isfinite(da) & np.isfinite(db) & fv.mask
         diff_mm = np.abs(da[both] - db[both]) * 1000.0
         assert np.median(diff_mm) < 0.5 and np.percentile(diff_mm, 95) < 3.0, view_side
+
+
+def test_relax_creases_keeps_pixels_and_lowers_a_ridge():
+    """A row of a flat grid pulled towards the camera makes a ridge sharper than 90 degrees;
+    relaxed along the camera rays it goes, every vertex keeps its pixel and the vertices
+    off the ridge stay put."""
+    eye = np.array([0.0, 0.0, 3.0])
+    n = 9
+    x, y = np.meshgrid(np.linspace(-0.2, 0.2, n), np.linspace(-0.2, 0.2, n))
+    points = np.stack([x.ravel(), y.ravel(), np.zeros(n * n)], 1)
+    i = np.arange(n - 1)[:, None] * n + np.arange(n - 1)[None, :]
+    faces = np.concatenate(
+        [np.stack([i, i + 1, i + n + 1], -1), np.stack([i, i + n + 1, i + n], -1)]
+    ).reshape(-1, 3)
+    ridge = np.arange(n * n) // n == n // 2
+    ray = points - eye
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    points[ridge] -= 0.2 * ray[ridge]
+    assert _max_dihedral_deg(points, faces) > 90
+    out = relax_creases(points, faces, eye)
+    assert _max_dihedral_deg(out, faces) < 90
+    moved = (out - eye) / np.linalg.norm(out - eye, axis=1, keepdims=True)
+    np.testing.assert_allclose(moved, ray, atol=1e-12)  # same pixel
+    np.testing.assert_array_equal(out[~ridge], points[~ridge])
+
+
+def _max_dihedral_deg(points: np.ndarray, faces: np.ndarray) -> float:
+    _, pairs = edge_face_pairs(faces)
+    n = face_normals(points, faces, unit=True)
+    cos = np.einsum("ij,ij->i", n[pairs[:, 0]], n[pairs[:, 1]])
+    return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())

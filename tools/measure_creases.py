@@ -25,7 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from exporter.geometry import weld_ids
+from exporter.geometry import face_normals, weld_ids
+from exporter.surface.smooth import edge_face_pairs
 
 #: Weld tolerance relative to the bounding-box diagonal (as `exporter.usd.stretch`).
 WELD = 1e-6
@@ -57,19 +58,10 @@ def welded_faces(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def dihedral_angles(points: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(angles (E,) degrees, edges (E, 2)) over the edges used by exactly two of `faces`."""
     p = np.asarray(points, np.float64)
-    f = np.asarray(faces, np.int64)
-    n = np.cross(p[f[:, 1]] - p[f[:, 0]], p[f[:, 2]] - p[f[:, 0]])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    owner = np.tile(np.arange(len(f)), 3)
-    key = e[:, 0] * len(p) + e[:, 1]
-    order = np.argsort(key, kind="stable")
-    key, owner, e = key[order], owner[order], e[order]
-    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    count = np.diff(np.r_[start, len(key)])
-    pair = start[count == 2]
-    cos = np.einsum("ij,ij->i", n[owner[pair]], n[owner[pair + 1]])
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), e[pair]
+    edges, pairs = edge_face_pairs(faces)
+    n = face_normals(p, np.asarray(faces, np.int64), unit=True)
+    cos = np.einsum("ij,ij->i", n[pairs[:, 0]], n[pairs[:, 1]])
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), edges
 
 
 def creases(points: np.ndarray, faces: np.ndarray) -> Creases:

@@ -3,7 +3,8 @@
 Steps (paper Sec. 4.1): per side, integrate the warped normals to depth with the warped
 template depth fixed on the silhouette rim (`integrate.py`); back-project both depth maps,
 two triangles per 2x2 pixel block, glued along the rim (`grid.py`); Taubin-smooth the
-stair-cased rim (`smooth.py`); decimate to the triangle budget (`decimate.py`); carry skin
+stair-cased rim (`smooth.py`); decimate to the triangle budget (`decimate.py`) and relax the
+creases it leaves along the camera rays (`smooth.relax_creases`); carry skin
 weights, part labels and sides to the final vertices (`skin.py`). Work at the working
 resolution (`working.py`): mesh density follows the person's size in pixels, not the photo's.
 
@@ -36,7 +37,7 @@ from exporter.surface.integrate import (
     edge_log_depth_steps,
 )
 from exporter.surface.skin import SkinLookup, merged_skin
-from exporter.surface.smooth import boundary_edges, smooth_pixels, taubin
+from exporter.surface.smooth import boundary_edges, relax_creases, smooth_pixels, taubin
 
 #: Holes in the silhouette smaller than this (working pixels) are filled as mask noise.
 MIN_HOLE_PX = 16
@@ -438,6 +439,7 @@ def build_surface(
     p_out, f_out, vmap = decimate(p_dec, f_dec, triangles)
     vmap = vmap[v_dec]
     f_out, p_out, vmap = _drop_unused(f_out, p_out, vmap)
+    p_out = relax_creases(p_out, f_out, cam_f.world_from_camera[:3, 3])
     clock.lap("decimate")
     n_out = len(p_out)
 

@@ -1,10 +1,18 @@
-"""Taubin (lambda/mu) smoothing of the jagged silhouette rim and a band around it.
+"""Taubin (lambda/mu) smoothing of the jagged silhouette rim and a band around it, and the
+relaxation of the creases the decimation leaves.
 
 A binary silhouette gives a stair-cased rim (paper, end of Sec. 4.2: Laplacian smoothing of
 the jagged boundary). The stairs are in the image plane, so that is where we smooth: the rim
 loops along themselves (each rim vertex with its two rim neighbours), then a band of rings
 inside while the rim is held (`smooth_pixels`). Taubin's alternating positive/negative
 steps remove the stairs without shrinking the silhouette.
+
+The quadric decimator places a merged vertex at its quadric's minimum; on a cylinder (an
+arm) or a knife-like rim that minimum is badly determined, and the vertex lands where its
+triangles meet their neighbours at sharp angles (the decimation multiplies the dense
+mesh's sharp edges by about three). `relax_creases` moves only the vertices of such edges,
+and only along their camera rays: each vertex keeps its pixel, so the silhouette and the
+photo's texture lookup do not change.
 """
 
 from __future__ import annotations
@@ -13,8 +21,17 @@ import cv2
 import numpy as np
 import scipy.sparse as sp
 
+from exporter.geometry import face_normals
+
 TAUBIN_LAMBDA = 0.5
 TAUBIN_MU = -0.53
+#: A crease: neighbouring triangles whose normals differ by more than this (degrees).
+CREASE_DEG = 90.0
+#: Rounds of `relax_creases`; each moves the vertices of the creases left half-way (along
+#: their rays) to their neighbours' mean (tools/BENCHMARKS.md).
+CREASE_ITERATIONS = 10
+#: How far (edges) from the first round's creases `relax_creases` may move vertices.
+CREASE_RINGS = 3
 
 
 def adjacency(edges: np.ndarray, n: int) -> sp.csr_matrix:
@@ -78,6 +95,128 @@ def mesh_edges(faces: np.ndarray) -> np.ndarray:
     keys, n = _edge_keys(faces)
     u, _ = unique_counts(keys)
     return np.stack([u // n, u % n], 1)
+
+
+def edge_face_pairs(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(edges (E, 2), faces (E, 2)): the edges used by exactly two of `faces`, each with the
+    two faces that share it."""
+    f = np.asarray(faces, np.int64)
+    keys, n = _edge_keys(f)
+    owner = np.tile(np.arange(len(f)), 3)
+    order = np.argsort(keys, kind="stable")
+    keys, owner = keys[order], owner[order]
+    start = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+    pair = start[np.diff(np.r_[start, len(keys)]) == 2]
+    return np.stack([keys[pair] // n, keys[pair] % n], 1), np.stack(
+        [owner[pair], owner[pair + 1]], 1
+    )
+
+
+def relax_creases(
+    points: np.ndarray,
+    faces: np.ndarray,
+    eye: np.ndarray,
+    crease_deg: float = CREASE_DEG,
+    iterations: int = CREASE_ITERATIONS,
+    step: float = TAUBIN_LAMBDA,
+) -> np.ndarray:
+    """`points` (V, 3) with the vertices of creases (edges sharper than `crease_deg`) moved
+    towards their neighbours' mean, along the ray from the camera centre `eye` (3,) only.
+
+    Each round finds the creases anew and moves their vertices `step` of the way, projected
+    on the ray, so a vertex keeps its pixel in the camera's image (see the module
+    docstring). A vertex's move is undone when it leaves the sharpest angle among the edges
+    of its triangles sharper than before (a move may turn a triangle over, or fold a
+    neighbour: the decimated mesh has slivers). Only the vertices within `CREASE_RINGS`
+    edges of the first round's creases may move (the work stays local; others stay put).
+    """
+    p = np.asarray(points, np.float64).copy()
+    f = np.asarray(faces, np.int64)
+    if iterations <= 0 or not len(f):
+        return p
+    cos_max = np.cos(np.radians(crease_deg))
+    edges, pairs = edge_face_pairs(f)
+    normals = face_normals(p, f, unit=True)
+    cos = np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]])
+    region = np.zeros(len(p), bool)
+    region[edges[cos < cos_max].ravel()] = True
+    if not region.any():
+        return p
+    for _ in range(CREASE_RINGS):
+        region[f[region[f].any(1)].ravel()] = True
+    # the faces around the region: complete one-rings for every region vertex
+    sub = f[region[f].any(1)]
+    ids, local = np.unique(sub, return_inverse=True)
+    local = local.reshape(-1, 3)
+    ray = p[ids] - np.asarray(eye, np.float64)
+    ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-300)
+    p[ids] = _relax_region(p[ids], local, region[ids], ray, cos_max, iterations, step)
+    return p
+
+
+def _relax_region(
+    p: np.ndarray,
+    f: np.ndarray,
+    movable: np.ndarray,
+    ray: np.ndarray,
+    cos_max: float,
+    iterations: int,
+    step: float,
+) -> np.ndarray:
+    """`relax_creases`'s rounds on a patch (`f` holds every face around the `movable`
+    vertices; unit rays (V, 3))."""
+    edges, pairs = edge_face_pairs(f)
+    mean = _umbrella(edges, len(p))
+    incident = sp.csr_matrix(
+        (np.ones(f.size, bool), (f.ravel(), np.repeat(np.arange(len(f)), 3))),
+        shape=(len(p), len(f)),
+    )
+    face_edges = _face_edges(pairs, len(f))
+    normals = face_normals(p, f, unit=True)
+    cos = np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]])
+    for _ in range(iterations):
+        sel = np.unique(edges[cos < cos_max])
+        sel = sel[movable[sel]]
+        if not len(sel):
+            break
+        old = p[sel]
+        move = (mean @ p)[sel] - old
+        p[sel] += step * np.einsum("ij,ij->i", move, ray[sel])[:, None] * ray[sel]
+        around = incident[sel]
+        near = np.unique(around.indices)  # the triangles the moves touch
+        before = _vertex_worst(cos, face_edges, around)
+        normals[near] = face_normals(p, f[near], unit=True)
+        new_cos = np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]])
+        worse = _vertex_worst(new_cos, face_edges, around) < before
+        if worse.all():
+            p[sel] = old
+            break
+        if worse.any():  # keep only the moves that leave the sharpest angle around less sharp
+            p[sel[worse]] = old[worse]
+            normals[near] = face_normals(p, f[near], unit=True)
+            new_cos = np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]])
+        cos = new_cos
+    return p
+
+
+def _face_edges(pairs: np.ndarray, n_faces: int) -> np.ndarray:
+    """(F, 3) the ids of each face's edges shared with another face; a boundary edge's slot
+    holds E, one past the last edge (the cosine arrays get a flat 1.0 appended there)."""
+    face = pairs.T.ravel()
+    edge = np.tile(np.arange(len(pairs)), 2)
+    order = np.argsort(face, kind="stable")
+    face, edge = face[order], edge[order]
+    start = np.searchsorted(face, face)
+    out = np.full((n_faces, 3), len(pairs), np.int64)
+    out[face, np.arange(len(face)) - start] = edge
+    return out
+
+
+def _vertex_worst(cos: np.ndarray, face_edges: np.ndarray, rows: sp.csr_matrix) -> np.ndarray:
+    """The smallest cosine (sharpest angle) over the edges of each vertex's faces (`rows`:
+    the vertices' rows of the vertex-face incidence)."""
+    face_cos = np.append(cos, 1.0)[face_edges[rows.indices]].min(1)
+    return np.minimum.reduceat(face_cos, rows.indptr[:-1])
 
 
 def boundary_edges(faces: np.ndarray) -> np.ndarray:
