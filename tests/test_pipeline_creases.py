@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from testdata import PHOTOS
+from testdata import DATA
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
@@ -25,17 +25,26 @@ from exporter.body.template import load_template
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
+#: With the creases the decimation leaves relaxed along the camera rays
+#: (`exporter.surface.smooth.relax_creases`); before it: ryota 0.30 % / 5, woman 0.62 % / 12,
+#: skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20, ad_char1 0.98 % / 25,
+#: ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
 REACHED = {
     "sample/person": None,
-    "photos/pifu_ryota": (0.0032, 6),
-    # 0.53 % / 5 with the old female-leaning fit; the neutral body (her hands on her hips
-    # leave the silhouette no evidence) gives 0.62 % / 12
-    "photos/pixabay_woman_standing_render": (0.0065, 13),
+    "photos/pifu_ryota": (0.0012, 6),
+    "photos/pixabay_woman_standing_render": (0.0027, 6),
+    "photos/coco_000000000785_skier": None,
+    "photos/pixabay_businessman_suit": (0.0029, 27),
+    "photos/pixabay_yoga_tree_pose": (0.0058, 15),
+    "drawings/ad_char1": (0.0045, 17),
+    "drawings/ad_char2": (0.0053, 41),
+    "drawings/ad_char3": (0.0090, 51),
+    "synthetic/stick_figure": (0.0054, 3),
 }
 
 
 def _folder(name: str) -> Path:
-    return REPO / "samples" / "person" if name == "sample/person" else PHOTOS / Path(name).name
+    return REPO / "samples" / "person" if name == "sample/person" else DATA / name
 
 
 @pytest.fixture(scope="module")

@@ -17,6 +17,8 @@ photo's texture lookup do not change.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 import scipy.sparse as sp
@@ -144,28 +146,48 @@ def relax_creases(
         return p
     for _ in range(CREASE_RINGS):
         region[f[region[f].any(1)].ravel()] = True
-    # the faces around the region: complete one-rings for every region vertex
-    sub = f[region[f].any(1)]
-    ids, local = np.unique(sub, return_inverse=True)
-    local = local.reshape(-1, 3)
+    # the patch: every face around a region vertex, and the edges between two such faces
+    in_patch = region[f].any(1)
+    face_id = np.cumsum(in_patch) - 1
+    used = np.zeros(len(p), bool)
+    used[f[in_patch].ravel()] = True
+    ids = np.flatnonzero(used)
+    vertex_id = np.cumsum(used) - 1
+    inner = in_patch[pairs[:, 0]] & in_patch[pairs[:, 1]]
     ray = p[ids] - np.asarray(eye, np.float64)
     ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-300)
-    p[ids] = _relax_region(p[ids], local, region[ids], ray, cos_max, iterations, step)
+    p[ids] = _relax_patch(
+        _Patch(
+            vertex_id[f[in_patch]],
+            vertex_id[edges[inner]],
+            face_id[pairs[inner]],
+            region[ids],
+            ray,
+        ),
+        p[ids],
+        cos_max,
+        iterations,
+        step,
+    )
     return p
 
 
-def _relax_region(
-    p: np.ndarray,
-    f: np.ndarray,
-    movable: np.ndarray,
-    ray: np.ndarray,
-    cos_max: float,
-    iterations: int,
-    step: float,
+@dataclass(frozen=True)
+class _Patch:
+    """The part of a mesh `relax_creases` works on, in its own vertex and face ids."""
+
+    faces: np.ndarray  # (F, 3) every face around the movable vertices
+    edges: np.ndarray  # (E, 2) the edges shared by two of `faces`
+    pairs: np.ndarray  # (E, 2) those two faces
+    movable: np.ndarray  # (V,) bool
+    ray: np.ndarray  # (V, 3) unit camera rays
+
+
+def _relax_patch(
+    patch: _Patch, p: np.ndarray, cos_max: float, iterations: int, step: float
 ) -> np.ndarray:
-    """`relax_creases`'s rounds on a patch (`f` holds every face around the `movable`
-    vertices; unit rays (V, 3))."""
-    edges, pairs = edge_face_pairs(f)
+    """`relax_creases`'s rounds on a patch; returns its points (V, 3)."""
+    f, edges, pairs, ray = patch.faces, patch.edges, patch.pairs, patch.ray
     mean = _umbrella(edges, len(p))
     incident = sp.csr_matrix(
         (np.ones(f.size, bool), (f.ravel(), np.repeat(np.arange(len(f)), 3))),
@@ -174,16 +196,21 @@ def _relax_region(
     face_edges = _face_edges(pairs, len(f))
     normals = face_normals(p, f, unit=True)
     cos = np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]])
+    on_crease = np.zeros(len(p), bool)
+    touched = np.zeros(len(f), bool)
     for _ in range(iterations):
-        sel = np.unique(edges[cos < cos_max])
-        sel = sel[movable[sel]]
+        on_crease[:] = False
+        on_crease[edges[cos < cos_max].ravel()] = True
+        sel = np.flatnonzero(on_crease & patch.movable)
         if not len(sel):
             break
         old = p[sel]
         move = (mean @ p)[sel] - old
         p[sel] += step * np.einsum("ij,ij->i", move, ray[sel])[:, None] * ray[sel]
         around = incident[sel]
-        near = np.unique(around.indices)  # the triangles the moves touch
+        touched[:] = False
+        touched[around.indices] = True
+        near = np.flatnonzero(touched)  # the triangles the moves touch
         before = _vertex_worst(cos, face_edges, around)
         normals[near] = face_normals(p, f[near], unit=True)
         new_cos = np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]])
