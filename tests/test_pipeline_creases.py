@@ -25,21 +25,21 @@ from exporter.body.template import load_template
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
-#: With the creases the decimation leaves relaxed along the camera rays
-#: (`exporter.surface.smooth.relax_creases`); before it: ryota 0.30 % / 5, woman 0.62 % / 12,
+#: With the creases the decimation leaves relaxed (`exporter.surface.smooth.relax_creases`);
+#: before it: ryota 0.30 % / 5, woman 0.62 % / 12,
 #: skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20, ad_char1 0.98 % / 25,
 #: ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
 REACHED = {
     "sample/person": None,
-    "photos/pifu_ryota": (0.0012, 6),
-    "photos/pixabay_woman_standing_render": (0.0027, 6),
+    "photos/pifu_ryota": (0.0012, 4),
+    "photos/pixabay_woman_standing_render": (0.0024, 6),
     "photos/coco_000000000785_skier": None,
-    "photos/pixabay_businessman_suit": (0.0029, 27),
-    "photos/pixabay_yoga_tree_pose": (0.0058, 15),
-    "drawings/ad_char1": (0.0045, 17),
-    "drawings/ad_char2": (0.0053, 41),
-    "drawings/ad_char3": (0.0090, 51),
-    "synthetic/stick_figure": (0.0054, 3),
+    "photos/pixabay_businessman_suit": (0.0027, 27),
+    "photos/pixabay_yoga_tree_pose": (0.0052, 17),
+    "drawings/ad_char1": (0.0041, 18),
+    "drawings/ad_char2": (0.0052, 40),
+    "drawings/ad_char3": (0.0085, 51),
+    "synthetic/stick_figure": (0.0051, 3),
 }
 
 

@@ -304,13 +304,17 @@ def test_relax_creases_keeps_pixels_and_lowers_a_ridge():
     ridge = np.arange(n * n) // n == n // 2
     ray = points - eye
     ray /= np.linalg.norm(ray, axis=1, keepdims=True)
-    points[ridge] -= 0.2 * ray[ridge]
+    points[ridge] -= 0.07 * ray[ridge]  # a ridge of about 110 degrees, no fold
     assert _max_dihedral_deg(points, faces) > 90
     out = relax_creases(points, faces, eye)
     assert _max_dihedral_deg(out, faces) < 90
     moved = (out - eye) / np.linalg.norm(out - eye, axis=1, keepdims=True)
     np.testing.assert_allclose(moved, ray, atol=1e-12)  # same pixel
     np.testing.assert_array_equal(out[~ridge], points[~ridge])
+    free = relax_creases(points, faces, eye, on_ray=np.zeros(len(points), bool))
+    assert _max_dihedral_deg(free, faces) < 90
+    assert np.abs(free[ridge, :2] - points[ridge, :2]).max() > 1e-3  # off its ray
+    np.testing.assert_array_equal(free[~ridge], points[~ridge])
 
 
 def _max_dihedral_deg(points: np.ndarray, faces: np.ndarray) -> float:

@@ -4,7 +4,8 @@ Steps (paper Sec. 4.1): per side, integrate the warped normals to depth with the
 template depth fixed on the silhouette rim (`integrate.py`); back-project both depth maps,
 two triangles per 2x2 pixel block, glued along the rim (`grid.py`); Taubin-smooth the
 stair-cased rim (`smooth.py`); decimate to the triangle budget (`decimate.py`) and relax the
-creases it leaves along the camera rays (`smooth.relax_creases`); carry skin
+creases it leaves, the silhouette's vertices along their camera rays
+(`smooth.relax_creases`); carry skin
 weights, part labels and sides to the final vertices (`skin.py`). Work at the working
 resolution (`working.py`): mesh density follows the person's size in pixels, not the photo's.
 
@@ -439,9 +440,10 @@ def build_surface(
     p_out, f_out, vmap = decimate(p_dec, f_dec, triangles)
     vmap = vmap[v_dec]
     f_out, p_out, vmap = _drop_unused(f_out, p_out, vmap)
-    p_out = relax_creases(p_out, f_out, cam_f.world_from_camera[:3, 3])
-    clock.lap("decimate")
     n_out = len(p_out)
+    has_rim = np.bincount(vmap, weights=rim_v.astype(float), minlength=n_out) > 0
+    p_out = relax_creases(p_out, f_out, cam_f.world_from_camera[:3, 3], on_ray=has_rim)
+    clock.lap("decimate")
 
     # Representative input vertex per output vertex: the nearest one. Labels and skin weights
     # are those of its pixel (skin looked up there only: ~10x fewer lookups than per dense
@@ -461,7 +463,6 @@ def build_surface(
     skin = _rep_skin(front, back, rows[rep], cols[rep], bcols[rep], is_back[rep], p_out)
     skin = merged_skin(skin[0], skin[1], np.arange(n_out), n_out, max_influences)
 
-    has_rim = np.bincount(vmap, weights=rim_v.astype(float), minlength=n_out) > 0
     back_frac = np.bincount(vmap, weights=is_back.astype(float), minlength=n_out)
     back_frac /= np.maximum(np.bincount(vmap, minlength=n_out), 1)
     v_side = np.where(has_rim, 2, np.where(back_frac > 0.5, 1, 0)).astype(np.int8)

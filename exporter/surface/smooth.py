@@ -11,8 +11,9 @@ The quadric decimator places a merged vertex at its quadric's minimum; on a cyli
 arm) or a knife-like rim that minimum is badly determined, and the vertex lands where its
 triangles meet their neighbours at sharp angles (the decimation multiplies the dense
 mesh's sharp edges by about three). `relax_creases` moves only the vertices of such edges,
-and only along their camera rays: each vertex keeps its pixel, so the silhouette and the
-photo's texture lookup do not change.
+towards their neighbours; the silhouette's vertices only along their camera rays, so each
+keeps its pixel and the silhouette stays exactly where it was (even a quarter-pixel slide
+of theirs costs the thinnest drawings their silhouette IoU bound; tools/BENCHMARKS.md).
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ TAUBIN_LAMBDA = 0.5
 TAUBIN_MU = -0.53
 #: A crease: neighbouring triangles whose normals differ by more than this (degrees).
 CREASE_DEG = 90.0
-#: Rounds of `relax_creases`; each moves the vertices of the creases left half-way (along
-#: their rays) to their neighbours' mean (tools/BENCHMARKS.md).
+#: Rounds of `relax_creases`; each moves the vertices of the creases left half-way to
+#: their neighbours' mean (tools/BENCHMARKS.md).
 CREASE_ITERATIONS = 10
 #: How far (edges) from the first round's creases `relax_creases` may move vertices.
 CREASE_RINGS = 3
@@ -118,19 +119,22 @@ def relax_creases(
     points: np.ndarray,
     faces: np.ndarray,
     eye: np.ndarray,
+    on_ray: np.ndarray | None = None,
     crease_deg: float = CREASE_DEG,
     iterations: int = CREASE_ITERATIONS,
     step: float = TAUBIN_LAMBDA,
 ) -> np.ndarray:
     """`points` (V, 3) with the vertices of creases (edges sharper than `crease_deg`) moved
-    towards their neighbours' mean, along the ray from the camera centre `eye` (3,) only.
+    towards their neighbours' mean; the `on_ray` (V,) bool ones (default: all) only along
+    their ray from the camera centre `eye` (3,), which keeps their pixel in the camera's
+    image.
 
-    Each round finds the creases anew and moves their vertices `step` of the way, projected
-    on the ray, so a vertex keeps its pixel in the camera's image (see the module
-    docstring). A vertex's move is undone when it leaves the sharpest angle among the edges
-    of its triangles sharper than before (a move may turn a triangle over, or fold a
-    neighbour: the decimated mesh has slivers). Only the vertices within `CREASE_RINGS`
-    edges of the first round's creases may move (the work stays local; others stay put).
+    Each round finds the creases anew and moves their vertices `step` of the way. A
+    vertex's move is undone when it leaves the
+    sharpest angle among the edges of its triangles sharper than before (a move may turn a
+    triangle over, or fold a neighbour: the decimated mesh has slivers). Only the vertices
+    within `CREASE_RINGS` edges of the first round's creases may move (the work stays
+    local; others stay put).
     """
     p = np.asarray(points, np.float64).copy()
     f = np.asarray(faces, np.int64)
@@ -163,6 +167,7 @@ def relax_creases(
             face_id[pairs[inner]],
             region[ids],
             ray,
+            np.ones(len(ids), bool) if on_ray is None else np.asarray(on_ray, bool)[ids],
         ),
         p[ids],
         cos_max,
@@ -181,6 +186,7 @@ class _Patch:
     pairs: np.ndarray  # (E, 2) those two faces
     movable: np.ndarray  # (V,) bool
     ray: np.ndarray  # (V, 3) unit camera rays
+    on_ray: np.ndarray  # (V,) bool: moves only along `ray`
 
 
 def _relax_patch(
@@ -206,7 +212,8 @@ def _relax_patch(
             break
         old = p[sel]
         move = (mean @ p)[sel] - old
-        p[sel] += step * np.einsum("ij,ij->i", move, ray[sel])[:, None] * ray[sel]
+        along = np.einsum("ij,ij->i", move, ray[sel])[:, None] * ray[sel]
+        p[sel] += step * np.where(patch.on_ray[sel][:, None], along, move)
         around = incident[sel]
         touched[:] = False
         touched[around.indices] = True
