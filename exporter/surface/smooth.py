@@ -130,11 +130,10 @@ def relax_creases(
     image.
 
     Each round finds the creases anew and moves their vertices `step` of the way. A
-    vertex's move is undone when it leaves the
-    sharpest angle among the edges of its triangles sharper than before (a move may turn a
-    triangle over, or fold a neighbour: the decimated mesh has slivers). Only the vertices
-    within `CREASE_RINGS` edges of the first round's creases may move (the work stays
-    local; others stay put).
+    vertex's move is undone when it leaves the sharpest angle among the edges of its
+    triangles sharper than before (a move may turn a triangle over, or fold a neighbour:
+    the decimated mesh has slivers). Only the vertices within `CREASE_RINGS` edges of the
+    first round's creases may move (the work stays local; others stay put).
     """
     p = np.asarray(points, np.float64).copy()
     f = np.asarray(faces, np.int64)
