@@ -25,25 +25,31 @@ class GMM:
 
     def log_density(self, x: np.ndarray) -> np.ndarray:
         """(N,) log p(x) under the mixture."""
-        return _logsumexp(_component_logp(self, np.asarray(x, np.float64)), axis=1)
+        return _logsumexp(_component_logp(self, np.asarray(x, np.float64).T))
 
 
-def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
-    m = a.max(axis=axis, keepdims=True)
+def _logsumexp(a: np.ndarray) -> np.ndarray:
+    """(N,) log Σ_k exp(a[k]) of a (K, N) array."""
+    m = a.max(axis=0)
     m = np.where(np.isfinite(m), m, 0.0)
-    return (m + np.log(np.exp(a - m).sum(axis=axis, keepdims=True))).squeeze(axis)
+    return m + np.log(np.exp(a - m).sum(axis=0))
 
 
-def _component_logp(g: GMM, x: np.ndarray) -> np.ndarray:
-    """(N, K) log(w_k N(x | μ_k, Σ_k))."""
-    d = x.shape[1]
+def _component_logp(g: GMM, xt: np.ndarray) -> np.ndarray:
+    """(K, N) log(w_k N(x | μ_k, Σ_k)) of the samples `xt` (D, N).
+
+    Components along the first axis, samples along the last, so every sum over components
+    or colour channels runs along whole sample rows (numpy reduces a short last axis slowly);
+    the whitened offsets y_k = L_k⁻¹ (x − μ_k) (Σ_k = L_k L_kᵀ) of every component come from
+    one (K·D, D) @ (D, N) product instead of K triangular solves.
+    """
+    k, d = g.means.shape
     chol = np.linalg.cholesky(g.covariances)  # (K, D, D)
-    out = np.empty((len(x), len(g.weights)))
-    for k in range(len(g.weights)):
-        y = np.linalg.solve(chol[k], (x - g.means[k]).T)  # (D, N)
-        logdet = 2.0 * np.log(np.diag(chol[k])).sum()
-        out[:, k] = np.log(g.weights[k]) - 0.5 * ((y * y).sum(0) + logdet + d * np.log(2 * np.pi))
-    return out
+    inv = np.linalg.inv(chol)
+    y = inv.reshape(k * d, d) @ xt - np.einsum("kba,ka->kb", inv, g.means).reshape(k * d, 1)
+    maha = (y * y).reshape(k, d, -1).sum(axis=1)
+    logdet = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+    return (np.log(g.weights) - 0.5 * (logdet + d * np.log(2 * np.pi)))[:, None] - 0.5 * maha
 
 
 def _kmeans_pp(x: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
@@ -79,14 +85,15 @@ def fit_gmm(
         else np.tile(eye, (k, 1, 1))
     )
     g = GMM(np.full(k, 1.0 / k), means, cov)
+    xt = np.ascontiguousarray(x.T)
     for _ in range(iterations):
-        logp = _component_logp(g, x)
-        resp = np.exp(logp - _logsumexp(logp, axis=1)[:, None])  # (N, K)
-        nk = resp.sum(0) + 1e-9
-        means = (resp.T @ x) / nk[:, None]
+        logp = _component_logp(g, xt)
+        resp = np.exp(logp - _logsumexp(logp))  # (K, N)
+        nk = resp.sum(axis=1) + 1e-9
+        means = (resp @ x) / nk[:, None]
         cov = np.empty((k, d, d))
         for j in range(k):
-            c = x - means[j]
-            cov[j] = (resp[:, j, None] * c).T @ c / nk[j] + eye
+            c = xt - means[j][:, None]
+            cov[j] = (c * resp[j]) @ c.T / nk[j] + eye
         g = GMM(nk / nk.sum(), means, cov)
     return g

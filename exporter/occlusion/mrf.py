@@ -94,7 +94,7 @@ def _expand(unary, p, q, weights, labels, alpha) -> np.ndarray:
     np.add.at(u1, q, -c)
     pair = np.maximum(b + c - a, 0.0)  # ≥ 0 for the Potts metric
     g = maxflow.Graph[float](n, len(p))
-    nodes = g.add_nodes(n)
+    nodes = g.add_nodes(n).astype(np.int32)  # PyMaxflow copies wider ids: 3x slower edges
     d = u1 - u0
     g.add_grid_tedges(nodes, np.maximum(d, 0.0), np.maximum(-d, 0.0))
     keep = pair > 0
