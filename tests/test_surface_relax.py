@@ -39,12 +39,10 @@ def strip(n: int = 200):
 def worst(pts, faces, skin, bind, poses):
     ids, rep = weld(pts)
     edges = welded_edges(faces, ids)
-    dense = np.zeros((len(rep), len(bind)))
-    np.add.at(dense, (np.arange(len(rep))[:, None], skin.indices[rep]), skin.weights[rep])
     p = pts[rep]
     from exporter.surface.relax import PosedPoints
 
-    posed = PosedPoints(p, dense, pose_matrices(bind, poses)).points
+    posed = PosedPoints(p, skin.indices[rep], skin.weights[rep], pose_matrices(bind, poses)).points
     rest = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
     return float(edge_elongation(posed, edges, rest).max())
 

@@ -45,6 +45,10 @@ MAX_RELAXED = 0.3
 FOCUS = 0.8
 
 
+#: Vertices re-skinned per block by `PosedPoints.update`.
+POSE_BLOCK = 128
+#: Edges measured per block by `edge_elongation`.
+EDGE_BLOCK = 256
 #: Weight of a vertex's own weights against its neighbours' in the blend: small, so the
 #: blend is nearly harmonic, but it keeps a region with no border (a whole part mesh) posed.
 SCREEN = 0.05
@@ -57,12 +61,15 @@ def harmonic_weights(
     harmonic (graph-Laplace) interpolation, each vertex the mean of its neighbours, screened
     by `SCREEN` towards its own weights (well posed where the region has no border)."""
     inside = np.flatnonzero(region)
-    outside = np.flatnonzero(~region)
     a_in = adjacency[inside]
+    # Only the region's border and the joints weighting it enter: the other columns of the
+    # right-hand side are zero, and so are their solutions.
+    border = np.flatnonzero(~region & (adjacency @ region.astype(np.float64) > 0))
     lap = sp.diags(degree[inside] + SCREEN) - a_in[:, inside]
-    rhs = a_in[:, outside] @ dense[outside] + SCREEN * dense[inside]
-    solved = spla.splu(lap.tocsc()).solve(np.asarray(rhs))
-    solved = np.clip(solved, 0.0, None)
+    rhs = np.asarray(a_in[:, border] @ dense[border] + SCREEN * dense[inside])
+    joints = np.flatnonzero(rhs.any(axis=0))
+    solved = np.zeros_like(rhs)
+    solved[:, joints] = np.clip(spla.splu(lap.tocsc()).solve(rhs[:, joints]), 0.0, None)
     total = solved.sum(axis=1, keepdims=True)
     return np.where(total > 0, solved / np.maximum(total, 1e-12), dense[inside])
 
@@ -108,26 +115,49 @@ def pose_matrices(bind_world: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 
 class PosedPoints:
-    """The mesh's points skinned at every pose, kept up to date as weights change."""
+    """The mesh's points skinned at every pose, ``points`` (V, T, 3), kept up to date as
+    weights change.
 
-    def __init__(self, points: np.ndarray, weights: np.ndarray, matrices: np.ndarray) -> None:
+    Vertex-major, so the points of an edge's ends at every pose are two contiguous rows; and
+    skinned from the top influences (indices, weights (V, K)) rather than dense (V, J)
+    weights, which are zero but for K joints per vertex.
+    """
+
+    def __init__(
+        self, points: np.ndarray, indices: np.ndarray, weights: np.ndarray, matrices: np.ndarray
+    ) -> None:
         t, j = matrices.shape[:2]
         self._homo = np.concatenate([points, np.ones((len(points), 1))], axis=1)
         self._m = np.ascontiguousarray(matrices.transpose(1, 0, 2, 3).reshape(j, t * 12))
         self._t = t
-        self.points = np.empty((t, len(points), 3))
-        self.update(weights, np.arange(len(points)))
+        self.points = np.empty((len(points), t, 3))
+        self.update(indices, weights, np.arange(len(points)))
 
-    def update(self, weights: np.ndarray, rows: np.ndarray) -> None:
-        """Re-skin the vertices `rows` with their (new) dense weights."""
-        blended = (weights[rows] @ self._m).reshape(len(rows), self._t, 3, 4)
-        self.points[:, rows] = np.einsum("vtij,vj->tvi", blended, self._homo[rows])
+    def update(self, indices: np.ndarray, weights: np.ndarray, rows: np.ndarray) -> None:
+        """Re-skin the vertices `rows` with their (new) influences (len(rows), K).
+
+        In blocks of `POSE_BLOCK` vertices, so the blended matrices (block, T·12) stay in
+        cache (twice as fast as one pass over a big region).
+        """
+        w = np.asarray(weights, np.float64)
+        for s in range(0, len(rows), POSE_BLOCK):
+            b = slice(s, s + POSE_BLOCK)
+            blended = w[b, 0, None] * self._m[indices[b, 0]]
+            for i in range(1, indices.shape[1]):
+                blended += w[b, i, None] * self._m[indices[b, i]]
+            blended = blended.reshape(len(blended), self._t, 3, 4)
+            self.points[rows[b]] = np.einsum("vtij,vj->vti", blended, self._homo[rows[b]])
 
 
 def edge_elongation(posed: np.ndarray, edges: np.ndarray, rest: np.ndarray) -> np.ndarray:
-    """(E,) largest lengthening (m) of each edge over the posed points (T, V, 3)."""
-    d = posed[:, edges[:, 0]] - posed[:, edges[:, 1]]
-    return np.sqrt(np.einsum("tek,tek->te", d, d)).max(axis=0) - rest
+    """(E,) largest lengthening (m) of each edge over the posed points (V, T, 3), in blocks
+    of `EDGE_BLOCK` edges (cache-sized differences)."""
+    out = np.empty(len(edges))
+    for s in range(0, len(edges), EDGE_BLOCK):
+        e = edges[s : s + EDGE_BLOCK]
+        d = posed[e[:, 0]] - posed[e[:, 1]]
+        out[s : s + EDGE_BLOCK] = np.einsum("etk,etk->et", d, d).max(axis=1)
+    return np.sqrt(out) - rest
 
 
 @dataclass(frozen=True)
@@ -205,7 +235,8 @@ def relax_skin(
     n, edges = len(g.rep), g.edges
     matrices = pose_matrices(bind_world, poses)
     rest = np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
-    posed = PosedPoints(p, g.dense, matrices)
+    indices, weights = np.asarray(skin.indices)[g.rep], np.asarray(skin.weights)[g.rep]
+    posed = PosedPoints(p, indices, weights, matrices)
     stretch = edge_elongation(posed.points, edges, rest)
     before = float(stretch.max(initial=0.0))
     touched = np.zeros(n, bool)
@@ -233,7 +264,7 @@ def relax_skin(
         blend = top_k(harmonic_weights(g.adjacency, g.degree, g.dense, touched), k)
         g.dense[rows] = 0.0
         g.dense[rows[:, None], blend.indices] = blend.weights  # what will be shipped
-        posed.update(g.dense, rows)
+        posed.update(blend.indices, blend.weights, rows)
         near = touched[edges].any(axis=1)
         stretch[near] = edge_elongation(posed.points, edges[near], rest[near])
         if stretch.max(initial=0.0) < best.worst:
