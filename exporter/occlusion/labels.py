@@ -118,17 +118,24 @@ def refine_labels(
     ep, eq, ew = free_id[p[both]], free_id[q[both]], w[both]
     fr, fc = rows[free], cols[free]
     state = np.array([column.get(int(v), 0) for v in cur[free]], dtype=np.int64)
-    for _ in range(iterations):
-        # Re-estimate one colour model per label from the latest labelling (all of S).
+    colour = np.empty((len(fr), len(allowed)))
+    members = np.zeros((len(allowed), len(rows)), bool)
+    for it in range(iterations):
+        # Re-estimate one colour model per label from the latest labelling (all of S); a
+        # label whose pixels did not change keeps its model (the fit is deterministic).
         lab_now = labels[mask]
-        unary = np.empty((len(fr), len(allowed)))
         for k, lab in enumerate(allowed):
-            samples = colours[lab_now == lab]
-            if len(samples) < 8:
-                unary[:, k] = np.inf
+            now = lab_now == lab
+            if it and np.array_equal(now, members[k]):
                 continue
-            unary[:, k] = -fit_gmm(samples, components).log_density(img[fr, fc])
-        unary += fixed_cost
+            members[k] = now
+            samples = colours[now]
+            colour[:, k] = (
+                np.inf
+                if len(samples) < 8
+                else -fit_gmm(samples, components).log_density(img[fr, fc])
+            )
+        unary = colour + fixed_cost
         new = alpha_expansion(unary, ep, eq, ew, init=state)
         changed = int((new != state).sum())
         state = new
