@@ -68,13 +68,20 @@ def alpha_expansion(
     weights = np.asarray(weights, dtype=np.float64)
     labels = np.argmin(unary, axis=1) if init is None else np.asarray(init, dtype=np.int64).copy()
     energy = potts_energy(unary, p, q, weights, labels)
+    # A move tried on the labelling it would be tried on again gives the same rejected
+    # candidate: skip it (the count of accepted moves identifies the labelling).
+    accepted, tried = 0, np.full(n_labels, -1)
     for _ in range(max_cycles):
         improved = False
         for alpha in range(n_labels):
+            if tried[alpha] == accepted:
+                continue
+            tried[alpha] = accepted
             cand = _expand(unary, p, q, weights, labels, alpha)
             e = potts_energy(unary, p, q, weights, cand)
             if e < energy - 1e-9 * max(1.0, abs(energy)):
                 labels, energy, improved = cand, e, True
+                accepted += 1
         if not improved:
             break
     return labels

@@ -21,6 +21,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from exporter.body.parts import PART_NAMES
 from exporter.errors import OperatingRangeError
+from exporter.geometry import unique_edges
 from exporter.maps.views import View
 from exporter.occlusion.mrf import grid_edges
 from exporter.warp import PartWarp, warp_part
@@ -97,7 +98,7 @@ def surface_vertices(
 def mesh_graph(points: np.ndarray, faces: np.ndarray) -> sp.csr_matrix:
     """Symmetric sparse graph of mesh edges weighted by their length."""
     e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    e = unique_edges(np.sort(e, axis=1))
     d = np.linalg.norm(points[e[:, 0]] - points[e[:, 1]], axis=1)
     n = len(points)
     g = sp.coo_matrix((d, (e[:, 0], e[:, 1])), shape=(n, n))

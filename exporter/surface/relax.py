@@ -24,7 +24,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from exporter.character import Skin
-from exporter.geometry import weld_ids
+from exporter.geometry import unique_edges, weld_ids
 from exporter.surface.skin import top_k
 
 #: Edge lengthening (m) above which the weights around an edge are relaxed: above what the
@@ -105,7 +105,7 @@ def welded_edges(faces: np.ndarray, ids: np.ndarray) -> np.ndarray:
     f = ids[np.asarray(faces)]
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     e = np.sort(e, axis=1)
-    return np.unique(e[e[:, 0] != e[:, 1]], axis=0)
+    return unique_edges(e[e[:, 0] != e[:, 1]])
 
 
 def pose_matrices(bind_world: np.ndarray, poses: np.ndarray) -> np.ndarray:
