@@ -101,3 +101,14 @@ def test_a_round_grows_around_the_worst_tear_first():
     assert changed[np.abs(pts[:, 0] - 1.0) < 0.015].all()
     assert not changed[np.abs(pts[:, 0] - 2.0) < 0.3].any()
     assert report.rounds == 1 and report.after_m < report.before_m
+
+
+def test_unique_edges_match_numpys_row_unique():
+    from exporter.geometry import unique_edges
+
+    rng = np.random.default_rng(5)
+    e = np.sort(rng.integers(0, 40, (500, 2)), axis=1).astype(np.int32)
+    got = unique_edges(e)
+    np.testing.assert_array_equal(got, np.unique(e, axis=0))
+    assert got.dtype == np.int32
+    assert unique_edges(np.zeros((0, 2), np.int64)).shape == (0, 2)
