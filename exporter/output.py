@@ -71,7 +71,7 @@ def save_build(
         # The pictures render in a worker thread while the assets are written and validated;
         # the "preview" stage then only waits for what is left of them.
         pool = running.enter_context(ThreadPoolExecutor(1))
-        pictures = pool.submit(stage_pictures, result)
+        pictures = pool.submit(stage_pictures, result, options.debug_dir is None)
         with progress.stage("export"):
             written = _export(result, tmp, options, running)
         validation = None
@@ -246,8 +246,30 @@ def _screen_sized(image: np.ndarray, mask: np.ndarray, keypoints: np.ndarray):
     return small, small_mask >= 128, kp, size[0] / w
 
 
-def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
-    """Named RGB pictures of each stage, for the preview sheet and `--debug-dir`."""
+#: The preview sheet's cells in order (then a row of the `side_` clip frames).
+SHEET = (
+    "photo",
+    "mask_skeleton",
+    "fit",
+    "template_normals_front",
+    "warped_normals_front",
+    "depth_front",
+    "mesh_front",
+    "mesh_side",
+    "mesh_back",
+    "textured_front",
+    "textured_side",
+    "textured_back",
+    "animated",
+)
+
+
+def stage_pictures(result: BuildResult, sheet_only: bool = False) -> dict[str, np.ndarray]:
+    """Named RGB pictures of each stage, for the preview sheet and `--debug-dir`.
+
+    `sheet_only`: only those the sheet shows (`SHEET` and the clip's side frames), which
+    saves rendering the others (a third of the time) when no debug folder is written.
+    """
     from exporter.body.fit_io import draw_fit_overlay
     from exporter.maps import depth_map, normal_image, normal_map
     from exporter.photo import draw_overlay
@@ -260,24 +282,29 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
         h, w = mask.shape
         fit = dataclasses.replace(fit, camera=fit.camera.cropped(0, 0, scale, w, h))
         camera = None if camera is None else camera.cropped(0, 0, scale, w, h)
+    every = not sheet_only
     pics: dict[str, np.ndarray] = {"photo": image}
     pics["mask_skeleton"] = draw_overlay(image, mask, keypoints)
     pics["fit"] = draw_fit_overlay(image, fit, keypoints)
     pics["template_normals_front"] = normal_image(normal_map(rec.front))
-    pics["template_normals_back"] = normal_image(normal_map(rec.back))
+    if every:
+        pics["template_normals_back"] = normal_image(normal_map(rec.back))
     pics["warped_normals_front"] = normal_image(rec.warps[0].normals)
-    pics["warped_normals_back"] = normal_image(rec.warps[1].normals)
-    pics["warp_grid"] = _warp_grid(rec)
-    if rec.face is not None:
+    if every:
+        pics["warped_normals_back"] = normal_image(rec.warps[1].normals)
+        pics["warp_grid"] = _warp_grid(rec)
+    if every and rec.face is not None:
         from exporter.surface.working import to_working
         from exporter.warp.fiducials import face_picture
 
         pics["face_alignment"] = face_picture(to_working(subj.image, rec.frame), rec.face)
-    from exporter.occlusion.pictures import layout_images
+    if every:
+        from exporter.occlusion.pictures import layout_images
 
-    pics.update(layout_images(rec.layout))
+        pics.update(layout_images(rec.layout))
     pics["depth_front"] = _depth_image(rec.surface.front_depth)
-    pics["depth_template"] = _depth_image(depth_map(rec.front))
+    if every:
+        pics["depth_template"] = _depth_image(depth_map(rec.front))
     m = ch.mesh
     tex = ch.material.base_color_texture
     for view in ("front", "side", "back"):  # the character's mesh is closed: cull back faces
@@ -286,11 +313,11 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
             pics[f"textured_{view}"] = shaded(
                 m.points, m.faces, view=view, size=512, uvs=m.uvs, texture=tex, closed=True
             )
-    if camera is not None and tex is not None and m.uvs is not None:
+    if every and camera is not None and tex is not None and m.uvs is not None:
         pics["textured_photo_view"] = shaded(
             m.points, m.faces, camera=camera, uvs=m.uvs, texture=tex, closed=True
         )
-    if tex is not None:
+    if every and tex is not None:
         pics["atlas"] = np.asarray(tex)[..., :3]
     if ch.clips:
         pics["animated"] = _posed_frame(ch, ch.clips[0].frame_count // 3, 30.0)
@@ -301,28 +328,13 @@ def stage_pictures(result: BuildResult) -> dict[str, np.ndarray]:
 def preview_sheet(result: BuildResult, pics: dict[str, np.ndarray] | None = None) -> np.ndarray:
     """The contact sheet: photo, mask + skeleton, maps, normals, depth, mesh views, a clip
     frame, then a row of the first clip seen from the side."""
-    pics = stage_pictures(result) if pics is None else pics
-    order = [
-        "photo",
-        "mask_skeleton",
-        "fit",
-        "template_normals_front",
-        "warped_normals_front",
-        "depth_front",
-        "mesh_front",
-        "mesh_side",
-        "mesh_back",
-        "textured_front",
-        "textured_side",
-        "textured_back",
-        "animated",
-    ]
+    pics = stage_pictures(result, sheet_only=True) if pics is None else pics
     from exporter.render import grid
 
     def cell(k: str) -> np.ndarray:
         return _label(_fit_height(pics[k], 360), k.replace("_", " "))
 
-    cells: list[np.ndarray | None] = [cell(k) for k in order if k in pics]
+    cells: list[np.ndarray | None] = [cell(k) for k in SHEET if k in pics]
     side = [cell(k) for k in pics if k.startswith("side_")]
     if side:  # a row of their own
         cells += [None] * (-len(cells) % COLUMNS) + side

@@ -70,13 +70,17 @@ def texel_coverage(texels) -> Coverage:
         last = np.zeros(n, np.int64)
         np.maximum.at(last, pix[shared], order)
         keep[shared] = last[pix[shared]] == order
-    win = np.flatnonzero(keep)
+    # Usually a handful of texels repeat: with none dropped, the arrays are read as they are.
+    win = slice(None) if keep.all() else np.flatnonzero(keep)
     b12 = texels.b12[win]
-    bary = np.empty((len(win), 3), np.float32)
+    bary = np.empty((len(b12), 3), np.float32)
     bary[:, 1:] = b12
     bary[:, 0] = 1.0 - b12[:, 0] - b12[:, 1]
     np.clip(bary, 0.0, 1.0, out=bary)
-    bary /= np.maximum(bary.sum(1, keepdims=True), 1e-30)
+    # the three columns summed in order, as a row sum does, without its strided reduction
+    total = bary[:, 0] + bary[:, 1]
+    total += bary[:, 2]
+    bary /= np.maximum(total, 1e-30)[:, None]
     return Coverage(texels.size, texels.pix[win], texels.face[win].astype(np.int64), bary)
 
 
@@ -124,10 +128,12 @@ def interpolate(
     once per sample; b1, b2 weight the edges.
     """
     v = np.asarray(values, np.float32)[np.asarray(faces, np.int64)]  # (F, 3, D)
-    table = np.concatenate([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]], axis=1)[tri]
+    table = np.concatenate([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]], axis=1)
+    table = np.take(table, tri, axis=0)  # a row gather: faster than fancy indexing
     d = v.shape[2]
-    b = bary
-    return table[:, :d] + b[:, 1:2] * table[:, d : 2 * d] + b[:, 2:3] * table[:, 2 * d :]
+    out = table[:, :d] + bary[:, 1:2] * table[:, d : 2 * d]
+    out += bary[:, 2:3] * table[:, 2 * d :]
+    return out
 
 
 def bake_colour(
