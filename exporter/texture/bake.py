@@ -94,29 +94,23 @@ def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
     return layout_coverage(uvs, faces, size).raster()
 
 
-def _scatter(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """(S, S, 3) uint8 image, zero except `values` at flat texels `pix`, and its mask."""
-    tex = np.zeros((size * size, 3), np.uint8)
+def dilated_atlas(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(S, S, C) uint8 image holding `values` (N, C) at the flat texels `pix`, every other
+    texel taking the value of its nearest one of those."""
+    n = size * size
+    tex = np.zeros((n, values.shape[1]), np.uint8)
     tex[pix] = values
-    filled = np.zeros(size * size, bool)
-    filled[pix] = True
-    return tex.reshape(size, size, 3), filled.reshape(size, size)
-
-
-def dilate_into_empty(texture: np.ndarray, filled: np.ndarray) -> np.ndarray:
-    """Every texel outside `filled` takes the value of its nearest filled texel."""
-    if filled.all() or not filled.any():
-        return texture
-    src = np.where(filled, 255, 0).astype(np.uint8)
+    if len(pix) == 0 or len(pix) == n:
+        return tex.reshape(size, size, -1)
+    src = np.full(n, 255, np.uint8)
+    src[pix] = 0
     _, labels = cv2.distanceTransformWithLabels(
-        255 - src, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
+        src.reshape(size, size), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
     )
-    # Labels number the zero pixels of the input (the filled texels) in row-major order.
-    empty = np.flatnonzero(~filled.ravel())
-    flat_tex = texture.reshape(-1, *texture.shape[2:])
-    out = flat_tex.copy()
-    out[empty] = flat_tex[np.flatnonzero(filled)[labels.ravel()[empty] - 1]]
-    return out.reshape(texture.shape)
+    # Labels number the zero pixels of the input (the filled texels) in row-major order; a
+    # filled texel's label is its own, so one gather serves every texel.
+    nearest = np.take(np.flatnonzero(src == 0), labels.ravel() - 1)
+    return np.take(tex, nearest, axis=0).reshape(size, size, -1)
 
 
 def interpolate(
@@ -181,7 +175,7 @@ def bake_colour(
         sel = (side == s) & ~direct & ~behind
         if sel.any():
             col[sel] = sample(image, xy[sel])
-    return dilate_into_empty(*_scatter(cov.size, cov.pix, col))
+    return dilated_atlas(cov.size, cov.pix, col)
 
 
 def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):
@@ -257,4 +251,4 @@ def bake_normals(
     ts[:, 2] = np.maximum(ts[:, 2], 0.05)
     ts /= np.linalg.norm(ts, axis=1, keepdims=True)
     values = np.clip(np.round((ts * 0.5 + 0.5) * 255), 0, 255).astype(np.uint8)
-    return dilate_into_empty(*_scatter(cov.size, cov.pix, values))
+    return dilated_atlas(cov.size, cov.pix, values)
