@@ -45,6 +45,7 @@ from exporter.texture import (
     DEFAULT_TEXTURE_SIZE,
     check_back_mode,
     check_texture_size,
+    plate_started,
     texture_mesh,
 )
 from exporter.warp import PartWarp
@@ -258,6 +259,7 @@ def build(
         check_person_mask(subject.mask, subject.keypoints)
         h, w = subject.image.shape[:2]
         user_labels = None if options.labels is None else read_labels(options.labels, (w, h))
+    plate = plate_started(subject.image, subject.mask)  # beside the fit and reconstruction
     with progress.stage("fit"):
         fit = fit_body(subject, template, FitOptions(gender=body_gender(options.body)))
         check_fit_matches_mask(fit)
@@ -287,6 +289,7 @@ def build(
             recon.frame.camera,
             size=options.texture_size,
             back=options.back,
+            plate=plate,
         )
     skeleton = skeleton_from_fit(fit, template)
     with progress.stage("motion"):

@@ -4,7 +4,8 @@ back, a tangent-space normal map, and the background plate.
 Entry: `texture_mesh(surface, image, mask, camera, work_camera, size=2048, back="mirror")
 -> Textured` (`.mesh`, `.skin`, `.material`, `.background`, `.metrics`);
 `debug_pictures(textured, image, camera)` for the debug folder; `check_texture_size` /
-`check_back_mode` to validate options before the long stages run.
+`check_back_mode` to validate options before the long stages run; `plate_started(image, mask)`
+starts the background plate early, for `texture_mesh(plate=...)`.
 """
 
 from exporter.texture.debug import debug_pictures
@@ -14,6 +15,7 @@ from exporter.texture.texture import (
     Textured,
     check_back_mode,
     check_texture_size,
+    plate_started,
     texture_mesh,
 )
 
@@ -24,5 +26,6 @@ __all__ = [
     "check_back_mode",
     "check_texture_size",
     "debug_pictures",
+    "plate_started",
     "texture_mesh",
 ]

@@ -14,7 +14,7 @@ back pixel coordinates (every vertex is projected through the photo camera inste
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import cv2
@@ -121,13 +121,15 @@ def texture_mesh(
     size: int = DEFAULT_TEXTURE_SIZE,
     back: str = "mirror",
     padding: int = 4,
+    plate: Future | None = None,
 ) -> Textured:
     """Texture the surface room's `SkinnedMesh` from the photo (see the module docstring).
 
     `camera` is the full-resolution photo camera, `work_camera` the working frame's camera
     the surface's depth maps live in. `size`: atlas side (power of two, <= 8192). `back`:
     "mirror" (front colours seen through the body; hair on the back of the head) or "inpaint"
-    (each part's back synthesised from its own front outline band).
+    (each part's back synthesised from its own front outline band). `plate`: the background
+    plate of `image` and `mask` from `plate_started` (started here when not given).
 
     Examples
     --------
@@ -141,10 +143,10 @@ def texture_mesh(
     t0 = time.perf_counter()
     photo, pmask = np.asarray(image), np.asarray(mask, bool)
     # Independent jobs run beside the main chain (numpy and OpenCV release the GIL): the
-    # background plate from the start, the seam blend beside the packing, the normal map
-    # beside the colour atlas and the metrics.
+    # background plate in a thread of its own (a build starts it before the fit), the seam
+    # blend beside the packing, the normal map beside the colour atlas and the metrics.
+    plate_job = plate or plate_started(photo, pmask)
     with ThreadPoolExecutor(1) as pool:
-        plate_job = pool.submit(_timed, background_plate, photo, pmask)
         points = np.asarray(surface.points, np.float64)
         faces = np.asarray(surface.faces, np.int64)
         normals = np.asarray(surface.normals, np.float64)
@@ -201,6 +203,19 @@ def _timed(fn, *args):
     """(fn(*args), seconds it took): the time of a job run in a worker thread."""
     t = time.perf_counter()
     return fn(*args), time.perf_counter() - t
+
+
+def plate_started(image: np.ndarray, mask: np.ndarray) -> Future:
+    """The background plate of the photo `image` and its person `mask`, started in a thread
+    of its own: a future of (plate, seconds) for `texture_mesh`.
+
+    The plate needs nothing but the photo, so a build starts it right after reading the photo
+    and it runs beside the fit and the reconstruction, which keep one core busy.
+    """
+    pool = ThreadPoolExecutor(1, thread_name_prefix="plate")
+    job = pool.submit(_timed, background_plate, np.asarray(image), np.asarray(mask, bool))
+    pool.shutdown(wait=False)  # the thread ends with its one job
+    return job
 
 
 def _colour_atlas(packed: PackedCharts, sides: SideImages, photo: np.ndarray, size: int):
