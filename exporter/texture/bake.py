@@ -223,9 +223,9 @@ def bake_normals(
     attrs = np.concatenate([np.asarray(normals, np.float32), tv, np.asarray(work_xy)], axis=1)
     at = interpolate(tri, b, f, attrs)
     nn, tt, xy = at[:, :3], at[:, 3:6], at[:, 6:8]
-    nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
-    tt -= nn * np.einsum("ij,ij->i", nn, tt)[:, None]
-    tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
+    nn /= np.maximum(_row_norm(nn), 1e-12)[:, None]
+    tt -= nn * _row_dot(nn, tt)[:, None]
+    tt /= np.maximum(_row_norm(tt), 1e-12)[:, None]
     flip = np.where(hand[f].sum(1) < 0, -1.0, 1.0)[tri]
     bb = np.cross(nn, tt) * flip[:, None]
     target = nn.copy()
@@ -237,18 +237,25 @@ def bake_normals(
         n_map, trust = side_normals[s]
         nd = sample(n_map.astype(np.float32), xy[sel])
         wt = sample(trust.astype(np.float32), xy[sel])[:, None]
-        agree = np.einsum("ij,ij->i", nd, nn[sel])[:, None] > 0.2  # far off: a rim artefact
+        agree = _row_dot(nd, nn[sel])[:, None] > 0.2  # far off: a rim artefact
         target[sel] = np.where(agree, wt * nd + (1 - wt) * nn[sel], nn[sel])
-    target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-12)
-    ts = np.stack(
-        [
-            np.einsum("ij,ij->i", target, tt),
-            np.einsum("ij,ij->i", target, bb),
-            np.einsum("ij,ij->i", target, nn),
-        ],
-        1,
-    )
+    target /= np.maximum(_row_norm(target), 1e-12)[:, None]
+    ts = np.stack([_row_dot(target, tt), _row_dot(target, bb), _row_dot(target, nn)], 1)
     ts[:, 2] = np.maximum(ts[:, 2], 0.05)
-    ts /= np.linalg.norm(ts, axis=1, keepdims=True)
+    ts /= _row_norm(ts)[:, None]
     values = np.clip(np.round((ts * 0.5 + 0.5) * 255), 0, 255).astype(np.uint8)
     return dilated_atlas(cov.size, cov.pix, values)
+
+
+def _row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) dot products of the rows of (N, 3) `a` and `b`, summed in column order (a row
+    reduction over three strided columns is several times slower)."""
+    out = a[:, 0] * b[:, 0]
+    out += a[:, 1] * b[:, 1]
+    out += a[:, 2] * b[:, 2]
+    return out
+
+
+def _row_norm(a: np.ndarray) -> np.ndarray:
+    """(N,) Euclidean lengths of the rows of (N, 3) `a`."""
+    return np.sqrt(_row_dot(a, a))
