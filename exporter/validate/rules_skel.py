@@ -638,11 +638,9 @@ class AnimValues(Rule):
                             hint=self.hint,
                         )
                         break
-                    x = (
-                        np.array([[q.GetReal(), *q.GetImaginary()] for q in v], np.float64)
-                        if width == 4
-                        else arr(v).reshape(-1, 3)
-                    )
+                    # quaternions read as (i, j, k, real) rows, straight from the buffer:
+                    # finiteness and length do not depend on the order
+                    x = arr(v).reshape(-1, width)
                     if not np.isfinite(x).all():
                         yield Finding(
                             f"{name} at time {t}: non-finite values",
