@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from built import built
 from testdata import PHOTOS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
@@ -89,19 +90,7 @@ def test_report_names_the_fitted_shape(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", MEN)
 def test_mens_chest_is_no_deeper_than_the_fitted_body(name):
-    from exporter.pipeline import BuildOptions, build
-
-    d = PHOTOS / name
-    ann, mask = d / "keypoints.json", d / "mask.png"
-    result = build(
-        next(iter(sorted(d.glob("image.*")))),
-        BuildOptions(
-            annotations=ann if ann.is_file() else None,
-            mask=mask if mask.is_file() else None,
-            clip_names=("idle",),
-            texture_size=256,
-        ),
-    )
+    result = built(PHOTOS / name)  # the session's shared build (its fit and geometry)
     fit = result.metrics["fit"]
     assert fit["shape"]["gender"] >= 0.5
     chest = fit["chest_depth"]

@@ -14,11 +14,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from built import built
 from testdata import PHOTOS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
-from measure_creases import build_item, creases
+from measure_creases import creases
 
 from exporter.body.template import load_template
 
@@ -46,7 +47,7 @@ def template_creases():
 
 @pytest.mark.parametrize("name", list(REACHED))
 def test_creases_and_folds_within_bounds(name, template_creases, capsys):
-    result = build_item(_folder(name))
+    result = built(_folder(name))
     mesh = result.character.mesh
     got = creases(mesh.points, mesh.faces)
     with capsys.disabled():

@@ -16,11 +16,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from built import built
 from testdata import items
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
-from measure_creases import build_item
 from measure_heads import contact_sheet, face_figures
 
 pytestmark = pytest.mark.slow
@@ -64,7 +64,7 @@ def _within(name: str, figure: str, value: float, bound: float, above: bool = Fa
 def test_head_reads_as_a_face(folder, debug_dir, capsys):
     import cv2
 
-    result = build_item(folder, texture_size=512)
+    result = built(folder)
     out = debug_dir / "heads"
     out.mkdir(exist_ok=True)
     cv2.imwrite(str(out / f"{folder.name}.png"), contact_sheet(result.character)[..., ::-1])

@@ -3,9 +3,10 @@ fitted `PhotoCamera` at full resolution: at least 0.97 on the shipped sample and
 and drawing of tests/data (shipped annotations and masks where present, else the photo
 room's detector).
 
-Only the geometry path runs (analyze, fit, `exporter.pipeline.reconstruct` with the photo, so
-arms in front of the body take the occlusion path, and the head pose correction runs, as in
-`build`). Each item prints
+The mesh is the reconstruction's (`exporter.pipeline.reconstruct` with the photo, so arms in
+front of the body take the occlusion path, and the head pose correction runs), taken from the
+session's shared build of the item (tests/built.py); for the item `build` refuses, only the
+geometry path runs (analyze, fit, reconstruct). Each item prints
 its IoU at full and at working resolution; the last test prints them all as one table
 (`pytest -s` shows them; they also go to the JUnit XML as properties).
 """
@@ -15,6 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from built import built
 from testdata import items
 
 from exporter.body.checks import check_fit_matches_mask
@@ -40,16 +42,16 @@ FEET_CUT = {"photos/mpii_060754485_man_by_truck"}
 
 
 def geometry(folder: Path, feet_cut: bool = False):
-    image = next(p for p in sorted(folder.glob("image.*")))
     ann, mask = folder / "keypoints.json", folder / "mask.png"
+    if not feet_cut:  # `build` runs the same analysis, fit and reconstruction, and its checks
+        result = built(folder)
+        return result.subject, result.fit, result.recon, ann.is_file(), mask.is_file()
+    image = next(p for p in sorted(folder.glob("image.*")))
     subject = analyze(
         image, ann if ann.is_file() else None, mask if mask.is_file() else None
     ).subject
     template = load_template()
-    if feet_cut:
-        with pytest.raises(OperatingRangeError, match="bottom edge"):
-            check_person_mask(subject.mask, subject.keypoints)
-    else:
+    with pytest.raises(OperatingRangeError, match="bottom edge"):
         check_person_mask(subject.mask, subject.keypoints)
     fit = fit_body(subject, template)
     check_fit_matches_mask(fit)

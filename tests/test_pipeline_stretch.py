@@ -9,9 +9,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from built import built
 from testdata import items
 
-from exporter.pipeline import BuildOptions, build
 from exporter.usd import write_character
 from exporter.usd.stretch import WARN_CM, measure_stretch
 
@@ -26,18 +26,7 @@ ITEMS = {"sample/person": REPO / "samples" / "person"} | {
 
 @pytest.mark.parametrize("name", list(ITEMS))
 def test_no_edge_stretches_past_the_bound(name, tmp_path, capsys):
-    folder = ITEMS[name]
-    image = next(iter(sorted(folder.glob("image.*"))))
-    ann, mask = folder / "keypoints.json", folder / "mask.png"
-    result = build(
-        image,
-        BuildOptions(
-            clip_names=("run", "walk", "jump", "idle"),
-            annotations=ann if ann.is_file() else None,
-            mask=mask if mask.is_file() else None,
-            texture_size=256,
-        ),
-    )
+    result = built(ITEMS[name])
     report = measure_stretch(write_character(result.character, tmp_path / "c.usdc"))
     worst = {c.clip: round(c.max_edge_elongation_cm, 2) for c in report.clips}
     with capsys.disabled():

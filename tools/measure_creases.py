@@ -84,8 +84,9 @@ def creases(points: np.ndarray, faces: np.ndarray) -> Creases:
     )
 
 
-def build_item(folder: Path, texture_size: int = 256):
-    """Build a photo/drawing folder (image.*, optional keypoints.json and mask.png)."""
+def build_item(folder: Path, texture_size: int = 256, clip_names: tuple[str, ...] = ()):
+    """Build a photo/drawing folder (image.*, optional keypoints.json and mask.png) with the
+    built-in clips `clip_names` (default: run)."""
     from exporter.pipeline import BuildOptions, build
 
     image = next(iter(sorted(folder.glob("image.*"))))
@@ -96,6 +97,7 @@ def build_item(folder: Path, texture_size: int = 256):
             annotations=ann if ann.is_file() else None,
             mask=mask if mask.is_file() else None,
             texture_size=texture_size,
+            clip_names=clip_names,
         ),
     )
 

@@ -1,0 +1,39 @@
+"""One build per item for the slow pipeline tests, shared within a pytest session.
+
+The stretch, crease, head and silhouette tests each measure the sample and every photo and
+drawing of tests/data; built separately, CI built every item three times over (a build
+takes 10-20 s). `built(folder)` builds an item once with options that serve all of them and
+keeps the `BuildResult` in memory:
+
+* the four built-in clips: the stretch test plays each, and the first is the run the head
+  test's close-up frame comes from (as with the default clips);
+* a 512 px atlas for the head test's textured close-ups.
+
+What the tests measure does not depend on either: the clips change only the skin weights
+(`relax_skin`) and the atlas size only UVs and texture, never the mesh's points, faces or
+part labels, the fit or the reconstruction. A test that measures the texture itself (PSNR
+depends on its size) keeps its own build. Builds are deterministic, so the order the tests
+run in does not change what they see.
+"""
+
+from __future__ import annotations
+
+import sys
+from functools import cache
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+
+from measure_creases import build_item
+
+from exporter.pipeline import BuildResult
+
+CLIPS = ("run", "walk", "jump", "idle")
+TEXTURE_SIZE = 512
+
+
+@cache
+def built(folder: Path) -> BuildResult:
+    """The item in `folder` (image.*, and keypoints.json / mask.png when present), built once
+    per session with `CLIPS` and a `TEXTURE_SIZE` atlas."""
+    return build_item(folder, TEXTURE_SIZE, CLIPS)
