@@ -1,17 +1,19 @@
 """One build per item for the slow pipeline tests, shared within a pytest session.
 
-The stretch, crease, head and silhouette tests each measure the sample and every photo and
-drawing of tests/data; built separately, CI built every item three times over (a build
-takes 10-20 s). `built(folder)` builds an item once with options that serve all of them and
-keeps the `BuildResult` in memory:
+The stretch, crease, head and silhouette tests (and the men's chest test of
+test_fit_gender.py) each measure the sample and the photos and drawings of tests/data; each
+building its own, CI built every item three to four times over (a build takes 10-20 s).
+`built(folder)` builds an item once with options that serve all of them and keeps the
+`BuildResult` in memory:
 
-* the four built-in clips: the stretch test plays each, and the first is the run the head
-  test's close-up frame comes from (as with the default clips);
+* the four built-in clips: the stretch test plays each, and the head test's close-up frame
+  is from the first, run, as with the default clips (the skin, relaxed over all four, may
+  differ slightly from a run-only build's);
 * a 512 px atlas for the head test's textured close-ups.
 
-What the tests measure does not depend on either: the clips change only the skin weights
-(`relax_skin`) and the atlas size only UVs and texture, never the mesh's points, faces or
-part labels, the fit or the reconstruction. A test that measures the texture itself (PSNR
+What the tests assert does not depend on either: the clips change only the skin weights
+(`relax_skin`) and the atlas size only UVs and texture, never the welded mesh's points,
+faces or part labels, the fit or the reconstruction. A test that measures the texture itself (PSNR
 depends on its size) keeps its own build. Builds are deterministic, so the order the tests
 run in does not change what they see.
 """
