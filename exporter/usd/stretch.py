@@ -20,7 +20,7 @@ from pxr import Usd, UsdGeom, UsdSkel, Vt
 
 from exporter.body.parts import PART_NAMES
 from exporter.errors import InputError
-from exporter.geometry import weld_ids
+from exporter.geometry import unique_edges, weld_ids
 from exporter.usd.reader import open_stage
 
 SAMPLES = 24  # times per clip, first and last frame included
@@ -203,7 +203,7 @@ def welded_edges(points: np.ndarray, counts: np.ndarray, indices: np.ndarray) ->
     pos = np.arange(len(indices))
     nxt = np.where(pos + 1 == starts[face] + counts[face], starts[face], pos + 1)
     e = np.sort(np.stack([rep[indices], rep[indices[nxt]]], 1), axis=1)
-    return np.unique(e[e[:, 0] != e[:, 1]], axis=0)
+    return unique_edges(e[e[:, 0] != e[:, 1]])
 
 
 def _clip_stretch(
