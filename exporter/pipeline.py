@@ -31,6 +31,7 @@ from exporter.occlusion import PartLayout, body_layout
 from exporter.occlusion.label_image import read_labels
 from exporter.photo import Subject, analyze
 from exporter.photo.checks import check_person_mask
+from exporter.photo.image import WORK_SIZE, nearest_resized
 from exporter.progress import Progress
 from exporter.surface import DEFAULT_TRIANGLES, SkinnedMesh, check_triangles, reconstruct_parts
 from exporter.surface.relax import relax_skin
@@ -249,15 +250,18 @@ def build(
     template = load_template()
     with progress.stage("analyze"):
         analysis = analyze(
-            photo, annotations=options.annotations, mask=options.mask, person=options.person
+            photo,
+            annotations=options.annotations,
+            mask=options.mask,
+            person=options.person,
+            work_side=WORK_SIZE,
         )
         subject = analysis.subject
         for w in subject.warnings:
             notes.append(str(w))
             progress.info(str(w))
         check_person_mask(subject.mask, subject.keypoints)
-        h, w = subject.image.shape[:2]
-        user_labels = None if options.labels is None else read_labels(options.labels, (w, h))
+        user_labels = None if options.labels is None else _user_labels(options.labels, subject)
     with progress.stage("fit"):
         fit = fit_body(subject, template, FitOptions(gender=body_gender(options.body)))
         check_fit_matches_mask(fit)
@@ -287,6 +291,7 @@ def build(
             recon.frame.camera,
             size=options.texture_size,
             back=options.back,
+            full=None if subject.full_image is None else (subject.full_image, subject.full_scale),
         )
     skeleton = skeleton_from_fit(fit, template)
     with progress.stage("motion"):
@@ -343,6 +348,13 @@ def build(
     return BuildResult(
         character, subject, fit, recon, metrics, tuple(notes), dict(progress.timings)
     )
+
+
+def _user_labels(path: Path, subject: Subject) -> np.ndarray:
+    """The user's label map (at the photo's size) at the size of the subject's image."""
+    photo = subject.image if subject.full_image is None else subject.full_image
+    labels = read_labels(path, (photo.shape[1], photo.shape[0]))
+    return nearest_resized(labels, subject.size) if subject.full_image is not None else labels
 
 
 def check_inputs(options: BuildOptions) -> None:

@@ -3,11 +3,13 @@
 Order of evidence, most trusted first: a user's mask file, a meaningful alpha channel, the
 detector's mask refined by GrabCut; a user's annotation file replaces detected keypoints.
 Detection runs on a downscaled copy (longest side `ANALYSIS_SIZE`); results are brought back
-to the full-resolution photo, which is kept untouched for texturing.
+to the photo's resolution (or, with `work_side`, to the build's copy of the photo; the photo
+itself is kept untouched for texturing).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,10 +25,12 @@ from exporter.photo.image import (
     ANALYSIS_SIZE,
     Photo,
     analysis_scale,
+    downscaled,
     meaningful_alpha,
     read_mask,
     read_photo,
     resize,
+    shrunk_mask,
 )
 from exporter.photo.subject import Subject
 
@@ -199,15 +203,26 @@ def analyze(
     person: int | None = None,
     backend: PoseBackend | None = None,
     max_side: int = ANALYSIS_SIZE,
+    work_side: int | None = None,
 ) -> Analysis:
     """Analyse the photo file `photo`: person mask, keypoints and operating-range warnings.
 
     `annotations` (any layout `read_annotations` knows) replaces detected keypoints, `mask`
     (white = person) replaces the automatic mask, `person` (1 = leftmost) picks one of
-    several people. Raises InputError for unreadable files, OperatingRangeError when the
-    photo is outside the method's range.
+    several people. With `work_side`, a photo longer than that is analysed as a copy
+    downscaled to it (`Subject.full_image` keeps the photo). Raises InputError for unreadable
+    files, OperatingRangeError when the photo is outside the method's range.
     """
     p = read_photo(photo)
     ann = read_annotations(annotations, p.size, person) if annotations is not None else None
     m = read_mask(mask, p.size) if mask is not None else None
-    return analyze_photo(p, ann, m, person if ann is None else None, backend, max_side)
+    factor = 1.0 if work_side is None else analysis_scale(p.size, work_side)
+    if factor == 1.0:
+        return analyze_photo(p, ann, m, person if ann is None else None, backend, max_side)
+    full, p = p.image, downscaled(p, factor)
+    if ann is not None:
+        ann = dataclasses.replace(ann, keypoints=kpt.scaled(ann.keypoints, factor))
+    m = None if m is None else shrunk_mask(m, factor)
+    found = analyze_photo(p, ann, m, person if ann is None else None, backend, max_side)
+    subject = dataclasses.replace(found.subject, full_image=full, full_scale=factor)
+    return dataclasses.replace(found, subject=subject)

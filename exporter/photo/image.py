@@ -2,8 +2,9 @@
 
 Whatever the file (8/16-bit PNG/JPEG/TIFF, float EXR, grey or RGBA), `read_photo` returns the
 picture as the viewer would see it: EXIF orientation applied, 8-bit sRGB RGB, plus the
-un-premultiplied alpha channel when the file has one. The full resolution is kept for
-texturing; `analysis_image` gives the downscaled copy detection works on.
+un-premultiplied alpha channel when the file has one. A build works on a copy at most
+`WORK_SIZE` on a side (`downscaled`, `shrunk_mask`) and keeps the full resolution for the
+texture's colours; detection runs on a copy at most `ANALYSIS_SIZE` on a side.
 """
 
 from __future__ import annotations
@@ -19,6 +20,11 @@ from exporter.errors import InputError
 
 MAX_PIXELS = 120_000_000  # beyond this the photo is refused rather than read (memory)
 ANALYSIS_SIZE = 1024  # longest side of the image detection and mask refinement run on
+#: Longest side of the photo a build works on (masks, fit, maps, plate, metrics): every stage
+#: brings the person to its own scale of at most ~1024 px anyway, and a 12 MP photo's
+#: full-size resamplings, plate and metrics cost 5 s of CPU (tools/BENCHMARKS.md). Only the
+#: texture's colours read the full resolution, at the atlas's density.
+WORK_SIZE = 2048
 
 _FLOAT_TYPES = {"half", "float", "double"}
 
@@ -139,16 +145,28 @@ def read_mask(path: str | Path, size: tuple[int, int]) -> np.ndarray:
     if buf.spec().get_int_attribute("Orientation", 1) != 1:
         buf = oiio.ImageBufAlgo.reorient(buf)
     spec = buf.spec()
-    data = np.asarray(buf.get_pixels(oiio.FLOAT), np.float32).reshape(
-        spec.height, spec.width, spec.nchannels
-    )
     alpha_ch = _alpha_channel(spec)
-    if alpha_ch >= 0 and meaningful_alpha(data[..., alpha_ch]):
-        value = data[..., alpha_ch]
+    chans = [c for c in range(spec.nchannels) if c != alpha_ch] or [0]
+    if spec.format == oiio.UINT8:
+        # 8-bit (most masks): the same thresholds on the bytes, without a float copy (a
+        # 12 MP mask's float read took 0.5 s); v / 255 >= 0.5 is v >= 128, a mean of n
+        # channels >= 0.5 is their sum >= 127.5 n.
+        data = np.asarray(buf.get_pixels(oiio.UINT8), np.uint8).reshape(
+            spec.height, spec.width, spec.nchannels
+        )
+        if alpha_ch >= 0 and meaningful_alpha(data[..., alpha_ch] / np.float32(255)):
+            mask = data[..., alpha_ch] >= 128
+        else:
+            total = data[..., chans[:3]].sum(axis=2, dtype=np.uint16)
+            mask = total >= 127.5 * len(chans[:3])
     else:
-        chans = [c for c in range(spec.nchannels) if c != alpha_ch] or [0]
-        value = data[..., chans[:3]].mean(axis=2)
-    mask = value >= 0.5
+        data = np.asarray(buf.get_pixels(oiio.FLOAT), np.float32).reshape(
+            spec.height, spec.width, spec.nchannels
+        )
+        if alpha_ch >= 0 and meaningful_alpha(data[..., alpha_ch]):
+            mask = data[..., alpha_ch] >= 0.5
+        else:
+            mask = data[..., chans[:3]].mean(axis=2) >= 0.5
     w, h = size
     if mask.shape != (h, w):
         if abs(mask.shape[1] / mask.shape[0] - w / h) > 0.01 * (w / h):
@@ -156,11 +174,17 @@ def read_mask(path: str | Path, size: tuple[int, int]) -> np.ndarray:
                 f"mask {path} is {mask.shape[1]}x{mask.shape[0]} but the photo is {w}x{h}; "
                 "give a mask of the photo's size"
             )
-        # nearest pixel centre (cv2's INTER_NEAREST is off by half a pixel)
-        rows = ((np.arange(h) + 0.5) * mask.shape[0] / h).astype(int)
-        cols = ((np.arange(w) + 0.5) * mask.shape[1] / w).astype(int)
-        mask = mask[rows[:, None], cols[None, :]]
+        mask = nearest_resized(mask, size)
     return mask
+
+
+def nearest_resized(array: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """`array` (H, W[, C]) resampled to `size` (w, h): each pixel takes the value under its
+    centre (cv2's INTER_NEAREST is off by half a pixel), so no label or mask value blends."""
+    w, h = size
+    rows = ((np.arange(h) + 0.5) * array.shape[0] / h).astype(int)
+    cols = ((np.arange(w) + 0.5) * array.shape[1] / w).astype(int)
+    return array[rows[:, None], cols[None, :]]
 
 
 def analysis_scale(size: tuple[int, int], max_side: int = ANALYSIS_SIZE) -> float:
@@ -176,3 +200,25 @@ def resize(image: np.ndarray, factor: float) -> np.ndarray:
     size = (max(1, round(w * factor)), max(1, round(h * factor)))
     interp = cv2.INTER_AREA if factor < 1 else cv2.INTER_LINEAR
     return cv2.resize(image, size, interpolation=interp)
+
+
+def downscaled(photo: Photo, factor: float) -> Photo:
+    """`photo` scaled by `factor` < 1 with the area filter, image and alpha alike.
+
+    OpenCV maps with exactly `factor` on both axes (the size is rounded), so a point at
+    (x, y) full-resolution pixels lies at (x, y) * factor in the copy.
+    """
+    image = cv2.resize(photo.image, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA)
+    alpha = photo.alpha
+    if alpha is not None:
+        alpha = cv2.resize(alpha, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA)
+    return Photo(image, alpha, photo.path, photo.orientation)
+
+
+def shrunk_mask(mask: np.ndarray, factor: float) -> np.ndarray:
+    """A bool `mask` scaled as `downscaled` scales its photo: a pixel is in where the mask
+    covers at least half of its footprint."""
+    area = cv2.resize(
+        mask.astype(np.uint8) * 255, None, fx=factor, fy=factor, interpolation=cv2.INTER_AREA
+    )
+    return area >= 128

@@ -13,10 +13,12 @@ from exporter.photo.keypoints import KEYPOINT_NAMES, K
 class Subject:
     """A person in a photo.
 
-    `image (H, W, 3) uint8` full-resolution sRGB, `mask (H, W) bool` the person,
-    `keypoints (K, 3) float32` (x, y, confidence; 0 = missing) in `KEYPOINT_NAMES` order,
-    full-resolution pixels (x right, y down, origin at the top-left pixel's corner), and
-    `source` saying where the keypoints and mask came from.
+    `image (H, W, 3) uint8` sRGB, `mask (H, W) bool` the person, `keypoints (K, 3) float32`
+    (x, y, confidence; 0 = missing) in `KEYPOINT_NAMES` order, in the image's pixels (x right,
+    y down, origin at the top-left pixel's corner), and `source` saying where the keypoints
+    and mask came from. The image is the photo, or for a photo larger than the build works
+    on, a copy scaled by `full_scale`; then `full_image` is the photo at full resolution
+    (the texture reads its colours there).
     """
 
     image: np.ndarray
@@ -24,6 +26,8 @@ class Subject:
     keypoints: np.ndarray
     source: str
     warnings: tuple[str, ...] = field(default=())
+    full_image: np.ndarray | None = field(default=None, repr=False)
+    full_scale: float = 1.0  # image pixels per full-resolution pixel
 
     def __post_init__(self) -> None:
         h, w = self.image.shape[:2]

@@ -40,6 +40,7 @@ from exporter.texture.metrics import (
     texel_density,
     uv_areas,
 )
+from exporter.texture.source import colour_source, texels_per_grid_px
 from exporter.texture.synth import BACK_MODES, SideImages, seam_blended, side_images
 
 #: Atlas side of a build, and the powers of two allowed.
@@ -121,13 +122,16 @@ def texture_mesh(
     size: int = DEFAULT_TEXTURE_SIZE,
     back: str = "mirror",
     padding: int = 4,
+    full: tuple[np.ndarray, float] | None = None,
 ) -> Textured:
     """Texture the surface room's `SkinnedMesh` from the photo (see the module docstring).
 
     `camera` is the full-resolution photo camera, `work_camera` the working frame's camera
     the surface's depth maps live in. `size`: atlas side (power of two, <= 8192). `back`:
     "mirror" (front colours seen through the body; hair on the back of the head) or "inpaint"
-    (each part's back synthesised from its own front outline band).
+    (each part's back synthesised from its own front outline band). `full`: (the photo at
+    full resolution, `image` pixels per full pixel) when `image` is a downscaled copy; the
+    bake then reads the photo's colours from it (`source.colour_source`).
 
     Examples
     --------
@@ -169,7 +173,7 @@ def texture_mesh(
         timings: dict[str, float] = {**sides.timings, "packing_s": t2 - t1}
         sp, sn = points[packed.vmap], normals[packed.vmap]
         normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
-        colour = _colour_atlas(packed, sides, photo, size)
+        colour = _colour_atlas(packed, sides, photo, size, full)
         timings["bake_colour_s"] = time.perf_counter() - t2
         mesh = Mesh(
             points=sp.astype(np.float32),
@@ -203,14 +207,17 @@ def _timed(fn, *args):
     return fn(*args), time.perf_counter() - t
 
 
-def _colour_atlas(packed: PackedCharts, sides: SideImages, photo: np.ndarray, size: int):
-    """The (size, size, 3) base colour atlas.
+def _colour_atlas(packed: PackedCharts, sides: SideImages, photo: np.ndarray, size: int, full):
+    """The (size, size, 3) base colour atlas (`full` as in `texture_mesh`).
 
     Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
     <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
     """
     bake = min(size, BAKE_MAX)
     fr = sides.frame
+    source, to_grid = photo, (fr.x0, fr.y0, fr.scale)
+    if full is not None:
+        source, to_grid = colour_source(*full, fr, texels_per_grid_px(packed, bake))
     colour = bake_colour(
         _layout_coverage(packed, bake),
         packed.faces,
@@ -218,9 +225,9 @@ def _colour_atlas(packed: PackedCharts, sides: SideImages, photo: np.ndarray, si
         packed.face_side,
         sides.front,
         sides.back,
-        photo=photo,
+        photo=source,
         kept=sides.photo_kept(),
-        grid_to_photo=(fr.x0, fr.y0, fr.scale),
+        grid_to_photo=to_grid,
         hidden=None if sides.owner is None else (sides.owner, sides.face_owner, sides.hidden),
     )
     if bake < size:
