@@ -18,7 +18,14 @@ from exporter.photo.annotations import (
     subject_json,
     subject_to_dict,
 )
-from exporter.photo.image import meaningful_alpha, read_mask, read_photo
+from exporter.photo.image import (
+    Photo,
+    downscaled,
+    meaningful_alpha,
+    read_mask,
+    read_photo,
+    shrunk_mask,
+)
 from exporter.photo.subject import Subject
 from exporter.png import encode_png
 
@@ -106,6 +113,37 @@ def test_read_mask_resizes_same_aspect_and_rejects_other(tmp_path):
     assert big.shape == (40, 60) and big.sum() == 20 * 20
     with pytest.raises(InputError, match="size"):
         read_mask(path, (50, 50))
+
+
+def test_8bit_masks_threshold_as_their_float_values(tmp_path):
+    """8-bit masks are read as bytes: a grey level is in from 128 (0.502), an RGB pixel from
+    a channel sum of 383 (mean 0.5007), an alpha channel from 128, as their floats were."""
+    grey = np.array([[127, 128, 0, 255]], np.uint8)
+    np.testing.assert_array_equal(read_mask(_write(tmp_path / "g.png", grey), (4, 1)), grey >= 128)
+    rgb = np.array([[[127, 128, 127], [128, 127, 128], [0, 0, 0], [255, 255, 255]]], np.uint8)
+    want = rgb.astype(np.float32).mean(axis=2) / 255 >= 0.5
+    assert want.tolist() == [[False, True, False, True]]
+    np.testing.assert_array_equal(read_mask(_write(tmp_path / "c.png", rgb), (4, 1)), want)
+    rgba = np.zeros((10, 10, 4), np.uint8)
+    rgba[..., 3] = 0
+    rgba[2:8, 2:8, 3] = 128
+    rgba[5, 5, 3] = 127
+    got = read_mask(_write(tmp_path / "a.png", rgba), (10, 10))
+    assert got.sum() == 35 and not got[5, 5]
+
+
+def test_downscaled_copy_maps_points_by_the_factor():
+    """A photo and its mask shrink together: a feature at (x, y) full-resolution pixels is at
+    (x, y) * factor in the copy, and the mask keeps the pixels it covers at least half."""
+    h, w, f = 900, 600, 0.3
+    image = np.zeros((h, w, 3), np.uint8)
+    image[300:600, 200:400] = 255
+    mask = image[..., 0] > 0
+    small = downscaled(Photo(image, None, "p"), f)
+    assert small.size == (round(w * f), round(h * f))
+    ys, xs = np.nonzero(small.image[..., 0] >= 128)
+    assert (xs.min(), xs.max() + 1, ys.min(), ys.max() + 1) == (60, 120, 90, 180)
+    np.testing.assert_array_equal(shrunk_mask(mask, f), small.image[..., 0] >= 128)
 
 
 def _subject(w=320, h=480) -> Subject:

@@ -14,8 +14,10 @@ usda, glb, preview, report, validated) beside whole `wakeup template` processes 
 imports and USD export, no photo work), run in turns, and the ratio build / template of their
 fastest runs, which machine load mostly cancels.
 
-``uv run python tools/bench_build.py [--profile SIZE | --cold [SIZE]]``: JSON, or a cProfile
-of one build, or only the cold section (at another photo size, e.g. 4032 for a phone photo).
+``uv run python tools/bench_build.py [--profile SIZE | --cold [SIZE | WxH]]``: JSON, or a
+cProfile of one build, or only the cold section (at another photo size: 4032 scales the
+sample to a 4032 px long side, 2688 x 4032; 3024x4032 also mirrors it out to a 12 MP phone
+photo's 3:4).
 """
 
 from __future__ import annotations
@@ -35,20 +37,28 @@ SAMPLE = REPO / "samples" / "person"
 SIZES = (512, 1024, 2048)
 
 
-def resized_sample(long_side: int, folder: Path) -> tuple[Path, Path, Path]:
-    """The sample photo, mask and keypoints scaled so the photo's long side is `long_side`."""
+def resized_sample(long_side: int, folder: Path, width: int = 0) -> tuple[Path, Path, Path]:
+    """The sample photo, mask and keypoints scaled so the photo's long side is `long_side`;
+    with `width` wider than that, the photo is mirrored out at the sides to `width` (e.g.
+    3024 x 4032, a 12 MP phone photo's 3:4) and the mask padded with background."""
     import cv2
 
     img = cv2.imread(str(SAMPLE / "image.png"))
     mask = cv2.imread(str(SAMPLE / "mask.png"), cv2.IMREAD_GRAYSCALE)
     s = long_side / max(img.shape[:2])
     size = (round(img.shape[1] * s), round(img.shape[0] * s))
+    img = cv2.resize(img, size, interpolation=cv2.INTER_CUBIC)
+    mask = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+    left = max(0, width - size[0]) // 2
+    right = max(0, width - size[0]) - left
+    img = cv2.copyMakeBorder(img, 0, 0, left, right, cv2.BORDER_REFLECT_101)
+    mask = cv2.copyMakeBorder(mask, 0, 0, left, right, cv2.BORDER_CONSTANT, value=0)
     photo, mask_path, kp_path = folder / "image.png", folder / "mask.png", folder / "kp.json"
-    cv2.imwrite(str(photo), cv2.resize(img, size, interpolation=cv2.INTER_CUBIC))
-    cv2.imwrite(str(mask_path), cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST))
+    cv2.imwrite(str(photo), img)
+    cv2.imwrite(str(mask_path), mask)
     doc = json.loads((SAMPLE / "keypoints.json").read_text())
     for v in doc["joints"].values():
-        v[0], v[1] = v[0] * s, v[1] * s
+        v[0], v[1] = v[0] * s + left, v[1] * s
     kp_path.write_text(json.dumps(doc))
     return photo, mask_path, kp_path
 
@@ -117,7 +127,7 @@ def _wall(cmd: list[str], env: dict) -> tuple[float, float]:
     return seconds, usage.ru_maxrss / 1024
 
 
-def cold(long_side: int = 1024, repeats: int = COLD_REPEATS) -> dict:
+def cold(long_side: int = 1024, repeats: int = COLD_REPEATS, width: int = 0) -> dict:
     """Wall seconds of whole `wakeup build` and `wakeup template` processes, in turns.
 
     One untimed run of each first, so both find the byte-code caches and the files in the OS
@@ -132,7 +142,7 @@ def cold(long_side: int = 1024, repeats: int = COLD_REPEATS) -> dict:
     build_s, template_s, rss = [], [], []
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
-        photo, mask, kp = resized_sample(long_side, folder)
+        photo, mask, kp = resized_sample(long_side, folder, width)
         out, usdz = folder / "out", folder / "template.usdz"
         build = [wakeup, "build", str(photo), "--annotations", str(kp), "--mask", str(mask)]
         build += ["--out", str(out), "--overwrite", "--quiet"]
@@ -146,6 +156,7 @@ def cold(long_side: int = 1024, repeats: int = COLD_REPEATS) -> dict:
                 rss.append(mb)
     return {
         "photo_long_side": long_side,
+        "photo_width": width or None,  # None: the sample's own aspect
         "build_s": build_s,
         "template_s": template_s,
         "build_best_s": min(build_s),
@@ -206,6 +217,7 @@ if __name__ == "__main__":
     elif len(sys.argv) == 3 and sys.argv[1] == "--profile":
         profile(int(sys.argv[2]))
     elif sys.argv[1:2] == ["--cold"] and len(sys.argv) <= 3:
-        print(json.dumps(cold(*map(int, sys.argv[2:])), indent=1))
+        w, _, h = (sys.argv[2] if len(sys.argv) == 3 else "1024").rpartition("x")
+        print(json.dumps(cold(int(h), width=int(w or 0)), indent=1))
     else:
         print(json.dumps(run(), indent=1))
