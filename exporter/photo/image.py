@@ -22,7 +22,7 @@ MAX_PIXELS = 120_000_000  # beyond this the photo is refused rather than read (m
 ANALYSIS_SIZE = 1024  # longest side of the image detection and mask refinement run on
 #: Longest side of the photo a build works on (masks, fit, maps, plate, metrics): every stage
 #: brings the person to its own scale of at most ~1024 px anyway, and a 12 MP photo's
-#: full-size resamplings, plate and metrics cost 5 s of CPU (tools/BENCHMARKS.md). Only the
+#: full-size resamplings, plate and metrics only cost time (tools/BENCHMARKS.md). Only the
 #: texture's colours read the full resolution, at the atlas's density.
 WORK_SIZE = 2048
 
@@ -148,9 +148,9 @@ def read_mask(path: str | Path, size: tuple[int, int]) -> np.ndarray:
     alpha_ch = _alpha_channel(spec)
     chans = [c for c in range(spec.nchannels) if c != alpha_ch] or [0]
     if spec.format == oiio.UINT8:
-        # 8-bit (most masks): the same thresholds on the bytes, without a float copy (a
-        # 12 MP mask's float read took 0.5 s); v / 255 >= 0.5 is v >= 128, a mean of n
-        # channels >= 0.5 is their sum >= 127.5 n.
+        # 8-bit (most masks): the same thresholds on the bytes, without a float copy of a
+        # 12 MP mask; v / 255 >= 0.5 is v >= 128, a mean of n channels >= 0.5 is their
+        # sum >= 127.5 n.
         data = np.asarray(buf.get_pixels(oiio.UINT8), np.uint8).reshape(
             spec.height, spec.width, spec.nchannels
         )
