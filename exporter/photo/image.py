@@ -20,11 +20,12 @@ from exporter.errors import InputError
 
 MAX_PIXELS = 120_000_000  # beyond this the photo is refused rather than read (memory)
 ANALYSIS_SIZE = 1024  # longest side of the image detection and mask refinement run on
-#: Longest side of the photo a build works on (masks, fit, maps, plate, metrics): every stage
-#: brings the person to its own scale of at most ~1024 px anyway, and a 12 MP photo's
-#: full-size resamplings, plate and metrics only cost time (tools/BENCHMARKS.md). Only the
-#: texture's colours read the full resolution, at the atlas's density.
-WORK_SIZE = 2048
+#: Longest side of the photo a build works on (masks, fit, maps, background plate, metrics):
+#: every stage brings the person to its own scale of at most ~1024 px anyway (fit 320,
+#: working frame 512, texture grid 1024), so larger copies only cost time
+#: (tools/BENCHMARKS.md). Only the texture's colours read the full resolution, at the
+#: atlas's density (`exporter.texture.source`).
+WORK_SIZE = 1024
 
 _FLOAT_TYPES = {"half", "float", "double"}
 
