@@ -126,10 +126,11 @@ def texture_mesh(
 ) -> Textured:
     """Texture the surface room's `SkinnedMesh` from the photo (see the module docstring).
 
-    `camera` is the full-resolution photo camera, `work_camera` the working frame's camera
-    the surface's depth maps live in. `size`: atlas side (power of two, <= 8192). `back`:
-    "mirror" (front colours seen through the body; hair on the back of the head) or "inpaint"
-    (each part's back synthesised from its own front outline band). `full`: (the photo at
+    `camera` is the camera of `image` (the photo, or the build's copy of it), `work_camera`
+    the working frame's camera the surface's depth maps live in. `size`: atlas side (power
+    of two, <= 8192). `back`: "mirror" (front colours seen through the body; hair on the back
+    of the head) or "inpaint" (each part's back synthesised from its own front outline
+    band). `full`: (the photo at
     full resolution, `image` pixels per full pixel) when `image` is a downscaled copy; the
     bake then reads the photo's colours from it (`source.colour_source`).
 
