@@ -16,6 +16,7 @@ import numpy as np
 from exporter import __version__
 from exporter.body.checks import check_fit_matches_mask
 from exporter.body.chest import chest_depths
+from exporter.body.eyes import closed_template_faces
 from exporter.body.fit import BodyFit, FitOptions, fit_body
 from exporter.body.fit_gender import body_gender
 from exporter.body.skeleton import skeleton_from_fit
@@ -176,8 +177,9 @@ def reconstruct(
         frame = working_frame(mask, fit.camera, person_px=options.person_px)
         work_mask = to_working(mask, frame)
         cam = frame.camera
-        front = render(fit.points, template.faces, cam, side="front")
-        back = render(fit.points, template.faces, cam, side="back")
+        faces = closed_template_faces()  # the views see closed eyelids, not the sockets
+        front = render(fit.points, faces, cam, side="front")
+        back = render(fit.points, faces, cam, side="back")
     with progress.stage("occlusion"):
         user = None if labels is None else labels_to_working(labels, frame)
         work_image = None if image is None else to_working(image, frame)
@@ -193,7 +195,7 @@ def reconstruct(
         front,
         back,
         fit.points,
-        template.faces,
+        faces,
         template.part_labels,
         cam,
         fit.body.skin,

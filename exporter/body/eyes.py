@@ -1,0 +1,168 @@
+"""The template with closed eyes: its eye sockets replaced by a cap across each lid opening.
+
+The MakeHuman base mesh models each eye as an open pocket (the eyeball is a separate proxy
+the project does not ship): a ray of the front camera through the lid opening hits the back
+of the socket about 3 cm behind the lids, so the template's front views would hand the warp
+a pit in the depth and normals there, which the surface turns into a fold across the eyes.
+`closed_eye_faces` swaps each socket for triangles spanning its rim (the lid margins), using
+only existing vertices, so the views see a closed eyelid and labels and skin weights apply
+unchanged.
+
+The socket is found once on the rest template seen straight from the front: from the
+deepest face seen in the lid opening, the faces reachable without crossing a face that is
+seen from the front more than `SOCKET_DEPTH` ahead of it (the lids and the face around).
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from exporter.body.fit_landmarks import template_landmarks
+from exporter.body.template import load_template
+from exporter.character import PhotoCamera
+from exporter.maps.raster import rasterize
+from exporter.photo.keypoints import INDEX
+
+#: A face seen from the front this far (m) ahead of the socket's back is outside the socket
+#: (the back lies 31 mm behind the lid front; the lid margins 0-8 mm behind it).
+SOCKET_DEPTH = 0.010
+#: Half size (m) of the window around an eye point searched for the socket's back, and the
+#: radius (m) around it the socket may span (its opening is 30 mm wide).
+WINDOW = (0.010, 0.005)
+REACH = 0.04
+#: Pixel size (m) of the front raster that tells which faces are seen.
+PIXEL = 0.0002
+
+
+def _face_pairs(faces: np.ndarray) -> np.ndarray:
+    """(E, 2) pairs of faces sharing an edge (a closed manifold mesh: two per edge)."""
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1)
+    owner = np.tile(np.arange(len(faces)), 3)
+    order = np.lexsort((edges[:, 1], edges[:, 0]))
+    edges, owner = edges[order], owner[order]
+    same = np.all(edges[1:] == edges[:-1], axis=1)
+    return np.stack([owner[:-1][same], owner[1:][same]], 1)
+
+
+def socket_faces(points: np.ndarray, faces: np.ndarray, eye: np.ndarray) -> np.ndarray:
+    """Sorted ids of the faces of the socket behind the lid opening around `eye` (3,).
+
+    `points` is the rest template (metres, facing +Z).
+    """
+    half = round(REACH / PIXEL)
+    pose = np.eye(4)
+    pose[:3, 3] = [eye[0], eye[1], eye[2] + 10.0]  # far away: nearly orthographic
+    camera = PhotoCamera(2 * half, 2 * half, 10.0 / PIXEL, (half, half), pose)
+    centre = points[faces].mean(1)
+    # Only the faces near the eye can be seen in the image, or hide what is.
+    column = np.flatnonzero(np.linalg.norm(centre - eye, axis=1) < 1.5 * REACH)
+    seen = rasterize(points, faces[column], camera)
+    visible = np.zeros(len(faces), bool)
+    visible[column[seen.tri[seen.tri >= 0]]] = True
+    wx, wy = (round(w / PIXEL) for w in WINDOW)
+    tri = seen.tri[half - wy : half + wy, half - wx : half + wx]
+    depth = np.where(tri >= 0, seen.depth[half - wy : half + wy, half - wx : half + wx], -np.inf)
+    back = int(column[tri.flat[np.argmax(depth)]])
+    blocked = visible & (centre[:, 2] > centre[back, 2] + SOCKET_DEPTH)
+    free = ~blocked & (np.linalg.norm(centre - eye, axis=1) < REACH)
+    pairs = _face_pairs(faces)
+    link = pairs[free[pairs[:, 0]] & free[pairs[:, 1]]]
+    graph = coo_matrix((np.ones(len(link)), (link[:, 0], link[:, 1])), (len(faces),) * 2)
+    _, component = connected_components(graph, directed=False)
+    inside = component == component[back]
+    # Absorb faces with two or three edges on the socket (the grazing faces at the corners),
+    # so that the rim is one simple loop.
+    while True:
+        touching = np.zeros(len(faces), np.int64)
+        for a, b in (pairs.T, pairs[:, ::-1].T):
+            np.add.at(touching, a[inside[b] & ~inside[a]], 1)
+        ears = touching >= 2
+        if not ears.any():
+            return np.flatnonzero(inside)
+        inside |= ears
+
+
+def _rim_loop(faces: np.ndarray, socket: np.ndarray) -> np.ndarray:
+    """The socket's rim as one vertex loop, in the order the remaining faces run round it."""
+
+    def directed(f: np.ndarray) -> set[tuple[int, int]]:
+        return {
+            (int(a), int(b)) for a, b in np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        }
+
+    inner = directed(faces[socket])
+    # The socket's edges run by no other socket face: the kept face across runs them reversed.
+    boundary = [(b, a) for a, b in inner if (b, a) not in inner]
+    after = dict(boundary)
+    if len(after) != len(boundary):
+        raise ValueError("the eye socket's rim is not one simple loop")
+    start = min(after)
+    loop = [start]
+    while after[loop[-1]] != start:
+        loop.append(after[loop[-1]])
+        if len(loop) > len(after):
+            raise ValueError("the eye socket's rim is not one simple loop")
+    if len(loop) != len(after):
+        raise ValueError("the eye socket's rim is not one loop")
+    return np.array(loop)
+
+
+def _cap(points: np.ndarray, loop: np.ndarray) -> np.ndarray:
+    """Triangles spanning the rim `loop`, zipping the upper lid's margin to the lower's.
+
+    The opening is an almond, monotone from one corner to the other along x: the two chains
+    between the corners are merged in x order, each step one triangle.
+    """
+    x = points[loop, 0]
+    a, b = int(np.argmin(x)), int(np.argmax(x))
+    rolled = np.roll(loop, -a)
+    k = (b - a) % len(loop)
+    one = list(rolled[: k + 1])  # corner a -> corner b one way round
+    two = [*rolled[k:], rolled[0]]  # corner b -> corner a the other way
+    two = two[::-1]  # both chains now run from corner a to corner b
+    tris = []
+    i = j = 0
+    while i < len(one) - 1 or j < len(two) - 1:
+        step_one = j == len(two) - 1 or (
+            i < len(one) - 1 and points[one[i + 1], 0] <= points[two[j + 1], 0]
+        )
+        if step_one:
+            tris.append((one[i], two[j], one[i + 1]))
+            i += 1
+        else:
+            tris.append((one[i], two[j], two[j + 1]))
+            j += 1
+    # `one` runs the way the kept faces go round the hole, `two` against it: each triangle
+    # runs its rim edge opposite to the kept face across it, so the cap faces outward.
+    tris = [t for t in tris if len(set(t)) == 3]  # the first and last steps meet at a corner
+    return np.array(tris, dtype=np.int32)
+
+
+def closed_eye_faces(points: np.ndarray, faces: np.ndarray, eyes: np.ndarray) -> np.ndarray:
+    """`faces` with the socket behind each eye point of `eyes` (2, 3) replaced by a cap.
+
+    `points` is the rest template (metres, facing +Z); the result is a closed surface over the
+    same vertices (the socket's inner vertices are left unused).
+    """
+    faces = np.asarray(faces, dtype=np.int32)
+    sockets = [socket_faces(points, faces, eye) for eye in np.asarray(eyes)]
+    caps = [_cap(points, _rim_loop(faces, s)) for s in sockets]
+    keep = np.ones(len(faces), bool)
+    keep[np.concatenate(sockets)] = False
+    return np.ascontiguousarray(np.concatenate([faces[keep], *caps]), dtype=np.int32)
+
+
+@cache
+def closed_template_faces() -> np.ndarray:
+    """The template's faces with both eyes closed (`closed_eye_faces` on the default body), for
+    the template's views; read-only."""
+    template = load_template()
+    body = template.shape()
+    eyes = template_landmarks().vertex[[INDEX["left_eye"], INDEX["right_eye"]]]
+    faces = closed_eye_faces(body.points, template.faces, body.points[eyes])
+    faces.setflags(write=False)
+    return faces
