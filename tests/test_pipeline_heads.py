@@ -31,8 +31,9 @@ FOLDERS = [REPO / "samples" / "person", *(p for p in items() if p.name not in RE
 #: The nose ahead of the eyes: at least this fraction of the fitted template's relief, and at
 #: most this multiple of it.
 RELIEF = (0.6, 1.6)
-#: Largest dihedral angle (degrees) on the head around the eye line: creases, not a fold.
-EYE_FOLD_DEG = 75.0
+#: Largest dihedral angle (degrees) on the head around the eye line: creases, not a fold (the
+#: builds reach 34-61 since the template's views see closed eyelids, 47-63 before).
+EYE_FOLD_DEG = 65.0
 #: Largest depth jump (mm) between neighbouring pixel rows on the mouth's profile (the
 #: builds reach 2.6-4.5 mm; a step at the mouth is a centimetre).
 MOUTH_STEP_MM = 6.0
@@ -49,8 +50,9 @@ REACHED: dict[str, dict[str, float]] = {
     # The warped template depth has the nose 22.7 mm ahead of the eyes; the integrated front
     # keeps 9.7 mm (13.1 mm with the rim at the warped template depth, not the contour): her
     # hair makes the head's outline far wider than the template's head on one side, and the
-    # integration tilts and flattens the face between the rims.
-    "pixabay_woman_standing_render": {"relief_low": 8.6},
+    # integration tilts and flattens the face between the rims. 8.7 mm were measured while the
+    # eye keypoints fell on the pits of the template's open eye sockets; on closed lids 6.7.
+    "pixabay_woman_standing_render": {"relief_low": 6.6},
 }
 
 

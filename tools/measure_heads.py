@@ -164,7 +164,7 @@ def face_figures(result) -> FaceFigures:
     built = rasterize(points, mesh.faces, camera)
     at = _depth_at(built.depth, kp[rows, :2])
     relief = float(np.mean(at[1:]) - at[0])
-    # The template's landmarks: its eye vertices lie in front of the socket the raster hits.
+    # The template's landmarks: its eye vertices lie on the lower lids' margins.
     landmarks = posed_keypoints(result.fit)[rows]
     t_at = camera.depth(landmarks)
     q = camera.project(landmarks)
