@@ -2,7 +2,7 @@
 
 The MakeHuman base mesh models each eye as an open pocket (the eyeball is a separate proxy
 the project does not ship): a ray of the front camera through the lid opening hits the back
-of the socket about 3 cm behind the lids, so the template's front views would hand the warp
+of the socket, centimetres behind the lids, so the template's front views would hand the warp
 a pit in the depth and normals there, which the surface turns into a fold across the eyes.
 `closed_eye_faces` swaps each socket for triangles spanning its rim (the lid margins), using
 only existing vertices, so the views see a closed eyelid and labels and skin weights apply
@@ -27,8 +27,8 @@ from exporter.character import PhotoCamera
 from exporter.maps.raster import rasterize
 from exporter.photo.keypoints import INDEX
 
-#: A face seen from the front this far (m) ahead of the socket's back is outside the socket
-#: (the back lies 31 mm behind the lid front; the lid margins 0-8 mm behind it).
+#: A face seen from the front this far (m) ahead of the socket's back is outside the socket:
+#: a lid or the face around (the back lies far behind the lids: tools/BENCHMARKS.md).
 SOCKET_DEPTH = 0.010
 #: Half size (m) of the window around an eye point searched for the socket's back, and the
 #: radius (m) around it the socket may span (its opening is 30 mm wide).
