@@ -155,6 +155,30 @@ def _largest_piece(mask: np.ndarray) -> int:
     return int(np.bincount(pieces.ravel())[1:].max()) if n else 0
 
 
+#: A piece of an arm apart from its largest whose widest point (the radius of its largest
+#: inscribed disc) is under this fraction of the person's height is a strip, not a limb: a
+#: drawn outline stroke of the head that the colour MRF labelled arm (the stick figure's head
+#: ring under its raised arms, 2-5 px at 512 px), a mislabelled sliver along the other arm.
+#: Meshed alone, such a strip is all rim and folds (tools/BENCHMARKS.md); it joins the body.
+#: A hand seen apart from its forearm is wider (the yoga pose's, 8 px).
+MIN_PIECE_RADIUS = 0.012
+
+
+def thin_pieces(mask: np.ndarray, radius: float, beside: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the 8-connected pieces of `mask`, all but its largest, whose largest
+    inscribed disc has a radius under `radius` px and that touch `beside` (8-neighbours)."""
+    pieces, n = ndi.label(mask, structure=np.ones((3, 3)))
+    if n <= 1:
+        return np.zeros_like(mask)
+    ids = np.arange(1, n + 1)
+    inscribed = np.asarray(ndi.maximum(ndi.distance_transform_edt(mask), pieces, ids))
+    near = ndi.binary_dilation(beside, structure=np.ones((3, 3)))
+    touching = np.asarray(ndi.maximum(near, pieces, ids)) > 0
+    keep = (inscribed < radius) & touching
+    keep[int(np.argmax(np.bincount(pieces.ravel())[1:]))] = False
+    return np.isin(pieces, ids[keep])
+
+
 def _ids(names) -> tuple[int, ...]:
     return tuple(PART_INDEX[n] for n in names)
 
@@ -279,10 +303,14 @@ def body_layout(
         note = f"occlusion: body region not completed ({exc}); reconstructed as one part"
         return one_part(labels, occ.mask, occ.pixels, (note,))
     body_mask, body_labels, parts = completed.copy(), list(body), []
+    strip_radius = MIN_PIECE_RADIUS * (np.ptp(np.flatnonzero(mask.any(axis=1))) + 1)
     for name, lab in zip(ARM_PARTS, arms, strict=True):
         arm = labels == lab
         if not arm.any():
             continue
+        strips = thin_pieces(arm, strip_radius, completed)  # strokes labelled arm: body
+        body_mask |= strips
+        arm &= ~strips
         crosses = (arm & completed).sum() >= min_overlap * arm.sum() and (arm & occ.pixels).any()
         touches = contact_mask(contacts, (name,)) is not None
         if (crosses or touches) and _largest_piece(arm) >= MIN_ARM_FRACTION * mask.sum():
