@@ -133,17 +133,15 @@ def test_split_part_drops_pieces_too_thin_to_mesh():
     assert pieces[1].mask.sum() == 240
 
 
-def test_thin_pieces_are_the_strips_beside_the_body_not_the_limb_or_a_hand():
+def test_thin_pieces_are_the_strips_beside_the_body_not_a_hand():
     from exporter.occlusion.layout import thin_pieces
 
     body = np.zeros((80, 80), bool)
     body[30:70, 30:70] = True
-    arm = np.zeros_like(body)
-    arm[5:25, 5:60] = True  # the arm's largest piece: kept
-    arm[30:70, 26:30] = True  # a 4 px strip along the body's side: a stroke
-    arm[40:56, 70:78] = True  # a 16 x 8 hand beside the body: 4 px radius, as wide as the strip
-    arm[75:79, 5:20] = True  # a strip away from the body: stays with the arm
-    strips = thin_pieces(arm, 3.0, body)
-    assert strips.sum() == 40 * 4 and strips[30:70, 26:30].all()
-    assert not thin_pieces(arm, 5.0, body)[5:25, 5:60].any()
-    assert thin_pieces(arm, 5.0, body)[40:56, 70:78].all()
+    strip, hand, away = (np.zeros_like(body) for _ in range(3))
+    strip[30:70, 26:30] = True  # a 4 px strip along the body's side (radius 2): a stroke
+    hand[40:56, 70:78] = True  # a 16 x 8 hand beside the body (radius 4)
+    away[75:79, 5:20] = True  # a strip away from the body: stays with the arm
+    pieces = [strip, hand, away]
+    np.testing.assert_array_equal(thin_pieces(pieces, 3.0, body), strip)
+    np.testing.assert_array_equal(thin_pieces(pieces, 5.0, body), strip | hand)

@@ -164,19 +164,15 @@ def _largest_piece(mask: np.ndarray) -> int:
 MIN_PIECE_RADIUS = 0.012
 
 
-def thin_pieces(mask: np.ndarray, radius: float, beside: np.ndarray) -> np.ndarray:
-    """(H, W) bool: the 8-connected pieces of `mask`, all but its largest, whose largest
-    inscribed disc has a radius under `radius` px and that touch `beside` (8-neighbours)."""
-    pieces, n = ndi.label(mask, structure=np.ones((3, 3)))
-    if n <= 1:
-        return np.zeros_like(mask)
-    ids = np.arange(1, n + 1)
-    inscribed = np.asarray(ndi.maximum(ndi.distance_transform_edt(mask), pieces, ids))
+def thin_pieces(pieces: list[np.ndarray], radius: float, beside: np.ndarray) -> np.ndarray:
+    """(H, W) bool union of the `pieces` (masks) whose largest inscribed disc has a radius
+    under `radius` px and that touch `beside` (8-neighbours)."""
     near = ndi.binary_dilation(beside, structure=np.ones((3, 3)))
-    touching = np.asarray(ndi.maximum(near, pieces, ids)) > 0
-    keep = (inscribed < radius) & touching
-    keep[int(np.argmax(np.bincount(pieces.ravel())[1:]))] = False
-    return np.isin(pieces, ids[keep])
+    out = np.zeros_like(beside)
+    for piece in pieces:
+        if ndi.distance_transform_edt(piece).max() < radius and (piece & near).any():
+            out |= piece
+    return out
 
 
 def _ids(names) -> tuple[int, ...]:
@@ -308,7 +304,9 @@ def body_layout(
         arm = labels == lab
         if not arm.any():
             continue
-        strips = thin_pieces(arm, strip_radius, completed)  # strokes labelled arm: body
+        # strokes labelled arm join the body; the arm's specks stay dropped (`split_part`)
+        pieces = [p.mask for p in split_part(Part(name, arm, (lab,)))[1:]]
+        strips = thin_pieces(pieces, strip_radius, completed)
         body_mask |= strips
         arm &= ~strips
         crosses = (arm & completed).sum() >= min_overlap * arm.sum() and (arm & occ.pixels).any()

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from scipy import ndimage as ndi
 
@@ -78,6 +79,31 @@ def warp_layout_part(
     return PartWarps(part, (front, back), (wf, wb))
 
 
+def centre_depth(front: PartWarp, back: PartWarp) -> np.ndarray:
+    """(H, W) over the part's mask: the template's mid depth (halfway between its front and
+    back at f(x)) on the mask's medial axis, carried to every pixel from its nearest medial
+    pixel; NaN outside the mask.
+
+    The medial axis is the ridge of the distance to the background (pixels no farther out
+    than their 3x3 neighbourhood's largest distance).
+    """
+    mask = front.mask
+    inside = ndi.distance_transform_edt(mask)
+    ridge = mask & (inside >= ndi.maximum_filter(inside, size=3))
+    mid = 0.5 * (np.asarray(front.depth, np.float64) + np.asarray(back.depth, np.float64))
+    ridge &= np.isfinite(mid)
+    if not ridge.any():
+        return np.where(mask, mid, np.nan)
+    _, (ri, ci) = ndi.distance_transform_edt(~ridge, return_indices=True)
+    carried = np.where(mask, mid[ri, ci], 0.0)
+    # nearest-pixel carrying steps where the axis branches (wrist, fingers): blur within
+    # the mask over the arm's typical radius
+    sigma = float(np.median(inside[ridge]))
+    weight = cv2.GaussianBlur(mask.astype(np.float64), (0, 0), sigma)
+    blurred = cv2.GaussianBlur(carried, (0, 0), sigma) / np.maximum(weight, 1e-12)
+    return np.where(mask, blurred, np.nan)
+
+
 def part_mesh(
     warped: PartWarps,
     vertex_labels: np.ndarray,
@@ -90,12 +116,22 @@ def part_mesh(
 
     The rim pixels' depth comes from the contour where front and back meet, smoothed along
     the rim (`build_surface`'s `anchor_contour`, `rim_depth_iterations`): the warped
-    template depth there is too noisy for a smooth surface beside the silhouette.
+    template depth there is too noisy for a smooth surface beside the silhouette. An arm is
+    a tube: its contour lies at the depth of its centre line (`centre_depth`) on both sides.
+    The template's own arm rim does not: the warp takes the two edges of a thin arm to
+    template points centimetres apart in depth (the shoulder's top and the armpit), and the
+    arm was built as a blade sheared between them.
     """
     (front, back), (wf, wb) = warped.views, warped.warps
-    return build_surface(
+    sides = [
         side_input(wf, front, skin, vertex_labels, max_influences),
         side_input(wb, back, skin, vertex_labels, max_influences),
+    ]
+    if set(warped.part.labels) <= set(_arm_ids()):
+        centre = centre_depth(wf, wb).astype(np.float32)
+        sides = [replace(s, template_depth=centre) for s in sides]
+    return build_surface(
+        *sides,
         camera,
         triangles=triangles,
         max_influences=max_influences,
