@@ -79,6 +79,43 @@ def warp_layout_part(
     return PartWarps(part, (front, back), (wf, wb))
 
 
+#: Radius (fraction of the person's height) over which a part's side along a contact cut
+#: (legs pressed together, cut apart in the silhouette) is rounded off towards the cut.
+CUT_ROUND = 0.02
+
+
+def rounded_at_cut(warped: PartWarps, cut: np.ndarray, radius: float) -> PartWarps:
+    """`warped` with the normals of its part within `radius` px of the `cut` pixels turned
+    towards the cut as a round tube's turn towards its silhouette.
+
+    The warp gives the pixels beside a cut the template's normals there, which face the
+    camera (the inner thigh seen from the front): front and back met along the cut in a
+    knife edge, folded flat. At distance d from the cut's edge the normal is blended with
+    the normal of a circle of radius `radius` (in-plane part (radius - d) / radius, pointing
+    at the cut), by that same weight, so the warped normals take over smoothly inside.
+    """
+    if not cut.any():
+        return warped
+    mask = warped.part.mask
+    near_cut = ndi.distance_transform_edt(~cut)
+    near = mask & (near_cut - 0.5 < radius)
+    if not near.any():
+        return warped
+    # direction to the cut: down the gradient of the (slightly blurred) distance to it
+    gy, gx = np.gradient(cv2.GaussianBlur(near_cut, (0, 0), 1.5))
+    length = np.maximum(np.hypot(gx, gy), 1e-9)
+    s = np.clip(1.0 - (near_cut - 0.5) / radius, 0.0, 1.0)[near]
+    inplane = np.stack([-gx[near] / length[near], gy[near] / length[near]], 1)  # OpenGL y up
+    out = []
+    for warp, facing in zip(warped.warps, (1.0, -1.0), strict=True):
+        n = np.array(warp.normals, np.float64)
+        circle = np.column_stack([s[:, None] * inplane, facing * np.sqrt(1.0 - s**2)])
+        blend = (1.0 - s)[:, None] * n[near] + s[:, None] * circle
+        n[near] = blend / np.maximum(np.linalg.norm(blend, axis=1, keepdims=True), 1e-12)
+        out.append(replace(warp, normals=n.astype(np.float32)))
+    return replace(warped, warps=tuple(out))
+
+
 def centre_depth(front: PartWarp, back: PartWarp) -> np.ndarray:
     """(H, W) over the part's mask: the template's mid depth (halfway between its front and
     back at f(x)) on the mask's medial axis, carried to every pixel from its nearest medial
@@ -305,6 +342,9 @@ def reconstruct_parts(
             )
             for p in layout.parts
         ]
+    if layout.cut is not None:
+        radius = CUT_ROUND * layout.height_px
+        warped = [rounded_at_cut(w, layout.cut, radius) for w in warped]
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.round(triangles * areas / areas.sum())
     if len(layout.parts) > 1:
