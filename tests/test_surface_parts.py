@@ -1,12 +1,12 @@
 """Part meshes' inputs (`exporter.surface.parts`): an arm's contour at its centre line's
-depth, and a part's side along a contact cut rounded off."""
+depth, and a part's side along another part or a contact cut rounded off."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from exporter.occlusion.layout import Part
-from exporter.surface.parts import PartWarps, centre_depth, rounded_at_cut
+from exporter.surface.parts import PartWarps, centre_depth, rounded_at
 from exporter.warp import PartWarp
 
 
@@ -56,7 +56,7 @@ def test_the_side_along_a_cut_turns_towards_it_and_fades_inside():
     depth = np.full(mask.shape, 2.0)
     part = Part("body", mask, (0,))
     warps = (_warp(mask, "front", facing, depth), _warp(mask, "back", -facing, depth))
-    out = rounded_at_cut(PartWarps(part, (None, None), warps), cut, radius=10.0)
+    out = rounded_at(PartWarps(part, (None, None), warps), cut, radius=10.0)
     front, back = (w.normals.astype(np.float64) for w in out.warps)
     # beside the cut: nearly grazing, pointing at it (left leg: +x, right leg: -x)
     assert front[30, 38, 0] > 0.9 and front[30, 41, 0] < -0.9
@@ -67,4 +67,4 @@ def test_the_side_along_a_cut_turns_towards_it_and_fades_inside():
     np.testing.assert_allclose(np.linalg.norm(front[mask], axis=1), 1.0, atol=1e-5)
     # a part away from any cut is returned as it is
     far = PartWarps(part, (None, None), warps)
-    assert rounded_at_cut(far, np.zeros_like(cut), radius=10.0) is far
+    assert rounded_at(far, np.zeros_like(cut), radius=10.0) is far

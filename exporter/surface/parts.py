@@ -12,6 +12,11 @@ template torso when the fit's arm does; any remaining overlap where the arm's ba
 behind the body's front is pushed towards the camera by a smooth per-pixel offset (along the
 camera rays, so the silhouette is unchanged). Each part's jagged rim is Laplacian (Taubin)
 smoothed by `build_surface` before the parts are joined, as the paper does after assembly.
+
+Where a part ends inside the silhouette (beside another part, along a cut between legs
+pressed together) its side is rounded off towards the border (`rounded_at`) instead of
+closing in a folded knife edge, and an arm's contour lies at its centre line's depth
+(`centre_depth`), so a thin arm is a tube, not a blade.
 """
 
 from __future__ import annotations
@@ -79,32 +84,34 @@ def warp_layout_part(
     return PartWarps(part, (front, back), (wf, wb))
 
 
-#: Radius (fraction of the person's height) over which a part's side along a contact cut
-#: (legs pressed together, cut apart in the silhouette) is rounded off towards the cut.
-CUT_ROUND = 0.02
+#: Radius (fraction of the person's height) over which a part's side along another part or
+#: a contact cut is rounded off (`rounded_at`).
+BORDER_ROUND = 0.02
 
 
-def rounded_at_cut(warped: PartWarps, cut: np.ndarray, radius: float) -> PartWarps:
-    """`warped` with the normals of its part within `radius` px of the `cut` pixels turned
-    towards the cut as a round tube's turn towards its silhouette.
+def rounded_at(warped: PartWarps, beside: np.ndarray, radius: float) -> PartWarps:
+    """`warped` with the normals of its part within `radius` px of the `beside` pixels (the
+    silhouette's pixels of the other parts and the contact cuts) turned towards them as a
+    round tube's turn towards its silhouette.
 
-    The warp gives the pixels beside a cut the template's normals there, which face the
-    camera (the inner thigh seen from the front): front and back met along the cut in a
-    knife edge, folded flat. At distance d from the cut's edge the normal is blended with
-    the normal of a circle of radius `radius` (in-plane part (radius - d) / radius, pointing
-    at the cut), by that same weight, so the warped normals take over smoothly inside.
+    Where a part ends inside the silhouette the warp gives its pixels the template's normals
+    there, which face the camera: the inner thigh beside the cut between legs pressed
+    together, the open end of an arm at the shoulder. Front and back met there in a knife
+    edge, folded flat. At distance d from the border the normal is blended with the normal of
+    a circle of radius `radius` (in-plane part (radius - d) / radius, pointing at the
+    border), by that same weight, so the warped normals take over smoothly inside.
     """
-    if not cut.any():
+    if not beside.any():
         return warped
     mask = warped.part.mask
-    near_cut = ndi.distance_transform_edt(~cut)
-    near = mask & (near_cut - 0.5 < radius)
+    away = ndi.distance_transform_edt(~beside)
+    near = mask & (away - 0.5 < radius)
     if not near.any():
         return warped
-    # direction to the cut: down the gradient of the (slightly blurred) distance to it
-    gy, gx = np.gradient(cv2.GaussianBlur(near_cut, (0, 0), 1.5))
+    # direction to the border: down the gradient of the (slightly blurred) distance to it
+    gy, gx = np.gradient(cv2.GaussianBlur(away, (0, 0), 1.5))
     length = np.maximum(np.hypot(gx, gy), 1e-9)
-    s = np.clip(1.0 - (near_cut - 0.5) / radius, 0.0, 1.0)[near]
+    s = np.clip(1.0 - (away - 0.5) / radius, 0.0, 1.0)[near]
     inplane = np.stack([-gx[near] / length[near], gy[near] / length[near]], 1)  # OpenGL y up
     out = []
     for warp, facing in zip(warped.warps, (1.0, -1.0), strict=True):
@@ -342,9 +349,12 @@ def reconstruct_parts(
             )
             for p in layout.parts
         ]
+    # every part's side along the other parts and the cuts is rounded off
+    inside = np.logical_or.reduce([p.mask for p in layout.parts])
     if layout.cut is not None:
-        radius = CUT_ROUND * layout.height_px
-        warped = [rounded_at_cut(w, layout.cut, radius) for w in warped]
+        inside = inside | layout.cut
+    radius = BORDER_ROUND * layout.height_px
+    warped = [rounded_at(w, inside & ~w.part.mask, radius) for w in warped]
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.round(triangles * areas / areas.sum())
     if len(layout.parts) > 1:
