@@ -27,10 +27,12 @@ REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
 REACHED = {
     "sample/person": None,
-    "photos/pifu_ryota": (0.0032, 6),
+    "photos/pifu_ryota": None,
     # 0.53 % / 5 with the old female-leaning fit; the neutral body (her hands on her hips
     # leave the silhouette no evidence) gives 0.62 % / 12
-    "photos/pixabay_woman_standing_render": (0.0065, 13),
+    "photos/pixabay_woman_standing_render": (0.0043, 4),
+    # 0.67 % / 31 before the cut between his legs pressed together was rounded off
+    "photos/pixabay_businessman_suit": (0.0042, 1),
 }
 
 

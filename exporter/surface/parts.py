@@ -86,7 +86,7 @@ def warp_layout_part(
 
 #: Radius (fraction of the person's height) over which a part's side along another part or
 #: a contact cut is rounded off (`rounded_at`).
-BORDER_ROUND = 0.02
+BORDER_ROUND = 0.01
 
 
 def rounded_at(warped: PartWarps, beside: np.ndarray, radius: float) -> PartWarps:
@@ -126,7 +126,7 @@ def rounded_at(warped: PartWarps, beside: np.ndarray, radius: float) -> PartWarp
 def centre_depth(front: PartWarp, back: PartWarp) -> np.ndarray:
     """(H, W) over the part's mask: the template's mid depth (halfway between its front and
     back at f(x)) on the mask's medial axis, carried to every pixel from its nearest medial
-    pixel; NaN outside the mask.
+    pixel and blurred within the mask over the part's median radius; NaN outside the mask.
 
     The medial axis is the ridge of the distance to the background (pixels no farther out
     than their 3x3 neighbourhood's largest distance).
@@ -140,8 +140,7 @@ def centre_depth(front: PartWarp, back: PartWarp) -> np.ndarray:
         return np.where(mask, mid, np.nan)
     _, (ri, ci) = ndi.distance_transform_edt(~ridge, return_indices=True)
     carried = np.where(mask, mid[ri, ci], 0.0)
-    # nearest-pixel carrying steps where the axis branches (wrist, fingers): blur within
-    # the mask over the arm's typical radius
+    # nearest-pixel carrying steps where the axis branches (wrist, fingers)
     sigma = float(np.median(inside[ridge]))
     weight = cv2.GaussianBlur(mask.astype(np.float64), (0, 0), sigma)
     blurred = cv2.GaussianBlur(carried, (0, 0), sigma) / np.maximum(weight, 1e-12)
