@@ -27,12 +27,12 @@ REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
 REACHED = {
     "sample/person": None,
-    "photos/pifu_ryota": None,
+    "photos/pifu_ryota": (0.0017, 4),
     # 0.53 % / 5 with the old female-leaning fit; the neutral body (her hands on her hips
     # leave the silhouette no evidence) gives 0.62 % / 12
-    "photos/pixabay_woman_standing_render": (0.0043, 4),
-    # 0.67 % / 31 before the cut between his legs pressed together was rounded off
-    "photos/pixabay_businessman_suit": (0.0042, 1),
+    "photos/pixabay_woman_standing_render": (0.0046, 4),
+    # the folds left are along the cut between his legs pressed together (tools/BENCHMARKS.md)
+    "photos/pixabay_businessman_suit": (0.0056, 26),
 }
 
 

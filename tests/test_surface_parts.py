@@ -1,5 +1,5 @@
 """Part meshes' inputs (`exporter.surface.parts`): an arm's contour at its centre line's
-depth, and a part's side along another part or a contact cut rounded off."""
+depth, and a part's side along another part rounded off."""
 
 from __future__ import annotations
 
@@ -45,26 +45,26 @@ def test_a_sheared_tube_gets_one_contour_depth_across_it():
     assert np.isnan(z[~mask]).all()
 
 
-def test_the_side_along_a_cut_turns_towards_it_and_fades_inside():
+def test_the_side_along_another_part_turns_towards_it_and_fades_inside():
     mask = np.zeros((60, 80), bool)
     mask[5:55, 5:75] = True
-    cut = np.zeros_like(mask)
-    cut[5:55, 39:41] = True  # a slit between two legs
-    mask &= ~cut
+    other = np.zeros_like(mask)
+    other[5:55, 39:41] = True  # another part's strip between two halves of this one
+    mask &= ~other
     facing = np.zeros((60, 80, 3))
     facing[..., 2] = 1.0
     depth = np.full(mask.shape, 2.0)
     part = Part("body", mask, (0,))
     warps = (_warp(mask, "front", facing, depth), _warp(mask, "back", -facing, depth))
-    out = rounded_at(PartWarps(part, (None, None), warps), cut, radius=10.0)
+    out = rounded_at(PartWarps(part, (None, None), warps), other, radius=10.0)
     front, back = (w.normals.astype(np.float64) for w in out.warps)
-    # beside the cut: nearly grazing, pointing at it (left leg: +x, right leg: -x)
+    # beside the border: nearly grazing, pointing at it (left half: +x, right half: -x)
     assert front[30, 38, 0] > 0.9 and front[30, 41, 0] < -0.9
     assert 0.0 < front[30, 38, 2] < 0.45 and -0.45 < back[30, 38, 2] < 0.0
     # beyond the radius: the warped normals as they were
     np.testing.assert_allclose(front[30, 20], (0.0, 0.0, 1.0), atol=1e-6)
     np.testing.assert_allclose(back[30, 60], (0.0, 0.0, -1.0), atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(front[mask], axis=1), 1.0, atol=1e-5)
-    # a part away from any cut is returned as it is
+    # a part beside no other is returned as it is
     far = PartWarps(part, (None, None), warps)
-    assert rounded_at(far, np.zeros_like(cut), radius=10.0) is far
+    assert rounded_at(far, np.zeros_like(other), radius=10.0) is far
