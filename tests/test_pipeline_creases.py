@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from testdata import PHOTOS
+from testdata import DATA
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
@@ -25,19 +25,28 @@ from exporter.body.template import load_template
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
+#: With the creases the decimation leaves relaxed (`exporter.surface.smooth.relax_creases`)
+#: and the part meshes' sources removed (`exporter.surface.parts`, strips of arm labels
+#: joined to the body in `exporter.occlusion.layout`); before both: ryota 0.30 % / 5,
+#: woman 0.62 % / 12, skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20, ad_char1 0.98 % / 25,
+#: ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
 REACHED = {
     "sample/person": None,
-    "photos/pifu_ryota": (0.0017, 4),
-    # 0.53 % / 5 with the old female-leaning fit; the neutral body (her hands on her hips
-    # leave the silhouette no evidence) gives 0.62 % / 12
-    "photos/pixabay_woman_standing_render": (0.0046, 4),
+    "photos/pifu_ryota": None,
+    "photos/pixabay_woman_standing_render": (0.0013, 4),
+    "photos/coco_000000000785_skier": None,
     # the folds left are along the cut between his legs pressed together (tools/BENCHMARKS.md)
-    "photos/pixabay_businessman_suit": (0.0056, 26),
+    "photos/pixabay_businessman_suit": (0.0021, 22),
+    "photos/pixabay_yoga_tree_pose": (0.0021, 8),
+    "drawings/ad_char1": (0.0022, 8),
+    "drawings/ad_char2": (0.0049, 40),
+    "drawings/ad_char3": (0.0038, 19),
+    "synthetic/stick_figure": None,
 }
 
 
 def _folder(name: str) -> Path:
-    return REPO / "samples" / "person" if name == "sample/person" else PHOTOS / Path(name).name
+    return REPO / "samples" / "person" if name == "sample/person" else DATA / name
 
 
 @pytest.fixture(scope="module")

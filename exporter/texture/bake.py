@@ -70,13 +70,17 @@ def texel_coverage(texels) -> Coverage:
         last = np.zeros(n, np.int64)
         np.maximum.at(last, pix[shared], order)
         keep[shared] = last[pix[shared]] == order
-    win = np.flatnonzero(keep)
+    # Usually a handful of texels repeat: with none dropped, the arrays are read as they are.
+    win = slice(None) if keep.all() else np.flatnonzero(keep)
     b12 = texels.b12[win]
-    bary = np.empty((len(win), 3), np.float32)
+    bary = np.empty((len(b12), 3), np.float32)
     bary[:, 1:] = b12
     bary[:, 0] = 1.0 - b12[:, 0] - b12[:, 1]
     np.clip(bary, 0.0, 1.0, out=bary)
-    bary /= np.maximum(bary.sum(1, keepdims=True), 1e-30)
+    # the three columns summed in order, as a row sum does, without its strided reduction
+    total = bary[:, 0] + bary[:, 1]
+    total += bary[:, 2]
+    bary /= np.maximum(total, 1e-30)[:, None]
     return Coverage(texels.size, texels.pix[win], texels.face[win].astype(np.int64), bary)
 
 
@@ -90,29 +94,23 @@ def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
     return layout_coverage(uvs, faces, size).raster()
 
 
-def _scatter(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """(S, S, 3) uint8 image, zero except `values` at flat texels `pix`, and its mask."""
-    tex = np.zeros((size * size, 3), np.uint8)
+def dilated_atlas(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """(S, S, C) uint8 image holding `values` (N, C) at the flat texels `pix`, every other
+    texel taking the value of its nearest one of those."""
+    n = size * size
+    tex = np.zeros((n, values.shape[1]), np.uint8)
     tex[pix] = values
-    filled = np.zeros(size * size, bool)
-    filled[pix] = True
-    return tex.reshape(size, size, 3), filled.reshape(size, size)
-
-
-def dilate_into_empty(texture: np.ndarray, filled: np.ndarray) -> np.ndarray:
-    """Every texel outside `filled` takes the value of its nearest filled texel."""
-    if filled.all() or not filled.any():
-        return texture
-    src = np.where(filled, 255, 0).astype(np.uint8)
+    if len(pix) == 0 or len(pix) == n:
+        return tex.reshape(size, size, -1)
+    src = np.full(n, 255, np.uint8)
+    src[pix] = 0
     _, labels = cv2.distanceTransformWithLabels(
-        255 - src, cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
+        src.reshape(size, size), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
     )
-    # Labels number the zero pixels of the input (the filled texels) in row-major order.
-    empty = np.flatnonzero(~filled.ravel())
-    flat_tex = texture.reshape(-1, *texture.shape[2:])
-    out = flat_tex.copy()
-    out[empty] = flat_tex[np.flatnonzero(filled)[labels.ravel()[empty] - 1]]
-    return out.reshape(texture.shape)
+    # Labels number the zero pixels of the input (the filled texels) in row-major order; a
+    # filled texel's label is its own, so one gather serves every texel.
+    nearest = np.take(np.flatnonzero(src == 0), labels.ravel() - 1)
+    return np.take(tex, nearest, axis=0).reshape(size, size, -1)
 
 
 def interpolate(
@@ -124,10 +122,12 @@ def interpolate(
     once per sample; b1, b2 weight the edges.
     """
     v = np.asarray(values, np.float32)[np.asarray(faces, np.int64)]  # (F, 3, D)
-    table = np.concatenate([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]], axis=1)[tri]
+    table = np.concatenate([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]], axis=1)
+    table = np.take(table, tri, axis=0)  # a row gather: faster than fancy indexing
     d = v.shape[2]
-    b = bary
-    return table[:, :d] + b[:, 1:2] * table[:, d : 2 * d] + b[:, 2:3] * table[:, 2 * d :]
+    out = table[:, :d] + bary[:, 1:2] * table[:, d : 2 * d]
+    out += bary[:, 2:3] * table[:, 2 * d :]
+    return out
 
 
 def bake_colour(
@@ -175,7 +175,7 @@ def bake_colour(
         sel = (side == s) & ~direct & ~behind
         if sel.any():
             col[sel] = sample(image, xy[sel])
-    return dilate_into_empty(*_scatter(cov.size, cov.pix, col))
+    return dilated_atlas(cov.size, cov.pix, col)
 
 
 def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):
@@ -223,9 +223,9 @@ def bake_normals(
     attrs = np.concatenate([np.asarray(normals, np.float32), tv, np.asarray(work_xy)], axis=1)
     at = interpolate(tri, b, f, attrs)
     nn, tt, xy = at[:, :3], at[:, 3:6], at[:, 6:8]
-    nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
-    tt -= nn * np.einsum("ij,ij->i", nn, tt)[:, None]
-    tt /= np.maximum(np.linalg.norm(tt, axis=1, keepdims=True), 1e-12)
+    nn /= np.maximum(_row_norm(nn), 1e-12)[:, None]
+    tt -= nn * _row_dot(nn, tt)[:, None]
+    tt /= np.maximum(_row_norm(tt), 1e-12)[:, None]
     flip = np.where(hand[f].sum(1) < 0, -1.0, 1.0)[tri]
     bb = np.cross(nn, tt) * flip[:, None]
     target = nn.copy()
@@ -237,18 +237,25 @@ def bake_normals(
         n_map, trust = side_normals[s]
         nd = sample(n_map.astype(np.float32), xy[sel])
         wt = sample(trust.astype(np.float32), xy[sel])[:, None]
-        agree = np.einsum("ij,ij->i", nd, nn[sel])[:, None] > 0.2  # far off: a rim artefact
+        agree = _row_dot(nd, nn[sel])[:, None] > 0.2  # far off: a rim artefact
         target[sel] = np.where(agree, wt * nd + (1 - wt) * nn[sel], nn[sel])
-    target /= np.maximum(np.linalg.norm(target, axis=1, keepdims=True), 1e-12)
-    ts = np.stack(
-        [
-            np.einsum("ij,ij->i", target, tt),
-            np.einsum("ij,ij->i", target, bb),
-            np.einsum("ij,ij->i", target, nn),
-        ],
-        1,
-    )
+    target /= np.maximum(_row_norm(target), 1e-12)[:, None]
+    ts = np.stack([_row_dot(target, tt), _row_dot(target, bb), _row_dot(target, nn)], 1)
     ts[:, 2] = np.maximum(ts[:, 2], 0.05)
-    ts /= np.linalg.norm(ts, axis=1, keepdims=True)
+    ts /= _row_norm(ts)[:, None]
     values = np.clip(np.round((ts * 0.5 + 0.5) * 255), 0, 255).astype(np.uint8)
-    return dilate_into_empty(*_scatter(cov.size, cov.pix, values))
+    return dilated_atlas(cov.size, cov.pix, values)
+
+
+def _row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) dot products of the rows of (N, 3) `a` and `b`, summed in column order (a row
+    reduction over three strided columns is several times slower)."""
+    out = a[:, 0] * b[:, 0]
+    out += a[:, 1] * b[:, 1]
+    out += a[:, 2] * b[:, 2]
+    return out
+
+
+def _row_norm(a: np.ndarray) -> np.ndarray:
+    """(N,) Euclidean lengths of the rows of (N, 3) `a`."""
+    return np.sqrt(_row_dot(a, a))
