@@ -28,8 +28,8 @@ REPO = Path(__file__).resolve().parents[1]
 #: With the creases the decimation leaves relaxed (`exporter.surface.smooth.relax_creases`)
 #: and the part meshes' sources removed (`exporter.surface.parts`, strips of arm labels
 #: joined to the body in `exporter.occlusion.layout`); before both: ryota 0.30 % / 5,
-#: woman 0.62 % / 12, skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20, ad_char1 0.98 % / 25,
-#: ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
+#: woman 0.62 % / 12, skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20,
+#: ad_char1 0.98 % / 25, ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
 REACHED = {
     "sample/person": None,
     "photos/pifu_ryota": None,
