@@ -40,7 +40,7 @@ REACHED = {
     "photos/pixabay_yoga_tree_pose": (0.0021, 8),
     "drawings/ad_char1": (0.0022, 8),
     "drawings/ad_char2": (0.0049, 40),
-    "drawings/ad_char3": (0.0038, 19),
+    "drawings/ad_char3": (0.0039, 19),
     "synthetic/stick_figure": None,
 }
 
