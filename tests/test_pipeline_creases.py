@@ -34,10 +34,11 @@ REACHED = {
     "sample/person": None,
     "photos/pifu_ryota": None,
     "photos/pixabay_woman_standing_render": (0.0013, 4),
-    "photos/coco_000000000785_skier": None,
-    # the folds left are along the cut between his legs pressed together (tools/BENCHMARKS.md)
-    "photos/pixabay_businessman_suit": (0.0021, 22),
-    "photos/pixabay_yoga_tree_pose": (0.0021, 8),
+    # 0.100 % / 3 before the cut between the legs was rounded off (businessman 22 -> 0
+    # folded, yoga 8 -> 1), one fold more
+    "photos/coco_000000000785_skier": (0.0011, 4),
+    "photos/pixabay_businessman_suit": None,
+    "photos/pixabay_yoga_tree_pose": None,
     "drawings/ad_char1": (0.0022, 8),
     "drawings/ad_char2": (0.0049, 40),
     "drawings/ad_char3": (0.0039, 19),

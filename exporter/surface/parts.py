@@ -13,10 +13,10 @@ behind the body's front is pushed towards the camera by a smooth per-pixel offse
 camera rays, so the silhouette is unchanged). Each part's jagged rim is Laplacian (Taubin)
 smoothed by `build_surface` before the parts are joined, as the paper does after assembly.
 
-Where a part ends inside the silhouette (beside another part) its side is rounded off
-towards the border (`rounded_at`) instead of closing in a folded knife edge, and an arm's
-contour lies at its centre line's depth (`centre_depth`), so a thin arm is a tube, not a
-blade.
+Where a part ends inside the silhouette (beside another part, along a cut between legs
+pressed together) its side is rounded off towards the border (`rounded_at`) instead of
+closing in a folded knife edge, and an arm's contour lies at its centre line's depth
+(`centre_depth`), so a thin arm is a tube, not a blade.
 """
 
 from __future__ import annotations
@@ -85,21 +85,24 @@ def warp_layout_part(
 
 
 #: Radius (fraction of the person's height) over which a part's side along another part is
-#: rounded off (`rounded_at`); tools/BENCHMARKS.md.
+#: rounded off (`rounded_at`), and its side along a contact cut (tighter: legs pressed
+#: together rounded wider tear apart in motion); tools/BENCHMARKS.md.
 BORDER_ROUND = 0.02
+CUT_ROUND = 0.01
 
 
 def rounded_at(warped: PartWarps, beside: np.ndarray, radius: float) -> PartWarps:
     """`warped` with the normals of its part within `radius` px of the `beside` pixels (the
-    silhouette's pixels of the other parts) turned towards them as a round tube's turn
-    towards its silhouette.
+    silhouette's pixels of the other parts, or a contact cut) turned towards them as a round
+    tube's turn towards its silhouette.
 
     Where a part ends inside the silhouette the warp gives its pixels the template's normals
     there, which face the camera: the open end of an arm at the shoulder, the body beside
-    it. Front and back met there in a knife edge, folded flat. At distance d from the
-    border the normal is blended with the normal of a circle of radius `radius` (in-plane
-    part (radius - d) / radius, pointing at the border), by that same weight, so the warped
-    normals take over smoothly inside.
+    it, the inner thigh beside the cut between legs pressed together. Front and back met
+    there in a knife edge, folded flat. At distance d from the border the normal is blended
+    with the normal of a circle of radius `radius` (in-plane part (radius - d) / radius,
+    pointing at the border), by that same weight, so the warped normals take over smoothly
+    inside.
     """
     if not beside.any():
         return warped
@@ -348,11 +351,14 @@ def reconstruct_parts(
             )
             for p in layout.parts
         ]
-    # every part's side along the other parts is rounded off (not along a cut between legs
-    # pressed together: rounder there, they tear apart in motion; tools/BENCHMARKS.md)
+    # every part's side along the cuts and the other parts is rounded off
     inside = np.logical_or.reduce([p.mask for p in layout.parts])
-    radius = BORDER_ROUND * layout.height_px
-    warped = [rounded_at(w, inside & ~w.part.mask, radius) for w in warped]
+    cut = np.zeros_like(inside) if layout.cut is None else layout.cut
+    h = layout.height_px
+    warped = [
+        rounded_at(rounded_at(w, cut, CUT_ROUND * h), inside & ~w.part.mask, BORDER_ROUND * h)
+        for w in warped
+    ]
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.round(triangles * areas / areas.sum())
     if len(layout.parts) > 1:
