@@ -155,6 +155,26 @@ def _largest_piece(mask: np.ndarray) -> int:
     return int(np.bincount(pieces.ravel())[1:].max()) if n else 0
 
 
+#: A piece of an arm apart from its largest whose widest point (the radius of its largest
+#: inscribed disc) is under this fraction of the person's height is a strip, not a limb: a
+#: drawn outline stroke of the head that the colour MRF labelled arm (the stick figure's head
+#: ring under its raised arms, 2-5 px at 512 px), a mislabelled sliver along the other arm.
+#: Meshed alone, such a strip is all rim and folds (tools/BENCHMARKS.md); it joins the body.
+#: A hand seen apart from its forearm is wider (the yoga pose's, 8 px).
+MIN_PIECE_RADIUS = 0.012
+
+
+def thin_pieces(pieces: list[np.ndarray], radius: float, beside: np.ndarray) -> np.ndarray:
+    """(H, W) bool union of the `pieces` (masks) whose largest inscribed disc has a radius
+    under `radius` px and that touch `beside` (8-neighbours)."""
+    near = ndi.binary_dilation(beside, structure=np.ones((3, 3)))
+    out = np.zeros_like(beside)
+    for piece in pieces:
+        if ndi.distance_transform_edt(piece).max() < radius and (piece & near).any():
+            out |= piece
+    return out
+
+
 def _ids(names) -> tuple[int, ...]:
     return tuple(PART_INDEX[n] for n in names)
 
@@ -279,10 +299,16 @@ def body_layout(
         note = f"occlusion: body region not completed ({exc}); reconstructed as one part"
         return one_part(labels, occ.mask, occ.pixels, (note,))
     body_mask, body_labels, parts = completed.copy(), list(body), []
+    strip_radius = MIN_PIECE_RADIUS * (np.ptp(np.flatnonzero(mask.any(axis=1))) + 1)
     for name, lab in zip(ARM_PARTS, arms, strict=True):
         arm = labels == lab
         if not arm.any():
             continue
+        # strokes labelled arm join the body; the arm's specks stay dropped (`split_part`)
+        pieces = [p.mask for p in split_part(Part(name, arm, (lab,)))[1:]]
+        strips = thin_pieces(pieces, strip_radius, completed)
+        body_mask |= strips
+        arm &= ~strips
         crosses = (arm & completed).sum() >= min_overlap * arm.sum() and (arm & occ.pixels).any()
         touches = contact_mask(contacts, (name,)) is not None
         if (crosses or touches) and _largest_piece(arm) >= MIN_ARM_FRACTION * mask.sum():

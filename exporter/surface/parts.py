@@ -12,12 +12,18 @@ template torso when the fit's arm does; any remaining overlap where the arm's ba
 behind the body's front is pushed towards the camera by a smooth per-pixel offset (along the
 camera rays, so the silhouette is unchanged). Each part's jagged rim is Laplacian (Taubin)
 smoothed by `build_surface` before the parts are joined, as the paper does after assembly.
+
+Where a part ends inside the silhouette (beside another part, along a cut between legs
+pressed together) its side is rounded off towards the border (`rounded_at`) instead of
+closing in a folded knife edge, and an arm's contour lies at its centre line's depth
+(`centre_depth`), so a thin arm is a tube, not a blade.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import cv2
 import numpy as np
 from scipy import ndimage as ndi
 
@@ -78,6 +84,72 @@ def warp_layout_part(
     return PartWarps(part, (front, back), (wf, wb))
 
 
+#: Radius (fraction of the person's height) over which a part's side along another part is
+#: rounded off (`rounded_at`), and its side along a contact cut (tighter: legs pressed
+#: together rounded wider tear apart in motion); tools/BENCHMARKS.md.
+BORDER_ROUND = 0.02
+CUT_ROUND = 0.01
+
+
+def rounded_at(warped: PartWarps, beside: np.ndarray, radius: float) -> PartWarps:
+    """`warped` with the normals of its part within `radius` px of the `beside` pixels (the
+    silhouette's pixels of the other parts, or a contact cut) turned towards them as a round
+    tube's turn towards its silhouette.
+
+    Where a part ends inside the silhouette the warp gives its pixels the template's normals
+    there, which face the camera: the open end of an arm at the shoulder, the body beside
+    it, the inner thigh beside the cut between legs pressed together. Front and back met
+    there in a knife edge, folded flat. At distance d from the border the normal is blended
+    with the normal of a circle of radius `radius` (in-plane part (radius - d) / radius,
+    pointing at the border), by that same weight, so the warped normals take over smoothly
+    inside.
+    """
+    if not beside.any():
+        return warped
+    mask = warped.part.mask
+    away = ndi.distance_transform_edt(~beside)
+    near = mask & (away - 0.5 < radius)
+    if not near.any():
+        return warped
+    # direction to the border: down the gradient of the (slightly blurred) distance to it
+    gy, gx = np.gradient(cv2.GaussianBlur(away, (0, 0), 1.5))
+    length = np.maximum(np.hypot(gx, gy), 1e-9)
+    s = np.clip(1.0 - (away - 0.5) / radius, 0.0, 1.0)[near]
+    inplane = np.stack([-gx[near] / length[near], gy[near] / length[near]], 1)  # OpenGL y up
+    out = []
+    for warp, facing in zip(warped.warps, (1.0, -1.0), strict=True):
+        n = np.array(warp.normals, np.float64)
+        circle = np.column_stack([s[:, None] * inplane, facing * np.sqrt(1.0 - s**2)])
+        blend = (1.0 - s)[:, None] * n[near] + s[:, None] * circle
+        n[near] = blend / np.maximum(np.linalg.norm(blend, axis=1, keepdims=True), 1e-12)
+        out.append(replace(warp, normals=n.astype(np.float32)))
+    return replace(warped, warps=tuple(out))
+
+
+def centre_depth(front: PartWarp, back: PartWarp) -> np.ndarray:
+    """(H, W) over the part's mask: the template's mid depth (halfway between its front and
+    back at f(x)) on the mask's medial axis, carried to every pixel from its nearest medial
+    pixel and blurred within the mask over the part's median radius; NaN outside the mask.
+
+    The medial axis is the ridge of the distance to the background (pixels no farther out
+    than their 3x3 neighbourhood's largest distance).
+    """
+    mask = front.mask
+    inside = ndi.distance_transform_edt(mask)
+    ridge = mask & (inside >= ndi.maximum_filter(inside, size=3))
+    mid = 0.5 * (np.asarray(front.depth, np.float64) + np.asarray(back.depth, np.float64))
+    ridge &= np.isfinite(mid)
+    if not ridge.any():
+        return np.where(mask, mid, np.nan)
+    _, (ri, ci) = ndi.distance_transform_edt(~ridge, return_indices=True)
+    carried = np.where(mask, mid[ri, ci], 0.0)
+    # nearest-pixel carrying steps where the axis branches (wrist, fingers)
+    sigma = float(np.median(inside[ridge]))
+    weight = cv2.GaussianBlur(mask.astype(np.float64), (0, 0), sigma)
+    blurred = cv2.GaussianBlur(carried, (0, 0), sigma) / np.maximum(weight, 1e-12)
+    return np.where(mask, blurred, np.nan)
+
+
 def part_mesh(
     warped: PartWarps,
     vertex_labels: np.ndarray,
@@ -90,12 +162,22 @@ def part_mesh(
 
     The rim pixels' depth comes from the contour where front and back meet, smoothed along
     the rim (`build_surface`'s `anchor_contour`, `rim_depth_iterations`): the warped
-    template depth there is too noisy for a smooth surface beside the silhouette.
+    template depth there is too noisy for a smooth surface beside the silhouette. An arm is
+    a tube: its contour lies at the depth of its centre line (`centre_depth`) on both sides.
+    The template's own arm rim does not: the warp takes the two edges of a thin arm to
+    template points centimetres apart in depth (the shoulder's top and the armpit), and the
+    arm was built as a blade sheared between them.
     """
     (front, back), (wf, wb) = warped.views, warped.warps
-    return build_surface(
+    sides = [
         side_input(wf, front, skin, vertex_labels, max_influences),
         side_input(wb, back, skin, vertex_labels, max_influences),
+    ]
+    if set(warped.part.labels) <= set(_arm_ids()):
+        centre = centre_depth(wf, wb).astype(np.float32)
+        sides = [replace(s, template_depth=centre) for s in sides]
+    return build_surface(
+        *sides,
         camera,
         triangles=triangles,
         max_influences=max_influences,
@@ -269,6 +351,14 @@ def reconstruct_parts(
             )
             for p in layout.parts
         ]
+    # every part's side along the cuts and the other parts is rounded off
+    inside = np.logical_or.reduce([p.mask for p in layout.parts])
+    cut = np.zeros_like(inside) if layout.cut is None else layout.cut
+    h = layout.height_px
+    warped = [
+        rounded_at(rounded_at(w, cut, CUT_ROUND * h), inside & ~w.part.mask, BORDER_ROUND * h)
+        for w in warped
+    ]
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.round(triangles * areas / areas.sum())
     if len(layout.parts) > 1:
