@@ -41,7 +41,7 @@ REACHED = {
     "photos/pixabay_businessman_suit": None,
     "photos/pixabay_yoga_tree_pose": None,
     "drawings/ad_char1": (0.0022, 8),
-    "drawings/ad_char2": (0.0049, 40),
+    "drawings/ad_char2": (0.0050, 40),  # 0.487 % before the closed eyelids (i-eyes)
     "drawings/ad_char3": (0.0039, 19),
     "synthetic/stick_figure": None,
 }
