@@ -156,6 +156,11 @@ def test_the_stick_figure_builds_as_a_thin_limbed_character(tmp_path):
     )
     m = result.metrics
     assert m["silhouette_iou"] >= 0.97 and m["texture"]["psnr_db"] >= 28.0
+    # a grey pencil drawing (channels within 8 levels) gives a grey texture: the fills invent
+    # no colour (a red smear on the back of the head, 185 levels, before `within_source_chroma`;
+    # 15 after it, from the atlas's cubic upsampling)
+    atlas = result.character.material.base_color_texture[..., :3].astype(int)
+    assert np.ptp(atlas, axis=2).max() <= 20
     stretch = measure_stretch(write_character(result.character, tmp_path / "c.usdc"))
     assert max(c.max_edge_elongation_cm for c in stretch.clips) <= WARN_CM
     facing = result.character.camera.world_from_camera[:3, 2] @ (0.0, 0.0, 1.0)

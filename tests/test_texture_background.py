@@ -10,6 +10,7 @@ from testdata import DATA
 
 from exporter.photo.image import read_photo
 from exporter.texture.background import background_plate, grown, plate_hole, plate_metrics
+from exporter.texture.fill import within_source_chroma
 
 
 def test_background_plate_removes_the_person():
@@ -97,3 +98,14 @@ def test_grown_is_the_ellipse_dilation(r):
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     np.testing.assert_array_equal(grown(mask, r), cv2.dilate(mask.astype(np.uint8), kernel))
     assert not grown(np.zeros((8, 8), bool), r).any()
+
+
+def test_fills_keep_the_chroma_of_their_source():
+    """A fill from grey pixels stays grey; colours within the source's chroma are untouched."""
+    grey = np.array([[40, 40, 40], [200, 202, 199], [120, 118, 121]], np.uint8)
+    filled = np.array([[248, 187, 195], [90, 91, 90], [30, 60, 200]], np.uint8)
+    out = within_source_chroma(filled, grey)
+    assert np.ptp(out.astype(int), axis=1).max() <= 4  # grey again
+    np.testing.assert_array_equal(out[1], filled[1])  # already grey: the same bytes
+    colourful = np.array([[255, 0, 0], [0, 0, 255], [0, 255, 0], [255, 255, 255]], np.uint8)
+    np.testing.assert_array_equal(within_source_chroma(filled, colourful), filled)

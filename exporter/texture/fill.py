@@ -70,7 +70,29 @@ def fill_region(
     if f < 1.0:
         dst = cv2.resize(dst, (cw, ch), interpolation=cv2.INTER_CUBIC)
     region = out[r0:r1, c0:c1]
-    region[khole] = dst[khole]
+    region[khole] = within_source_chroma(dst[khole], crop[kknown])
+    return out
+
+
+def within_source_chroma(filled: np.ndarray, source: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 RGB `filled` colours with their chroma (YCrCb's Cr and Cb) kept within
+    the range of the `source` (M, 3) colours they were filled from.
+
+    FSR reconstructs each channel on its own; where the channels overshoot differently it
+    invents colours the source does not hold (a pink smear on a grey pencil drawing's head).
+    Colours already within the range are returned unchanged, to the byte.
+    """
+    if not len(filled) or not len(source):
+        return filled
+    ycc = cv2.cvtColor(np.ascontiguousarray(filled[None]), cv2.COLOR_RGB2YCrCb)[0]
+    src = cv2.cvtColor(np.ascontiguousarray(source[None]), cv2.COLOR_RGB2YCrCb)[0]
+    lo, hi = src[:, 1:].min(0), src[:, 1:].max(0)
+    off = ((ycc[:, 1:] < lo) | (ycc[:, 1:] > hi)).any(1)
+    if not off.any():
+        return filled
+    ycc[off, 1:] = np.clip(ycc[off, 1:], lo, hi)
+    out = filled.copy()
+    out[off] = cv2.cvtColor(np.ascontiguousarray(ycc[off][None]), cv2.COLOR_YCrCb2RGB)[0]
     return out
 
 
