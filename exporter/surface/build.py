@@ -35,6 +35,7 @@ from exporter.surface.decimate import decimate, edge_use_counts
 from exporter.surface.integrate import (
     DepthSolver,
     contour_log_depth_steps,
+    contour_normals,
     edge_log_depth_steps,
 )
 from exporter.surface.skin import SkinLookup, merged_skin
@@ -191,6 +192,7 @@ def _side_depth(
     rim: RimContour,
     rim_depth: np.ndarray | None,
     normal_sigma: float = 0.0,
+    contour_band: float = 0.0,
 ) -> np.ndarray:
     """Camera depth of one side over the domain, in that side's own image.
 
@@ -199,7 +201,8 @@ def _side_depth(
     the silhouette's edge inwards to each pixel centre (`contour_log_depth_steps`). `solver`
     is the domain's factorised system (front frame), None for the baseline (the warped
     template depth itself, rim included). A mirrored side's edge steps are flipped into the
-    front frame and back.
+    front frame and back. `contour_band` > 0: normals within that many pixels of the rim are
+    blended towards the contour's (`_contour_blended`).
     """
     pixels = _to_front(dom.pixels, side.mirrored)
     rows, cols, outward = rim.rows, rim.cols, rim.outward
@@ -211,6 +214,8 @@ def _side_depth(
         zgood = np.isfinite(zt) & (zt > 0)
         return np.where(pixels, _nearest_fill(zt, zgood, pixels), np.nan)
     n = _unit_normals(side.normals, pixels, normal_sigma)
+    if contour_band > 0:
+        n = _contour_blended(n, dom, rim, side.mirrored, camera, contour_band)
     z_rim = np.full(pixels.shape, np.nan)
     if rim_depth is None:
         edge = np.stack([cols + 0.5, rows + 0.5], 1) + rim.inside[:, None] * outward
@@ -224,6 +229,49 @@ def _side_depth(
         qx, qy = -qx[:, ::-1], qy[:, ::-1]
     z = solver.solve(qx, qy, _to_front(z_rim, side.mirrored))
     return _to_front(z, side.mirrored)
+
+
+def _contour_blended(
+    n: np.ndarray,
+    dom: GridDomain,
+    rim: RimContour,
+    mirrored: bool,
+    camera: PhotoCamera,
+    band: float,
+) -> np.ndarray:
+    """Normals `n` (this side's image) blended towards the occluding contour's normal within
+    `band` pixels of the rim, weight falling linearly from 1 on the rim to 0 at `band` (the
+    rim pixels keep theirs: `contour_log_depth_steps` already steps from the contour), and
+    only for normals not already tilted outward by `OUTWARD_TILT` (blending those too makes
+    the sides grazing, where the texture is filled rather than projected: skier PSNR -3 dB).
+
+    The warp can hand the pixels beside the silhouette normals that tilt the wrong way (e.g.
+    the inner side of a leg taking the template's outer side): integrated, the front then
+    runs behind the back from the rim inwards and the two sheets fold onto each other along
+    the silhouette. On the contour itself the true normal is known (perpendicular to the view
+    ray, pointing outward), so near the rim the front always turns towards the camera and the
+    back away from it, and the two meet in a wedge.
+    """
+    dist, (ri, ci) = ndi.distance_transform_edt(~dom.rim, return_indices=True)
+    near = dom.pixels & ~dom.rim & (dist < band)
+    rim_at = np.full(dom.rim.shape, -1, np.int64)
+    rim_at[rim.rows, rim.cols] = np.arange(len(rim.rows))
+    rr, cc = np.nonzero(near)
+    k = rim_at[ri[rr, cc], ci[rr, cc]]
+    outward = rim.outward[k]
+    if mirrored:  # this side's image is the front frame flipped left-right
+        cc = dom.pixels.shape[1] - 1 - cc
+        outward = outward * [-1.0, 1.0]
+    xy = np.stack([cc + 0.5, rr + 0.5], 1).astype(np.float64)
+    nc = contour_normals(xy, outward, camera.focal_px, camera.principal)
+    o3 = np.stack([outward[:, 0], -outward[:, 1], np.zeros(len(outward))], 1)
+    tilt = np.einsum("ij,ij->i", n[rr, cc], o3)  # > 0: already turning outward
+    gate = np.clip(1.0 - tilt / OUTWARD_TILT, 0.0, 1.0)
+    wgt = ((1.0 - dist[near] / band) * gate)[:, None]
+    blend = wgt * nc + (1.0 - wgt) * n[rr, cc]
+    out = n.copy()
+    out[rr, cc] = blend / np.maximum(np.linalg.norm(blend, axis=1, keepdims=True), 1e-12)
+    return out
 
 
 def _unit_normals(normals: np.ndarray, where: np.ndarray, sigma: float = 0.0) -> np.ndarray:
@@ -281,6 +329,11 @@ def _rim_depth(
     return np.exp(logd[:, 0])
 
 
+#: Outward tilt (sine) of a normal beside the rim at and above which `_contour_blended`
+#: leaves it alone; flatter or inward-tilted ones are blended in full.
+OUTWARD_TILT = 0.3
+
+
 #: Triangle budget of a build (the whole character).
 DEFAULT_TRIANGLES = 20_000
 #: Smallest budget a mesh is built with (the whole body, or one part of it).
@@ -316,6 +369,7 @@ def build_surface(
     rim_offset: float = 0.5,
     premerge: bool = True,
     anchor_contour: bool = False,
+    contour_band: float = 0.0,
 ) -> SkinnedMesh:
     """The closed skinned mesh from the warped front and back maps (see module docstring).
 
@@ -340,7 +394,9 @@ def build_surface(
     within a pixel: the raw Z_dS leaves ledges along the sides of head and body, and front
     and back fold into knife edges. On exact maps it costs accuracy, so it is off by default
     here and on in `exporter.surface.parts.part_mesh`. Figures for each option are in
-    tools/BENCHMARKS.md. `timings`, when given, receives seconds per step (domain,
+    tools/BENCHMARKS.md. `contour_band` (pixels, 0: off): blend the normals beside the rim
+    towards the contour's (`_contour_blended`), so front and back meet in a wedge instead of
+    folding onto each other. `timings`, when given, receives seconds per step (domain,
     integrate, mesh, decimate, attributes).
     """
     clock = _Clock(timings)
@@ -397,8 +453,8 @@ def build_surface(
     rim = RimContour(rr, rc, outward, np.clip(inside, 0.0, 1.0), meet)
     own_f, own_b = (None, None) if anchor_contour else (rim_f, rim_b)
     solver = DepthSolver(dom.pixels, dom.rim) if integrate else None
-    z_front = _side_depth(front, cam_f, dom, solver, rim, own_f, normal_sigma)
-    z_back = _side_depth(back, cam_b, dom, solver, rim, own_b, normal_sigma)
+    z_front = _side_depth(front, cam_f, dom, solver, rim, own_f, normal_sigma, contour_band)
+    z_back = _side_depth(back, cam_b, dom, solver, rim, own_b, normal_sigma, contour_band)
     clock.lap("integrate")
 
     pf = cam_f.unproject(xy, z_front[rows, cols])
