@@ -25,21 +25,22 @@ from exporter.body.template import load_template
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
-#: With the creases the decimation leaves relaxed (`exporter.surface.smooth.relax_creases`);
-#: before it: ryota 0.30 % / 5, woman 0.62 % / 12,
-#: skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20, ad_char1 0.98 % / 25,
-#: ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
+#: With the creases the decimation leaves relaxed (`exporter.surface.smooth.relax_creases`)
+#: and the normals beside the rim blended towards the contour's (`surface.parts.CONTOUR_BAND`);
+#: the bounds before the blend: ryota 0.12 % / 4, woman 0.23 % / 6, businessman 0.26 % / 27,
+#: yoga 0.52 % / 17, ad_char1 0.40 % / 18, ad_char2 0.52 % / 40, ad_char3 0.85 % / 51,
+#: stick figure 0.51 % / 3.
 REACHED = {
     "sample/person": None,
-    "photos/pifu_ryota": (0.0012, 4),
-    "photos/pixabay_woman_standing_render": (0.0024, 6),
+    "photos/pifu_ryota": None,
+    "photos/pixabay_woman_standing_render": None,
     "photos/coco_000000000785_skier": None,
-    "photos/pixabay_businessman_suit": (0.0027, 27),
-    "photos/pixabay_yoga_tree_pose": (0.0052, 17),
-    "drawings/ad_char1": (0.0041, 18),
-    "drawings/ad_char2": (0.0052, 40),
-    "drawings/ad_char3": (0.0085, 51),
-    "synthetic/stick_figure": (0.0051, 3),
+    "photos/pixabay_businessman_suit": (0.0023, 6),
+    "photos/pixabay_yoga_tree_pose": (0.0036, 1),
+    "drawings/ad_char1": (0.0025, 7),
+    "drawings/ad_char2": None,
+    "drawings/ad_char3": (0.0070, 23),
+    "synthetic/stick_figure": (0.0038, 2),
 }
 
 
