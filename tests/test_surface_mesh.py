@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
 import scipy.sparse as sp
 import trimesh
+from scipy import ndimage as ndi
 from scipy.sparse.csgraph import connected_components
 
 from exporter.errors import OperatingRangeError
 from exporter.geometry import face_normals
 from exporter.grid import meshable_cells, stitch_grid
 from exporter.surface import PixelSkin, SideInput, build_surface
-from exporter.surface.parts import RIM_DEPTH_ITERATIONS
+from exporter.surface.parts import CONTOUR_BAND, RIM_DEPTH_ITERATIONS
 from exporter.surface.smooth import edge_face_pairs, relax_creases
 from exporter.surface.synthetic import (
     Ellipsoid,
@@ -113,6 +116,38 @@ def test_sphere_stitched_mesh_is_closed_manifold(anchored):
     assert np.abs(r - 0.5).max() < 0.02
     # Normals point outwards.
     assert np.einsum("ij,ij->i", m.normals, m.points).min() > 0
+
+
+def _folded_edges(points: np.ndarray, faces: np.ndarray, degrees: float = 150.0) -> int:
+    _, pairs = edge_face_pairs(faces)
+    fn = face_normals(np.asarray(points, np.float64), np.asarray(faces, np.int64), unit=True)
+    cos = np.einsum("ij,ij->i", fn[pairs[:, 0]], fn[pairs[:, 1]])
+    return int(np.count_nonzero(cos < np.cos(np.radians(degrees))))
+
+
+def test_contour_band_keeps_inward_tilted_rim_normals_from_folding():
+    """Normals beside the rim tilted inward (as the warp hands the inner side of a leg) run
+    the front behind the back there, and the two sheets fold onto each other along the
+    silhouette; blended towards the contour's normal they meet in a wedge."""
+    cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 200, 200, 400.0)
+    front, back, _, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
+
+    def tilted(side: SideInput) -> SideInput:
+        near = side.mask & (ndi.distance_transform_edt(side.mask) <= 3)
+        n = np.array(side.normals, np.float64)
+        n[near, :2] *= -1.0
+        return replace(side, normals=n)
+
+    kw = {"anchor_contour": True, "rim_depth_iterations": RIM_DEPTH_ITERATIONS}
+    folded = [
+        _folded_edges(m.points, m.faces)
+        for m in (
+            build_surface(tilted(front), tilted(back), cam, 4000, contour_band=band, **kw)
+            for band in (0.0, CONTOUR_BAND)
+        )
+    ]
+    assert folded[0] > 100  # measured 142
+    assert folded[1] <= folded[0] // 10  # measured 12
 
 
 def test_undecimated_grid_is_closed_on_awkward_masks():
