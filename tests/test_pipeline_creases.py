@@ -35,12 +35,12 @@ REACHED = {
     "photos/pifu_ryota": None,
     "photos/pixabay_woman_standing_render": None,
     "photos/coco_000000000785_skier": None,
-    "photos/pixabay_businessman_suit": (0.0023, 6),
-    "photos/pixabay_yoga_tree_pose": (0.0036, 1),
-    "drawings/ad_char1": (0.0025, 7),
+    "photos/pixabay_businessman_suit": (0.0026, 17),
+    "photos/pixabay_yoga_tree_pose": (0.0035, 4),
+    "drawings/ad_char1": (0.0023, 6),
     "drawings/ad_char2": None,
-    "drawings/ad_char3": (0.0070, 23),
-    "synthetic/stick_figure": (0.0038, 2),
+    "drawings/ad_char3": (0.0066, 26),
+    "synthetic/stick_figure": (0.0046, 2),
 }
 
 

@@ -231,6 +231,11 @@ def _side_depth(
     return _to_front(z, side.mirrored)
 
 
+#: Outward tilt (sine) of a normal beside the rim at and above which `_contour_blended`
+#: leaves it alone; flat or inward-tilted ones are blended in full, those between in part.
+OUTWARD_TILT = 0.3
+
+
 def _contour_blended(
     n: np.ndarray,
     dom: GridDomain,
@@ -243,7 +248,7 @@ def _contour_blended(
     `band` pixels of the rim, weight falling linearly from 1 on the rim to 0 at `band` (the
     rim pixels keep theirs: `contour_log_depth_steps` already steps from the contour), and
     only for normals not already tilted outward by `OUTWARD_TILT` (blending those too makes
-    the sides grazing, where the texture is filled rather than projected: skier PSNR -3 dB).
+    the sides grazing, where the texture is filled rather than projected; tools/BENCHMARKS.md).
 
     The warp can hand the pixels beside the silhouette normals that tilt the wrong way (e.g.
     the inner side of a leg taking the template's outer side): integrated, the front then
@@ -327,11 +332,6 @@ def _rim_depth(
     d = _template_depth_at(side, rim_rows, rim_cols)
     logd = taubin(np.log(d)[:, None], rim_edges, np.ones(len(d), bool), iterations, 0.5, 0.0)
     return np.exp(logd[:, 0])
-
-
-#: Outward tilt (sine) of a normal beside the rim at and above which `_contour_blended`
-#: leaves it alone; flatter or inward-tilted ones are blended in full.
-OUTWARD_TILT = 0.3
 
 
 #: Triangle budget of a build (the whole character).

@@ -40,7 +40,7 @@ DEPTH_MARGIN = 0.005
 RIM_DEPTH_ITERATIONS = 7
 #: Pixels beside the rim whose normals are blended towards the contour's (`build_surface`'s
 #: `contour_band`): what keeps front and back from folding onto each other there.
-CONTOUR_BAND = 4.0
+CONTOUR_BAND = 3.0
 
 
 @dataclass(frozen=True)
