@@ -16,6 +16,7 @@ import numpy as np
 from exporter import __version__
 from exporter.body.checks import check_fit_matches_mask
 from exporter.body.chest import chest_depths
+from exporter.body.eyes import closed_template_faces
 from exporter.body.fit import BodyFit, FitOptions, fit_body
 from exporter.body.fit_gender import body_gender
 from exporter.body.skeleton import skeleton_from_fit
@@ -31,6 +32,7 @@ from exporter.occlusion import PartLayout, body_layout
 from exporter.occlusion.label_image import read_labels
 from exporter.photo import Subject, analyze
 from exporter.photo.checks import check_person_mask
+from exporter.photo.image import WORK_SIZE, nearest_resized
 from exporter.progress import Progress
 from exporter.surface import DEFAULT_TRIANGLES, SkinnedMesh, check_triangles, reconstruct_parts
 from exporter.surface.relax import relax_skin
@@ -45,6 +47,7 @@ from exporter.texture import (
     DEFAULT_TEXTURE_SIZE,
     check_back_mode,
     check_texture_size,
+    plate_started,
     texture_mesh,
 )
 from exporter.warp import PartWarp
@@ -176,8 +179,9 @@ def reconstruct(
         frame = working_frame(mask, fit.camera, person_px=options.person_px)
         work_mask = to_working(mask, frame)
         cam = frame.camera
-        front = render(fit.points, template.faces, cam, side="front")
-        back = render(fit.points, template.faces, cam, side="back")
+        faces = closed_template_faces()  # the views see closed eyelids, not the sockets
+        front = render(fit.points, faces, cam, side="front")
+        back = render(fit.points, faces, cam, side="back")
     with progress.stage("occlusion"):
         user = None if labels is None else labels_to_working(labels, frame)
         work_image = None if image is None else to_working(image, frame)
@@ -193,7 +197,7 @@ def reconstruct(
         front,
         back,
         fit.points,
-        template.faces,
+        faces,
         template.part_labels,
         cam,
         fit.body.skin,
@@ -249,15 +253,19 @@ def build(
     template = load_template()
     with progress.stage("analyze"):
         analysis = analyze(
-            photo, annotations=options.annotations, mask=options.mask, person=options.person
+            photo,
+            annotations=options.annotations,
+            mask=options.mask,
+            person=options.person,
+            work_side=WORK_SIZE,
         )
         subject = analysis.subject
         for w in subject.warnings:
             notes.append(str(w))
             progress.info(str(w))
         check_person_mask(subject.mask, subject.keypoints)
-        h, w = subject.image.shape[:2]
-        user_labels = None if options.labels is None else read_labels(options.labels, (w, h))
+        user_labels = None if options.labels is None else _user_labels(options.labels, subject)
+    plate = plate_started(subject.image, subject.mask)  # beside the fit and reconstruction
     with progress.stage("fit"):
         fit = fit_body(subject, template, FitOptions(gender=body_gender(options.body)))
         check_fit_matches_mask(fit)
@@ -287,6 +295,8 @@ def build(
             recon.frame.camera,
             size=options.texture_size,
             back=options.back,
+            plate=plate,
+            full=None if subject.full_image is None else (subject.full_image, subject.full_scale),
         )
     skeleton = skeleton_from_fit(fit, template)
     with progress.stage("motion"):
@@ -343,6 +353,13 @@ def build(
     return BuildResult(
         character, subject, fit, recon, metrics, tuple(notes), dict(progress.timings)
     )
+
+
+def _user_labels(path: Path, subject: Subject) -> np.ndarray:
+    """The user's label map (at the photo's size) at the size of the subject's image."""
+    photo = subject.image if subject.full_image is None else subject.full_image
+    labels = read_labels(path, (photo.shape[1], photo.shape[0]))
+    return nearest_resized(labels, subject.size) if subject.full_image is not None else labels
 
 
 def check_inputs(options: BuildOptions) -> None:

@@ -14,11 +14,12 @@ import sys
 from pathlib import Path
 
 import pytest
+from built import built
 from testdata import DATA
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
-from measure_creases import build_item, creases
+from measure_creases import creases
 
 from exporter.body.template import load_template
 
@@ -26,21 +27,23 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
 #: With the creases the decimation leaves relaxed (`exporter.surface.smooth.relax_creases`)
-#: and the normals beside the rim blended towards the contour's (`surface.parts.CONTOUR_BAND`);
-#: the bounds before the blend: ryota 0.12 % / 4, woman 0.23 % / 6, businessman 0.26 % / 27,
-#: yoga 0.52 % / 17, ad_char1 0.40 % / 18, ad_char2 0.52 % / 40, ad_char3 0.85 % / 51,
-#: stick figure 0.51 % / 3.
+#: and the part meshes' sources removed (`exporter.surface.parts`, strips of arm labels
+#: joined to the body in `exporter.occlusion.layout`); before both: ryota 0.30 % / 5,
+#: woman 0.62 % / 12, skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20,
+#: ad_char1 0.98 % / 25, ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
 REACHED = {
     "sample/person": None,
     "photos/pifu_ryota": None,
-    "photos/pixabay_woman_standing_render": None,
-    "photos/coco_000000000785_skier": None,
-    "photos/pixabay_businessman_suit": (0.0026, 17),
-    "photos/pixabay_yoga_tree_pose": (0.0035, 4),
-    "drawings/ad_char1": (0.0023, 6),
-    "drawings/ad_char2": None,
-    "drawings/ad_char3": (0.0066, 26),
-    "synthetic/stick_figure": (0.0046, 2),
+    "photos/pixabay_woman_standing_render": (0.0013, 4),
+    # 0.100 % / 3 before the cut between the legs was rounded off (businessman 22 -> 0
+    # folded, yoga 8 -> 1), one fold more
+    "photos/coco_000000000785_skier": (0.0011, 4),
+    "photos/pixabay_businessman_suit": None,
+    "photos/pixabay_yoga_tree_pose": None,
+    "drawings/ad_char1": (0.0022, 8),
+    "drawings/ad_char2": (0.0050, 40),  # 0.487 % before the closed eyelids (i-eyes)
+    "drawings/ad_char3": (0.0039, 19),
+    "synthetic/stick_figure": None,
 }
 
 
@@ -56,7 +59,7 @@ def template_creases():
 
 @pytest.mark.parametrize("name", list(REACHED))
 def test_creases_and_folds_within_bounds(name, template_creases, capsys):
-    result = build_item(_folder(name))
+    result = built(_folder(name))
     mesh = result.character.mesh
     got = creases(mesh.points, mesh.faces)
     with capsys.disabled():
