@@ -16,7 +16,7 @@ from exporter.errors import OperatingRangeError
 from exporter.geometry import face_normals
 from exporter.grid import meshable_cells, stitch_grid
 from exporter.surface import PixelSkin, SideInput, build_surface
-from exporter.surface.parts import CONTOUR_BAND, RIM_DEPTH_ITERATIONS
+from exporter.surface.parts import RIM_DEPTH_ITERATIONS
 from exporter.surface.smooth import edge_face_pairs, relax_creases
 from exporter.surface.synthetic import (
     Ellipsoid,
@@ -143,7 +143,7 @@ def test_contour_band_keeps_inward_tilted_rim_normals_from_folding():
         _folded_edges(m.points, m.faces)
         for m in (
             build_surface(tilted(front), tilted(back), cam, 4000, contour_band=band, **kw)
-            for band in (0.0, CONTOUR_BAND)
+            for band in (0.0, 3.0)
         )
     ]
     assert folded[0] > 100  # measured 142

@@ -44,9 +44,6 @@ DEPTH_MARGIN = 0.005
 #: pixels anchored on the contour: what removes the streaks and folds along the sides
 #: (more rounds smooth more but move the drawings' skins into tearing; tools/BENCHMARKS.md).
 RIM_DEPTH_ITERATIONS = 7
-#: Pixels beside the rim whose normals are blended towards the contour's (`build_surface`'s
-#: `contour_band`): what keeps front and back from folding onto each other there.
-CONTOUR_BAND = 3.0
 
 
 @dataclass(frozen=True)
@@ -186,7 +183,6 @@ def part_mesh(
         max_influences=max_influences,
         rim_depth_iterations=RIM_DEPTH_ITERATIONS,
         anchor_contour=True,
-        contour_band=CONTOUR_BAND,
     )
 
 
