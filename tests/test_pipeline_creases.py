@@ -28,21 +28,20 @@ REPO = Path(__file__).resolve().parents[1]
 #: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
 #: With the creases the decimation leaves relaxed (`exporter.surface.smooth.relax_creases`)
 #: and the part meshes' sources removed (`exporter.surface.parts`, strips of arm labels
-#: joined to the body in `exporter.occlusion.layout`); before both: ryota 0.30 % / 5,
+#: joined to the body in `exporter.occlusion.layout`, normals beside the rim blended towards
+#: the contour, `CONTOUR_BAND`); before all three: ryota 0.30 % / 5,
 #: woman 0.62 % / 12, skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20,
 #: ad_char1 0.98 % / 25, ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
 REACHED = {
     "sample/person": None,
     "photos/pifu_ryota": None,
-    "photos/pixabay_woman_standing_render": (0.0013, 4),
-    # 0.100 % / 3 before the cut between the legs was rounded off (businessman 22 -> 0
-    # folded, yoga 8 -> 1), one fold more
-    "photos/coco_000000000785_skier": (0.0011, 4),
+    "photos/pixabay_woman_standing_render": None,
+    "photos/coco_000000000785_skier": None,
     "photos/pixabay_businessman_suit": None,
     "photos/pixabay_yoga_tree_pose": None,
-    "drawings/ad_char1": (0.0022, 8),
-    "drawings/ad_char2": (0.0050, 40),  # 0.487 % before the closed eyelids (i-eyes)
-    "drawings/ad_char3": (0.0039, 19),
+    "drawings/ad_char1": (0.0018, 5),
+    "drawings/ad_char2": None,
+    "drawings/ad_char3": None,
     "synthetic/stick_figure": None,
 }
 

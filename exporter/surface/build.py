@@ -396,8 +396,7 @@ def build_surface(
     here and on in `exporter.surface.parts.part_mesh`. Figures for each option are in
     tools/BENCHMARKS.md. `contour_band` (pixels, 0: off): blend the normals beside the rim
     towards the contour's (`_contour_blended`), so front and back meet in a wedge instead of
-    folding onto each other. It removes most folds but tips the yoga pose's skin relaxation
-    into tearing, so it is off by default and in the part meshes (tools/BENCHMARKS.md).
+    folding onto each other; off by default here, on in the part meshes (`CONTOUR_BAND`).
     `timings`, when given, receives seconds per step (domain,
     integrate, mesh, decimate, attributes).
     """

@@ -44,6 +44,10 @@ DEPTH_MARGIN = 0.005
 #: pixels anchored on the contour: what removes the streaks and folds along the sides
 #: (more rounds smooth more but move the drawings' skins into tearing; tools/BENCHMARKS.md).
 RIM_DEPTH_ITERATIONS = 7
+#: Pixels beside the rim whose inward-tilted normals are blended towards the contour's
+#: (`build_surface`'s `contour_band`): front and back no longer fold onto each other along
+#: the silhouette (4 px tears a drawing's skin; tools/BENCHMARKS.md).
+CONTOUR_BAND = 3.0
 
 
 @dataclass(frozen=True)
@@ -183,6 +187,7 @@ def part_mesh(
         max_influences=max_influences,
         rim_depth_iterations=RIM_DEPTH_ITERATIONS,
         anchor_contour=True,
+        contour_band=CONTOUR_BAND,
     )
 
 

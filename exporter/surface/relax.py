@@ -31,8 +31,8 @@ from exporter.surface.skin import top_k
 #: template body itself reaches in the built-in clips (4.0 cm), below the 6 cm that tears.
 RELAX_TARGET = 0.045
 #: Most rounds; each grows the relaxed region where it still tears and solves it again.
-#: Focused rounds grow the region slowly: the yoga tree pose needs ~50.
-RELAX_ROUNDS = 60
+#: Focused rounds grow the region slowly: the yoga tree pose needs 88 (tools/BENCHMARKS.md).
+RELAX_ROUNDS = 90
 #: Rings of neighbours added around the tearing edges per round (more while they add none).
 RING_GROWTH = 2
 #: At most this fraction of the mesh is relaxed: beyond it the character would move like
