@@ -384,10 +384,11 @@ PACK_MAX = 1024
 #: Largest aspect ratio of xatlas' packed box that is stretched to fill the square atlas.
 MAX_STRETCH = 1.15
 #: Layouts covering less of the atlas are cut again with these band counts (added to
-#: `bands`, in order) and packed again; the best is kept.
+#: `bands`, in order) and packed again; the best is kept (the skier's layout with the part
+#: meshes' contour band reaches 0.5995 with the first four, 0.628 with the fifth).
 TARGET_UTILISATION = 0.6
 TARGET_SIZE = 2048
-BAND_TRIES = (0, -2, 1, -3)
+BAND_TRIES = (0, -2, 1, -3, -1)
 
 
 def _xatlas_pack(
