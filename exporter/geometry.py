@@ -1,5 +1,5 @@
 """Small mesh geometry every room needs: face and vertex normals, tangent frames, welding,
-unique edges."""
+unique edges, edge-face adjacency."""
 
 from __future__ import annotations
 
@@ -103,3 +103,28 @@ def unique_edges(edges: np.ndarray) -> np.ndarray:
     n = int(e.max(initial=-1)) + 1
     key = np.unique(e[:, 0].astype(np.int64) * n + e[:, 1])
     return np.stack([key // n, key % n], axis=1).astype(e.dtype)
+
+
+def edge_keys(faces: np.ndarray) -> tuple[np.ndarray, int]:
+    """(3F,) one integer key per face edge (min * n + max of its vertex ids; edge k of face
+    f at k * F + f) and that `n`."""
+    f = np.asarray(faces, np.int64)
+    a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    b = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    n = int(f.max()) + 1
+    return np.minimum(a, b) * n + np.maximum(a, b), n
+
+
+def edge_face_pairs(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(edges (E, 2), faces (E, 2)): the edges used by exactly two of `faces`, each with the
+    two faces that share it."""
+    f = np.asarray(faces, np.int64)
+    keys, n = edge_keys(f)
+    owner = np.tile(np.arange(len(f)), 3)
+    order = np.argsort(keys, kind="stable")
+    keys, owner = keys[order], owner[order]
+    start = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
+    pair = start[np.diff(np.r_[start, len(keys)]) == 2]
+    return np.stack([keys[pair] // n, keys[pair] % n], 1), np.stack(
+        [owner[pair], owner[pair + 1]], 1
+    )

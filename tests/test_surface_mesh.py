@@ -13,11 +13,11 @@ from scipy import ndimage as ndi
 from scipy.sparse.csgraph import connected_components
 
 from exporter.errors import OperatingRangeError
-from exporter.geometry import face_normals
+from exporter.geometry import edge_face_pairs, face_normals
 from exporter.grid import meshable_cells, stitch_grid
 from exporter.surface import PixelSkin, SideInput, build_surface
 from exporter.surface.parts import RIM_DEPTH_ITERATIONS
-from exporter.surface.smooth import edge_face_pairs, relax_creases
+from exporter.surface.smooth import relax_creases
 from exporter.surface.synthetic import (
     Ellipsoid,
     look_camera,

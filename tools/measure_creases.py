@@ -25,8 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from exporter.geometry import face_normals, weld_ids
-from exporter.surface.smooth import edge_face_pairs
+from exporter.geometry import edge_face_pairs, face_normals, weld_ids
 
 #: Weld tolerance relative to the bounding-box diagonal (as `exporter.usd.stretch`).
 WELD = 1e-6

@@ -24,6 +24,7 @@ from scipy.sparse.csgraph import connected_components
 from exporter.body.fit_landmarks import template_landmarks
 from exporter.body.template import load_template
 from exporter.character import PhotoCamera
+from exporter.geometry import edge_face_pairs
 from exporter.maps.raster import rasterize
 from exporter.photo.keypoints import INDEX
 
@@ -36,16 +37,6 @@ WINDOW = (0.010, 0.005)
 REACH = 0.04
 #: Pixel size (m) of the front raster that tells which faces are seen.
 PIXEL = 0.0002
-
-
-def _face_pairs(faces: np.ndarray) -> np.ndarray:
-    """(E, 2) pairs of faces sharing an edge (a closed manifold mesh: two per edge)."""
-    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), 1)
-    owner = np.tile(np.arange(len(faces)), 3)
-    order = np.lexsort((edges[:, 1], edges[:, 0]))
-    edges, owner = edges[order], owner[order]
-    same = np.all(edges[1:] == edges[:-1], axis=1)
-    return np.stack([owner[:-1][same], owner[1:][same]], 1)
 
 
 def socket_faces(points: np.ndarray, faces: np.ndarray, eye: np.ndarray) -> np.ndarray:
@@ -69,7 +60,7 @@ def socket_faces(points: np.ndarray, faces: np.ndarray, eye: np.ndarray) -> np.n
     back = int(column[tri.flat[np.argmax(depth)]])
     blocked = visible & (centre[:, 2] > centre[back, 2] + SOCKET_DEPTH)
     free = ~blocked & (np.linalg.norm(centre - eye, axis=1) < REACH)
-    pairs = _face_pairs(faces)
+    _, pairs = edge_face_pairs(faces)
     link = pairs[free[pairs[:, 0]] & free[pairs[:, 1]]]
     graph = coo_matrix((np.ones(len(link)), (link[:, 0], link[:, 1])), (len(faces),) * 2)
     _, component = connected_components(graph, directed=False)

@@ -21,6 +21,7 @@ import fast_simplification
 import numpy as np
 from scipy.spatial import cKDTree
 
+from exporter.geometry import edge_keys
 from exporter.surface.smooth import unique_counts
 
 #: Decimation aggressiveness tried in order (fast-simplification's `agg`): 3 leaves ~10x
@@ -44,11 +45,7 @@ def collapse_map(n_vertices: int, collapses: np.ndarray) -> np.ndarray:
 
 def edge_use_counts(faces: np.ndarray) -> np.ndarray:
     """How many faces use each distinct undirected edge."""
-    f = np.asarray(faces, np.int64)
-    a = f[:, [0, 1, 2]].ravel()
-    b = f[:, [1, 2, 0]].ravel()
-    n = int(f.max()) + 1
-    return unique_counts(np.minimum(a, b) * n + np.maximum(a, b))[1]
+    return unique_counts(edge_keys(faces)[0])[1]
 
 
 def remove_fins(faces: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 import scipy.sparse as sp
 
-from exporter.geometry import face_normals
+from exporter.geometry import edge_face_pairs, edge_keys, face_normals
 
 TAUBIN_LAMBDA = 0.5
 TAUBIN_MU = -0.53
@@ -85,34 +85,11 @@ def unique_counts(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s[first], np.diff(np.append(np.flatnonzero(first), len(s)))
 
 
-def _edge_keys(faces: np.ndarray) -> tuple[np.ndarray, int]:
-    f = np.asarray(faces, np.int64)
-    a = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    b = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    n = int(f.max()) + 1
-    return np.minimum(a, b) * n + np.maximum(a, b), n
-
-
 def mesh_edges(faces: np.ndarray) -> np.ndarray:
     """Unique undirected edges (E, 2) of a triangle mesh."""
-    keys, n = _edge_keys(faces)
+    keys, n = edge_keys(faces)
     u, _ = unique_counts(keys)
     return np.stack([u // n, u % n], 1)
-
-
-def edge_face_pairs(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(edges (E, 2), faces (E, 2)): the edges used by exactly two of `faces`, each with the
-    two faces that share it."""
-    f = np.asarray(faces, np.int64)
-    keys, n = _edge_keys(f)
-    owner = np.tile(np.arange(len(f)), 3)
-    order = np.argsort(keys, kind="stable")
-    keys, owner = keys[order], owner[order]
-    start = np.flatnonzero(np.r_[True, keys[1:] != keys[:-1]])
-    pair = start[np.diff(np.r_[start, len(keys)]) == 2]
-    return np.stack([keys[pair] // n, keys[pair] % n], 1), np.stack(
-        [owner[pair], owner[pair + 1]], 1
-    )
 
 
 def relax_creases(
@@ -254,7 +231,7 @@ def _vertex_worst(cos: np.ndarray, face_edges: np.ndarray, rows: sp.csr_matrix) 
 
 def boundary_edges(faces: np.ndarray) -> np.ndarray:
     """Edges (E, 2) used by exactly one face of an open mesh."""
-    keys, n = _edge_keys(faces)
+    keys, n = edge_keys(faces)
     u, count = unique_counts(keys)
     u = u[count == 1]
     return np.stack([u // n, u % n], 1)
