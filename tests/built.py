@@ -16,13 +16,19 @@ What the tests assert does not depend on either: the clips change only the skin 
 faces or part labels, the fit or the reconstruction. A test that measures the texture itself (PSNR
 depends on its size) keeps its own build. Builds are deterministic, so the order the tests
 run in does not change what they see.
+
+The cache is per process: under xdist each test of these names its item's group
+(`per_item`), so one worker builds an item and runs all of its tests.
 """
 
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable, Iterable
 from functools import cache
 from pathlib import Path
+
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
@@ -39,3 +45,11 @@ def built(folder: Path) -> BuildResult:
     """The item in `folder` (image.*, and keypoints.json / mask.png when present), built once
     per session with `CLIPS` and a `TEXTURE_SIZE` atlas."""
     return build_item(folder, TEXTURE_SIZE, CLIPS)
+
+
+def per_item(values: Iterable, folder: Callable[..., Path] = Path) -> list:
+    """`values` as parameters, each in the xdist group of its item's folder `folder(value)`,
+    so that the tests of one item share one worker and its one build."""
+    return [
+        pytest.param(v, marks=pytest.mark.xdist_group(f"built:{folder(v).name}")) for v in values
+    ]

@@ -2,7 +2,13 @@
 
 A consumer that is not installed skips its tests with the reason, except in CI (env CI=true),
 where a missing consumer is a failure: CI runs tools/setup_consumers.sh first, so there
-"not installed" means the setup broke.
+"not installed" means the setup broke. Every test that asks for a consumer (directly or
+through a fixture) is marked `consumers`, so `-m consumers` selects exactly the tests a
+machine without the consumers skips.
+
+The suite runs on two xdist workers (`-n 2 --dist loadgroup`, pyproject.toml). A test with no
+`xdist_group` of its own is grouped with its module, so a module's fixtures are built once;
+the slow pipeline tests group by item instead (tests/built.py).
 """
 
 from __future__ import annotations
@@ -17,6 +23,20 @@ from exporter.validate.rules_gltf import in_ci
 
 REPO = Path(__file__).resolve().parents[1]
 CONSUMERS = Path(os.environ.get("WAKEUP_CONSUMERS_DIR", Path.home() / ".cache/wakeup/consumers"))
+
+
+#: The fixtures of this file that need a consumer installed.
+CONSUMER_FIXTURES = frozenset({"node", "three", "bpy_python", "chromium", "godot", "nvidia_python"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Mark the tests that need a consumer `consumers`; group the rest by module for xdist."""
+    for item in items:
+        params = item.callspec.params if hasattr(item, "callspec") else {}
+        if CONSUMER_FIXTURES & (set(item.fixturenames) - set(params)):
+            item.add_marker(pytest.mark.consumers)
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
 
 
 def missing_consumer(what: str, how: str) -> None:

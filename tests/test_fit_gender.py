@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from built import built
+from built import built, per_item
 from testdata import PHOTOS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
@@ -88,7 +88,7 @@ def test_report_names_the_fitted_shape(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", MEN)
+@pytest.mark.parametrize("name", per_item(MEN, lambda name: PHOTOS / name))
 def test_mens_chest_is_no_deeper_than_the_fitted_body(name):
     result = built(PHOTOS / name)  # the session's shared build (its fit and geometry)
     fit = result.metrics["fit"]

@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from built import built
+from built import built, per_item
 from testdata import DATA
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
@@ -56,7 +56,7 @@ def template_creases():
     return creases(mesh.points, mesh.faces)
 
 
-@pytest.mark.parametrize("name", list(REACHED))
+@pytest.mark.parametrize("name", per_item(REACHED, _folder))
 def test_creases_and_folds_within_bounds(name, template_creases, capsys):
     result = built(_folder(name))
     mesh = result.character.mesh

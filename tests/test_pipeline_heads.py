@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from built import built
+from built import built, per_item
 from testdata import items
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
@@ -62,7 +62,7 @@ def _within(name: str, figure: str, value: float, bound: float, above: bool = Fa
     return value >= limit if above else value <= limit
 
 
-@pytest.mark.parametrize("folder", FOLDERS, ids=lambda p: p.name)
+@pytest.mark.parametrize("folder", per_item(FOLDERS), ids=lambda p: p.name)
 def test_head_reads_as_a_face(folder, debug_dir, capsys):
     import cv2
 

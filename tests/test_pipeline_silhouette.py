@@ -8,7 +8,7 @@ front of the body take the occlusion path, and the head pose correction runs), t
 session's shared build of the item (tests/built.py); for the item `build` refuses, only the
 geometry path runs (analyze, fit, reconstruct). Each item prints
 its IoU at full and at working resolution; the last test prints them all as one table
-(`pytest -s` shows them; they also go to the JUnit XML as properties).
+(`pytest -n 0 -s` shows them; they also go to the JUnit XML as properties).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from built import built
+from built import built, per_item
 from testdata import items
 
 from exporter.body.checks import check_fit_matches_mask
@@ -71,7 +71,7 @@ def test_data_is_there():
     assert len(ITEMS) >= 10, f"expected the sample + 9 items of tests/data, got {list(ITEMS)}"
 
 
-@pytest.mark.parametrize("name", list(ITEMS))
+@pytest.mark.parametrize("name", per_item(ITEMS, ITEMS.get))
 def test_silhouette_iou(name, capsys, record_property):
     subject, fit, recon, has_ann, has_mask = geometry(ITEMS[name], name in FEET_CUT)
     s = recon.surface
@@ -101,9 +101,10 @@ def test_silhouette_iou(name, capsys, record_property):
 
 
 def test_table(capsys):
-    """All IoUs in one table (runs last in this module)."""
+    """All IoUs of this process in one table (runs last in this module; under xdist the items
+    run on other workers, so the whole table needs `-n 0`)."""
     if not RESULTS:
-        pytest.skip("no silhouette results collected (run the whole module)")
+        pytest.skip("no silhouette results in this process (run the whole module with -n 0)")
     with capsys.disabled():
         print("\n\nsilhouette IoU of the bind-pose mesh through PhotoCamera vs. the input mask")
         print(f"{'item':42s} {'size':>9s} {'full':>7s} {'working':>8s} {'fit':>6s}  body  inputs")

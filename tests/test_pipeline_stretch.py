@@ -9,7 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from built import built
+from built import built, per_item
 from testdata import items
 
 from exporter.usd import write_character
@@ -24,7 +24,7 @@ ITEMS = {"sample/person": REPO / "samples" / "person"} | {
 }
 
 
-@pytest.mark.parametrize("name", list(ITEMS))
+@pytest.mark.parametrize("name", per_item(ITEMS, ITEMS.get))
 def test_no_edge_stretches_past_the_bound(name, tmp_path, capsys):
     result = built(ITEMS[name])
     report = measure_stretch(write_character(result.character, tmp_path / "c.usdc"))
