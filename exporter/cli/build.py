@@ -170,7 +170,10 @@ def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
         report = save_build(result, args.out, save, progress)
     if not args.quiet:
         for line in skip_notes(report["validation"]):
-            print(line, file=sys.stderr)
+            if args.progress == "json":  # every stderr line but the summary is an event
+                progress.info(line.removeprefix("note: "))
+            else:
+                print(line, file=sys.stderr)
         m = report["metrics"]
         print(
             f"wrote {args.out}/ ({', '.join(report['assets'])}): {m['vertices']} vertices, "
