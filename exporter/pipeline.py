@@ -31,11 +31,12 @@ from exporter.motion.procedural import check_clip_names
 from exporter.occlusion import PartLayout, body_layout
 from exporter.occlusion.label_image import read_labels
 from exporter.photo import Subject, analyze
-from exporter.photo.checks import check_person_mask
+from exporter.photo.checks import check_person_mask, drawn_as_line
 from exporter.photo.image import WORK_SIZE, nearest_resized
 from exporter.progress import Progress
 from exporter.surface import DEFAULT_TRIANGLES, SkinnedMesh, check_triangles, reconstruct_parts
 from exporter.surface.relax import relax_skin
+from exporter.surface.stroke_skin import stroke_skin
 from exporter.surface.working import (
     PERSON_PX,
     WorkingFrame,
@@ -298,7 +299,14 @@ def build(
             plate=plate,
             full=None if subject.full_image is None else (subject.full_image, subject.full_scale),
         )
-    skeleton = skeleton_from_fit(fit, template)
+    # a stick figure (its torso a drawn line): joints and weights on its strokes
+    strokes = subject.keypoints if drawn_as_line(subject.keypoints, subject.mask) else None
+    skeleton = skeleton_from_fit(fit, template, strokes)
+    skin = textured.skin
+    if strokes is not None:
+        skin = stroke_skin(
+            textured.mesh.points, skin, skeleton, fit.camera, subject.keypoint("nose")[:2]
+        )
     with progress.stage("motion"):
         clips = clips_from_options(
             skeleton, options.motion_paths, options.clip_names, options.motion
@@ -307,7 +315,7 @@ def build(
         skin, relaxed = relax_skin(
             textured.mesh.points,
             textured.mesh.faces,
-            textured.skin,
+            skin,
             skeleton.bind_world,
             clip_poses(skeleton, clips),
         )
