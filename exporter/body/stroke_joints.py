@@ -28,24 +28,13 @@ from exporter.body.rig import align_rotation
 from exporter.character import PhotoCamera
 from exporter.photo.keypoints import INDEX
 
+#: The spine's bones, pelvis to neck, each the parent of the next (the last of the head).
+SPINE = ("pelvis", "spine_01", "spine_02", "spine_03", "neck_01")
 #: The torso chain, moved with the torso segment as one piece.
-TORSO_JOINTS = (
-    "pelvis",
-    "spine_01",
-    "spine_02",
-    "spine_03",
-    "neck_01",
-    "head",
-    "clavicle_l",
-    "clavicle_r",
-)
+TORSO_JOINTS = (*SPINE, "head", "clavicle_l", "clavicle_r")
 #: Bone -> the joint its tail is, for the bones whose tail may move.
 TAILS = {
-    "pelvis": "spine_01",
-    "spine_01": "spine_02",
-    "spine_02": "spine_03",
-    "spine_03": "neck_01",
-    "neck_01": "head",
+    **dict(zip(SPINE, (*SPINE[1:], "head"), strict=True)),
     **{f"clavicle_{s}": f"upperarm_{s}" for s in "lr"},
     **{f"upperarm_{s}": f"lowerarm_{s}" for s in "lr"},
     **{f"lowerarm_{s}": f"hand_{s}" for s in "lr"},

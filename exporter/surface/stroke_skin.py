@@ -4,11 +4,12 @@ The warped template's weights do not fit a stick figure: its template arm is far
 than the drawn one, so the drawn upper arm is weighted to the forearm and hand and the
 forearm to the fingers, and its head label covers the arm roots around the neck
 (`tools/BENCHMARKS.md`, "Stick figure joints"). With the skeleton on the strokes
-(`body.stroke_joints`), every vertex outside the drawn head is weighted by its distance,
-in the bind pose's image, to the projected bones (a soft minimum over `BLEND` of the
-figure's height: a blend only where bones meet), front and back of a tube alike. Vertices
-of the head part inside the head's circle (centred on the nose, reaching the head's top)
-keep their weights.
+(`body.stroke_joints`), every vertex is weighted by its distance, in the bind pose's
+image, to the projected bones (a soft minimum over `BLEND` of the figure's height: a blend
+only where bones meet), front and back of a tube alike. For the head part the head is one
+more bone, a disk centred on the nose through the head's topmost point, carrying the
+vertex's own (head and neck) weights; the spine bones, which run on into the head, are
+not the head part's.
 """
 
 from __future__ import annotations
@@ -16,17 +17,15 @@ from __future__ import annotations
 import numpy as np
 
 from exporter.body.parts import PART_INDEX, vertex_parts
-from exporter.body.stroke_joints import TAILS
+from exporter.body.stroke_joints import SPINE, TAILS
 from exporter.character import PhotoCamera, Skeleton, Skin
 from exporter.surface.skin import top_k
 
 #: Width of the blend between two bones, as a share of the figure's height in the image.
-BLEND = 0.01
+BLEND = 0.02
 #: Bones of the stroke skin: the re-aimed bones and the hands and feet towards their tips.
 BONES = {**TAILS, **{f"hand_{s}": f"middle_01_{s}" for s in "lr"}}
 BONES |= {f"foot_{s}": f"ball_{s}" for s in "lr"}
-#: The spine's bones, which the head part is not weighted to (they run on into the head).
-SPINE = ("pelvis", "spine_01", "spine_02", "spine_03", "neck_01")
 
 
 def _segment_distance(xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -51,7 +50,8 @@ def stroke_skin(
     dist = _segment_distance(xy, joints[bone], joints[tip])
     dominant = skin.indices[np.arange(n), np.argmax(skin.weights, axis=1)]
     head = vertex_parts(skeleton.names, dominant) == PART_INDEX["head"]
-    # the head: a disk through its topmost point, for the head part only
+    # the head: a disk through its topmost point, for the head part only, which is not
+    # weighted to the spine's bones (they run on into the head)
     reach = np.linalg.norm(xy - nose, axis=1)
     radius = reach[np.flatnonzero(head)[np.argmin(xy[head, 1])]] if head.any() else 0.0
     to_head = np.where(head, np.maximum(reach - radius, 0.0), np.inf)
