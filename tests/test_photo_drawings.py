@@ -145,8 +145,8 @@ TUBES = (("spine_01", "spine_03"), ("thigh_l", "calf_l"), ("calf_r", "foot_r"))
 @pytest.mark.slow
 def test_the_stick_figure_builds_as_a_thin_limbed_character(tmp_path):
     """Built, the stick figure faces the camera, meets the silhouette, texture and stretch
-    bars, and its torso and legs are thin tubes: a few centimetres across, about as deep as
-    wide."""
+    bars, its shoulder joints are the drawn shoulders, and its torso and legs are thin tubes:
+    a few centimetres across, about as deep as wide."""
     # the default texture size: the PSNR bar is met there, not at the tests' small 256
     result = build(
         STICK / "image.png",
@@ -167,6 +167,12 @@ def test_the_stick_figure_builds_as_a_thin_limbed_character(tmp_path):
     assert facing > np.cos(np.radians(20.0))  # the camera sees the body's front
     points, sk = result.character.mesh.points, result.character.skeleton
     names = list(sk.names)
+    # the arms turn about the drawn shoulders (`body.stroke_joints`; fitted: 52-54 px off)
+    kp, cam = result.subject.keypoints, result.character.camera
+    for side in ("l", "r"):
+        at = cam.project(sk.bind_world[names.index(f"upperarm_{side}"), None, :3, 3])[0]
+        drawn = kp[kpt.INDEX[("left" if side == "l" else "right") + "_shoulder"], :2]
+        assert np.hypot(*(at - drawn)) < 0.5
     for a, b in TUBES:
         mid = (sk.bind_world[names.index(a)][:3, 3] + sk.bind_world[names.index(b)][:3, 3]) / 2
         ring = points[
