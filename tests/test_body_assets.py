@@ -70,7 +70,7 @@ def test_missing_folder_is_an_input_error(tmp_path):
     ("damage", "message"),
     [
         (lambda f: (f / "manifest.json").write_text("{not json"), "unreadable"),
-        (lambda f: _edit_manifest(f, format=assets.FORMAT_VERSION + 1), "of format 2"),
+        (lambda f: _edit_manifest(f, format=assets.FORMAT_VERSION + 1), "of format 3"),
         (lambda f: _drop(f, "bone_names"), "lacks 'bone_names'"),
         (lambda f: (f / "roll.npy").unlink(), "damaged .roll.npy"),
         (lambda f: _truncate(f / "target_delta.npy"), "damaged .target_delta.npy"),

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from exporter.body.eyes import closed_template_faces
+from exporter.body.eyes import closed_template_faces, template_eye_caps
 from exporter.body.fit_landmarks import template_landmarks
 from exporter.body.parts import PART_INDEX
 from exporter.body.template import load_template
@@ -47,3 +47,12 @@ def test_front_view_sees_the_lids_not_the_sockets():
     for faces, behind in ((template.faces, (0.02, 0.05)), (closed_template_faces(), (0, 0.005))):
         depth = rasterize(points, faces, camera).depth[rows, cols]
         assert np.all((depth - lid > behind[0]) & (depth - lid < behind[1]))
+
+
+def test_shipped_caps_are_those_found_on_the_template():
+    """The sockets and caps in the template data are what `template_eye_caps` finds now."""
+    template = load_template()
+    sockets, caps = template_eye_caps(template)
+    assert sockets.tobytes() == template.eye_sockets.tobytes()
+    assert caps.tobytes() == template.eye_caps.tobytes()
+    assert len(sockets) == 2 * 657 and len(caps) == 2 * 29  # tools/BENCHMARKS.md

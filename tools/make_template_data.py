@@ -14,12 +14,16 @@ folder. Parsed here, once, for the package data (nothing parses them at run time
   and ``macro.json``: the macro sliders' parts.
 - ``poses/game_engine_fk/*.json``: the rig's poses (Euler angles per bone).
 
+Derived here too, so no process repeats it: the eye sockets of the default body and the
+lid caps that close them (`exporter.body.eyes.template_eye_caps`).
+
 The written folder is read back and compared bit for bit with what was parsed.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import gzip
 import importlib.metadata
 import importlib.util
@@ -41,6 +45,8 @@ from exporter.body.assets import (
     TemplateAssets,
     load_assets,
 )
+from exporter.body.eyes import template_eye_caps
+from exporter.body.template import Template
 from exporter.errors import InputError
 
 ANNY_VERSION = "0.6.2"
@@ -204,7 +210,7 @@ def parse_assets(data: Path) -> TemplateAssets:
         offsets.append(offsets[-1] + int(keep.sum()))
     sliders = json.loads((macro / "macro.json").read_text())["macrotargets"]
 
-    return TemplateAssets(
+    parsed = TemplateAssets(
         source=f"anny {importlib.metadata.version('anny')} data/mpfb2",
         points=all_points[source],
         source_vertex=source,
@@ -224,7 +230,11 @@ def parse_assets(data: Path) -> TemplateAssets:
         target_delta=np.concatenate(deltas).astype(np.float32),
         macro_sliders={key: s["parts"] for key, s in sliders.items()},
         poses=_poses(data),
+        eye_sockets=np.zeros(0, np.int32),  # open eyes until found on the shaped body
+        eye_caps=np.zeros((0, 3), np.int32),
     )
+    sockets, caps = template_eye_caps(Template(parsed))
+    return dataclasses.replace(parsed, eye_sockets=sockets, eye_caps=caps)
 
 
 def _stored(assets: TemplateAssets) -> dict[str, np.ndarray]:

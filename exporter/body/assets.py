@@ -25,15 +25,16 @@ from exporter.errors import InputError
 BODY_VERTEX_COUNT = 13380  # vertices 0..13,379 of hm08 are the body proper
 RIG_NAME = "game_engine"
 MAX_STORED_INFLUENCES = 8  # the weight file has at most 7 per vertex
-FORMAT_VERSION = 1  # bump when the stored layout or its meaning changes
+FORMAT_VERSION = 2  # bump when the stored layout or its meaning changes
 DATA_DIR = Path(__file__).resolve().parent / "data" / "template"
 MANIFEST = "manifest.json"
 # The .target files give offsets with at most 3 decimals: thousandths of a decimetre are exact.
 DELTA_UNITS_PER_DM = 1000
 
-#: dtype of each stored array; all but the last two are stored exactly as `TemplateAssets` has
-#: them. ``target_delta`` is (3, E) int16 in 1/`DELTA_UNITS_PER_DM` dm, coordinate-major (it
-#: compresses 40 % better in the wheel than (E, 3)); ``target_vertex`` fits uint16.
+#: dtype of each stored array; all but the macro targets' two are stored exactly as
+#: `TemplateAssets` has them. ``target_delta`` is (3, E) int16 in 1/`DELTA_UNITS_PER_DM` dm,
+#: coordinate-major (it compresses 40 % better in the wheel than (E, 3)); ``target_vertex``
+#: fits uint16.
 STORED_DTYPES = {
     "points": "float64",
     "source_vertex": "int32",
@@ -49,6 +50,8 @@ STORED_DTYPES = {
     "target_offsets": "int64",
     "target_vertex": "uint16",
     "target_delta": "int16",
+    "eye_sockets": "int32",
+    "eye_caps": "int32",
 }
 
 
@@ -80,6 +83,10 @@ class TemplateAssets:
     target_delta: np.ndarray  # (E, 3) float32 offsets, decimetres
     macro_sliders: dict[str, list[dict]]  # slider -> macro.json parts {low, high, lowest, highest}
     poses: dict[str, dict[str, list[float]]]  # pose -> {bone: Blender Euler XYZ angles, radians}
+    # The closed eyelids (`exporter.body.eyes`), found once on the default body when the data
+    # is made rather than in every process (tools/BENCHMARKS.md):
+    eye_sockets: np.ndarray  # (S,) int32 sorted ids of the faces inside both eye sockets
+    eye_caps: np.ndarray  # (C, 3) int32 triangles across the lid openings that replace them
 
     def targets(self) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """Every macro target by name: (kept-vertex indices (n,), offsets (n, 3)) views."""

@@ -4,11 +4,12 @@ The MakeHuman base mesh models each eye as an open pocket (the eyeball is a sepa
 the project does not ship): a ray of the front camera through the lid opening hits the back
 of the socket, centimetres behind the lids, so the template's front views would hand the warp
 a pit in the depth and normals there, which the surface turns into a fold across the eyes.
-`closed_eye_faces` swaps each socket for triangles spanning its rim (the lid margins), using
-only existing vertices, so the views see a closed eyelid and labels and skin weights apply
-unchanged.
+`eye_caps` finds each socket and the triangles spanning its rim (the lid margins), using
+only existing vertices; `capped_faces` swaps them in, so the views see a closed eyelid and
+labels and skin weights apply unchanged.
 
-The socket is found once on the rest template seen straight from the front: from the
+The socket is found on the rest template seen straight from the front, once, when the
+template data is made (tools/make_template_data.py ships the result): from the
 deepest face seen in the lid opening, the faces reachable without crossing a face that is
 seen from the front more than `SOCKET_DEPTH` ahead of it (the lids and the face around).
 """
@@ -21,8 +22,8 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from exporter.body.fit_landmarks import template_landmarks
-from exporter.body.template import load_template
+from exporter.body.fit_landmarks import default_body_landmarks
+from exporter.body.template import Template, load_template
 from exporter.character import PhotoCamera
 from exporter.geometry import edge_face_pairs
 from exporter.maps.raster import rasterize
@@ -133,27 +134,42 @@ def _cap(points: np.ndarray, loop: np.ndarray) -> np.ndarray:
     return np.array(tris, dtype=np.int32)
 
 
-def closed_eye_faces(points: np.ndarray, faces: np.ndarray, eyes: np.ndarray) -> np.ndarray:
-    """`faces` with the socket behind each eye point of `eyes` (2, 3) replaced by a cap.
+def eye_caps(
+    points: np.ndarray, faces: np.ndarray, eyes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(sorted ids of the socket faces behind the eye points `eyes` (2, 3), the cap triangles
+    that replace them), in the order `capped_faces` takes them.
 
-    `points` is the rest template (metres, facing +Z); the result is a closed surface over the
-    same vertices (the socket's inner vertices are left unused).
+    `points` is the rest template (metres, facing +Z).
     """
     faces = np.asarray(faces, dtype=np.int32)
     sockets = [socket_faces(points, faces, eye) for eye in np.asarray(eyes)]
     caps = [_cap(points, _rim_loop(faces, s)) for s in sockets]
+    return np.sort(np.concatenate(sockets)).astype(np.int32), np.concatenate(caps)
+
+
+def capped_faces(faces: np.ndarray, sockets: np.ndarray, caps: np.ndarray) -> np.ndarray:
+    """`faces` without the faces `sockets`, then `caps`: a closed surface over the same
+    vertices (the sockets' inner vertices are left unused)."""
     keep = np.ones(len(faces), bool)
-    keep[np.concatenate(sockets)] = False
-    return np.ascontiguousarray(np.concatenate([faces[keep], *caps]), dtype=np.int32)
+    keep[sockets] = False
+    return np.ascontiguousarray(np.concatenate([faces[keep], caps]), dtype=np.int32)
+
+
+def template_eye_caps(template: Template) -> tuple[np.ndarray, np.ndarray]:
+    """`eye_caps` of `template`'s default body at its eye landmarks: what
+    tools/make_template_data.py ships as the template's `eye_sockets` and `eye_caps`."""
+    body = template.shape()
+    eyes = default_body_landmarks(template).vertex[[INDEX["left_eye"], INDEX["right_eye"]]]
+    return eye_caps(body.points, template.faces, body.points[eyes])
 
 
 @cache
 def closed_template_faces() -> np.ndarray:
-    """The template's faces with both eyes closed (`closed_eye_faces` on the default body), for
-    the template's views; read-only."""
+    """The template's faces with both eyes closed, for the template's views: its sockets and
+    caps are found when the template data is made (`template_eye_caps`, ~0.3 s that every
+    process paid before: tools/BENCHMARKS.md); read-only."""
     template = load_template()
-    body = template.shape()
-    eyes = template_landmarks().vertex[[INDEX["left_eye"], INDEX["right_eye"]]]
-    faces = closed_eye_faces(body.points, template.faces, body.points[eyes])
+    faces = capped_faces(template.faces, template.eye_sockets, template.eye_caps)
     faces.setflags(write=False)
     return faces

@@ -128,11 +128,15 @@ def build_landmarks(names: tuple[str, ...], points: np.ndarray, labels: np.ndarr
     return Landmarks(weights, vertex)
 
 
+def default_body_landmarks(template) -> Landmarks:
+    """The mapping on `template`'s default body (vertex picks are shape-independent ids)."""
+    body = template.shape()
+    return build_landmarks(template.names, body.points, body.part_labels)
+
+
 @cache
 def template_landmarks() -> Landmarks:
-    """The mapping on the default template body (vertex picks are shape-independent ids)."""
+    """The mapping on the default template body (`default_body_landmarks`)."""
     from exporter.body.template import load_template
 
-    t = load_template()
-    body = t.shape()
-    return build_landmarks(t.names, body.points, body.part_labels)
+    return default_body_landmarks(load_template())

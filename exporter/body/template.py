@@ -134,6 +134,9 @@ class Template:
         self.bone_end_ids: np.ndarray = _frozen(np.unique(assets.end_vertices).astype(np.int64))
         self._subsets: dict[bytes, np.ndarray] = {}
         self._target_column = {n: t for t, n in enumerate(assets.target_names)}
+        #: the eye sockets' face ids and the lid caps replacing them (`exporter.body.eyes`)
+        self.eye_sockets: np.ndarray = assets.eye_sockets
+        self.eye_caps: np.ndarray = assets.eye_caps
 
     def joint_index(self, name: str) -> int:
         """Index of joint `name`; KeyError when the rig has no such joint."""
