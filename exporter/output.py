@@ -68,10 +68,10 @@ def save_build(
     report: dict = {}
     with atomic_path(out_dir, overwrite=options.overwrite) as tmp, ExitStack() as running:
         tmp.mkdir()
-        # The pictures render in a worker thread while the assets are written and validated;
-        # the "preview" stage then only waits for what is left of them.
+        # The pictures and the preview sheet's PNG are made in a worker thread while the
+        # assets are written and validated; the "preview" stage then only waits for them.
         pool = running.enter_context(ThreadPoolExecutor(1))
-        pictures = pool.submit(stage_pictures, result, options.debug_dir is None)
+        pictures = pool.submit(_pictures_and_sheet, result, options.debug_dir is None)
         with progress.stage("export"):
             written = _export(result, tmp, options, running)
         validation = None
@@ -91,8 +91,8 @@ def save_build(
                 progress.warn(warning)
                 notes.append(warning)
         with progress.stage("preview"):
-            pics = pictures.result()  # rendered once for the sheet and the debug folder
-            _write_rgb(tmp / "preview.png", preview_sheet(result, pics))
+            pics, sheet = pictures.result()  # rendered once for the sheet and the debug folder
+            (tmp / "preview.png").write_bytes(sheet)
             if options.debug_dir is not None:
                 write_debug(result, Path(options.debug_dir), pics)
         report = {
@@ -209,8 +209,18 @@ def _jsonable(v):
     raise TypeError(f"not JSON: {type(v).__name__}")
 
 
+def _rgb_png(rgb: np.ndarray) -> bytes:
+    return encode_png(np.asarray(rgb)[..., :3])
+
+
 def _write_rgb(path: Path, rgb: np.ndarray) -> None:
-    path.write_bytes(encode_png(np.asarray(rgb)[..., :3]))
+    path.write_bytes(_rgb_png(rgb))
+
+
+def _pictures_and_sheet(result: BuildResult, sheet_only: bool) -> tuple[dict, bytes]:
+    """The stage pictures (`stage_pictures`) and the PNG bytes of their preview sheet."""
+    pics = stage_pictures(result, sheet_only)
+    return pics, _rgb_png(preview_sheet(result, pics))
 
 
 def _fit_height(img: np.ndarray, height: int) -> np.ndarray:

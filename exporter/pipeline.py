@@ -33,6 +33,7 @@ from exporter.occlusion.label_image import read_labels
 from exporter.photo import Subject, analyze
 from exporter.photo.checks import check_person_mask
 from exporter.photo.image import WORK_SIZE, nearest_resized
+from exporter.png import encode_soon
 from exporter.progress import Progress
 from exporter.surface import DEFAULT_TRIANGLES, SkinnedMesh, check_triangles, reconstruct_parts
 from exporter.surface.relax import relax_skin
@@ -298,6 +299,8 @@ def build(
             plate=plate,
             full=None if subject.full_image is None else (subject.full_image, subject.full_scale),
         )
+    mat = textured.material  # the writers' PNGs, encoded beside the remaining stages
+    encode_soon((mat.base_color_texture, mat.normal_texture, textured.background))
     skeleton = skeleton_from_fit(fit, template)
     with progress.stage("motion"):
         clips = clips_from_options(

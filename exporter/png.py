@@ -4,7 +4,7 @@ A build writes the same atlas into the .usda folder, the .usdz and the .glb; enc
 large texture is slow and hashing it is cheap, so the last few encodings are kept, keyed by
 the image's content (timings in tools/BENCHMARKS.md). Threads share them: an image one
 thread is encoding is waited for, not encoded twice (so a writer can have its textures
-encoded ahead, in parallel, by `encode_ahead`).
+encoded ahead, in parallel, by `encode_ahead` or `encode_soon`).
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -21,6 +22,9 @@ _CACHE_SIZE = 4
 #: Images being encoded by some thread right now: a second caller waits for those bytes.
 _ENCODING: dict[bytes, threading.Event] = {}
 _LOCK = threading.Lock()
+#: Encodes started by `encode_soon`: one thread, beside the caller's own (single-threaded)
+#: work on a 2-core machine.
+_SOON = ThreadPoolExecutor(1, thread_name_prefix="png")
 #: zlib level: 4 trades slightly larger files for faster encoding than 6 (tools/BENCHMARKS.md).
 PNG_LEVEL = 4
 
@@ -77,3 +81,10 @@ def encode_ahead(pool, images) -> None:
     for image in images:
         if image is not None:
             pool.submit(encode_png, image)
+
+
+def encode_soon(images) -> None:
+    """Start encoding `images` now in a background thread of this module, for a writer later
+    in the process: `build` hands over its textures as soon as they exist, so they are
+    encoded beside the stages after the texture rather than while the assets are written."""
+    encode_ahead(_SOON, images)

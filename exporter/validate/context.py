@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import posixpath
 import re
+import struct
 import zipfile
 from dataclasses import dataclass
 from functools import cached_property
@@ -327,16 +328,49 @@ class AssetContext:
 
     # ---------------------------------------------------------------- glTF
     @cached_property
-    def gltf(self):
-        """The parsed glTF (pygltflib) or None when it does not parse."""
-        import pygltflib
+    def gltf(self) -> GltfView | None:
+        """The glTF document (`GltfView`), or None when it does not parse (`gltf.parses`
+        says why)."""
+        import json
+
+        from exporter.gltf.container import unpack_glb
 
         try:
+            data = self.path.read_bytes()
             if self.format == "glb":
-                return pygltflib.GLTF2.load_binary(str(self.path))
-            return pygltflib.GLTF2.load_json(str(self.path))
-        except Exception:
+                doc, blob = unpack_glb(data)
+            else:
+                doc, blob = json.loads(data), b""
+        except (OSError, ValueError, struct.error):  # JSON and UTF-8 errors are ValueErrors
             return None
+        return GltfView(doc, blob or None) if isinstance(doc, dict) else None
+
+
+class GltfView:
+    """A glTF JSON object read by attribute, as the glTF rules read it: a property that is
+    missing (or null) is None, objects are views and arrays lists of them. Parsing the
+    document into typed objects (pygltflib) took longer than all the glTF rules together."""
+
+    __slots__ = ("_blob", "_data")
+
+    def __init__(self, data: dict, blob: bytes | None = None) -> None:
+        self._data = data
+        self._blob = blob
+
+    def __getattr__(self, name: str):
+        return _viewed(self._data.get(name))
+
+    def binary_blob(self) -> bytes | None:
+        """The .glb's binary chunk; None for a .gltf file or a .glb without one."""
+        return self._blob
+
+
+def _viewed(value):
+    if isinstance(value, dict):
+        return GltfView(value)
+    if isinstance(value, list):
+        return [_viewed(v) for v in value]
+    return value
 
 
 def _anchor(layer, dep: str, resolved: str) -> str:

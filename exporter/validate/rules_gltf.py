@@ -203,7 +203,7 @@ class GltfParses(Rule):
 
 
 def _accessor(gltf, index: int) -> np.ndarray | None:
-    """Read an accessor with pygltflib's binary blob (GLB) as a (count, n) array."""
+    """Read an accessor from the document's binary blob (GLB) as a (count, n) array."""
     import numpy as np
 
     try:

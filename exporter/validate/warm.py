@@ -1,9 +1,7 @@
 """Imported once by the forkserver: load USD plugins and every rule before workers fork.
 
 Each worker then starts with Usd, UsdSkel, UsdValidation's validators and the rule registry
-already in memory, so checking the first asset costs no plugin loading. pygltflib is left to
-the first glTF asset (a quarter of a second that a cold `wakeup validate FILE.usdz` would
-otherwise wait for).
+already in memory, so checking the first asset costs no plugin loading.
 """
 
 from __future__ import annotations
