@@ -33,6 +33,7 @@ from exporter.occlusion.label_image import read_labels
 from exporter.photo import Subject, analyze
 from exporter.photo.checks import check_person_mask, drawn_as_line
 from exporter.photo.image import WORK_SIZE, nearest_resized
+from exporter.png import encode_soon
 from exporter.progress import Progress
 from exporter.surface import DEFAULT_TRIANGLES, SkinnedMesh, check_triangles, reconstruct_parts
 from exporter.surface.relax import relax_skin
@@ -299,6 +300,7 @@ def build(
             plate=plate,
             full=None if subject.full_image is None else (subject.full_image, subject.full_scale),
         )
+<<<<<<< HEAD
     # a stick figure (its torso a drawn line): joints and weights on its strokes
     strokes = subject.keypoints if drawn_as_line(subject.keypoints, subject.mask) else None
     skeleton = skeleton_from_fit(fit, template, strokes)
@@ -307,6 +309,11 @@ def build(
         skin = stroke_skin(
             textured.mesh.points, skin, skeleton, fit.camera, subject.keypoint("nose")[:2]
         )
+=======
+    mat = textured.material  # the writers' PNGs, encoded beside the remaining stages
+    encode_soon((mat.base_color_texture, mat.normal_texture, textured.background))
+    skeleton = skeleton_from_fit(fit, template)
+>>>>>>> i-cold
     with progress.stage("motion"):
         clips = clips_from_options(
             skeleton, options.motion_paths, options.clip_names, options.motion
