@@ -300,7 +300,8 @@ def build(
             plate=plate,
             full=None if subject.full_image is None else (subject.full_image, subject.full_scale),
         )
-<<<<<<< HEAD
+    mat = textured.material  # the writers' PNGs, encoded beside the remaining stages
+    encode_soon((mat.base_color_texture, mat.normal_texture, textured.background))
     # a stick figure (its torso a drawn line): joints and weights on its strokes
     strokes = subject.keypoints if drawn_as_line(subject.keypoints, subject.mask) else None
     skeleton = skeleton_from_fit(fit, template, strokes)
@@ -309,11 +310,6 @@ def build(
         skin = stroke_skin(
             textured.mesh.points, skin, skeleton, fit.camera, subject.keypoint("nose")[:2]
         )
-=======
-    mat = textured.material  # the writers' PNGs, encoded beside the remaining stages
-    encode_soon((mat.base_color_texture, mat.normal_texture, textured.background))
-    skeleton = skeleton_from_fit(fit, template)
->>>>>>> i-cold
     with progress.stage("motion"):
         clips = clips_from_options(
             skeleton, options.motion_paths, options.clip_names, options.motion
