@@ -29,8 +29,9 @@ REPO = Path(__file__).resolve().parents[1]
 REFUSED = {"mpii_060754485_man_by_truck"}
 FOLDERS = [REPO / "samples" / "person", *(p for p in items() if p.name not in REFUSED)]
 #: The nose ahead of the eyes: at least this fraction of the fitted template's relief, and at
-#: most this multiple of it.
-RELIEF = (0.6, 1.6)
+#: most this multiple of it (with the face-depth prior, `exporter.surface.face_prior`, the
+#: builds reach 0.76 (the woman, 0.30 before it) to 1.12 (the skier)).
+RELIEF = (0.7, 1.6)
 #: Largest dihedral angle (degrees) on the head around the eye line: creases, not a fold (the
 #: builds reach 34-61 since the template's views see closed eyelids, 47-63 before).
 EYE_FOLD_DEG = 65.0
@@ -47,12 +48,6 @@ REACHED: dict[str, dict[str, float]] = {
     "ad_char1": {"folded": 4},
     "ad_char2": {"folded": 29},
     "ad_char3": {"folded": 2},
-    # The warped template depth has the nose 22.7 mm ahead of the eyes; the integrated front
-    # keeps 9.7 mm (13.1 mm with the rim at the warped template depth, not the contour): her
-    # hair makes the head's outline far wider than the template's head on one side, and the
-    # integration tilts and flattens the face between the rims. 8.7 mm were measured while the
-    # eye keypoints fell on the pits of the template's open eye sockets; on closed lids 6.7.
-    "pixabay_woman_standing_render": {"relief_low": 6.6},
 }
 
 

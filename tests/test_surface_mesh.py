@@ -357,3 +357,26 @@ def _max_dihedral_deg(points: np.ndarray, faces: np.ndarray) -> float:
     n = face_normals(points, faces, unit=True)
     cos = np.einsum("ij,ij->i", n[pairs[:, 0]], n[pairs[:, 1]])
     return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max())
+
+
+def test_prior_pulls_a_flattened_front_towards_the_template_depth():
+    """Normals of a flattened front (an ellipsoid 0.15 m deep) over a sphere's silhouette
+    integrate to a flat front; with the template-depth prior (the sphere's depth) the front
+    stands ahead of its rim as the sphere does, in part where the prior fades out inside."""
+    cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 200, 200, 400.0)
+    front, back, fv, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
+    flat = render_ellipsoids([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.15))], cam, "front")
+    flat_front = replace(front, normals=flat.normals)
+    inside = ndi.distance_transform_edt(fv.mask)
+    t = np.clip(inside / (0.5 * inside.max()), 0.0, 1.0)
+
+    def relief(prior: np.ndarray | None) -> float:
+        side = replace(flat_front, prior=prior)
+        z = build_surface(side, back, cam, triangles=4000, **EXACT).front_depth
+        return float(np.nanmax(z) - z[100, 100])  # rim (farthest) minus the centre
+
+    sphere = float(np.nanmax(fv.depth) - fv.depth[100, 100])
+    none, whole, faded = relief(None), relief(np.ones(fv.mask.shape)), relief(t * t * (3 - 2 * t))
+    assert none < 0.5 * sphere
+    assert whole == pytest.approx(sphere, rel=0.05)
+    assert none < faded < whole

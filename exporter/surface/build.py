@@ -57,7 +57,9 @@ class SideInput:
     integrating (Z_dS), NaN elsewhere is fine then. skin: per-pixel skin lookup.
     labels: (H, W) int part label per pixel (optional). camera: this side's camera
     (None: the camera given to `build_surface`). mirrored: this side's image is the front
-    image flipped left-right.
+    image flipped left-right. prior: (H, W) weight in [0, 1] (None: 0) of the template
+    depth's log-depth differences against the normals' in the integration (`_prior_steps`;
+    the face, `exporter.surface.face_prior`).
     """
 
     mask: np.ndarray
@@ -67,6 +69,7 @@ class SideInput:
     labels: np.ndarray | None = None
     camera: PhotoCamera | None = None
     mirrored: bool = False
+    prior: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -225,10 +228,51 @@ def _side_depth(
     else:
         z_rim[rows, cols] = rim_depth
     qx, qy = edge_log_depth_steps(n, camera.focal_px, camera.principal, pixels)
+    if side.prior is not None:
+        qx, qy = _prior_steps(side, pixels, qx, qy)
     if side.mirrored:  # x runs the other way in the front frame
         qx, qy = -qx[:, ::-1], qy[:, ::-1]
     z = solver.solve(qx, qy, _to_front(z_rim, side.mirrored))
     return _to_front(z, side.mirrored)
+
+
+#: Gaussian sigma (working pixels) of the low pass applied to the template depth's steps
+#: minus the normals' in `_prior_steps` (tools/BENCHMARKS.md).
+PRIOR_SIGMA = 2.0
+
+
+def _prior_steps(side: SideInput, pixels: np.ndarray, qx: np.ndarray, qy: np.ndarray):
+    """The edge log-depth steps `qx`, `qy` pulled towards the warped template depth's `t` by
+    the side's `prior` weight `w` (the mean of an edge's two pixels).
+
+    Least squares over ``(1 - w) (g_j - g_i - q_ij)^2 + w (g_j - g_i - q_ij - L_ij)^2`` is
+    least squares over ``(g_j - g_i - (q_ij + w L_ij))^2``: the prior keeps the integration's
+    system (and its factorisation) and only moves its right-hand side. ``L`` is ``t - q``
+    low-passed (`PRIOR_SIGMA`): the template's shape over a few pixels comes in, the normals
+    keep the finer detail (the z-buffered template depth's facets crease the closed eyelids).
+    """
+    zt = np.asarray(side.template_depth, np.float64)
+    zgood = np.isfinite(zt) & (zt > 0)
+    logz = np.log(np.where(pixels, _nearest_fill(np.where(zgood, zt, 1.0), zgood, pixels), 1.0))
+    w = np.where(pixels, np.asarray(side.prior, np.float64), 0.0)
+    out = []
+    for axis, q in ((1, qx), (0, qy)):
+        n = pixels.shape[axis] - 1
+        a, b = (np.s_[:, :n], np.s_[:, 1:]) if axis == 1 else (np.s_[:n, :], np.s_[1:, :])
+        valid = pixels[a] & pixels[b]
+        low = _masked_blur(np.diff(logz, axis=axis) - q, valid, PRIOR_SIGMA)
+        out.append(q + np.where(valid, 0.5 * (w[a] + w[b]) * low, 0.0))
+    return out[0], out[1]
+
+
+def _masked_blur(values: np.ndarray, where: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian normalised convolution of `values` (H, W, ...) over the `where` pixels only
+    (nothing bleeds in from outside them)."""
+    wgt = where.astype(np.float64)
+    spread = wgt if values.ndim == 2 else wgt[..., None]
+    num = cv2.GaussianBlur(np.where(spread > 0, values, 0.0) * spread, (0, 0), sigma)
+    den = cv2.GaussianBlur(wgt, (0, 0), sigma)
+    return num / np.maximum(den if values.ndim == 2 else den[..., None], 1e-12)
 
 
 #: Outward tilt (sine) of a normal beside the rim at and above which `_contour_blended`
@@ -302,10 +346,7 @@ def _unit_normals(normals: np.ndarray, where: np.ndarray, sigma: float = 0.0) ->
     n = np.where(good[..., None], n / np.where(good, length, 1.0)[..., None], 0.0)
     n = _nearest_fill(n, good, where)
     if sigma > 0:
-        wgt = where.astype(np.float64)
-        num = cv2.GaussianBlur(n * wgt[..., None], (0, 0), sigma)
-        den = cv2.GaussianBlur(wgt, (0, 0), sigma)
-        sm = num / np.maximum(den, 1e-12)[..., None]
+        sm = _masked_blur(n, where, sigma)
         sm /= np.maximum(np.linalg.norm(sm, axis=-1, keepdims=True), 1e-12)
         n = np.where(where[..., None], sm, n)
     return n

@@ -34,6 +34,7 @@ from exporter.occlusion.layout import ARM_PARTS, Part, PartLayout, render_part
 from exporter.progress import Progress
 from exporter.surface.adapters import side_input
 from exporter.surface.build import DEFAULT_TRIANGLES, MIN_TRIANGLES, SkinnedMesh, build_surface
+from exporter.surface.face_prior import face_weights, warped_weight
 from exporter.surface.part_skin import part_skinned
 from exporter.surface.relax import blend_skin
 from exporter.warp import PartWarp, warp_part
@@ -161,6 +162,7 @@ def part_mesh(
     skin: Skin,
     triangles: int,
     max_influences: int = 4,
+    face: np.ndarray | None = None,
 ) -> SkinnedMesh:
     """One part's closed skinned mesh from its warps: integration, stitching, decimation.
 
@@ -170,7 +172,9 @@ def part_mesh(
     a tube: its contour lies at the depth of its centre line (`centre_depth`) on both sides.
     The template's own arm rim does not: the warp takes the two edges of a thin arm to
     template points centimetres apart in depth (the shoulder's top and the armpit), and the
-    arm was built as a blade sheared between them.
+    arm was built as a blade sheared between them. `face` (V,): the template vertices'
+    weights of the face-depth prior on the front side (`face_prior.face_weights`), None for
+    a part without the head.
     """
     (front, back), (wf, wb) = warped.views, warped.warps
     sides = [
@@ -180,6 +184,8 @@ def part_mesh(
     if set(warped.part.labels) <= set(_arm_ids()):
         centre = centre_depth(wf, wb).astype(np.float32)
         sides = [replace(s, template_depth=centre) for s in sides]
+    if face is not None:
+        sides[0] = replace(sides[0], prior=warped_weight(wf, front, face))
     return build_surface(
         *sides,
         camera,
@@ -364,6 +370,11 @@ def reconstruct_parts(
         rounded_at(rounded_at(w, cut, CUT_ROUND * h), inside & ~w.part.mask, BORDER_ROUND * h)
         for w in warped
     ]
+    face = face_weights(fit_points, part_labels)
+
+    def face_at(part: Part) -> np.ndarray | None:
+        return face if head in part.labels else None
+
     areas = np.array([p.mask.sum() for p in layout.parts], np.float64)
     budgets = np.round(triangles * areas / areas.sum())
     if len(layout.parts) > 1:
@@ -371,7 +382,7 @@ def reconstruct_parts(
     with progress.stage("surface"):
         meshes = [
             part_skinned(
-                part_mesh(w, part_labels, camera, skin, int(b), k),
+                part_mesh(w, part_labels, camera, skin, int(b), k, face_at(w.part)),
                 layout.labels,
                 w.part.labels,
                 bone_names,
