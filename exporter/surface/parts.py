@@ -16,7 +16,9 @@ smoothed by `build_surface` before the parts are joined, as the paper does after
 Where a part ends inside the silhouette (beside another part, along a cut between legs
 pressed together) its side is rounded off towards the border (`rounded_at`) instead of
 closing in a folded knife edge, and an arm's contour lies at its centre line's depth
-(`centre_depth`), so a thin arm is a tube, not a blade.
+(`centre_depth`), so a thin arm is a tube, not a blade. The front of the part holding the
+head is integrated with the face-depth prior (`exporter.surface.face_prior`), so a face the
+warped normals would flatten keeps the template face's relief.
 """
 
 from __future__ import annotations
