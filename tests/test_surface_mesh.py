@@ -125,29 +125,43 @@ def _folded_edges(points: np.ndarray, faces: np.ndarray, degrees: float = 150.0)
     return int(np.count_nonzero(cos < np.cos(np.radians(degrees))))
 
 
-def test_contour_band_keeps_inward_tilted_rim_normals_from_folding():
-    """Normals beside the rim tilted inward (as the warp hands the inner side of a leg) run
-    the front behind the back there, and the two sheets fold onto each other along the
-    silhouette; blended towards the contour's normal they meet in a wedge."""
+def _inward_tilted(side: SideInput) -> SideInput:
+    """`side` with the normals within 3 px of the rim tilted inward (as the warp hands the
+    inner side of a leg): integrated, they run the front behind the back there."""
+    near = side.mask & (ndi.distance_transform_edt(side.mask) <= 3)
+    n = np.array(side.normals, np.float64)
+    n[near, :2] *= -1.0
+    return replace(side, normals=n)
+
+
+def _tilted_sphere(contour_band: float):
     cam = look_camera((0.0, 0.0, 3.0), (0.0, 0.0, 0.0), 200, 200, 400.0)
     front, back, _, _ = _sides([Ellipsoid((0.0, 0.0, 0.0), (0.5, 0.5, 0.5))], cam)
-
-    def tilted(side: SideInput) -> SideInput:
-        near = side.mask & (ndi.distance_transform_edt(side.mask) <= 3)
-        n = np.array(side.normals, np.float64)
-        n[near, :2] *= -1.0
-        return replace(side, normals=n)
-
     kw = {"anchor_contour": True, "rim_depth_iterations": RIM_DEPTH_ITERATIONS}
-    folded = [
-        _folded_edges(m.points, m.faces)
-        for m in (
-            build_surface(tilted(front), tilted(back), cam, 4000, contour_band=band, **kw)
-            for band in (0.0, 3.0)
-        )
-    ]
-    assert folded[0] > 100  # measured 142
-    assert folded[1] <= folded[0] // 5  # measured 15
+    tilted = (_inward_tilted(front), _inward_tilted(back))
+    return build_surface(*tilted, cam, 4000, contour_band=contour_band, **kw)
+
+
+def _crossed_pixels(m) -> int:
+    """Pixels where the integrated front depth lies behind the back's."""
+    return int(np.count_nonzero((m.front_depth > m.back_depth)[m.domain]))
+
+
+def test_contour_band_keeps_inward_tilted_rim_normals_from_crossing():
+    """Blended towards the contour's normal, the inward-tilted normals beside the rim no
+    longer take the integrated front behind the back."""
+    crossed = [_crossed_pixels(_tilted_sphere(band)) for band in (0.0, 3.0)]
+    assert crossed[0] > 3000  # measured 4376
+    assert crossed[1] <= crossed[0] // 4  # measured 788
+
+
+def test_front_behind_back_is_parted_into_a_wedge():
+    """Where the integrated front runs behind the back, the two sheets are pushed apart
+    into a wedge instead of meeting in one sheet that folds along the rim."""
+    m = _tilted_sphere(0.0)
+    assert _crossed_pixels(m) > 3000  # the integrated maps do cross (measured 4376)
+    check_closed(m.points, m.faces)
+    assert _folded_edges(m.points, m.faces) <= 3  # measured 1; 142 met in one sheet
 
 
 def test_undecimated_grid_is_closed_on_awkward_masks():

@@ -2,12 +2,13 @@
 
 Steps (paper Sec. 4.1): per side, integrate the warped normals to depth with the warped
 template depth fixed on the silhouette rim (`integrate.py`); back-project both depth maps,
-two triangles per 2x2 pixel block, glued along the rim (`grid.py`); Taubin-smooth the
-stair-cased rim (`smooth.py`); decimate to the triangle budget (`decimate.py`) and relax the
-creases it leaves, the silhouette's vertices along their camera rays
-(`smooth.relax_creases`); carry skin
-weights, part labels and sides to the final vertices (`skin.py`). Work at the working
-resolution (`working.py`): mesh density follows the person's size in pixels, not the photo's.
+two triangles per 2x2 pixel block, glued along the rim (`grid.py`), front and back pushed
+apart into a wedge where the integrated front passes behind the back (`_parted`);
+Taubin-smooth the stair-cased rim (`smooth.py`); decimate to the triangle budget
+(`decimate.py`) and relax the creases it leaves, the silhouette's vertices along their
+camera rays (`smooth.relax_creases`); carry skin weights, part labels and sides to the
+final vertices (`skin.py`). Work at the working resolution (`working.py`): mesh density
+follows the person's size in pixels, not the photo's.
 
 Frames: the *front frame* is the front view's working image. The back view is either
 rendered through the same camera (farthest surface, `mirrored=False`) or through a camera
@@ -43,8 +44,10 @@ from exporter.surface.smooth import boundary_edges, relax_creases, smooth_pixels
 
 #: Holes in the silhouette smaller than this (working pixels) are filled as mask noise.
 MIN_HOLE_PX = 16
-#: Front-to-back gap (m) where the integrated front would pass behind the back.
-MEET_GAP = 0.001
+#: Thickness floor where the integrated front passes behind the back (`_parted`), in pixel
+#: widths per pixel from the rim: the two sheets leave the rim at atan(1/2) = 27 degrees to
+#: the image plane, a 127-degree dihedral at the rim (tools/BENCHMARKS.md).
+PART_WEDGE = 1.0
 
 
 @dataclass(frozen=True)
@@ -150,6 +153,42 @@ def _premerged(g, dom: GridDomain, points: np.ndarray, faces: np.ndarray, triang
     if len(f_m) >= PREMERGE_HEADROOM * triangles and np.all(edge_use_counts(f_m) == 2):
         return p_m, f_m, v_m
     return points, faces, np.arange(len(points))
+
+
+def _parted(points: np.ndarray, g, dom: GridDomain, camera: PhotoCamera) -> np.ndarray:
+    """`points` (dense grid vertices) with front and back pushed apart along `camera`'s rays
+    where the integrated front passes behind the back.
+
+    Front and back are integrated apart from the same rim; in the silhouette's concave
+    corners (beside the neck, at the feet, where an arm part meets the body) the warped
+    normals can take the front behind the back a few pixels inside the rim. Met there in one
+    sheet, the two left a knife edge along the rim that decimation keeps folded (dihedral
+    above 150 degrees). Instead, over the crossing the thickness is raised to a wedge
+    `PART_WEDGE` pixel widths per pixel from the rim, by an offset spread and blurred
+    around it (no step where it ends), half towards the camera for the front, half away for
+    the back. Rim vertices stay where they are; elsewhere nothing moves.
+    """
+    fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
+    z_f, z_b = camera.depth(points[fid]), camera.depth(points[bid])
+    inner = fid != bid
+    cross = inner & (z_f > z_b)
+    if not cross.any():
+        return points
+    rows, cols = np.nonzero(dom.pixels)
+    dist = ndi.distance_transform_edt(~dom.rim)[rows, cols]
+    floor = PART_WEDGE * dist * 0.5 * (z_f + z_b) / camera.focal_px
+    need = np.zeros(dom.pixels.shape)
+    need[rows[cross], cols[cross]] = (floor - (z_b - z_f))[cross]
+    spread = np.maximum(
+        ndi.gaussian_filter(ndi.grey_dilation(need, size=(9, 9)), 2.0),
+        ndi.grey_dilation(need, size=(3, 3)),
+    )[rows, cols]
+    eye = camera.world_from_camera[:3, 3]
+    out = points.copy()
+    for ids, z, sign in ((fid, z_f, -0.5), (bid, z_b, 0.5)):
+        scale = (z[inner] + sign * spread[inner]) / z[inner]
+        out[ids[inner]] = eye + (points[ids[inner]] - eye) * scale[:, None]
+    return out
 
 
 def _rep_skin(
@@ -462,19 +501,7 @@ def build_surface(
     pb = cam_b.unproject(xy_b, z_back[rows, bcols])
     points = np.where((side == 1)[:, None], pb, pf)
     points[rim_ids] = meet
-    # Where the integrated front passes behind the back, meet in the middle, `MEET_GAP`
-    # apart along the ray: coincident front and back vertices let the decimator collapse
-    # both sheets onto one edge (used by four faces, not a closed mesh).
-    fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
-    inner = fid != bid
-    fi, bi = fid[inner], bid[inner]
-    cross = cam_f.depth(points[fi]) > cam_f.depth(points[bi])
-    if cross.any():
-        mid = 0.5 * (points[fi[cross]] + points[bi[cross]])
-        ray = mid - cam_f.world_from_camera[:3, 3]
-        ray *= 0.5 * MEET_GAP / np.linalg.norm(ray, axis=1, keepdims=True)
-        points[fi[cross]] = mid - ray
-        points[bi[cross]] = mid + ray
+    points = _parted(points, g, dom, cam_f)
 
     faces = g.faces
     # Orientation: outward normals give positive volume.
