@@ -3,9 +3,8 @@ the template body (`tools/measure_creases.py`: welded mesh, dihedral angle betwe
 neighbouring triangles).
 
 The issue's bound is a sharp-edge fraction (dihedral > 90 degrees) at most 1.5 times the
-template's and no more edges folded past 150 degrees than the template's own 3. The sample
-meets it; the other items assert the figures they reach (the bound they do not meet yet is in
-`REACHED`, measured), so a regression fails and an improvement shows in the printout.
+template's and no more edges folded past 150 degrees than the template's own 3. Every item
+(the sample and the shared photos and drawings) is held to it; the printout shows the figures.
 """
 
 from __future__ import annotations
@@ -25,25 +24,27 @@ from exporter.body.template import load_template
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[1]
-#: item -> (largest sharp-edge fraction, most folded edges) reached; None: the issue's bound.
-#: With the creases the decimation leaves relaxed (`exporter.surface.smooth.relax_creases`)
-#: and the part meshes' sources removed (`exporter.surface.parts`, strips of arm labels
-#: joined to the body in `exporter.occlusion.layout`, normals beside the rim blended towards
-#: the contour, `CONTOUR_BAND`); before all three: ryota 0.30 % / 5,
-#: woman 0.62 % / 12, skier 0.57 % / 11, businessman 0.67 % / 31, yoga 1.06 % / 20,
-#: ad_char1 0.98 % / 25, ad_char2 1.24 % / 59, ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
-REACHED = {
-    "sample/person": None,
-    "photos/pifu_ryota": None,
-    "photos/pixabay_woman_standing_render": None,
-    "photos/coco_000000000785_skier": None,
-    "photos/pixabay_businessman_suit": None,
-    "photos/pixabay_yoga_tree_pose": None,
-    "drawings/ad_char1": (0.0018, 5),
-    "drawings/ad_char2": None,
-    "drawings/ad_char3": None,
-    "synthetic/stick_figure": None,
-}
+#: The items. They reach the bound with the creases the decimation leaves relaxed
+#: (`exporter.surface.smooth.relax_creases`), the part meshes' sources removed
+#: (`exporter.surface.parts`, strips of arm labels joined to the body in
+#: `exporter.occlusion.layout`, normals beside the rim blended towards the contour,
+#: `CONTOUR_BAND`) and front and back parted into a wedge where the integrated front runs
+#: behind the back (`exporter.surface.build.PART_WEDGE`: ad_char1 0.17 % / 5 -> 0.15 % / 1).
+#: Before the first three: ryota 0.30 % / 5, woman 0.62 % / 12, skier 0.57 % / 11,
+#: businessman 0.67 % / 31, yoga 1.06 % / 20, ad_char1 0.98 % / 25, ad_char2 1.24 % / 59,
+#: ad_char3 1.25 % / 96, stick figure 1.54 % / 27.
+ITEMS = (
+    "sample/person",
+    "photos/pifu_ryota",
+    "photos/pixabay_woman_standing_render",
+    "photos/coco_000000000785_skier",
+    "photos/pixabay_businessman_suit",
+    "photos/pixabay_yoga_tree_pose",
+    "drawings/ad_char1",
+    "drawings/ad_char2",
+    "drawings/ad_char3",
+    "synthetic/stick_figure",
+)
 
 
 def _folder(name: str) -> Path:
@@ -56,7 +57,7 @@ def template_creases():
     return creases(mesh.points, mesh.faces)
 
 
-@pytest.mark.parametrize("name", list(REACHED))
+@pytest.mark.parametrize("name", ITEMS)
 def test_creases_and_folds_within_bounds(name, template_creases, capsys):
     result = built(_folder(name))
     mesh = result.character.mesh
@@ -67,7 +68,6 @@ def test_creases_and_folds_within_bounds(name, template_creases, capsys):
             f"(template {100 * template_creases.sharp_fraction:.3f} %), folded {got.folded} "
             f"(template {template_creases.folded})"
         )
-    bound = REACHED[name] or (1.5 * template_creases.sharp_fraction, template_creases.folded)
-    assert got.sharp_fraction <= bound[0]
-    assert got.folded <= bound[1]
+    assert got.sharp_fraction <= 1.5 * template_creases.sharp_fraction
+    assert got.folded <= template_creases.folded
     assert result.metrics["silhouette_iou"] >= 0.97

@@ -45,9 +45,11 @@ from exporter.surface.smooth import boundary_edges, relax_creases, smooth_pixels
 #: Holes in the silhouette smaller than this (working pixels) are filled as mask noise.
 MIN_HOLE_PX = 16
 #: Thickness floor where the integrated front passes behind the back (`_parted`), in pixel
-#: widths per pixel from the rim: the two sheets leave the rim at atan(1/2) = 27 degrees to
-#: the image plane, a 127-degree dihedral at the rim (tools/BENCHMARKS.md).
-PART_WEDGE = 1.0
+#: widths per pixel from the rim: each sheet leaves the rim at 45 degrees to the image
+#: plane, so they meet there at a right angle (tools/BENCHMARKS.md).
+PART_WEDGE = 2.0
+#: Blur (pixels) of that floor, so the parting has no step where the crossing ends.
+PART_SIGMA = 1.5
 
 
 @dataclass(frozen=True)
@@ -163,10 +165,11 @@ def _parted(points: np.ndarray, g, dom: GridDomain, camera: PhotoCamera) -> np.n
     corners (beside the neck, at the feet, where an arm part meets the body) the warped
     normals can take the front behind the back a few pixels inside the rim. Met there in one
     sheet, the two left a knife edge along the rim that decimation keeps folded (dihedral
-    above 150 degrees). Instead, over the crossing the thickness is raised to a wedge
-    `PART_WEDGE` pixel widths per pixel from the rim, by an offset spread and blurred
-    around it (no step where it ends), half towards the camera for the front, half away for
-    the back. Rim vertices stay where they are; elsewhere nothing moves.
+    above 150 degrees). Instead they meet halfway in depth and are parted again by a wedge,
+    `PART_WEDGE` pixel widths thick per pixel from the rim, blurred by `PART_SIGMA` pixels so
+    the parting fades out beside the crossing: half towards the camera for the front, half
+    away for the back. Rim vertices stay where they are, and so does every vertex away from
+    a crossing.
     """
     fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
     z_f, z_b = camera.depth(points[fid]), camera.depth(points[bid])
@@ -176,18 +179,15 @@ def _parted(points: np.ndarray, g, dom: GridDomain, camera: PhotoCamera) -> np.n
         return points
     rows, cols = np.nonzero(dom.pixels)
     dist = ndi.distance_transform_edt(~dom.rim)[rows, cols]
-    floor = PART_WEDGE * dist * 0.5 * (z_f + z_b) / camera.focal_px
-    need = np.zeros(dom.pixels.shape)
-    need[rows[cross], cols[cross]] = (floor - (z_b - z_f))[cross]
-    spread = np.maximum(
-        ndi.gaussian_filter(ndi.grey_dilation(need, size=(9, 9)), 2.0),
-        ndi.grey_dilation(need, size=(3, 3)),
-    )[rows, cols]
+    mid = 0.5 * (z_f + z_b)
+    floor = np.zeros(dom.pixels.shape)
+    floor[rows[cross], cols[cross]] = (PART_WEDGE * dist * mid / camera.focal_px)[cross]
+    half = 0.5 * ndi.gaussian_filter(floor, PART_SIGMA)[rows, cols]
     eye = camera.world_from_camera[:3, 3]
     out = points.copy()
-    for ids, z, sign in ((fid, z_f, -0.5), (bid, z_b, 0.5)):
-        scale = (z[inner] + sign * spread[inner]) / z[inner]
-        out[ids[inner]] = eye + (points[ids[inner]] - eye) * scale[:, None]
+    for ids, z, sign in ((fid, z_f, -1.0), (bid, z_b, 1.0)):
+        target = np.where(cross, mid, z) + sign * half
+        out[ids[inner]] = eye + (points[ids[inner]] - eye) * (target / z)[inner, None]
     return out
 
 
