@@ -30,7 +30,13 @@ from scipy.spatial import cKDTree
 from exporter.character import Mesh, PhotoCamera, Skin
 from exporter.errors import OperatingRangeError, UsageError
 from exporter.geometry import face_normals, vertex_normals
-from exporter.grid import GridDomain, merge_interior_blocks, meshable_cells, stitch_grid
+from exporter.grid import (
+    GridDomain,
+    StitchedGrid,
+    merge_interior_blocks,
+    meshable_cells,
+    stitch_grid,
+)
 from exporter.sampling import sample_bilinear
 from exporter.surface.decimate import decimate, edge_use_counts
 from exporter.surface.integrate import (
@@ -157,7 +163,9 @@ def _premerged(g, dom: GridDomain, points: np.ndarray, faces: np.ndarray, triang
     return points, faces, np.arange(len(points))
 
 
-def _parted(points: np.ndarray, g, dom: GridDomain, camera: PhotoCamera) -> np.ndarray:
+def _parted(
+    points: np.ndarray, g: StitchedGrid, dom: GridDomain, camera: PhotoCamera
+) -> np.ndarray:
     """`points` (dense grid vertices) with front and back pushed apart along `camera`'s rays
     where the integrated front passes behind the back.
 
