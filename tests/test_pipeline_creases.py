@@ -19,7 +19,7 @@ from testdata import DATA
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
-from measure_creases import creases
+from measure_creases import creases, mesh_rim_wiggle
 
 from exporter.body.template import load_template
 
@@ -71,3 +71,24 @@ def test_creases_and_folds_within_bounds(name, template_creases, capsys):
     assert got.sharp_fraction <= bound[0]
     assert got.folded <= bound[1]
     assert result.metrics["silhouette_iou"] >= 0.97
+
+
+#: The issue's streaks along the sides: the rim band's depth wiggle (`mesh_rim_wiggle`, front
+#: and back) at most this many times the inside's, for every item but those in `RIM_REACHED`.
+RIM_RATIO = 1.5
+#: item -> the largest ratio reached, where it is above `RIM_RATIO` (measured).
+RIM_REACHED: dict[str, float] = {}
+
+
+@pytest.mark.parametrize("name", list(REACHED))
+def test_sides_have_no_streaks(name, capsys):
+    result = built(_folder(name))
+    mesh = result.character.mesh
+    sides = mesh_rim_wiggle(mesh.points, mesh.faces, result.recon.frame.camera)
+    with capsys.disabled():
+        print(
+            f"\n[rim] {name:40s} "
+            + " ".join(f"{w.rim_mm:.3f}/{w.inside_mm:.3f} mm ({w.ratio:.2f})" for w in sides)
+        )
+    for w in sides:
+        assert w.ratio <= RIM_REACHED.get(name, RIM_RATIO)

@@ -26,6 +26,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from exporter.geometry import edge_face_pairs, face_normals, weld_ids
+from exporter.maps.raster import rasterize
 
 #: Weld tolerance relative to the bounding-box diagonal (as `exporter.usd.stretch`).
 WELD = 1e-6
@@ -73,6 +74,80 @@ def creases(points: np.ndarray, faces: np.ndarray) -> Creases:
         p99_deg=float(np.percentile(angles, 99)) if len(angles) else 0.0,
         p999_deg=float(np.percentile(angles, 99.9)) if len(angles) else 0.0,
     )
+
+
+#: The rim band: pixels more than one and at most `RIM_PX` (working pixels) from the
+#: background; the inside band the wiggle is compared with lies farther in, up to `INSIDE_PX`.
+#: The outermost pixels are left out: their centres lie 0-1 px inside the contour, where a
+#: smooth wall's depth goes with the square root of the distance in, and a step along a
+#: pixel axis that is not exactly the contour's direction crosses that steep, curved slope.
+RIM_PX = 3
+INSIDE_PX = 10
+#: Only pixels where the silhouette runs within this angle (degrees) of a pixel axis are
+#: measured, along that axis (for the same reason: at 20 degrees a smooth wall's own
+#: curvature doubles the figure beside the rim).
+AXIS_DEG = 10.0
+
+
+@dataclass(frozen=True)
+class RimWiggle:
+    """Median row-to-row depth wiggle (mm) along the silhouette, beside the rim and inside."""
+
+    rim_mm: float
+    inside_mm: float
+
+    @property
+    def ratio(self) -> float:
+        """The rim's wiggle over the inside's."""
+        return self.rim_mm / max(self.inside_mm, 1e-9)
+
+
+def _band_wiggle(depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(|second difference| (N,) in the depth's unit, distance (N,) px to the background) at
+    the `mask` pixels of `depth` where the silhouette runs along a pixel axis, taken along it."""
+    import cv2
+    from scipy import ndimage as ndi
+
+    dist = ndi.distance_transform_edt(mask)
+    soft = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), 2.0)
+    gy, gx = np.gradient(soft)
+    length = np.maximum(np.hypot(gx, gy), 1e-12)
+    axis = np.cos(np.radians(AXIS_DEG))
+    z = np.where(mask, depth, np.nan).astype(np.float64)
+    values, dists = [], []
+    for along_rows, steep in ((True, np.abs(gx) / length), (False, np.abs(gy) / length)):
+        zz = z if along_rows else z.T
+        d2 = np.full(zz.shape, np.nan)
+        d2[1:-1] = zz[:-2] - 2.0 * zz[1:-1] + zz[2:]
+        d2 = d2 if along_rows else d2.T
+        use = mask & (steep >= axis) & np.isfinite(d2) & (length > 1e-3)
+        values.append(np.abs(d2[use]))
+        dists.append(dist[use])
+    return np.concatenate(values), np.concatenate(dists)
+
+
+def rim_wiggle(depth: np.ndarray, mask: np.ndarray) -> RimWiggle:
+    """The wiggle of a depth map (m, NaN/inf outside `mask`): median |second difference| of
+    depth along the silhouette's direction in the rim band (see `RIM_PX`) and between it
+    and `INSIDE_PX`."""
+    mask = np.asarray(mask, bool) & np.isfinite(depth)
+    value, dist = _band_wiggle(np.asarray(depth, np.float64), mask)
+    rim = value[(dist > 1.0) & (dist <= RIM_PX)]
+    inside = value[(dist > RIM_PX) & (dist <= INSIDE_PX)]
+    return RimWiggle(
+        rim_mm=1000 * float(np.median(rim)) if len(rim) else 0.0,
+        inside_mm=1000 * float(np.median(inside)) if len(inside) else 0.0,
+    )
+
+
+def mesh_rim_wiggle(points: np.ndarray, faces: np.ndarray, camera) -> tuple[RimWiggle, RimWiggle]:
+    """`rim_wiggle` of a closed mesh's front (nearest) and back (farthest) surface seen
+    through `camera` (the working camera: one pixel per integrated pixel)."""
+    out = []
+    for farthest in (False, True):
+        r = rasterize(points, faces, camera, farthest=farthest)
+        out.append(rim_wiggle(r.depth, r.mask))
+    return out[0], out[1]
 
 
 def build_item(folder: Path, texture_size: int = 256, clip_names: tuple[str, ...] = ()):

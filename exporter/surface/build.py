@@ -118,6 +118,7 @@ class RimContour:
     outward: np.ndarray  # (N, 2) unit outward image direction at the pixels
     inside: np.ndarray  # (N,) pixels from the silhouette's edge to the centres, in [0, 1]
     points: np.ndarray  # (N, 3) world: the shared rim vertices, where front and back meet
+    edges: np.ndarray  # (E, 2) neighbouring rim pixels along the rim loops (indices)
 
 
 def _to_front(a: np.ndarray, mirrored: bool) -> np.ndarray:
@@ -198,7 +199,10 @@ def _side_depth(
 
     The rim pixels are fixed (Dirichlet) at `rim_depth` (N,), this side's warped template
     depth there, or when None at the depth of the contour (`rim.points`) plus the step from
-    the silhouette's edge inwards to each pixel centre (`contour_log_depth_steps`). `solver`
+    the silhouette's edge inwards to each pixel centre (`contour_log_depth_steps`, refitted
+    along the rim by `_wall_steps`, from normals averaged along the rim, `_along_rim`):
+    without the per-pixel scatter of the grazing normals there, which integrated into
+    streaks along the sides. `solver`
     is the domain's factorised system (front frame), None for the baseline (the warped
     template depth itself, rim included). A mirrored side's edge steps are flipped into the
     front frame and back. `contour_band` > 0: normals within that many pixels of the rim are
@@ -218,9 +222,11 @@ def _side_depth(
         n = _contour_blended(n, dom, rim, side.mirrored, camera, contour_band)
     z_rim = np.full(pixels.shape, np.nan)
     if rim_depth is None:
+        n = _along_rim(n, dom, rim, side.mirrored, ALONG_RIM_BAND, ALONG_RIM_SIGMA)
         edge = np.stack([cols + 0.5, rows + 0.5], 1) + rim.inside[:, None] * outward
         f, c = camera.focal_px, camera.principal
         q = contour_log_depth_steps(n, pixels, rows, cols, edge, outward, f, c)
+        q = _wall_steps(q, rim.inside, rim.edges, WALL_ITERATIONS)
         z_rim[rows, cols] = camera.depth(rim.points) * np.exp(q)
     else:
         z_rim[rows, cols] = rim_depth
@@ -229,6 +235,80 @@ def _side_depth(
         qx, qy = -qx[:, ::-1], qy[:, ::-1]
     z = solver.solve(qx, qy, _to_front(z_rim, side.mirrored))
     return _to_front(z, side.mirrored)
+
+
+#: Rounds of neighbour averaging of the wall's profile along the rim (`_wall_steps`): about
+#: a Gaussian of 4 rim pixels (7 rounds: sample rim wiggle 0.17 mm, 30: 0.14; tools/BENCHMARKS.md).
+WALL_ITERATIONS = 30
+
+
+def _wall_steps(q: np.ndarray, inside: np.ndarray, edges: np.ndarray, iterations: int):
+    """The log-depth steps `q` (N,) from the contour in to the rim pixels `inside` (N,)
+    pixels inside it, refitted as ``q = c sqrt(inside)`` with ``c`` averaged along the rim
+    loops (`edges`, `iterations` rounds, least squares over the neighbourhood).
+
+    Near an occluding contour a smooth surface's depth grows with the square root of the
+    distance in (a circle's wall: ``sqrt(2 R s)``). The steps from the rim pixels' own
+    (warped, nearly grazing) normals scatter by a centimetre from pixel to pixel, and the
+    integration carried that scatter inwards as streaks along the sides of head and body.
+    The wall's shape ``c`` varies slowly along the rim; each pixel's distance `inside` (the
+    staircase) is exact.
+    """
+    s = np.maximum(inside, 0.0)
+    root = np.sqrt(s)
+    fit = taubin(np.stack([q * root, s], 1), edges, np.ones(len(q), bool), iterations, 0.5, 0.0)
+    return fit[:, 0] / np.maximum(fit[:, 1], 1e-12) * root
+
+
+#: Normals within this many pixels of the rim are smoothed along it (`_along_rim`), with a
+#: Gaussian of `ALONG_RIM_SIGMA` pixels (tools/BENCHMARKS.md).
+ALONG_RIM_BAND = 4.0
+ALONG_RIM_SIGMA = 1.5
+
+
+def _nearest_rim(dom: GridDomain, rim: RimContour, band: float, mirrored: bool):
+    """The domain's pixels within `band` of a rim pixel centre: ``(rows, cols, distance,
+    index of the nearest rim pixel, its outward direction)``, columns and directions in
+    this side's image (flipped left-right when `mirrored`)."""
+    dist, (ri, ci) = ndi.distance_transform_edt(~dom.rim, return_indices=True)
+    rim_at = np.full(dom.rim.shape, -1, np.int64)
+    rim_at[rim.rows, rim.cols] = np.arange(len(rim.rows))
+    rr, cc = np.nonzero(dom.pixels & (dist < band))
+    k = rim_at[ri[rr, cc], ci[rr, cc]]
+    outward = rim.outward[k]
+    if mirrored:
+        cc = dom.pixels.shape[1] - 1 - cc
+        outward = outward * [-1.0, 1.0]
+    return rr, cc, dist[rr, cc], k, outward
+
+
+def _along_rim(
+    n: np.ndarray, dom: GridDomain, rim: RimContour, mirrored: bool, band: float, sigma: float
+) -> np.ndarray:
+    """Normals `n` (this side's image) within `band` px of the rim averaged along it: a
+    Gaussian of `sigma` px along the tangent of the nearest rim pixel, over domain pixels.
+
+    Beside the silhouette the warp hands over normals that step from row to row (several
+    pixels land on one template pixel of its steep, grazing wall); integrated, each step is
+    a streak across the side. Along the rim the surface changes slowly, across it fast, so
+    the average runs along it only.
+    """
+    rr, cc, _, _, outward = _nearest_rim(dom, rim, band, mirrored)
+    inside = _to_front(dom.pixels, mirrored).astype(np.float32)
+    weighted = (n * inside[..., None]).astype(np.float32)
+    tangent = np.stack([-outward[:, 1], outward[:, 0]], 1)
+    xy = np.stack([cc + 0.5, rr + 0.5], 1)
+    num = np.zeros((len(rr), 3))
+    den = np.zeros(len(rr))
+    reach = int(np.ceil(2 * sigma))
+    for j in range(-reach, reach + 1):
+        g = np.exp(-0.5 * (j / sigma) ** 2)
+        num += g * sample_bilinear(weighted, xy + j * tangent)
+        den += g * sample_bilinear(inside, xy + j * tangent)
+    mean = num / np.maximum(den, 1e-12)[:, None]
+    out = n.copy()
+    out[rr, cc] = mean / np.maximum(np.linalg.norm(mean, axis=1, keepdims=True), 1e-12)
+    return out
 
 
 #: Outward tilt (sine) of a normal beside the rim at and above which `_contour_blended`
@@ -257,22 +337,15 @@ def _contour_blended(
     ray, pointing outward), so near the rim the front always turns towards the camera and the
     back away from it, and the two meet in a wedge.
     """
-    dist, (ri, ci) = ndi.distance_transform_edt(~dom.rim, return_indices=True)
-    near = dom.pixels & ~dom.rim & (dist < band)
-    rim_at = np.full(dom.rim.shape, -1, np.int64)
-    rim_at[rim.rows, rim.cols] = np.arange(len(rim.rows))
-    rr, cc = np.nonzero(near)
-    k = rim_at[ri[rr, cc], ci[rr, cc]]
-    outward = rim.outward[k]
-    if mirrored:  # this side's image is the front frame flipped left-right
-        cc = dom.pixels.shape[1] - 1 - cc
-        outward = outward * [-1.0, 1.0]
+    rr, cc, dist, _, outward = _nearest_rim(dom, rim, band, mirrored)
+    off = dist > 0  # the rim pixels keep their normals
+    rr, cc, dist, outward = rr[off], cc[off], dist[off], outward[off]
     xy = np.stack([cc + 0.5, rr + 0.5], 1).astype(np.float64)
     nc = contour_normals(xy, outward, camera.focal_px, camera.principal)
     o3 = np.stack([outward[:, 0], -outward[:, 1], np.zeros(len(outward))], 1)
     tilt = np.einsum("ij,ij->i", n[rr, cc], o3)  # > 0: already turning outward
     gate = np.clip(1.0 - tilt / OUTWARD_TILT, 0.0, 1.0)
-    wgt = ((1.0 - dist[near] / band) * gate)[:, None]
+    wgt = ((1.0 - dist / band) * gate)[:, None]
     blend = wgt * nc + (1.0 - wgt) * n[rr, cc]
     out = n.copy()
     out[rr, cc] = blend / np.maximum(np.linalg.norm(blend, axis=1, keepdims=True), 1e-12)
@@ -451,7 +524,7 @@ def build_surface(
     # The contour: each side's Z_dS lifted at the mask's edge, the two met halfway.
     edge_b = xy_b[rim_ids] + rim_offset * outward * ([-1.0, 1.0] if back.mirrored else 1.0)
     meet = 0.5 * (cam_f.unproject(edge_xy, rim_f) + cam_b.unproject(edge_b, rim_b))
-    rim = RimContour(rr, rc, outward, np.clip(inside, 0.0, 1.0), meet)
+    rim = RimContour(rr, rc, outward, np.clip(inside, 0.0, 1.0), meet, rim_edges)
     own_f, own_b = (None, None) if anchor_contour else (rim_f, rim_b)
     solver = DepthSolver(dom.pixels, dom.rim) if integrate else None
     z_front = _side_depth(front, cam_f, dom, solver, rim, own_f, normal_sigma, contour_band)
