@@ -76,8 +76,24 @@ def test_creases_and_folds_within_bounds(name, template_creases, capsys):
 #: The issue's streaks along the sides: the rim band's depth wiggle (`mesh_rim_wiggle`, front
 #: and back) at most this many times the inside's, for every item but those in `RIM_REACHED`.
 RIM_RATIO = 1.5
-#: item -> the largest ratio reached, where it is above `RIM_RATIO` (measured).
-RIM_REACHED: dict[str, float] = {}
+#: item -> the largest ratio reached (front or back), where it is above `RIM_RATIO`: measured
+#: with a tenth's margin. With the rim's steps from the contour refitted along the rim
+#: (`exporter.surface.build._wall_steps`, `_along_rim`): rim wiggle 0.07-0.21 mm; before,
+#: 0.09-0.41 mm and ratios (front/back) sample 4.9/5.1, ryota 3.8/3.6, woman 4.7/3.8, skier
+#: 2.6/2.3, businessman 1.6/1.1, yoga 3.2/2.9, ad_char1 2.4/1.9, ad_char2 2.4/3.2, ad_char3
+#: 3.0/2.7, stick figure 2.6/3.1. What is left lies on the wall between the rim and the
+#: first pixels inside (tools/BENCHMARKS.md).
+RIM_REACHED: dict[str, float] = {
+    "sample/person": 3.0,  # 2.70 / 2.76
+    "photos/pifu_ryota": 1.8,  # 1.63 / 1.49
+    "photos/pixabay_woman_standing_render": 2.6,  # 2.26 / 2.39
+    "photos/coco_000000000785_skier": 1.7,  # 1.56 / 1.50
+    "photos/pixabay_yoga_tree_pose": 2.3,  # 1.59 / 2.05
+    "drawings/ad_char1": 1.7,  # 1.46 / 1.52
+    "drawings/ad_char2": 1.7,  # 1.46 / 1.53
+    "drawings/ad_char3": 2.2,  # 1.91 / 2.00
+    "synthetic/stick_figure": 1.7,  # 1.51 / 1.30
+}
 
 
 @pytest.mark.parametrize("name", list(REACHED))

@@ -6,6 +6,10 @@ normals, 0 degrees on a flat surface, 180 where one triangle folds back onto the
 Reported per mesh: the fraction of such edges sharper than 90 degrees, the count folded past
 150 degrees, and the 99th / 99.9th percentile angles.
 
+Built items also get the rim wiggle (`mesh_rim_wiggle`): the row-to-row depth wiggle beside
+the silhouette against the inside's, front and back, at the working camera (streaks along the
+sides of head and body show there).
+
 Run on written characters (.usda/.usdc/.usdz, read with `exporter.usd.read_character`), on
 the template (``--template``), or build items first (``--build FOLDER``: a photo or drawing
 folder with image.*, and keypoints.json / mask.png when present, like tests/data's items)::
@@ -194,11 +198,17 @@ def main(argv: list[str] | None = None) -> int:
         from exporter.errors import WakeupError
 
         try:
-            mesh = build_item(folder).character.mesh
+            result = build_item(folder)
         except WakeupError as exc:
             rows.append({"name": str(folder), "error": str(exc)})
             continue
-        rows.append(_row(str(folder), creases(mesh.points, mesh.faces)))
+        mesh = result.character.mesh
+        sides = mesh_rim_wiggle(mesh.points, mesh.faces, result.recon.frame.camera)
+        rim = {
+            f"rim_{k}_mm": [round(w.rim_mm, 3), round(w.inside_mm, 3)]
+            for k, w in zip(("front", "back"), sides, strict=True)
+        }
+        rows.append({**_row(str(folder), creases(mesh.points, mesh.faces)), **rim})
     for row in rows:
         print(json.dumps(row))
     return 0

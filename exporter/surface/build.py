@@ -238,7 +238,7 @@ def _side_depth(
 
 
 #: Rounds of neighbour averaging of the wall's profile along the rim (`_wall_steps`): about
-#: a Gaussian of 4 rim pixels (7 rounds: sample rim wiggle 0.17 mm, 30: 0.14; tools/BENCHMARKS.md).
+#: a Gaussian of 4 rim pixels (tools/BENCHMARKS.md).
 WALL_ITERATIONS = 30
 
 
@@ -465,11 +465,13 @@ def build_surface(
     rim pixel to a template point at its own, unrelated distance inside the template's
     silhouette, and on the steep wall beside the silhouette the depth changes by centimetres
     within a pixel: the raw Z_dS leaves ledges along the sides of head and body, and front
-    and back fold into knife edges. On exact maps it costs accuracy, so it is off by default
-    here and on in `exporter.surface.parts.part_mesh`. Figures for each option are in
-    tools/BENCHMARKS.md. `contour_band` (pixels, 0: off): blend the normals beside the rim
-    towards the contour's (`_contour_blended`), so front and back meet in a wedge instead of
-    folding onto each other; off by default here, on in the part meshes (`CONTOUR_BAND`).
+    and back fold into knife edges. With it the steps from the contour in to the rim pixels
+    are refitted along the rim (`_wall_steps`, `_along_rim`). On exact maps it costs
+    accuracy, so it is off by default here and on in `exporter.surface.parts.part_mesh`.
+    Figures for each option are in tools/BENCHMARKS.md. `contour_band` (pixels, 0: off):
+    blend the normals beside the rim towards the contour's (`_contour_blended`), so front
+    and back meet in a wedge instead of folding onto each other; off by default here, on in
+    the part meshes (`CONTOUR_BAND`).
     `timings`, when given, receives seconds per step (domain,
     integrate, mesh, decimate, attributes).
     """
