@@ -51,8 +51,9 @@ REACHED: dict[str, dict[str, float]] = {
     # keeps 9.7 mm (13.1 mm with the rim at the warped template depth, not the contour): her
     # hair makes the head's outline far wider than the template's head on one side, and the
     # integration tilts and flattens the face between the rims. 8.7 mm were measured while the
-    # eye keypoints fell on the pits of the template's open eye sockets; on closed lids 6.7.
-    "pixabay_woman_standing_render": {"relief_low": 6.6},
+    # eye keypoints fell on the pits of the template's open eye sockets; on closed lids 6.7,
+    # 6.60 with the rim's steps refitted along the rim (`exporter.surface.build._wall_steps`).
+    "pixabay_woman_standing_render": {"relief_low": 6.5},
 }
 
 
