@@ -268,18 +268,17 @@ ALONG_RIM_SIGMA = 1.5
 
 def _nearest_rim(dom: GridDomain, rim: RimContour, band: float, mirrored: bool):
     """The domain's pixels within `band` of a rim pixel centre: ``(rows, cols, distance,
-    index of the nearest rim pixel, its outward direction)``, columns and directions in
-    this side's image (flipped left-right when `mirrored`)."""
+    the nearest rim pixel's outward direction)``, columns and directions in this side's
+    image (flipped left-right when `mirrored`)."""
     dist, (ri, ci) = ndi.distance_transform_edt(~dom.rim, return_indices=True)
     rim_at = np.full(dom.rim.shape, -1, np.int64)
     rim_at[rim.rows, rim.cols] = np.arange(len(rim.rows))
     rr, cc = np.nonzero(dom.pixels & (dist < band))
-    k = rim_at[ri[rr, cc], ci[rr, cc]]
-    outward = rim.outward[k]
+    outward = rim.outward[rim_at[ri[rr, cc], ci[rr, cc]]]
     if mirrored:
         cc = dom.pixels.shape[1] - 1 - cc
         outward = outward * [-1.0, 1.0]
-    return rr, cc, dist[rr, cc], k, outward
+    return rr, cc, dist[rr, cc], outward
 
 
 def _along_rim(
@@ -293,7 +292,7 @@ def _along_rim(
     a streak across the side. Along the rim the surface changes slowly, across it fast, so
     the average runs along it only.
     """
-    rr, cc, _, _, outward = _nearest_rim(dom, rim, band, mirrored)
+    rr, cc, _, outward = _nearest_rim(dom, rim, band, mirrored)
     inside = _to_front(dom.pixels, mirrored).astype(np.float32)
     weighted = (n * inside[..., None]).astype(np.float32)
     tangent = np.stack([-outward[:, 1], outward[:, 0]], 1)
@@ -337,7 +336,7 @@ def _contour_blended(
     ray, pointing outward), so near the rim the front always turns towards the camera and the
     back away from it, and the two meet in a wedge.
     """
-    rr, cc, dist, _, outward = _nearest_rim(dom, rim, band, mirrored)
+    rr, cc, dist, outward = _nearest_rim(dom, rim, band, mirrored)
     off = dist > 0  # the rim pixels keep their normals
     rr, cc, dist, outward = rr[off], cc[off], dist[off], outward[off]
     xy = np.stack([cc + 0.5, rr + 0.5], 1).astype(np.float64)
