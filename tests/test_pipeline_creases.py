@@ -96,7 +96,7 @@ RIM_REACHED: dict[str, float] = {
 }
 
 
-@pytest.mark.parametrize("name", list(REACHED))
+@pytest.mark.parametrize("name", ITEMS)
 def test_sides_have_no_streaks(name, capsys):
     result = built(_folder(name))
     mesh = result.character.mesh
