@@ -97,11 +97,15 @@ def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
 def dilated_atlas(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
     """(S, S, C) uint8 image holding `values` (N, C) at the flat texels `pix`, every other
     texel taking the value of its nearest one of those."""
+    return dilated(size, pix, values, nearest_texels(size, pix))
+
+
+def nearest_texels(size: int, pix: np.ndarray) -> np.ndarray | None:
+    """(S * S,) index into `pix` of the nearest of the flat texels `pix` to every texel (for
+    `dilated`); None when `pix` is empty or holds every texel (nothing to dilate)."""
     n = size * size
-    tex = np.zeros((n, values.shape[1]), np.uint8)
-    tex[pix] = values
     if len(pix) == 0 or len(pix) == n:
-        return tex.reshape(size, size, -1)
+        return None
     src = np.full(n, 255, np.uint8)
     src[pix] = 0
     _, labels = cv2.distanceTransformWithLabels(
@@ -109,7 +113,16 @@ def dilated_atlas(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
     )
     # Labels number the zero pixels of the input (the filled texels) in row-major order; a
     # filled texel's label is its own, so one gather serves every texel.
-    nearest = np.take(np.flatnonzero(src == 0), labels.ravel() - 1)
+    return np.take(np.flatnonzero(src == 0), labels.ravel() - 1)
+
+
+def dilated(size: int, pix: np.ndarray, values: np.ndarray, nearest: np.ndarray | None):
+    """`dilated_atlas` with the nearest-texel map `nearest_texels(size, pix)` given (it
+    depends on the layout only, so it can be found before the values are known)."""
+    tex = np.zeros((size * size, values.shape[1]), np.uint8)
+    tex[pix] = values
+    if nearest is None:
+        return tex.reshape(size, size, -1)
     return np.take(tex, nearest, axis=0).reshape(size, size, -1)
 
 
@@ -130,11 +143,42 @@ def interpolate(
     return out
 
 
-def bake_colour(
+@dataclass(frozen=True)
+class ColourTexels:
+    """Where each covered texel of a layout reads its colour, found before the side images
+    exist: grid position, side, the grid pixel under it, and the dilation's nearest map."""
+
+    cov: Coverage
+    xy: np.ndarray  # (N, 2) float32 grid position
+    side: np.ndarray  # (N,) intp 0 front, 1 back
+    rows: np.ndarray  # (N,) int64 grid row (clipped to the grid)
+    cols: np.ndarray  # (N,) int64 grid column
+    nearest: np.ndarray | None  # `nearest_texels` of the covered texels
+
+
+def colour_texels(
     cov: Coverage,
     faces: np.ndarray,
     grid_xy: np.ndarray,
     face_side: np.ndarray,
+    grid_shape: tuple[int, int],
+) -> ColourTexels:
+    """The `ColourTexels` of `cov` on a grid of `grid_shape` (h, w)."""
+    tri = cov.tri
+    xy = interpolate(tri, cov.bary, faces, grid_xy)
+    h, w = grid_shape
+    return ColourTexels(
+        cov=cov,
+        xy=xy,
+        side=face_side[tri].astype(np.intp),
+        rows=np.clip(xy[:, 1].astype(np.int64), 0, h - 1),
+        cols=np.clip(xy[:, 0].astype(np.int64), 0, w - 1),
+        nearest=nearest_texels(cov.size, cov.pix),
+    )
+
+
+def bake_colour(
+    texels: ColourTexels,
     front: np.ndarray,
     back: np.ndarray,
     photo: np.ndarray | None = None,
@@ -150,12 +194,7 @@ def bake_colour(
     (owner (h, w): part seen at each pixel, face_owner (F,), image (h, w, 3)), texels of a
     part where another part is seen in front read `image` (that part's own colours there).
     """
-    tri = cov.tri
-    xy = interpolate(tri, cov.bary, faces, grid_xy)
-    side = face_side[tri].astype(np.intp)  # 0 front, 1 back
-    h, w = front.shape[:2]
-    cols = np.clip(xy[:, 0].astype(np.int64), 0, w - 1)
-    rows = np.clip(xy[:, 1].astype(np.int64), 0, h - 1)
+    tri, xy, side, rows, cols = texels.cov.tri, texels.xy, texels.side, texels.rows, texels.cols
     col = np.empty((len(tri), 3), np.uint8)
     behind = np.zeros(len(tri), bool)
     if hidden is not None:
@@ -175,7 +214,7 @@ def bake_colour(
         sel = (side == s) & ~direct & ~behind
         if sel.any():
             col[sel] = sample(image, xy[sel])
-    return dilated_atlas(cov.size, cov.pix, col)
+    return dilated(texels.cov.size, texels.cov.pix, col, texels.nearest)
 
 
 def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):

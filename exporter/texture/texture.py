@@ -27,6 +27,7 @@ from exporter.texture.background import background_plate, plate_metrics
 from exporter.texture.bake import (
     bake_colour,
     bake_normals,
+    colour_texels,
     depth_normals,
     layout_coverage,
     texel_coverage,
@@ -41,7 +42,7 @@ from exporter.texture.metrics import (
     uv_areas,
 )
 from exporter.texture.source import colour_source, texels_per_grid_px
-from exporter.texture.synth import BACK_MODES, SideImages, seam_blended, side_images
+from exporter.texture.synth import BACK_MODES, SideImages, grid_frame, side_images
 
 #: Atlas side of a build, and the powers of two allowed.
 DEFAULT_TEXTURE_SIZE = 2048
@@ -151,33 +152,37 @@ def texture_mesh(
     # background plate in a thread of its own (a build starts it before the fit), the seam
     # blend beside the packing, the normal map beside the colour atlas and the metrics.
     plate_job = plate or plate_started(photo, pmask)
-    with ThreadPoolExecutor(1) as pool:
+    with ThreadPoolExecutor(2) as pool:
         points = np.asarray(surface.points, np.float64)
         faces = np.asarray(surface.faces, np.int64)
         normals = np.asarray(surface.normals, np.float64)
         parts = face_parts(surface.part_labels, faces)
-        sides = side_images(
-            points, faces, normals, parts, photo, mask, camera, work_camera, back, blend=False
+        # The side images (mostly inpainting) need no UV layout, and the packing only the
+        # grid's camera: the two run side by side.
+        sides_job = pool.submit(
+            side_images, points, faces, normals, parts, photo, mask, camera, work_camera, back
         )
         t1 = time.perf_counter()
-        blend_job = pool.submit(seam_blended, sides)  # only the bake needs the blended back
+        grid = grid_frame(camera, work_camera).camera
         packed = pack_charts(
-            sides.camera.project(points),
+            grid.project(points),
             faces,
             surface.face_side,
             surface.part_labels,
-            sides.camera.width,
+            grid.width,
             size,
             padding,
             points=points,
         )
         t2 = time.perf_counter()
-        sides = blend_job.result()
-        timings: dict[str, float] = {**sides.timings, "packing_s": t2 - t1}
         sp, sn = points[packed.vmap], normals[packed.vmap]
         normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
-        colour = _colour_atlas(packed, sides, photo, size, full)
-        timings["bake_colour_s"] = time.perf_counter() - t2
+        lookup = _colour_lookup(packed, grid_frame(camera, work_camera), photo, size, full)
+        sides = sides_job.result()
+        t3 = time.perf_counter()
+        timings: dict[str, float] = {**sides.timings, "packing_s": t2 - t1}
+        colour = _colour_atlas(lookup, sides, size)
+        timings["bake_colour_s"] = time.perf_counter() - t3
         mesh = Mesh(
             points=sp.astype(np.float32),
             faces=packed.faces.astype(np.int32),
@@ -223,28 +228,39 @@ def plate_started(image: np.ndarray, mask: np.ndarray) -> Future:
     return job
 
 
-def _colour_atlas(
+def _colour_lookup(
     packed: PackedCharts,
-    sides: SideImages,
+    frame,
     photo: np.ndarray,
     size: int,
     full: tuple[np.ndarray, float] | None,
 ):
-    """The (size, size, 3) base colour atlas (`full` as in `texture_mesh`).
-
-    Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
-    <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
-    """
+    """What the colour bake reads besides the side images, found from the layout and the
+    grid alone (so it runs while the side images are made): (`ColourTexels` at the baked
+    size, the photo the bake reads, its grid transform); `full` as in `texture_mesh`."""
     bake = min(size, BAKE_MAX)
-    fr = sides.frame
-    source, to_grid = photo, (fr.x0, fr.y0, fr.scale)
+    source, to_grid = photo, (frame.x0, frame.y0, frame.scale)
     if full is not None:
-        source, to_grid = colour_source(*full, fr, texels_per_grid_px(packed, bake))
-    colour = bake_colour(
+        source, to_grid = colour_source(*full, frame, texels_per_grid_px(packed, bake))
+    texels = colour_texels(
         _layout_coverage(packed, bake),
         packed.faces,
         packed.grid_xy,
         packed.face_side,
+        (frame.height, frame.width),
+    )
+    return texels, source, to_grid
+
+
+def _colour_atlas(lookup, sides: SideImages, size: int):
+    """The (size, size, 3) base colour atlas from `_colour_lookup`'s `lookup`.
+
+    Above BAKE_MAX the atlas is baked at BAKE_MAX and upsampled: its sources (the grid,
+    <= 1024 px, and the photo) hold no finer detail, and a full raster would need ~1.5 GB.
+    """
+    texels, source, to_grid = lookup
+    colour = bake_colour(
+        texels,
         sides.front,
         sides.back,
         photo=source,
@@ -252,7 +268,7 @@ def _colour_atlas(
         grid_to_photo=to_grid,
         hidden=None if sides.owner is None else (sides.owner, sides.face_owner, sides.hidden),
     )
-    if bake < size:
+    if texels.cov.size < size:
         colour = cv2.resize(colour, (size, size), interpolation=cv2.INTER_CUBIC)
     return colour
 
