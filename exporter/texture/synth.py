@@ -37,7 +37,6 @@ two images on the same grid (the working frame, at the photo's resolution capped
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -90,7 +89,7 @@ class SideImages:
     photo: np.ndarray  # (h, w, 3) uint8 the photo resampled onto the grid
     front: np.ndarray  # (h, w, 3) uint8 front colours (grazing band refilled)
     back_raw: np.ndarray  # (h, w, 3) uint8 back colours before seam blending
-    back: np.ndarray  # (h, w, 3) uint8 back colours after seam blending (see `seam_blended`)
+    back: np.ndarray  # (h, w, 3) uint8 back colours after seam blending (`poisson_blend`)
     covered: np.ndarray  # (h, w) bool pixels the mesh covers
     front_filled: np.ndarray  # (h, w) bool front pixels synthesised
     seam: np.ndarray  # (h, w) bool the silhouette ring (seam boundary)
@@ -197,12 +196,8 @@ def side_images(
     camera: PhotoCamera,
     work_camera: PhotoCamera,
     back: str = "mirror",
-    blend: bool = True,
 ) -> SideImages:
-    """Front and back colour images of the mesh on the grid (see the module docstring).
-
-    ``blend=False`` leaves the seam blend to `seam_blended` (so it can run beside packing).
-    """
+    """Front and back colour images of the mesh on the grid (see the module docstring)."""
     t0 = time.perf_counter()
     frame = grid_frame(camera, work_camera)
     gcam = frame.camera
@@ -229,6 +224,9 @@ def side_images(
         owner, hidden_fills = None, []
         if face_owner.max() > 0:
             owner, hidden_fills = _hidden_fills(pts, faces, face_owner, gcam, fr, good, photo)
+        # The seam blend's system depends on the region only: factorised during the fill.
+        seam = covered & ~cv2.erode(covered.astype(np.uint8), _disk(2)).astype(bool)
+        system = seam_system(covered & ~seam)
         front = front_job.result()
     back_img = front.copy()
     for target, filled in back_fills:
@@ -240,31 +238,28 @@ def side_images(
             hidden[target] = filled[target]
 
     t2 = time.perf_counter()
-    sides = SideImages(
+    # the back Poisson-blended into the front across the silhouette ring
+    blended = poisson_blend(back_img, front, covered & ~seam, system=system)
+    return SideImages(
         camera=gcam,
         scale=frame.scale / (work_camera.focal_px / camera.focal_px),
         photo=photo,
         front=front,
         back_raw=back_img,
-        back=back_img,
+        back=blended,
         covered=covered,
         front_filled=hole,
-        seam=covered & ~cv2.erode(covered.astype(np.uint8), _disk(2)).astype(bool),
+        seam=seam,
         frame=frame,
         owner=owner,
         face_owner=face_owner if owner is not None else None,
         hidden=hidden,
-        timings={"projection_s": t1 - t0, "inpainting_s": t2 - t1},
+        timings={
+            "projection_s": t1 - t0,
+            "inpainting_s": t2 - t1,
+            "blending_s": time.perf_counter() - t2,
+        },
     )
-    return seam_blended(sides) if blend else sides
-
-
-def seam_blended(sides: SideImages) -> SideImages:
-    """`sides` with the back Poisson-blended into the front across the silhouette ring."""
-    t = time.perf_counter()
-    back = poisson_blend(sides.back_raw, sides.front, sides.covered & ~sides.seam)
-    timings = {**sides.timings, "blending_s": time.perf_counter() - t}
-    return dataclasses.replace(sides, back=back, timings=timings)
 
 
 def part_meshes(faces: np.ndarray, n_points: int) -> np.ndarray:
@@ -377,34 +372,36 @@ def _behind_fills(photo, good, flab, blab, blab_ext, region) -> list[tuple[np.nd
     return fills
 
 
-def poisson_blend(
-    src: np.ndarray, dst: np.ndarray, interior: np.ndarray, band_px: int = BLEND_BAND
-) -> np.ndarray:
-    """`src` inside `interior`, blended in the gradient domain into `dst` on its boundary.
+@dataclass(frozen=True)
+class SeamSystem:
+    """The factorised Poisson system of `poisson_blend` for one `interior`: it depends on the
+    region only, so it is built while the images to blend are still being made."""
 
-    The Poisson problem with guidance = src's gradients over the band of `interior` within
-    `band_px` of its boundary: result = src + c, where c is harmonic (Δc = 0) in the band,
-    c = dst - src on the boundary and c = 0 deeper inside (src is kept as it is beyond the
-    band). One sparse LU solve (the band is thin), in floating point, so where src already
-    equals dst the result is src exactly. Outside `interior` the result is `dst`.
-    """
+    interior: np.ndarray  # (h, w) bool
+    rr: np.ndarray  # (n,) rows of the unknowns (the band)
+    cc: np.ndarray  # (n,) columns
+    # Per neighbour direction: (the unknowns whose neighbour is a boundary pixel, its row,
+    # its column), whose boundary values go to the right-hand side.
+    boundary: tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]
+    lu: object | None  # scipy SuperLU of the band's Laplacian (None: no unknowns)
+
+
+def seam_system(interior: np.ndarray, band_px: int = BLEND_BAND) -> SeamSystem:
+    """The Poisson system over the band of `interior` within `band_px` of its boundary."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.linalg import splu
 
     h, w = interior.shape
     depth = ndi.distance_transform_edt(interior)
     unk = interior & (depth <= band_px)
-    out = np.where(interior[..., None], src, dst)
-    if not unk.any():
-        return out
-    diff = dst.astype(np.float64) - src.astype(np.float64)
-    fixed = np.where(interior[..., None], 0.0, diff)  # boundary values of c
-    idx = np.full((h, w), -1, np.int64)
     rr, cc = np.nonzero(unk)
+    if not len(rr):
+        return SeamSystem(interior, rr, cc, (), None)
+    idx = np.full((h, w), -1, np.int64)
     n = len(rr)
     idx[rr, cc] = np.arange(n)
     rows, cols, vals = [np.arange(n)], [np.arange(n)], [np.full(n, 4.0)]
-    rhs = np.zeros((n, 3))
+    boundary = []
     for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
         r2 = np.clip(rr + dr, 0, h - 1)
         c2 = np.clip(cc + dc, 0, w - 1)
@@ -413,11 +410,40 @@ def poisson_blend(
         rows.append(np.flatnonzero(inside))
         cols.append(j[inside])
         vals.append(np.full(int(inside.sum()), -1.0))
-        rhs[~inside] += fixed[r2[~inside], c2[~inside]]
+        boundary.append((~inside, r2[~inside], c2[~inside]))
     a = coo_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
     ).tocsc()
-    c = splu(a).solve(rhs)
+    return SeamSystem(interior, rr, cc, tuple(boundary), splu(a))
+
+
+def poisson_blend(
+    src: np.ndarray,
+    dst: np.ndarray,
+    interior: np.ndarray,
+    band_px: int = BLEND_BAND,
+    system: SeamSystem | None = None,
+) -> np.ndarray:
+    """`src` inside `interior`, blended in the gradient domain into `dst` on its boundary.
+
+    The Poisson problem with guidance = src's gradients over the band of `interior` within
+    `band_px` of its boundary: result = src + c, where c is harmonic (Δc = 0) in the band,
+    c = dst - src on the boundary and c = 0 deeper inside (src is kept as it is beyond the
+    band). One sparse LU solve (the band is thin), in floating point, so where src already
+    equals dst the result is src exactly. Outside `interior` the result is `dst`.
+    `system`: `seam_system(interior, band_px)`, when already built.
+    """
+    system = system or seam_system(interior, band_px)
+    out = np.where(interior[..., None], src, dst)
+    if system.lu is None:
+        return out
+    rr, cc = system.rr, system.cc
+    diff = dst.astype(np.float64) - src.astype(np.float64)
+    fixed = np.where(interior[..., None], 0.0, diff)  # boundary values of c
+    rhs = np.zeros((len(rr), 3))
+    for at, r2, c2 in system.boundary:
+        rhs[at] += fixed[r2, c2]
+    c = system.lu.solve(rhs)
     blended = src[rr, cc].astype(np.float64) + c
     out[rr, cc] = np.clip(np.round(blended), 0, 255).astype(np.uint8)
     return out
