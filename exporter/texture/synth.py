@@ -50,6 +50,7 @@ from exporter.body.parts import PART_NAMES
 from exporter.character import PhotoCamera
 from exporter.maps.raster import Raster, facing_camera, rasterize
 from exporter.surface.working import WorkingFrame, to_working
+from exporter.texture.background import grown
 from exporter.texture.fill import fill_region
 
 #: Largest grid side (pixels); the grid never samples finer than the photo.
@@ -301,7 +302,7 @@ def _hidden_fills(
     for part in np.unique(deep[hidden]):
         target = cv2.dilate((hidden & (deep == part)).astype(np.uint8), _disk(SAMPLE_RING)) > 0
         # Sources: the part's own well-seen pixels near the hidden region.
-        near_target = cv2.dilate(target.astype(np.uint8), _disk(HIDDEN_SOURCE_PX)) > 0
+        near_target = grown(target, HIDDEN_SOURCE_PX) > 0
         src = good & (owner == part) & near_target & ~target
         if src.any():
             fills.append((target, fill_region(photo, target, known=src, max_side=FILL_SIDE)))
@@ -363,7 +364,7 @@ def _behind_fills(photo, good, flab, blab, blab_ext, region) -> list[tuple[np.nd
         target = cv2.morphologyEx(target.astype(np.uint8), cv2.MORPH_OPEN, _disk(1)) > 0
         if target.sum() < MIN_BEHIND_PX:
             continue
-        near = cv2.dilate(target.astype(np.uint8), _disk(HIDDEN_SOURCE_PX)) > 0
+        near = grown(target, HIDDEN_SOURCE_PX) > 0
         # The label map's part borders are a few pixels off the photo's: sources keep away.
         own = cv2.erode((flab == p).astype(np.uint8), _disk(LABEL_MARGIN_PX)) > 0
         src = own & good & near & ~target
