@@ -101,7 +101,7 @@ def dilated_atlas(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
 
 
 def nearest_texels(size: int, pix: np.ndarray) -> np.ndarray | None:
-    """(S * S,) index into `pix` of the nearest of the flat texels `pix` to every texel (for
+    """(S * S,) int32 flat index of the nearest of the texels `pix` to every texel (for
     `dilated`); None when `pix` is empty or holds every texel (nothing to dilate)."""
     n = size * size
     if len(pix) == 0 or len(pix) == n:
@@ -113,7 +113,7 @@ def nearest_texels(size: int, pix: np.ndarray) -> np.ndarray | None:
     )
     # Labels number the zero pixels of the input (the filled texels) in row-major order; a
     # filled texel's label is its own, so one gather serves every texel.
-    return np.take(np.flatnonzero(src == 0), labels.ravel() - 1)
+    return np.take(np.flatnonzero(src == 0).astype(np.int32), labels.ravel() - 1)
 
 
 def dilated(size: int, pix: np.ndarray, values: np.ndarray, nearest: np.ndarray | None):
@@ -150,9 +150,9 @@ class ColourTexels:
 
     cov: Coverage
     xy: np.ndarray  # (N, 2) float32 grid position
-    side: np.ndarray  # (N,) intp 0 front, 1 back
-    rows: np.ndarray  # (N,) int64 grid row (clipped to the grid)
-    cols: np.ndarray  # (N,) int64 grid column
+    side: np.ndarray  # (N,) int8 0 front, 1 back
+    rows: np.ndarray  # (N,) int32 grid row (clipped to the grid)
+    cols: np.ndarray  # (N,) int32 grid column
     nearest: np.ndarray | None  # `nearest_texels` of the covered texels
 
 
@@ -170,9 +170,9 @@ def colour_texels(
     return ColourTexels(
         cov=cov,
         xy=xy,
-        side=face_side[tri].astype(np.intp),
-        rows=np.clip(xy[:, 1].astype(np.int64), 0, h - 1),
-        cols=np.clip(xy[:, 0].astype(np.int64), 0, w - 1),
+        side=face_side[tri].astype(np.int8),
+        rows=np.clip(xy[:, 1].astype(np.int32), 0, h - 1),
+        cols=np.clip(xy[:, 0].astype(np.int32), 0, w - 1),
         nearest=nearest_texels(cov.size, cov.pix),
     )
 
