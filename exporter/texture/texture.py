@@ -149,27 +149,27 @@ def texture_mesh(
     t0 = time.perf_counter()
     photo, pmask = np.asarray(image), np.asarray(mask, bool)
     # Independent jobs run beside the main chain (numpy and OpenCV release the GIL): the
-    # background plate in a thread of its own (a build starts it before the fit), the seam
-    # blend beside the packing, the normal map beside the colour atlas and the metrics.
+    # background plate in a thread of its own (a build starts it before the fit); the side
+    # images (mostly inpainting, which needs no UV layout) beside the packing (which needs only
+    # the grid's camera), the normal map and the colour bake's texel lookup; the colour atlas
+    # reads the side images last (tools/BENCHMARKS.md).
     plate_job = plate or plate_started(photo, pmask)
     with ThreadPoolExecutor(2) as pool:
         points = np.asarray(surface.points, np.float64)
         faces = np.asarray(surface.faces, np.int64)
         normals = np.asarray(surface.normals, np.float64)
         parts = face_parts(surface.part_labels, faces)
-        # The side images (mostly inpainting) need no UV layout, and the packing only the
-        # grid's camera: the two run side by side.
         sides_job = pool.submit(
             side_images, points, faces, normals, parts, photo, mask, camera, work_camera, back
         )
         t1 = time.perf_counter()
-        grid = grid_frame(camera, work_camera).camera
+        frame = grid_frame(camera, work_camera)
         packed = pack_charts(
-            grid.project(points),
+            frame.camera.project(points),
             faces,
             surface.face_side,
             surface.part_labels,
-            grid.width,
+            frame.camera.width,
             size,
             padding,
             points=points,
@@ -177,12 +177,16 @@ def texture_mesh(
         t2 = time.perf_counter()
         sp, sn = points[packed.vmap], normals[packed.vmap]
         normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
-        lookup = _colour_lookup(packed, grid_frame(camera, work_camera), photo, size, full)
-        sides = sides_job.result()
+        lookup = _colour_lookup(packed, frame, photo, size, full)
         t3 = time.perf_counter()
-        timings: dict[str, float] = {**sides.timings, "packing_s": t2 - t1}
+        sides = sides_job.result()
+        t4 = time.perf_counter()
         colour = _colour_atlas(lookup, sides, size)
-        timings["bake_colour_s"] = time.perf_counter() - t3
+        timings: dict[str, float] = {
+            **sides.timings,
+            "packing_s": t2 - t1,
+            "bake_colour_s": (t3 - t2) + (time.perf_counter() - t4),  # not the wait
+        }
         mesh = Mesh(
             points=sp.astype(np.float32),
             faces=packed.faces.astype(np.int32),
