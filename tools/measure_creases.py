@@ -6,6 +6,10 @@ normals, 0 degrees on a flat surface, 180 where one triangle folds back onto the
 Reported per mesh: the fraction of such edges sharper than 90 degrees, the count folded past
 150 degrees, and the 99th / 99.9th percentile angles.
 
+Built items also get the rim wiggle (`mesh_rim_wiggle`): the row-to-row depth wiggle beside
+the silhouette against the inside's, front and back, at the working camera (streaks along the
+sides of head and body show there).
+
 Run on written characters (.usda/.usdc/.usdz, read with `exporter.usd.read_character`), on
 the template (``--template``), or build items first (``--build FOLDER``: a photo or drawing
 folder with image.*, and keypoints.json / mask.png when present, like tests/data's items)::
@@ -26,6 +30,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from exporter.geometry import edge_face_pairs, face_normals, weld_ids
+from exporter.maps.raster import rasterize
 
 #: Weld tolerance relative to the bounding-box diagonal (as `exporter.usd.stretch`).
 WELD = 1e-6
@@ -75,6 +80,80 @@ def creases(points: np.ndarray, faces: np.ndarray) -> Creases:
     )
 
 
+#: The rim band: pixels more than one and at most `RIM_PX` (working pixels) from the
+#: background; the inside band the wiggle is compared with lies farther in, up to `INSIDE_PX`.
+#: The outermost pixels are left out: their centres lie 0-1 px inside the contour, where a
+#: smooth wall's depth goes with the square root of the distance in, and a step along a
+#: pixel axis that is not exactly the contour's direction crosses that steep, curved slope.
+RIM_PX = 3
+INSIDE_PX = 10
+#: Only pixels where the silhouette runs within this angle (degrees) of a pixel axis are
+#: measured, along that axis (for the same reason: at 20 degrees a smooth wall's own
+#: curvature doubles the figure beside the rim).
+AXIS_DEG = 10.0
+
+
+@dataclass(frozen=True)
+class RimWiggle:
+    """Median row-to-row depth wiggle (mm) along the silhouette, beside the rim and inside."""
+
+    rim_mm: float
+    inside_mm: float
+
+    @property
+    def ratio(self) -> float:
+        """The rim's wiggle over the inside's."""
+        return self.rim_mm / max(self.inside_mm, 1e-9)
+
+
+def _band_wiggle(depth: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(|second difference| (N,) in the depth's unit, distance (N,) px to the background) at
+    the `mask` pixels of `depth` where the silhouette runs along a pixel axis, taken along it."""
+    import cv2
+    from scipy import ndimage as ndi
+
+    dist = ndi.distance_transform_edt(mask)
+    soft = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), 2.0)
+    gy, gx = np.gradient(soft)
+    length = np.maximum(np.hypot(gx, gy), 1e-12)
+    axis = np.cos(np.radians(AXIS_DEG))
+    z = np.where(mask, depth, np.nan).astype(np.float64)
+    values, dists = [], []
+    for along_rows, steep in ((True, np.abs(gx) / length), (False, np.abs(gy) / length)):
+        zz = z if along_rows else z.T
+        d2 = np.full(zz.shape, np.nan)
+        d2[1:-1] = zz[:-2] - 2.0 * zz[1:-1] + zz[2:]
+        d2 = d2 if along_rows else d2.T
+        use = mask & (steep >= axis) & np.isfinite(d2) & (length > 1e-3)
+        values.append(np.abs(d2[use]))
+        dists.append(dist[use])
+    return np.concatenate(values), np.concatenate(dists)
+
+
+def rim_wiggle(depth: np.ndarray, mask: np.ndarray) -> RimWiggle:
+    """The wiggle of a depth map (m, NaN/inf outside `mask`): median |second difference| of
+    depth along the silhouette's direction in the rim band (see `RIM_PX`) and between it
+    and `INSIDE_PX`."""
+    mask = np.asarray(mask, bool) & np.isfinite(depth)
+    value, dist = _band_wiggle(np.asarray(depth, np.float64), mask)
+    rim = value[(dist > 1.0) & (dist <= RIM_PX)]
+    inside = value[(dist > RIM_PX) & (dist <= INSIDE_PX)]
+    return RimWiggle(
+        rim_mm=1000 * float(np.median(rim)) if len(rim) else 0.0,
+        inside_mm=1000 * float(np.median(inside)) if len(inside) else 0.0,
+    )
+
+
+def mesh_rim_wiggle(points: np.ndarray, faces: np.ndarray, camera) -> tuple[RimWiggle, RimWiggle]:
+    """`rim_wiggle` of a closed mesh's front (nearest) and back (farthest) surface seen
+    through `camera` (the working camera: one pixel per integrated pixel)."""
+    out = []
+    for farthest in (False, True):
+        r = rasterize(points, faces, camera, farthest=farthest)
+        out.append(rim_wiggle(r.depth, r.mask))
+    return out[0], out[1]
+
+
 def build_item(folder: Path, texture_size: int = 256, clip_names: tuple[str, ...] = ()):
     """Build a photo/drawing folder (image.*, optional keypoints.json and mask.png) with the
     built-in clips `clip_names` (default: run)."""
@@ -119,11 +198,17 @@ def main(argv: list[str] | None = None) -> int:
         from exporter.errors import WakeupError
 
         try:
-            mesh = build_item(folder).character.mesh
+            result = build_item(folder)
         except WakeupError as exc:
             rows.append({"name": str(folder), "error": str(exc)})
             continue
-        rows.append(_row(str(folder), creases(mesh.points, mesh.faces)))
+        mesh = result.character.mesh
+        sides = mesh_rim_wiggle(mesh.points, mesh.faces, result.recon.frame.camera)
+        rim = {
+            f"rim_{k}_mm": [round(w.rim_mm, 3), round(w.inside_mm, 3)]
+            for k, w in zip(("front", "back"), sides, strict=True)
+        }
+        rows.append({**_row(str(folder), creases(mesh.points, mesh.faces)), **rim})
     for row in rows:
         print(json.dumps(row))
     return 0
