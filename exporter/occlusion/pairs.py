@@ -24,6 +24,7 @@ from exporter.errors import OperatingRangeError
 from exporter.geometry import unique_edges
 from exporter.maps.views import View
 from exporter.occlusion.mrf import grid_edges
+from exporter.threads import thread_map
 from exporter.warp import PartWarp, warp_part
 
 #: Boundary samples per label warp: f_ℓ only has to land on the right stretch of the
@@ -47,7 +48,7 @@ def label_warps(
     from exporter.maps.views import label_map
 
     template = label_map(view, vertex_labels)
-    out = []
+    jobs = []
     for lab in np.unique(labels[labels >= 0]):
         if (template == lab).sum() < min_pixels:
             continue
@@ -56,18 +57,18 @@ def label_warps(
             piece = pieces == k
             if piece.sum() < min_pixels or (needed is not None and not needed[piece].any()):
                 continue
-            try:
-                warp = warp_part(
-                    view,
-                    piece,
-                    [int(lab)],
-                    vertex_labels=vertex_labels,
-                    max_points=LABEL_WARP_POINTS,
-                )
-            except (ValueError, OperatingRangeError):
-                continue  # a sliver the warp cannot outline: its pixels get no surface point
-            out.append((int(lab), warp))
-    return out
+            jobs.append((int(lab), piece))
+
+    def warp(lab: int, piece: np.ndarray) -> PartWarp | None:
+        try:
+            return warp_part(
+                view, piece, [lab], vertex_labels=vertex_labels, max_points=LABEL_WARP_POINTS
+            )
+        except (ValueError, OperatingRangeError):
+            return None  # a sliver the warp cannot outline: its pixels get no surface point
+
+    warps = thread_map(warp, *zip(*jobs, strict=True)) if jobs else []  # side by side
+    return [(lab, w) for (lab, _), w in zip(jobs, warps, strict=True) if w is not None]
 
 
 def surface_vertices(

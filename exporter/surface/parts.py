@@ -36,6 +36,7 @@ from exporter.surface.adapters import side_input
 from exporter.surface.build import DEFAULT_TRIANGLES, MIN_TRIANGLES, SkinnedMesh, build_surface
 from exporter.surface.part_skin import part_skinned
 from exporter.surface.relax import blend_skin
+from exporter.threads import thread_map
 from exporter.warp import PartWarp, warp_part
 
 #: Clearance (m) kept between an arm's back surface and the body's front surface.
@@ -343,9 +344,9 @@ def reconstruct_parts(
     k = int(getattr(options, "max_influences", DEFAULT_INFLUENCES))
     whole = (front_view, back_view) if len(layout.parts) == 1 else None
     head = PART_INDEX["head"]
-    with progress.stage("warp"):
-        warped = [
-            warp_layout_part(
+    with progress.stage("warp"):  # the parts side by side (`exporter.threads`)
+        warped = thread_map(
+            lambda p: warp_layout_part(
                 p,
                 fit_points,
                 faces,
@@ -353,9 +354,9 @@ def reconstruct_parts(
                 camera,
                 views=whole,
                 align=align if head in p.labels else None,
-            )
-            for p in layout.parts
-        ]
+            ),
+            layout.parts,
+        )
     # every part's side along the cuts and the other parts is rounded off
     inside = np.logical_or.reduce([p.mask for p in layout.parts])
     cut = np.zeros_like(inside) if layout.cut is None else layout.cut
@@ -369,15 +370,16 @@ def reconstruct_parts(
     if len(layout.parts) > 1:
         budgets = np.maximum(MIN_TRIANGLES, budgets)
     with progress.stage("surface"):
-        meshes = [
-            part_skinned(
+        meshes = thread_map(
+            lambda w, b: part_skinned(
                 part_mesh(w, part_labels, camera, skin, int(b), k),
                 layout.labels,
                 w.part.labels,
                 bone_names,
-            )
-            for w, b in zip(warped, budgets, strict=True)
-        ]
+            ),
+            warped,
+            budgets,
+        )
         if layout.garment is not None:  # the cloth between the legs stretches evenly
             meshes[0] = garment_skinned(meshes[0], layout.garment.band)
         body, body_front = meshes[0], warped[0].views[0]

@@ -1,0 +1,33 @@
+"""Independent pieces of one stage run side by side in threads (shared: the warp of the
+occlusion stage's label pieces, the surface's part warps and meshes).
+
+The build runs on one core for most of its length; numpy, scipy and OpenCV release the GIL
+inside their kernels, so two pieces of work that share no state overlap on the second core.
+Results come back in the order of the inputs, each computed exactly as it would be alone,
+so the outputs are byte-identical to a serial run's whatever the scheduling.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
+from typing import TypeVar
+
+T = TypeVar("T")
+
+#: Threads of a `thread_map` (the machine the budgets are set on has 2 cores; the figures
+#: behind it are in tools/BENCHMARKS.md, "Reconstruct in threads").
+WORKERS = 2
+
+
+def thread_map(fn: Callable[..., T], *items: Iterable, workers: int = WORKERS) -> list[T]:
+    """``[fn(*args) for args in zip(*items)]``, computed by up to `workers` threads.
+
+    One item (or `workers` 1) runs in the calling thread. The first exception raised by a
+    call (in input order) propagates, as in the serial loop.
+    """
+    args = list(zip(*items, strict=True))
+    if len(args) <= 1 or workers <= 1:
+        return [fn(*a) for a in args]
+    with ThreadPoolExecutor(min(workers, len(args)), thread_name_prefix="wakeup") as pool:
+        return list(pool.map(fn, *zip(*args, strict=True)))

@@ -1,0 +1,56 @@
+"""exporter.threads: thread_map keeps the serial loop's results, order and errors."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from exporter.threads import thread_map
+
+
+def test_results_in_input_order_and_equal_to_serial():
+    rng = np.random.default_rng(0)
+    arrays = [rng.random((200, 200)) for _ in range(5)]
+
+    def work(a, k):
+        return np.linalg.matrix_power(a, 3).sum(axis=0) * k
+
+    serial = [work(a, k) for a, k in zip(arrays, range(5), strict=True)]
+    threaded = thread_map(work, arrays, range(5))
+    assert len(threaded) == 5
+    for s, t in zip(serial, threaded, strict=True):
+        assert s.tobytes() == t.tobytes()
+
+
+def test_work_runs_in_two_threads():
+    names = set()
+    barrier = threading.Barrier(2, timeout=10)
+
+    def work(_):
+        barrier.wait()  # both calls must be running at once to pass
+        names.add(threading.current_thread().name)
+
+    thread_map(work, range(2))
+    assert len(names) == 2
+
+
+def test_one_item_or_one_worker_runs_in_the_calling_thread():
+    here = threading.current_thread().name
+    assert thread_map(lambda _: threading.current_thread().name, [0]) == [here]
+    assert thread_map(lambda _: threading.current_thread().name, [0, 1], workers=1) == [here] * 2
+    assert thread_map(lambda _: 1, []) == []
+
+
+def test_first_error_in_input_order_propagates():
+    def work(k):
+        if k in (1, 3):
+            raise ValueError(f"item {k}")
+        return k
+
+    with pytest.raises(ValueError, match="item 1"):
+        thread_map(work, range(4))
+
+
+def test_items_of_unequal_length_are_refused():
+    with pytest.raises(ValueError):
+        thread_map(lambda a, b: a + b, [1, 2], [1])
