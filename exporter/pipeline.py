@@ -50,6 +50,7 @@ from exporter.texture import (
     plate_started,
     texture_mesh,
 )
+from exporter.threads import started
 from exporter.warp import PartWarp
 from exporter.warp.fiducials import FaceAlignment, face_alignment
 
@@ -181,7 +182,7 @@ def reconstruct(
         cam = frame.camera
         faces = closed_template_faces()  # the views see closed eyelids, not the sockets
         front = render(fit.points, faces, cam, side="front")
-        back = render(fit.points, faces, cam, side="back")
+        back_view = started(render, fit.points, faces, cam, "back")  # beside the occlusion
     with progress.stage("occlusion"):
         user = None if labels is None else labels_to_working(labels, frame)
         work_image = None if image is None else to_working(image, frame)
@@ -192,6 +193,7 @@ def reconstruct(
         aligned.append(face_alignment(warp, view, keypoints, fit, template, cam, frame.to_working))
         return aligned[-1].offset
 
+    back = back_view.result()
     built = reconstruct_parts(
         layout,
         front,
@@ -266,6 +268,7 @@ def build(
         check_person_mask(subject.mask, subject.keypoints)
         user_labels = None if options.labels is None else _user_labels(options.labels, subject)
     plate = plate_started(subject.image, subject.mask)  # beside the fit and reconstruction
+    started(closed_template_faces)  # cached for the maps stage, computed beside the fit
     with progress.stage("fit"):
         fit = fit_body(subject, template, FitOptions(gender=body_gender(options.body)))
         check_fit_matches_mask(fit)

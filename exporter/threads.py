@@ -1,5 +1,6 @@
 """Independent pieces of one stage run side by side in threads (shared: the warp of the
-occlusion stage's label pieces, the surface's part warps and meshes).
+occlusion stage's label pieces and its template renders, the surface's part warps and
+meshes, the back view beside the occlusion stage).
 
 The build runs on one core for most of its length; numpy, scipy and OpenCV release the GIL
 inside their kernels, so two pieces of work that share no state overlap on the second core.
@@ -10,7 +11,7 @@ so the outputs are byte-identical to a serial run's whatever the scheduling.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -31,3 +32,12 @@ def thread_map(fn: Callable[..., T], *items: Iterable, workers: int = WORKERS) -
         return [fn(*a) for a in args]
     with ThreadPoolExecutor(min(workers, len(args)), thread_name_prefix="wakeup") as pool:
         return list(pool.map(fn, *zip(*args, strict=True)))
+
+
+def started(fn: Callable[..., T], *args) -> Future[T]:
+    """``fn(*args)`` started in a thread of its own: a future of its result (`.result()`
+    waits for it and re-raises its exception), for work the caller needs only later."""
+    pool = ThreadPoolExecutor(1, thread_name_prefix="wakeup")
+    job = pool.submit(fn, *args)
+    pool.shutdown(wait=False)  # the thread ends with its one job
+    return job

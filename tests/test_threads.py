@@ -5,7 +5,7 @@ import threading
 import numpy as np
 import pytest
 
-from exporter.threads import thread_map
+from exporter.threads import started, thread_map
 
 
 def test_results_in_input_order_and_equal_to_serial():
@@ -54,3 +54,23 @@ def test_first_error_in_input_order_propagates():
 def test_items_of_unequal_length_are_refused():
     with pytest.raises(ValueError):
         thread_map(lambda a, b: a + b, [1, 2], [1])
+
+
+def test_started_runs_beside_the_caller_and_hands_back_result_or_error():
+    go = threading.Event()
+
+    def work(k):
+        assert go.wait(10)  # blocks until the caller, still running, sets it
+        return threading.current_thread().name, k * 2
+
+    job = started(work, 21)
+    assert not job.done()
+    go.set()
+    name, value = job.result(timeout=10)
+    assert value == 42 and name != threading.current_thread().name
+
+    def fail():
+        raise KeyError("boom")
+
+    with pytest.raises(KeyError, match="boom"):
+        started(fail).result(timeout=10)

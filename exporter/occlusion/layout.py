@@ -29,6 +29,7 @@ from exporter.occlusion.contacts import (
 from exporter.occlusion.garment import Garment, find_garment
 from exporter.occlusion.labels import initial_labels, refine_labels
 from exporter.occlusion.pairs import label_pair_distances
+from exporter.threads import started
 
 #: Region B of the paper: the parts an arm can cover.
 BODY_PARTS: tuple[str, ...] = ("torso", "head", "leg_l", "leg_r")
@@ -216,6 +217,18 @@ def body_layout(
     if mask.shape != view.shape or (image is not None and image.shape[:2] != mask.shape):
         raise ValueError("image, mask and template view must share the working grid")
     all_labels = tuple(range(len(PART_NAMES)))
+    # the template's own renders need only the view: beside the label maps and distances
+    crossings = started(template_crossings, view, vertex_labels)
+    legs_view = started(
+        render_part,
+        view.points,
+        view.faces,
+        vertex_labels,
+        _ids(("leg_l", "leg_r")),
+        view.camera,
+        "front",
+        False,
+    )
     l_smpl = label_map(view, vertex_labels)
     l_init = initial_labels(mask, l_smpl, len(PART_NAMES))
     given = None
@@ -232,15 +245,7 @@ def body_layout(
         view, mask, l_init, vertex_labels, SEPARABLE, limit=max(threshold, contact_threshold)
     )
     contacts = find_contacts(distances, contact_threshold)
-    template_legs = render_part(
-        view.points,
-        view.faces,
-        vertex_labels,
-        _ids(("leg_l", "leg_r")),
-        view.camera,
-        "front",
-        cull=False,
-    ).mask
+    template_legs = legs_view.result().mask
     garment = find_garment(mask, l_init, template_legs, given)
     # Legs pressed together are cut apart inside the body part, unless a garment spans them.
     legs = (
@@ -268,7 +273,7 @@ def body_layout(
             garment=garment,
         )
 
-    crossing = max(template_crossings(view, vertex_labels).values()) >= min_crossing
+    crossing = max(crossings.result().values()) >= min_crossing
     if given is None and touching is None and not crossing:
         return one_part(l_init)
     occ = occlusion_boundary(
