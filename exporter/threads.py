@@ -16,8 +16,8 @@ from typing import TypeVar
 
 T = TypeVar("T")
 
-#: Threads of a `thread_map` (the machine the budgets are set on has 2 cores; the figures
-#: behind it are in tools/BENCHMARKS.md, "Reconstruct in threads").
+#: Threads of a `thread_map`: the machine the time budgets are set on has 2 cores
+#: (tools/BENCHMARKS.md, `exporter/threads.py`).
 WORKERS = 2
 
 
