@@ -10,6 +10,7 @@ so the outputs are byte-identical to a serial run's whatever the scheduling.
 
 from __future__ import annotations
 
+import ctypes
 from collections.abc import Callable, Iterable
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TypeVar
@@ -30,14 +31,39 @@ def thread_map(fn: Callable[..., T], *items: Iterable, workers: int = WORKERS) -
     args = list(zip(*items, strict=True))
     if len(args) <= 1 or workers <= 1:
         return [fn(*a) for a in args]
-    with ThreadPoolExecutor(min(workers, len(args)), thread_name_prefix="wakeup") as pool:
-        return list(pool.map(fn, *zip(*args, strict=True)))
+    try:
+        with ThreadPoolExecutor(min(workers, len(args)), thread_name_prefix="wakeup") as pool:
+            return list(pool.map(fn, *zip(*args, strict=True)))
+    finally:
+        release_memory()
 
 
 def started(fn: Callable[..., T], *args) -> Future[T]:
     """``fn(*args)`` started in a thread of its own: a future of its result (`.result()`
     waits for it and re-raises its exception), for work the caller needs only later."""
     pool = ThreadPoolExecutor(1, thread_name_prefix="wakeup")
-    job = pool.submit(fn, *args)
+    job = pool.submit(_released, fn, *args)
     pool.shutdown(wait=False)  # the thread ends with its one job
     return job
+
+
+def _released(fn: Callable[..., T], *args) -> T:
+    try:
+        return fn(*args)
+    finally:
+        release_memory()
+
+
+try:  # the process's own symbols: glibc's malloc_trim, where the C library is glibc
+    _TRIM = getattr(ctypes.CDLL(None), "malloc_trim", None)
+except (OSError, TypeError):  # no handle on the process (Windows)
+    _TRIM = None
+
+
+def release_memory() -> None:
+    """Hand the memory freed in the worker threads back to the system (glibc `malloc_trim`;
+    a no-op elsewhere). glibc gives each thread its own heap (arena) and keeps what the
+    thread freed there for that arena's next use, which the main thread never makes: without
+    it a build's peak memory grows by the pools' working sets (tools/BENCHMARKS.md)."""
+    if _TRIM is not None:
+        _TRIM(0)
