@@ -268,7 +268,6 @@ def build(
         check_person_mask(subject.mask, subject.keypoints)
         user_labels = None if options.labels is None else _user_labels(options.labels, subject)
     plate = plate_started(subject.image, subject.mask)  # beside the fit and reconstruction
-    started(closed_template_faces)  # cached for the maps stage, computed beside the fit
     with progress.stage("fit"):
         fit = fit_body(subject, template, FitOptions(gender=body_gender(options.body)))
         check_fit_matches_mask(fit)
