@@ -38,18 +38,19 @@ def thread_map(fn: Callable[..., T], *items: Iterable, workers: int = WORKERS) -
         release_memory()
 
 
-def started(fn: Callable[..., T], *args) -> Future[T]:
-    """``fn(*args)`` started in a thread of its own: a future of its result (`.result()`
-    waits for it and re-raises its exception), for work the caller needs only later."""
+def started(fn: Callable[..., T], *args, **kwargs) -> Future[T]:
+    """``fn(*args, **kwargs)`` started in a thread of its own: a future of its result
+    (`.result()` waits for it and re-raises its exception), for work the caller needs only
+    later."""
     pool = ThreadPoolExecutor(1, thread_name_prefix="wakeup")
-    job = pool.submit(_released, fn, *args)
+    job = pool.submit(_released, fn, *args, **kwargs)
     pool.shutdown(wait=False)  # the thread ends with its one job
     return job
 
 
-def _released(fn: Callable[..., T], *args) -> T:
+def _released(fn: Callable[..., T], *args, **kwargs) -> T:
     try:
-        return fn(*args)
+        return fn(*args, **kwargs)
     finally:
         release_memory()
 

@@ -64,7 +64,7 @@ def test_started_runs_beside_the_caller_and_hands_back_result_or_error():
         assert go.wait(10)  # blocks until the caller, still running, sets it
         return threading.current_thread().name, k * 2
 
-    job = started(work, 21)
+    job = started(work, k=21)
     assert not job.done()
     go.set()
     name, value = job.result(timeout=10)

@@ -227,7 +227,7 @@ def body_layout(
         _ids(("leg_l", "leg_r")),
         view.camera,
         "front",
-        False,
+        cull=False,
     )
     l_smpl = label_map(view, vertex_labels)
     l_init = initial_labels(mask, l_smpl, len(PART_NAMES))

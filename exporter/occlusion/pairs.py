@@ -67,7 +67,7 @@ def label_warps(
         except (ValueError, OperatingRangeError):
             return None  # a sliver the warp cannot outline: its pixels get no surface point
 
-    warps = thread_map(warp, *zip(*jobs, strict=True)) if jobs else []  # side by side
+    warps = thread_map(warp, *zip(*jobs, strict=True))  # side by side
     return [(lab, w) for (lab, _), w in zip(jobs, warps, strict=True) if w is not None]
 
 
