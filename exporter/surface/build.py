@@ -2,12 +2,13 @@
 
 Steps (paper Sec. 4.1): per side, integrate the warped normals to depth with the warped
 template depth fixed on the silhouette rim (`integrate.py`); back-project both depth maps,
-two triangles per 2x2 pixel block, glued along the rim (`grid.py`); Taubin-smooth the
-stair-cased rim (`smooth.py`); decimate to the triangle budget (`decimate.py`) and relax the
-creases it leaves, the silhouette's vertices along their camera rays
-(`smooth.relax_creases`); carry skin
-weights, part labels and sides to the final vertices (`skin.py`). Work at the working
-resolution (`working.py`): mesh density follows the person's size in pixels, not the photo's.
+two triangles per 2x2 pixel block, glued along the rim (`grid.py`), front and back pushed
+apart into a wedge where the integrated front passes behind the back (`_parted`);
+Taubin-smooth the stair-cased rim (`smooth.py`); decimate to the triangle budget
+(`decimate.py`) and relax the creases it leaves, the silhouette's vertices along their
+camera rays (`smooth.relax_creases`); carry skin weights, part labels and sides to the
+final vertices (`skin.py`). Work at the working resolution (`working.py`): mesh density
+follows the person's size in pixels, not the photo's.
 
 Frames: the *front frame* is the front view's working image. The back view is either
 rendered through the same camera (farthest surface, `mirrored=False`) or through a camera
@@ -29,7 +30,13 @@ from scipy.spatial import cKDTree
 from exporter.character import Mesh, PhotoCamera, Skin
 from exporter.errors import OperatingRangeError, UsageError
 from exporter.geometry import face_normals, vertex_normals
-from exporter.grid import GridDomain, merge_interior_blocks, meshable_cells, stitch_grid
+from exporter.grid import (
+    GridDomain,
+    StitchedGrid,
+    merge_interior_blocks,
+    meshable_cells,
+    stitch_grid,
+)
 from exporter.sampling import sample_bilinear
 from exporter.surface.decimate import decimate, edge_use_counts
 from exporter.surface.integrate import (
@@ -43,8 +50,12 @@ from exporter.surface.smooth import boundary_edges, relax_creases, smooth_pixels
 
 #: Holes in the silhouette smaller than this (working pixels) are filled as mask noise.
 MIN_HOLE_PX = 16
-#: Front-to-back gap (m) where the integrated front would pass behind the back.
-MEET_GAP = 0.001
+#: Thickness floor where the integrated front passes behind the back (`_parted`), in pixel
+#: widths per pixel from the rim: each sheet leaves the rim at 45 degrees to the image
+#: plane, so they meet there at a right angle (tools/BENCHMARKS.md).
+PART_WEDGE = 2.0
+#: Blur (pixels) of that floor, so the parting has no step where the crossing ends.
+PART_SIGMA = 1.5
 
 
 @dataclass(frozen=True)
@@ -57,7 +68,9 @@ class SideInput:
     integrating (Z_dS), NaN elsewhere is fine then. skin: per-pixel skin lookup.
     labels: (H, W) int part label per pixel (optional). camera: this side's camera
     (None: the camera given to `build_surface`). mirrored: this side's image is the front
-    image flipped left-right.
+    image flipped left-right. prior: (H, W) weight in [0, 1] (None: 0) of the template
+    depth's log-depth differences against the normals' in the integration (`_prior_steps`;
+    the face, `exporter.surface.face_prior`).
     """
 
     mask: np.ndarray
@@ -67,6 +80,7 @@ class SideInput:
     labels: np.ndarray | None = None
     camera: PhotoCamera | None = None
     mirrored: bool = False
+    prior: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -152,6 +166,42 @@ def _premerged(g, dom: GridDomain, points: np.ndarray, faces: np.ndarray, triang
     return points, faces, np.arange(len(points))
 
 
+def _parted(
+    points: np.ndarray, g: StitchedGrid, dom: GridDomain, camera: PhotoCamera
+) -> np.ndarray:
+    """`points` (dense grid vertices) with front and back pushed apart along `camera`'s rays
+    where the integrated front passes behind the back.
+
+    Front and back are integrated apart from the same rim; in the silhouette's concave
+    corners (beside the neck, at the feet, where an arm part meets the body) the warped
+    normals can take the front behind the back a few pixels inside the rim. Met there in one
+    sheet, the two left a knife edge along the rim that decimation keeps folded (dihedral
+    above 150 degrees). Instead they meet halfway in depth and are parted again by a wedge,
+    `PART_WEDGE` pixel widths thick per pixel from the rim, blurred by `PART_SIGMA` pixels so
+    the parting fades out beside the crossing: half towards the camera for the front, half
+    away for the back. Rim vertices stay where they are, and so does every vertex away from
+    a crossing.
+    """
+    fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
+    z_f, z_b = camera.depth(points[fid]), camera.depth(points[bid])
+    inner = fid != bid
+    cross = inner & (z_f > z_b)
+    if not cross.any():
+        return points
+    rows, cols = np.nonzero(dom.pixels)
+    dist = ndi.distance_transform_edt(~dom.rim)[rows, cols]
+    mid = 0.5 * (z_f + z_b)
+    floor = np.zeros(dom.pixels.shape)
+    floor[rows[cross], cols[cross]] = (PART_WEDGE * dist * mid / camera.focal_px)[cross]
+    half = 0.5 * ndi.gaussian_filter(floor, PART_SIGMA)[rows, cols]
+    eye = camera.world_from_camera[:3, 3]
+    out = points.copy()
+    for ids, z, sign in ((fid, z_f, -1.0), (bid, z_b, 1.0)):
+        target = np.where(cross, mid, z) + sign * half
+        out[ids[inner]] = eye + (points[ids[inner]] - eye) * (target / z)[inner, None]
+    return out
+
+
 def _rep_skin(
     front: SideInput,
     back: SideInput,
@@ -225,10 +275,51 @@ def _side_depth(
     else:
         z_rim[rows, cols] = rim_depth
     qx, qy = edge_log_depth_steps(n, camera.focal_px, camera.principal, pixels)
+    if side.prior is not None:
+        qx, qy = _prior_steps(side, pixels, qx, qy)
     if side.mirrored:  # x runs the other way in the front frame
         qx, qy = -qx[:, ::-1], qy[:, ::-1]
     z = solver.solve(qx, qy, _to_front(z_rim, side.mirrored))
     return _to_front(z, side.mirrored)
+
+
+#: Gaussian sigma (working pixels) of the low pass applied to the template depth's steps
+#: minus the normals' in `_prior_steps` (tools/BENCHMARKS.md).
+PRIOR_SIGMA = 2.0
+
+
+def _prior_steps(side: SideInput, pixels: np.ndarray, qx: np.ndarray, qy: np.ndarray):
+    """The edge log-depth steps `qx`, `qy` pulled towards the warped template depth's `t` by
+    the side's `prior` weight `w` (the mean of an edge's two pixels).
+
+    Least squares over ``(1 - w) (g_j - g_i - q_ij)^2 + w (g_j - g_i - q_ij - L_ij)^2`` is
+    least squares over ``(g_j - g_i - (q_ij + w L_ij))^2``: the prior keeps the integration's
+    system (and its factorisation) and only moves its right-hand side. ``L`` is ``t - q``
+    low-passed (`PRIOR_SIGMA`): the template's shape over a few pixels comes in, the normals
+    keep the finer detail (the z-buffered template depth's facets crease the closed eyelids).
+    """
+    zt = np.asarray(side.template_depth, np.float64)
+    zgood = np.isfinite(zt) & (zt > 0)
+    logz = np.log(np.where(pixels, _nearest_fill(np.where(zgood, zt, 1.0), zgood, pixels), 1.0))
+    w = np.where(pixels, np.asarray(side.prior, np.float64), 0.0)
+    out = []
+    for axis, q in ((1, qx), (0, qy)):
+        n = pixels.shape[axis] - 1
+        a, b = (np.s_[:, :n], np.s_[:, 1:]) if axis == 1 else (np.s_[:n, :], np.s_[1:, :])
+        valid = pixels[a] & pixels[b]
+        low = _masked_blur(np.diff(logz, axis=axis) - q, valid, PRIOR_SIGMA)
+        out.append(q + np.where(valid, 0.5 * (w[a] + w[b]) * low, 0.0))
+    return out[0], out[1]
+
+
+def _masked_blur(values: np.ndarray, where: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian normalised convolution of `values` (H, W, ...) over the `where` pixels only
+    (nothing bleeds in from outside them)."""
+    wgt = where.astype(np.float64)
+    spread = wgt if values.ndim == 2 else wgt[..., None]
+    num = cv2.GaussianBlur(np.where(spread > 0, values, 0.0) * spread, (0, 0), sigma)
+    den = cv2.GaussianBlur(wgt, (0, 0), sigma)
+    return num / np.maximum(den if values.ndim == 2 else den[..., None], 1e-12)
 
 
 #: Outward tilt (sine) of a normal beside the rim at and above which `_contour_blended`
@@ -302,10 +393,7 @@ def _unit_normals(normals: np.ndarray, where: np.ndarray, sigma: float = 0.0) ->
     n = np.where(good[..., None], n / np.where(good, length, 1.0)[..., None], 0.0)
     n = _nearest_fill(n, good, where)
     if sigma > 0:
-        wgt = where.astype(np.float64)
-        num = cv2.GaussianBlur(n * wgt[..., None], (0, 0), sigma)
-        den = cv2.GaussianBlur(wgt, (0, 0), sigma)
-        sm = num / np.maximum(den, 1e-12)[..., None]
+        sm = _masked_blur(n, where, sigma)
         sm /= np.maximum(np.linalg.norm(sm, axis=-1, keepdims=True), 1e-12)
         n = np.where(where[..., None], sm, n)
     return n
@@ -462,19 +550,7 @@ def build_surface(
     pb = cam_b.unproject(xy_b, z_back[rows, bcols])
     points = np.where((side == 1)[:, None], pb, pf)
     points[rim_ids] = meet
-    # Where the integrated front passes behind the back, meet in the middle, `MEET_GAP`
-    # apart along the ray: coincident front and back vertices let the decimator collapse
-    # both sheets onto one edge (used by four faces, not a closed mesh).
-    fid, bid = g.front_id[dom.pixels], g.back_id[dom.pixels]
-    inner = fid != bid
-    fi, bi = fid[inner], bid[inner]
-    cross = cam_f.depth(points[fi]) > cam_f.depth(points[bi])
-    if cross.any():
-        mid = 0.5 * (points[fi[cross]] + points[bi[cross]])
-        ray = mid - cam_f.world_from_camera[:3, 3]
-        ray *= 0.5 * MEET_GAP / np.linalg.norm(ray, axis=1, keepdims=True)
-        points[fi[cross]] = mid - ray
-        points[bi[cross]] = mid + ray
+    points = _parted(points, g, dom, cam_f)
 
     faces = g.faces
     # Orientation: outward normals give positive volume.
