@@ -3,7 +3,8 @@ occlusion stage's label pieces and its template renders, the surface's part warp
 meshes, the back view beside the occlusion stage).
 
 The build runs on one core for most of its length; numpy, scipy and OpenCV release the GIL
-inside their kernels, so two pieces of work that share no state overlap on the second core.
+inside their kernels, so two pieces of work that share no state can overlap on the second
+core of an otherwise idle machine (tools/BENCHMARKS.md: on a shared one they do not gain).
 Results come back in the order of the inputs, each computed exactly as it would be alone,
 so the outputs are byte-identical to a serial run's whatever the scheduling.
 """
