@@ -52,6 +52,7 @@ from exporter.texture import (
     plate_started,
     texture_mesh,
 )
+from exporter.threads import started
 from exporter.warp import PartWarp
 from exporter.warp.fiducials import FaceAlignment, face_alignment
 
@@ -183,7 +184,7 @@ def reconstruct(
         cam = frame.camera
         faces = closed_template_faces()  # the views see closed eyelids, not the sockets
         front = render(fit.points, faces, cam, side="front")
-        back = render(fit.points, faces, cam, side="back")
+        back_view = started(render, fit.points, faces, cam, "back")  # beside the occlusion
     with progress.stage("occlusion"):
         user = None if labels is None else labels_to_working(labels, frame)
         work_image = None if image is None else to_working(image, frame)
@@ -194,6 +195,7 @@ def reconstruct(
         aligned.append(face_alignment(warp, view, keypoints, fit, template, cam, frame.to_working))
         return aligned[-1].offset
 
+    back = back_view.result()
     built = reconstruct_parts(
         layout,
         front,
