@@ -43,6 +43,7 @@ from exporter.texture.metrics import (
 )
 from exporter.texture.source import colour_source, texels_per_grid_px
 from exporter.texture.synth import BACK_MODES, SideImages, grid_frame, side_images
+from exporter.threads import started
 
 #: Atlas side of a build, and the powers of two allowed.
 DEFAULT_TEXTURE_SIZE = 2048
@@ -226,10 +227,7 @@ def plate_started(image: np.ndarray, mask: np.ndarray) -> Future:
     The plate needs nothing but the photo, so a build starts it right after reading the photo
     and it runs beside the fit and the reconstruction, which keep one core busy.
     """
-    pool = ThreadPoolExecutor(1, thread_name_prefix="plate")
-    job = pool.submit(_timed, background_plate, np.asarray(image), np.asarray(mask, bool))
-    pool.shutdown(wait=False)  # the thread ends with its one job
-    return job
+    return started(_timed, background_plate, np.asarray(image), np.asarray(mask, bool))
 
 
 def _colour_lookup(
