@@ -20,6 +20,7 @@ from exporter.body.eyes import closed_template_faces
 from exporter.body.fit import BodyFit, FitOptions, fit_body
 from exporter.body.fit_gender import body_gender
 from exporter.body.skeleton import skeleton_from_fit
+from exporter.body.stroke_labels import stroke_labels
 from exporter.body.template import Template, load_template
 from exporter.character import DEFAULT_INFLUENCES, Character, Material, Provenance, check_influences
 from exporter.errors import InputError, UsageError
@@ -269,6 +270,10 @@ def build(
             progress.info(str(w))
         check_person_mask(subject.mask, subject.keypoints)
         user_labels = None if options.labels is None else _user_labels(options.labels, subject)
+        # a stick figure (its torso a drawn line): labels, joints and weights on its strokes
+        strokes = subject.keypoints if drawn_as_line(subject.keypoints, subject.mask) else None
+        if user_labels is None and strokes is not None:
+            user_labels = stroke_labels(subject.mask, strokes)
     plate = plate_started(subject.image, subject.mask)  # beside the fit and reconstruction
     with progress.stage("fit"):
         fit = fit_body(subject, template, FitOptions(gender=body_gender(options.body)))
@@ -304,8 +309,6 @@ def build(
         )
     mat = textured.material  # the writers' PNGs, encoded beside the remaining stages
     encode_soon((mat.base_color_texture, mat.normal_texture, textured.background))
-    # a stick figure (its torso a drawn line): joints and weights on its strokes
-    strokes = subject.keypoints if drawn_as_line(subject.keypoints, subject.mask) else None
     skeleton = skeleton_from_fit(fit, template, strokes)
     skin = textured.skin
     if strokes is not None:

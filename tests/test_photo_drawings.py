@@ -20,6 +20,8 @@ import pytest
 import yaml
 from testdata import DRAWINGS, REPO, SYNTHETIC
 
+from exporter.body.parts import PART_INDEX
+from exporter.body.stroke_labels import stroke_labels
 from exporter.errors import OperatingRangeError
 from exporter.photo import keypoints as kpt
 from exporter.photo.analyze import analyze
@@ -138,6 +140,40 @@ def test_a_stick_figure_is_not_a_side_view_and_keeps_its_limbs():
     assert 0.8 * TUBE_WIDTH * height < torso_width(kp, s.mask) < 1.6 * TUBE_WIDTH * height
 
 
+def _on_bone(kp: np.ndarray, a: str, b: str) -> np.ndarray:
+    """(N, 2) points along the keypoints' bone a -> b, its ends left out."""
+    t = np.linspace(0.1, 0.9, 9)[:, None]
+    return kp[kpt.INDEX[a], :2] + t * (kp[kpt.INDEX[b], :2] - kp[kpt.INDEX[a], :2])
+
+
+def _labels_at(labels: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    return labels[np.round(xy[:, 1]).astype(int), np.round(xy[:, 0]).astype(int)]
+
+
+#: Keypoint pairs of the stick figure's strokes and the part each is labelled.
+STROKE_PARTS = (
+    ("left_shoulder", "left_elbow", "arm_l"),
+    ("right_shoulder", "right_elbow", "arm_r"),
+    ("left_elbow", "left_wrist", "arm_l"),
+    ("left_hip", "left_knee", "leg_l"),
+    ("right_knee", "right_ankle", "leg_r"),
+    ("neck", "mid_hip", "torso"),
+)
+
+
+def test_the_stick_figures_pixels_are_labelled_by_their_drawn_bone():
+    """The upper arms, which run beside the lower head, are arm pixels (the template's head
+    label covered them); the head disk is the head's."""
+    s = analyze(STICK / "image.png", STICK / "keypoints.json").subject
+    labels = stroke_labels(s.mask, s.keypoints)
+    assert np.array_equal(labels >= 0, s.mask)
+    for a, b, part in STROKE_PARTS:
+        assert (_labels_at(labels, _on_bone(s.keypoints, a, b)) == PART_INDEX[part]).all(), a
+    nose = s.keypoint("nose")[:2]
+    head = _labels_at(labels, nose + np.array([[0.0, -50.0], [-45.0, 0.0], [45.0, 0.0]]))
+    assert (head == PART_INDEX["head"]).all()
+
+
 #: Torso and leg segments whose cross-section is measured halfway along (joint pairs).
 TUBES = (("spine_01", "spine_03"), ("thigh_l", "calf_l"), ("calf_r", "foot_r"))
 
@@ -163,6 +199,13 @@ def test_the_stick_figure_builds_as_a_thin_limbed_character(tmp_path):
     assert np.ptp(atlas, axis=2).max() <= 20
     stretch = measure_stretch(write_character(result.character, tmp_path / "c.usdc"))
     assert max(c.max_edge_elongation_cm for c in stretch.clips) <= WARN_CM
+    # the occlusion stage's labels follow the strokes: the upper arms are arm pixels, built
+    # into the arm parts (labelled head by the template, they were built into the head)
+    layout, frame = result.recon.layout, result.recon.frame
+    for a, b, part in STROKE_PARTS[:2]:
+        on = frame.to_working(_on_bone(result.subject.keypoints, a, b))
+        assert (_labels_at(layout.labels, on) == PART_INDEX[part]).all(), a
+    assert {p.name for p in layout.parts} >= {"arm_l", "arm_r"}
     facing = result.character.camera.world_from_camera[:3, 2] @ (0.0, 0.0, 1.0)
     assert facing > np.cos(np.radians(20.0))  # the camera sees the body's front
     points, sk = result.character.mesh.points, result.character.skeleton

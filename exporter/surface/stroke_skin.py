@@ -18,6 +18,7 @@ import numpy as np
 
 from exporter.body.parts import PART_INDEX, vertex_parts
 from exporter.body.stroke_joints import SPINE, TAILS
+from exporter.body.stroke_labels import segment_distance
 from exporter.character import PhotoCamera, Skeleton, Skin
 from exporter.surface.skin import top_k
 
@@ -26,14 +27,6 @@ BLEND = 0.02
 #: Bones of the stroke skin: the re-aimed bones and the hands and feet towards their tips.
 BONES = {**TAILS, **{f"hand_{s}": f"middle_01_{s}" for s in "lr"}}
 BONES |= {f"foot_{s}": f"ball_{s}" for s in "lr"}
-
-
-def _segment_distance(xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, S) distance of points (N, 2) to segments a -> b (S, 2)."""
-    ab = b - a
-    t = ((xy[:, None] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12)
-    closest = a + np.clip(t, 0.0, 1.0)[..., None] * ab
-    return np.linalg.norm(xy[:, None] - closest, axis=-1)
 
 
 def stroke_skin(
@@ -47,7 +40,7 @@ def stroke_skin(
     joints = camera.project(skeleton.bind_world[:, :3, 3])
     bone = np.array([names.index(b) for b in BONES])
     tip = np.array([names.index(t) for t in BONES.values()])
-    dist = _segment_distance(xy, joints[bone], joints[tip])
+    dist = segment_distance(xy, joints[bone], joints[tip])
     dominant = skin.indices[np.arange(n), np.argmax(skin.weights, axis=1)]
     head = vertex_parts(skeleton.names, dominant) == PART_INDEX["head"]
     # the head: a disk through its topmost point, for the head part only, which is not
