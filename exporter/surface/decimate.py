@@ -13,9 +13,16 @@ vertices at a time (faster than a global permutation, same budget, no front/back
 top/bottom bias; tools/BENCHMARKS.md). And it can, rarely, leave a pair of coincident opposite
 triangles (a fin); such pairs are removed, and if the result is still not a closed
 2-manifold in its edges the decimation is retried less aggressively.
+
+fast-simplification keeps the mesh it works on in process-wide C++ state between its
+load, simplify and read-back calls, so two threads decimating at once (the part meshes run
+side by side, `exporter.threads`) would read each other's meshes: one decimation runs at a
+time (`_ONE_AT_A_TIME`).
 """
 
 from __future__ import annotations
+
+import threading
 
 import fast_simplification
 import numpy as np
@@ -28,6 +35,8 @@ from exporter.surface.smooth import unique_counts
 #: fewer sliver triangles than the default 7 at the same speed; lower values may miss the
 #: budget, higher ones are the fallbacks.
 AGGRESSIVENESS = (3.0, 2.0, 5.0, 7.0)
+#: fast-simplification's mesh is process-wide state: held around each of its calls.
+_ONE_AT_A_TIME = threading.Lock()
 
 
 def collapse_map(n_vertices: int, collapses: np.ndarray) -> np.ndarray:
@@ -87,9 +96,10 @@ def decimate(
     perm = block_shuffle(p_in, faces)
     f_in = np.ascontiguousarray(np.asarray(faces, np.int32)[perm])
     for agg in AGGRESSIVENESS:
-        p_out, f_out, coll = fast_simplification.simplify(
-            p_in, f_in, target_count=int(triangles), agg=agg, return_collapses=True
-        )
+        with _ONE_AT_A_TIME:
+            p_out, f_out, coll = fast_simplification.simplify(
+                p_in, f_in, target_count=int(triangles), agg=agg, return_collapses=True
+            )
         root = collapse_map(len(points), np.asarray(coll, np.int64).reshape(-1, 2))
         alive, _ = unique_counts(root)
         if len(alive) == len(p_out):
