@@ -82,6 +82,15 @@ def test_posed_subset_equals_full_skinning(t):
     assert np.array_equal(verts.skin("sample", rest, mats, which, sub), samples[:, sub])
 
 
+def test_landmark_joint_points_equal_the_weight_product():
+    """The two-gather mix of joint heads is the matrix product to the bit (the fit's results
+    must not change with it)."""
+    lm = template_landmarks()
+    heads = np.random.default_rng(1).normal(size=(7, lm.joint_weights.shape[1], 3))
+    want = np.einsum("kj,bjc->bkc", lm.joint_weights, heads)
+    assert np.array_equal(lm.joint_points(heads), want)
+
+
 def test_rodrigues_matches_scipy():
     from scipy.spatial.transform import Rotation
 

@@ -242,7 +242,7 @@ class _Problem:
         rest_world = rest.rest_world[which]
         world = self.kin.world(rest, which, pose)
         mats = self.kin.skinning_matrices(rest, world, which)
-        kp3 = np.einsum("kj,bjc->bkc", self.lm.joint_weights, world[..., :3, 3])
+        kp3 = self.lm.joint_points(world[..., :3, 3])
         kp3[:, self.lm_rows] += self.verts.skin("landmark", rest, mats, which)
         rows = self.kp_rows
         err = fc.project(kp3[:, rows], cam, focal, self.principal) - self.kp[rows, :2]

@@ -11,7 +11,7 @@ so the picks follow the mesh instead of being pasted vertex numbers.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 
 import numpy as np
 
@@ -65,12 +65,26 @@ class Landmarks:
         """Indices k of the keypoints that are surface vertices."""
         return np.flatnonzero(self.vertex >= 0)
 
+    @cached_property
+    def _joint_pairs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(K, 2) joints and (K, 2) weights of each row of `joint_weights`: a keypoint mixes
+        at most two joints (one, or the midpoint of two; `build_landmarks`)."""
+        joints = np.argsort(self.joint_weights == 0, axis=1, kind="stable")[:, :2]
+        return joints, np.take_along_axis(self.joint_weights, joints, axis=1)
+
+    def joint_points(self, heads: np.ndarray) -> np.ndarray:
+        """(…, K, 3) ``joint_weights @ heads`` of joint positions (…, J, 3), as two gathers:
+        the weights (1, 0.5, 0) make every product exact, so this equals the matrix product
+        to the bit at a fraction of the cost (the fit evaluates it for every Jacobian)."""
+        j, w = self._joint_pairs
+        return w[:, :1] * heads[..., j[:, 0], :] + w[:, 1:] * heads[..., j[:, 1], :]
+
     def positions(
         self, points: np.ndarray, skin: Skin, bind_world: np.ndarray, posed_world: np.ndarray
     ) -> np.ndarray:
         """(…, K, 3) posed world positions of every keypoint (rest when posed = bind);
         `posed_world` (…, J, 4, 4) may carry batch dimensions."""
-        out = np.einsum("kj,...jc->...kc", self.joint_weights, posed_world[..., :3, 3])
+        out = self.joint_points(posed_world[..., :3, 3])
         rows = self.vertex_rows
         vid = self.vertex[rows]
         sub = Skin(indices=skin.indices[vid], weights=skin.weights[vid])
