@@ -87,20 +87,9 @@ class Kinematics:
                 effective[j] = effective[parents[j]]
         self.movers = np.unique(effective)  # joints whose skinning matrices are computed
         self.mover_of = np.searchsorted(self.movers, effective)  # joint → index in movers
-        # FK level by level (a level's joints have their parents in earlier levels): one
-        # batched product per level instead of one per joint
-        slot = np.array(
-            [
-                -1 if parents[j] < 0 else np.searchsorted(self.joints, parents[j])
-                for j in self.joints
-            ]
-        )
-        depth = np.zeros(len(slot), dtype=np.int64)
-        for k, p in enumerate(slot):
-            depth[k] = 0 if p < 0 else depth[p] + 1
-        self._roots = np.flatnonzero(depth == 0)
-        self._levels = [
-            (np.flatnonzero(depth == d), slot[depth == d]) for d in range(1, depth.max() + 1)
+        self._parent_slot = [
+            -1 if parents[j] < 0 else int(np.searchsorted(self.joints, parents[j]))
+            for j in self.joints
         ]
 
     def rotations(self, pose: np.ndarray) -> np.ndarray:
@@ -116,9 +105,8 @@ class Kinematics:
         local[:, self.is_posed, :3, :3] = local[:, self.is_posed, :3, :3] @ rot
         world = np.zeros((len(pose), len(self.parents), 4, 4))
         done = np.empty_like(local)
-        done[:, self._roots] = local[:, self._roots]
-        for k, p in self._levels:
-            done[:, k] = done[:, p] @ local[:, k]
+        for k, p in enumerate(self._parent_slot):
+            done[:, k] = local[:, k] if p < 0 else done[:, p] @ local[:, k]
         world[:, self.joints] = done
         return world
 

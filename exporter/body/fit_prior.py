@@ -16,7 +16,6 @@ the shaped body; a penalty grows with the depth by which a limb capsule enters a
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import cache
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -194,7 +193,7 @@ def capsules(body) -> Capsules:
         radius[c] = np.percentile(d, 25 if n == "torso" else 30)
     rest = np.asarray(body.rest_world)
     depth = penetration(Capsules(names, head, tail, radius, span), rest, per_pair=True)
-    for (i, j), pen in zip(_pair_index(names).tolist(), depth, strict=True):
+    for (i, j), pen in zip(_pair_index(names), depth, strict=True):
         if pen > 0:  # shrink both radii so the rest pose is free of contact
             scale = (radius[i] + radius[j] - pen) / (radius[i] + radius[j]) * 0.97
             radius[i] *= scale
@@ -202,12 +201,8 @@ def capsules(body) -> Capsules:
     return Capsules(names, head, tail, radius, span)
 
 
-@cache
-def _pair_index(names: tuple[str, ...]) -> np.ndarray:
-    """(pairs, 2) capsule indices of `PAIRS` (cached: every residual evaluation reads it)."""
-    out = np.array([(names.index(a), names.index(b)) for a, b in PAIRS])
-    out.flags.writeable = False
-    return out
+def _pair_index(names: tuple[str, ...]) -> list[tuple[int, int]]:
+    return [(names.index(a), names.index(b)) for a, b in PAIRS]
 
 
 def penetration(caps: Capsules, world: np.ndarray, per_pair: bool = False) -> np.ndarray:
@@ -218,7 +213,7 @@ def penetration(caps: Capsules, world: np.ndarray, per_pair: bool = False) -> np
     """
     pos = world[..., :3, 3]
     a, b = pos[..., caps.head, :], pos[..., caps.tail, :]
-    pairs = _pair_index(caps.names)
+    pairs = np.array(_pair_index(caps.names))
     i, j = pairs[:, 0], pairs[:, 1]
     lo, hi = caps.span[i, 0], caps.span[i, 1]
     t = lo[:, None] + (hi - lo)[:, None] * SAMPLES[None]  # (P, S)
