@@ -1,5 +1,5 @@
-"""Small mesh geometry every room needs: face and vertex normals, tangent frames, welding,
-unique edges, edge-face adjacency."""
+"""Small geometry every room needs: face and vertex normals, tangent frames, welding,
+unique edges, edge-face adjacency, point-to-segment distances, smoothstep fades."""
 
 from __future__ import annotations
 
@@ -128,3 +128,17 @@ def edge_face_pairs(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([keys[pair] // n, keys[pair] % n], 1), np.stack(
         [owner[pair], owner[pair + 1]], 1
     )
+
+
+def segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distances (...,) from points `p` (..., D) to the segments `a` -> `b` (..., D), the
+    three broadcast together (points (N, 1, D) against segments (S, D) give (N, S))."""
+    ab = b - a
+    t = np.clip(((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
+
+
+def smoothstep(t: np.ndarray) -> np.ndarray:
+    """3 t^2 - 2 t^3 of `t` clipped to [0, 1]: a fade with no kink where it reaches 0 or 1."""
+    t = np.clip(t, 0.0, 1.0)
+    return t * t * (3.0 - 2.0 * t)

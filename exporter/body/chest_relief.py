@@ -31,6 +31,7 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 
 from exporter.body.parts import PART_INDEX
+from exporter.geometry import smoothstep
 
 CHEST_JOINT = "spine_03"
 #: Gaussian averaging radius (m) of the offset: wider than a breast, narrower than the torso.
@@ -42,11 +43,6 @@ SOFT = 0.001  # m, the softness of the max(0, relief) that keeps only the bumps
 FRONT_RAMP = 0.03  # weight rises over this depth (m) ahead of the chest joint
 #: Sides: full weight inside this share of the torso's half width, none beyond the second.
 SIDES = (0.95, 1.25)
-
-
-def _smoothstep(t: np.ndarray) -> np.ndarray:
-    t = np.clip(t, 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
 
 
 def _half_width(p: np.ndarray, torso: np.ndarray) -> float:
@@ -68,10 +64,10 @@ def flat_chest(body, template):
     scale = half / _half_width(pm, torso)
     (a0, a1), (b0, b1) = ((lo * scale, hi * scale) for lo, hi in BAND)
     w = (
-        _smoothstep((p[:, 1] - a0) / (a1 - a0))
-        * _smoothstep((b1 - p[:, 1]) / (b1 - b0))
-        * _smoothstep(p[:, 2] / FRONT_RAMP)
-        * _smoothstep((SIDES[1] * half - np.abs(p[:, 0])) / ((SIDES[1] - SIDES[0]) * half))
+        smoothstep((p[:, 1] - a0) / (a1 - a0))
+        * smoothstep((b1 - p[:, 1]) / (b1 - b0))
+        * smoothstep(p[:, 2] / FRONT_RAMP)
+        * smoothstep((SIDES[1] * half - np.abs(p[:, 0])) / ((SIDES[1] - SIDES[0]) * half))
     )
     w[~torso] = 0.0
     near = np.flatnonzero(torso & (w > 0))

@@ -21,6 +21,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from exporter.body.macros import ShapeParams
+from exporter.geometry import segment_distance
 
 
 @dataclass(frozen=True)
@@ -168,13 +169,6 @@ class Capsules:
     span: np.ndarray  # (C, 2) fraction range of the segment that is tested
 
 
-def _point_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances (..., ) from points p (..., 3) to segments a-b (..., 3)."""
-    ab = b - a
-    t = np.clip(((p - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12), 0.0, 1.0)
-    return np.linalg.norm(p - (a + t[..., None] * ab), axis=-1)
-
-
 def capsules(body) -> Capsules:
     """Capsules of a shaped rest `Body`: radius = a low percentile of the vertex distances of
     the bone's own vertices to its segment (so the capsule stays inside the flesh), shrunk so
@@ -189,7 +183,7 @@ def capsules(body) -> Capsules:
     spine = [body.names.index(n) for n in ("pelvis", "spine_01", "spine_02", "spine_03")]
     for c, n in enumerate(names):
         own = np.isin(dominant, spine) if n == "torso" else dominant == head[c]
-        d = _point_segment(body.points[own], body.heads[head[c]], body.heads[tail[c]])
+        d = segment_distance(body.points[own], body.heads[head[c]], body.heads[tail[c]])
         radius[c] = np.percentile(d, 25 if n == "torso" else 30)
     rest = np.asarray(body.rest_world)
     depth = penetration(Capsules(names, head, tail, radius, span), rest, per_pair=True)
@@ -219,7 +213,7 @@ def penetration(caps: Capsules, world: np.ndarray, per_pair: bool = False) -> np
     t = lo[:, None] + (hi - lo)[:, None] * SAMPLES[None]  # (P, S)
     ai, bi = a[..., i, None, :], b[..., i, None, :]
     pts = ai + t[..., None] * (bi - ai)  # (…, P, S, 3)
-    d = _point_segment(pts, a[..., j, None, :], b[..., j, None, :])
+    d = segment_distance(pts, a[..., j, None, :], b[..., j, None, :])
     pen = np.maximum(0.0, (caps.radius[i] + caps.radius[j])[:, None] - d)
     return pen.max(-1) if per_pair else pen.reshape(*pen.shape[:-2], -1)
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from exporter.body.parts import PART_INDEX
+from exporter.geometry import segment_distance
 from exporter.photo.keypoints import INDEX, inside_run
 
 #: (from keypoint, to keypoint, part): the drawn bones; the neck -> shoulder and
@@ -37,14 +38,6 @@ BONES: tuple[tuple[str, str, str], ...] = (
 )
 
 
-def segment_distance(xy: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, S) distance of points (N, 2) to segments a -> b (S, 2)."""
-    ab = b - a
-    t = ((xy[:, None] - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-12)
-    closest = a + np.clip(t, 0.0, 1.0)[..., None] * ab
-    return np.linalg.norm(xy[:, None] - closest, axis=-1)
-
-
 def stroke_labels(mask: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
     """(H, W) int16 part index of each pixel of `mask` (-1 outside) from the `keypoints`
     (K, 3) on the same grid; bones with an undetected end are left out."""
@@ -54,7 +47,7 @@ def stroke_labels(mask: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
     kp = np.asarray(keypoints, np.float64)
     bones = [(a, b, n) for a, b, n in BONES if kp[INDEX[a], 2] > 0 and kp[INDEX[b], 2] > 0]
     ends = kp[[[INDEX[a], INDEX[b]] for a, b, _ in bones], :2].reshape(-1, 2, 2)
-    dist = list(segment_distance(xy, ends[:, 0], ends[:, 1]).T)
+    dist = list(segment_distance(xy[:, None], ends[:, 0], ends[:, 1]).T)
     part = [PART_INDEX[name] for _, _, name in bones]
     nose = kp[INDEX["nose"]]
     if nose[2] > 0:

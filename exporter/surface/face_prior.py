@@ -23,6 +23,7 @@ from scipy.spatial import cKDTree
 
 from exporter.body.fit_landmarks import INDEX, template_landmarks
 from exporter.body.parts import PART_INDEX
+from exporter.geometry import smoothstep
 from exporter.maps.views import View
 from exporter.warp.part import PartWarp
 
@@ -42,20 +43,14 @@ def face_weights(points: np.ndarray, vertex_labels: np.ndarray) -> np.ndarray:
     nose, left, right = (p[vertex[INDEX[n]]] for n in ("nose", "left_eye", "right_eye"))
     eye_distance = float(np.linalg.norm(left - right))
     head = np.asarray(vertex_labels) == PART_INDEX["head"]
-    face = _smoothstep(
+    face = smoothstep(
         (FACE_OUTER - np.linalg.norm(p - nose, axis=1) / eye_distance) / (FACE_OUTER - FACE_INNER)
     )
     # and to 0 at the head's border with the neck, so the weight has no step there either
     border = cKDTree(p[~head]).query(p[head])[0] / eye_distance
     out = np.zeros(len(p))
-    out[head] = face[head] * _smoothstep(border / NECK_FADE)
+    out[head] = face[head] * smoothstep(border / NECK_FADE)
     return out
-
-
-def _smoothstep(t: np.ndarray) -> np.ndarray:
-    """3 t^2 - 2 t^3 of `t` clipped to [0, 1]: no kink where it reaches 0 or 1."""
-    t = np.clip(t, 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
 
 
 def warped_weight(warp: PartWarp, view: View, weights: np.ndarray) -> np.ndarray:

@@ -18,8 +18,8 @@ import numpy as np
 
 from exporter.body.parts import PART_INDEX, vertex_parts
 from exporter.body.stroke_joints import SPINE, TAILS
-from exporter.body.stroke_labels import segment_distance
 from exporter.character import PhotoCamera, Skeleton, Skin
+from exporter.geometry import segment_distance
 from exporter.surface.skin import top_k
 
 #: Width of the blend between two bones, as a share of the figure's height in the image.
@@ -40,7 +40,7 @@ def stroke_skin(
     joints = camera.project(skeleton.bind_world[:, :3, 3])
     bone = np.array([names.index(b) for b in BONES])
     tip = np.array([names.index(t) for t in BONES.values()])
-    dist = segment_distance(xy, joints[bone], joints[tip])
+    dist = segment_distance(xy[:, None], joints[bone], joints[tip])
     dominant = skin.indices[np.arange(n), np.argmax(skin.weights, axis=1)]
     head = vertex_parts(skeleton.names, dominant) == PART_INDEX["head"]
     # the head: a disk through its topmost point, for the head part only, which is not
