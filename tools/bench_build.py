@@ -22,6 +22,7 @@ photo's 3:4).
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import subprocess
@@ -210,14 +211,39 @@ def profile(long_side: int, top: int = 40) -> None:
     stats.sort_stats("cumulative").print_stats(top)
 
 
-if __name__ == "__main__":
+def _size(text: str) -> tuple[int, int]:
+    """'1024' -> (1024, 0); '3024x4032' -> (4032, 3024): long side and width."""
+    w, _, h = text.rpartition("x")
+    try:
+        return int(h), int(w or 0)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not SIZE or WxH") from None
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--profile", type=int, metavar="SIZE", help="cProfile one build")
+    mode.add_argument(
+        "--cold",
+        type=_size,
+        nargs="?",
+        const=(1024, 0),
+        metavar="SIZE|WxH",
+        help="only cold build vs template processes (default 1024)",
+    )
+    mode.add_argument("--one", type=int, help=argparse.SUPPRESS)  # one size, in a subprocess
+    args = parser.parse_args(argv)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    if len(sys.argv) == 3 and sys.argv[1] == "--one":
-        print(json.dumps(one(int(sys.argv[2]))))
-    elif len(sys.argv) == 3 and sys.argv[1] == "--profile":
-        profile(int(sys.argv[2]))
-    elif sys.argv[1:2] == ["--cold"] and len(sys.argv) <= 3:
-        w, _, h = (sys.argv[2] if len(sys.argv) == 3 else "1024").rpartition("x")
-        print(json.dumps(cold(int(h), width=int(w or 0)), indent=1))
+    if args.one is not None:
+        print(json.dumps(one(args.one)))
+    elif args.profile is not None:
+        profile(args.profile)
+    elif args.cold is not None:
+        print(json.dumps(cold(args.cold[0], width=args.cold[1]), indent=1))
     else:
         print(json.dumps(run(), indent=1))
+
+
+if __name__ == "__main__":
+    main()
