@@ -233,26 +233,34 @@ class _Problem:
         self._last = (key, out)
         return out
 
-    def residuals(self, x: np.ndarray, rest: fm.Rest, which: np.ndarray) -> np.ndarray:
+    def residuals(
+        self, x: np.ndarray, rest: fm.Rest, which: np.ndarray, bodies: np.ndarray | None = None
+    ) -> np.ndarray:
         """Residual vectors (B, R) of parameter vectors x (B, n); row b has shape `which[b]`
-        of `rest`."""
+        of `rest`. `bodies` (B,): for each row, a row with the same pose and shape (only
+        those rows are posed and skinned: a Jacobian's camera columns share the base's body)."""
         cam, focal = x[:, :6], self.f0 * np.exp(x[:, 6])
         pose = x[:, self.pose0 : self.shape0]
         shape = x[:, self.shape0 :]
+        rc = fc.rotation(cam)
         rest_world = rest.rest_world[which]
-        world = self.kin.world(rest, which, pose)
-        mats = self.kin.skinning_matrices(rest, world, which)
+        everyone = (slice(None), slice(None))
+        own, back = everyone if bodies is None else np.unique(bodies, return_inverse=True)
+        own_which = which[own]
+        world = self.kin.world(rest, own_which, pose[own])
+        mats = self.kin.skinning_matrices(rest, world, own_which)
         kp3 = self.lm.joint_points(world[..., :3, 3])
-        kp3[:, self.lm_rows] += self.verts.skin("landmark", rest, mats, which)
+        kp3[:, self.lm_rows] += self.verts.skin("landmark", rest, mats, own_which)
+        pen = fp.penetration(self.caps, world) / rest.height[own_which][:, None] * 100.0
+        kp3, world, pen = kp3[back], world[back], pen[back]
         rows = self.kp_rows
-        err = fc.project(kp3[:, rows], cam, focal, self.principal) - self.kp[rows, :2]
+        err = fc.project(kp3[:, rows], cam, focal, self.principal, rc) - self.kp[rows, :2]
         err /= self.person_px / 100.0
         factor = _soft_l1_factor(np.linalg.norm(err, axis=-1), self.o.robust_scale)
         w = np.sqrt(self.kp[rows, 2]) * factor
         parts = [(err * w[..., None]).reshape(len(x), -1)]
         parts.append(self.o.pose_weight * pose / self.layout.sigma)
         parts.append(self.o.shape_weight * (shape - 0.5) / fp.SHAPE_SIGMA)
-        rc = fc.rotation(cam)
         cp = fp.camera_prior(x[:, 6], fc.camera_pitch(rc), fc.vertical_fov(focal, self.height))
         cp[:, 0] *= fp.FOCAL_LOG_SIGMA / self.o.focal_sigma
         parts.append(self.o.camera_weight * cp)
@@ -261,11 +269,10 @@ class _Problem:
         if self.drawn_torso:
             parts.append(self.o.camera_weight * fp.turn_prior(rc, world, rest_world, self.upright))
         parts.append(self.o.camera_weight * fp.stance_prior(rc, world, self.legs))
-        pen = fp.penetration(self.caps, world) / rest.height[which][:, None] * 100.0
         parts.append(self.o.penetration_weight * pen)
         if self.use_sil and self.sil is not None:
-            pts = self.verts.skin("sample", rest, mats, which, self.near)
-            xy = fc.project(pts, cam, focal, self.principal)
+            pts = self.verts.skin("sample", rest, mats, own_which, self.near)[back]
+            xy = fc.project(pts, cam, focal, self.principal, rc)
             k = len(rows)
             out = fs.outside_distance(self.sil, xy)
             out = out * _soft_l1_factor(out, self.o.contour_scale)
@@ -335,7 +342,9 @@ class _Problem:
             which[shape_rows] = 1 + np.arange(len(shape_rows))
             if self.use_sil and self.sil is not None:
                 self.match, self.near = self.contour_match(y[0], rest)
-            f = self.residuals(y, rest, which)
+            bodies = np.arange(len(y))
+            bodies[1 + np.flatnonzero(act < self.pose0)] = 0  # camera columns: the base's body
+            f = self.residuals(y, rest, which, bodies)
             self.match = self.near = None
             return ((f[1:] - f[0]) / h[:, None]).T
 

@@ -60,11 +60,16 @@ def rotation(cam: np.ndarray) -> np.ndarray:
 
 
 def project(
-    points: np.ndarray, cam: np.ndarray, focal, principal: tuple[float, float]
+    points: np.ndarray,
+    cam: np.ndarray,
+    focal,
+    principal: tuple[float, float],
+    rot: np.ndarray | None = None,
 ) -> np.ndarray:
     """World points (…, N, 3) → pixels (…, N, 2) through camera parameters `cam` (…, 6) and
-    focal lengths (scalar or (…,))."""
-    p = points @ np.swapaxes(rotation(cam), -1, -2) + cam[..., None, 3:6]
+    focal lengths (scalar or (…,)); `rot` is `rotation(cam)` when the caller has it."""
+    rot = rotation(cam) if rot is None else rot
+    p = points @ np.swapaxes(rot, -1, -2) + cam[..., None, 3:6]
     z = np.maximum(-p[..., 2], 1e-6)
     f = np.asarray(focal, dtype=np.float64)[..., None]
     return np.stack([principal[0] + f * p[..., 0] / z, principal[1] - f * p[..., 1] / z], -1)
