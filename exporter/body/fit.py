@@ -38,9 +38,11 @@ Everything is deterministic (no random starts; forward-difference Jacobians with
 Speed: the residuals read only what they need (`fit_model`): about 2,100 template
 vertices (landmarks, 1,000 silhouette samples, bone ends, floor and crown) shaped through
 per-subset target matrices, forward kinematics over the 21 joints the terms use, and a
-Jacobian is one batched evaluation of all its columns (shape columns bring their own rest
-frames from a per-stage linear model of the shaped vertices; silhouette samples deep inside
-the mask, whose inside term is exactly 0, are skipped). The trust-region steps use LSMR on
+Jacobian is one batched evaluation of all its probes (shape columns bring their own rest
+frames from a per-stage linear model of the shaped vertices; camera columns share the base's
+posed body; pose columns that no residual row reads together share a probe, about 46 probes
+down to 31, to the bit the same Jacobian; silhouette samples deep inside the mask, whose
+inside term is exactly 0, are skipped). The trust-region steps use LSMR on
 one BLAS thread. About 0.3 s of CPU per fit on a quiet machine whatever the image size (the
 mask is worked on at about 320 px of person height).
 
@@ -185,6 +187,24 @@ class _Problem:
         #: a stick figure's torso: held facing the camera (`fit_prior.turn_prior`)
         self.drawn_torso = mask is not None and drawn_as_line(keypoints, mask)
         self.legs = fp.leg_segments(template.names)
+        # which pose components each residual row can read (`pose_dependency`)
+        self.reach = self.kin.reach()  # (J, n_pose)
+        movers = self.kin.movers
+        lm_reach = self.lm.joint_weights != 0
+        lm_reach[np.ix_(self.lm_rows, movers)] |= self.verts.weighted("landmark")
+        self.lm_reach = _any_of(lm_reach, self.reach)  # (K, n_pose)
+        sample = np.zeros((len(self.verts.sample), len(template.names)), dtype=bool)
+        sample[:, movers] = self.verts.weighted("sample")
+        self.sample_reach = _any_of(sample, self.reach)  # (samples, n_pose)
+        self.upright_reach = self.reach[self.upright].any(axis=0)
+        self.legs_reach = self.reach[(self.legs.mix != 0).any(axis=0)].any(axis=0)
+        rest = np.zeros((1, len(template.names), 4, 4)) + np.eye(4)
+        self.prior_rows = (  # rows of the camera, upright + tilt (+ turn) and stance priors
+            fp.camera_prior(*np.zeros((3, 1))).shape[-1],
+            fp.upright_prior(rest, rest, self.upright).shape[-1]
+            + len(self.upright) * (2 if self.drawn_torso else 1),
+            fp.stance_prior(np.eye(3)[None], rest, self.legs).shape[-1],
+        )
         self.n_pose = self.layout.size
         self.n_shape = len(fp.SHAPE_NAMES)
         self.pose0 = 7
@@ -201,6 +221,31 @@ class _Problem:
         #: near or outside the mask boundary (the others' inside terms are 0 and stay 0)
         self.match: np.ndarray | None = None
         self.near: np.ndarray | None = None
+
+    def pose_dependency(self) -> np.ndarray:
+        """(R, n_pose) whether each row of `residuals` (this stage's, at the current `near`
+        and `match`) can change with each pose component: a superset, so a Jacobian may
+        probe pose columns that share no row in one evaluation."""
+        n = self.n_pose
+        camera, posture, stance = self.prior_rows
+        pieces = [
+            np.repeat(self.lm_reach[self.kp_rows], 2, axis=0),  # x and y of each keypoint
+            np.eye(n, dtype=bool),  # the pose prior
+            np.zeros((self.n_shape + camera, n), dtype=bool),
+            np.repeat(self.upright_reach[None], posture, axis=0),
+            np.repeat(self.legs_reach[None], stance, axis=0),
+        ]
+        caps = self.caps
+        pair_reach = [
+            self.reach[[caps.head[i], caps.tail[i], caps.head[j], caps.tail[j]]].any(axis=0)
+            for i, j in fp.pair_index(caps.names)
+        ]
+        pieces.append(np.repeat(np.array(pair_reach), len(fp.SAMPLES), axis=0))
+        if self.use_sil and self.sil is not None:
+            inside = np.zeros_like(self.sample_reach)
+            inside[self.near] = self.sample_reach[self.near]
+            pieces += [inside, self.sample_reach[self.match]]
+        return np.concatenate(pieces)
 
     # ---------------------------------------------------------------- model evaluation
     def exact(self, s: np.ndarray) -> tuple[Body, fp.Capsules]:
@@ -330,23 +375,38 @@ class _Problem:
             y = full(z[None])
             return self.residuals(y, self.rest(y[:, self.shape0 :]), np.zeros(1, np.int64))[0]
 
+        is_pose = (act >= self.pose0) & ~is_shape
+        shape_cols = np.flatnonzero(is_shape)
+
         def jac(z):
             h = np.where(z + steps <= hi_a, steps, -steps)
-            probes = np.repeat(z[None], len(z) + 1, axis=0)
-            probes[1:][np.diag_indices(len(z))] += h
-            y = full(probes)
+            base = full(z[None])
             # one shape per shape column (and the base); every other probe has the base's
-            shape_rows = 1 + np.flatnonzero(is_shape)
-            rest = self.rest(y[np.concatenate([[0], shape_rows]), self.shape0 :])
-            which = np.zeros(len(y), dtype=np.int64)
-            which[shape_rows] = 1 + np.arange(len(shape_rows))
+            shapes = np.repeat(base[:, self.shape0 :], 1 + len(shape_cols), axis=0)
+            shapes[1 + np.arange(len(shape_cols)), act[shape_cols] - self.shape0] += h[shape_cols]
+            rest = self.rest(shapes)
             if self.use_sil and self.sil is not None:
-                self.match, self.near = self.contour_match(y[0], rest)
+                self.match, self.near = self.contour_match(base[0], rest)
+            # pose columns that no residual row reads together share a probe; each row of
+            # a probe then changes with one of its columns only, so its difference is that
+            # column's, to the bit, as if probed alone
+            dependency = self.pose_dependency()[:, act[is_pose] - self.pose0]
+            group = np.arange(len(act))
+            groups = _probe_groups(dependency.tobytes(), dependency.shape[1])
+            group[is_pose] = np.flatnonzero(is_pose)[groups]
+            probe_of = np.unique(group, return_inverse=True)[1] + 1
+            probes = np.repeat(z[None], probe_of.max() + 1, axis=0)
+            probes[probe_of, np.arange(len(act))] += h
+            y = full(probes)
+            which = np.zeros(len(y), dtype=np.int64)
+            which[probe_of[shape_cols]] = 1 + np.arange(len(shape_cols))
             bodies = np.arange(len(y))
-            bodies[1 + np.flatnonzero(act < self.pose0)] = 0  # camera columns: the base's body
+            bodies[probe_of[act < self.pose0]] = 0  # camera columns: the base's body
             f = self.residuals(y, rest, which, bodies)
             self.match = self.near = None
-            return ((f[1:] - f[0]) / h[:, None]).T
+            out = (f[probe_of] - f[0]) / h[:, None]
+            out[is_pose] = np.where(dependency.T, out[is_pose], 0.0)
+            return out.T
 
         z0 = np.clip(x[act], lo_a, hi_a)
         res = least_squares(
@@ -375,6 +435,26 @@ _LIMB_STARTS = (
     ("thigh_l", "left_hip", "left_knee"),
     ("thigh_r", "right_hip", "right_knee"),
 )
+
+
+def _any_of(rows: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """(R, n) whether any joint a row reads (`rows` (R, J)) is turned by each component."""
+    return (rows.astype(np.float64) @ reach) > 0
+
+
+@lru_cache(maxsize=1)
+def _probe_groups(dependency: bytes, columns: int) -> np.ndarray:
+    """(n,) a probe number per column of a (R, n) bool dependency (its bytes and n), no two
+    columns of a probe sharing a row (greedy in column order: deterministic). The last one
+    is kept: a stage without the silhouette asks the same at every Jacobian."""
+    dep = np.frombuffer(dependency, dtype=bool).reshape(-1, max(columns, 1))[:, :columns]
+    dep = dep.astype(np.float64)
+    conflict = ((dep.T @ dep) > 0).tolist()
+    group: list[int] = []
+    for c in range(columns):
+        taken = {group[d] for d in range(c) if conflict[c][d]}
+        group.append(next(g for g in range(columns) if g not in taken))
+    return np.array(group, dtype=np.int64)
 
 
 def _shaped_body(template: Template, key: bytes) -> tuple[Body, fp.Capsules]:

@@ -110,6 +110,20 @@ class Kinematics:
         world[:, self.joints] = done
         return world
 
+    def reach(self) -> np.ndarray:
+        """(J, n) whether pose component c turns joint j's posed frame (c rotates j or one of
+        its ancestors); joints outside `self.joints` are never read."""
+        moves = (self.map != 0).reshape(len(self.posed), 3, -1).any(axis=1)  # (P, n)
+        out = np.zeros((len(self.parents), self.map.shape[1]), dtype=bool)
+        for j in self.joints:
+            a = int(j)
+            while a >= 0:
+                k = np.searchsorted(self.posed, a)
+                if k < len(self.posed) and self.posed[k] == a:
+                    out[j] |= moves[k]
+                a = int(self.parents[a])
+        return out
+
     def skinning_matrices(self, rest: Rest, world: np.ndarray, which: np.ndarray) -> np.ndarray:
         """(B, M, 3, 4) LBS matrices of the movers (index joints with `mover_of`)."""
         m = self.movers
@@ -151,6 +165,11 @@ class FitVertices:
         parents = np.asarray(template.parents)
         self._child = np.flatnonzero(parents >= 0)
         self._parent = parents[self._child]
+
+    def weighted(self, which_set: str) -> np.ndarray:
+        """(P, M) whether each "landmark" or "sample" vertex has skin weight on each mover
+        (`Kinematics.movers`)."""
+        return self._skin[which_set] != 0
 
     def shaped(self, s: np.ndarray) -> np.ndarray:
         """(S, U, 3) subset of the shaped points (OBJ units) at slider vectors `s` (S, n)."""

@@ -187,7 +187,7 @@ def capsules(body) -> Capsules:
         radius[c] = np.percentile(d, 25 if n == "torso" else 30)
     rest = np.asarray(body.rest_world)
     depth = penetration(Capsules(names, head, tail, radius, span), rest, per_pair=True)
-    for (i, j), pen in zip(_pair_index(names), depth, strict=True):
+    for (i, j), pen in zip(pair_index(names), depth, strict=True):
         if pen > 0:  # shrink both radii so the rest pose is free of contact
             scale = (radius[i] + radius[j] - pen) / (radius[i] + radius[j]) * 0.97
             radius[i] *= scale
@@ -195,7 +195,7 @@ def capsules(body) -> Capsules:
     return Capsules(names, head, tail, radius, span)
 
 
-def _pair_index(names: tuple[str, ...]) -> list[tuple[int, int]]:
+def pair_index(names: tuple[str, ...]) -> list[tuple[int, int]]:
     return [(names.index(a), names.index(b)) for a, b in PAIRS]
 
 
@@ -207,7 +207,7 @@ def penetration(caps: Capsules, world: np.ndarray, per_pair: bool = False) -> np
     """
     pos = world[..., :3, 3]
     a, b = pos[..., caps.head, :], pos[..., caps.tail, :]
-    pairs = np.array(_pair_index(caps.names))
+    pairs = np.array(pair_index(caps.names))
     i, j = pairs[:, 0], pairs[:, 1]
     lo, hi = caps.span[i, 0], caps.span[i, 1]
     t = lo[:, None] + (hi - lo)[:, None] * SAMPLES[None]  # (P, S)
