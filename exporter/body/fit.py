@@ -188,16 +188,17 @@ class _Problem:
         self.drawn_torso = mask is not None and drawn_as_line(keypoints, mask)
         self.legs = fp.leg_segments(template.names)
         # which pose components each residual row can read (`pose_dependency`)
-        self.reach = self.kin.reach()  # (J, n_pose)
+        # (J, n_pose): components turning a joint's frame, and moving its position (a
+        # joint's own rotation does not move it)
+        self.reach = self.kin.reach()
+        parents = np.asarray(template.parents)
+        self.moves = np.where((parents >= 0)[:, None], self.reach[parents], False)
         movers = self.kin.movers
-        lm_reach = self.lm.joint_weights != 0
-        lm_reach[np.ix_(self.lm_rows, movers)] |= self.verts.weighted("landmark")
-        self.lm_reach = _any_of(lm_reach, self.reach)  # (K, n_pose)
-        sample = np.zeros((len(self.verts.sample), len(template.names)), dtype=bool)
-        sample[:, movers] = self.verts.weighted("sample")
-        self.sample_reach = _any_of(sample, self.reach)  # (samples, n_pose)
+        self.lm_reach = _any_of(self.lm.joint_weights != 0, self.moves)  # (K, n_pose)
+        self.lm_reach[self.lm_rows] |= _any_of(self.verts.weighted("landmark"), self.reach[movers])
+        self.sample_reach = _any_of(self.verts.weighted("sample"), self.reach[movers])
         self.upright_reach = self.reach[self.upright].any(axis=0)
-        self.legs_reach = self.reach[(self.legs.mix != 0).any(axis=0)].any(axis=0)
+        self.legs_reach = self.moves[(self.legs.mix != 0).any(axis=0)].any(axis=0)
         rest = np.zeros((1, len(template.names), 4, 4)) + np.eye(4)
         self.prior_rows = (  # rows of the camera, upright + tilt (+ turn) and stance priors
             fp.camera_prior(*np.zeros((3, 1))).shape[-1],
@@ -237,7 +238,7 @@ class _Problem:
         ]
         caps = self.caps
         pair_reach = [
-            self.reach[[caps.head[i], caps.tail[i], caps.head[j], caps.tail[j]]].any(axis=0)
+            self.moves[[caps.head[i], caps.tail[i], caps.head[j], caps.tail[j]]].any(axis=0)
             for i, j in fp.pair_index(caps.names)
         ]
         pieces.append(np.repeat(np.array(pair_reach), len(fp.SAMPLES), axis=0))
