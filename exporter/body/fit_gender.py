@@ -124,13 +124,8 @@ def row_widths(mask: np.ndarray, kp: np.ndarray, arms: bool) -> dict[str, float]
     With `arms`, a row whose run an arm crosses (forearms everywhere, upper arms below the
     shoulder row) is nan: its width is not the torso's.
     """
-    mid = {
-        p: 0.5 * (kp[INDEX[f"left_{p}"], :2] + kp[INDEX[f"right_{p}"], :2])
-        for p in ("shoulder", "hip")
-    }
     out = {}
-    for name, t in ROWS.items():
-        c = mid["shoulder"] + t * (mid["hip"] - mid["shoulder"])
+    for name, c in _row_centres(kp).items():
         run = _run(mask, round(float(c[0])), round(float(c[1])))
         if run is None:
             out[name] = np.nan
@@ -139,6 +134,29 @@ def row_widths(mask: np.ndarray, kp: np.ndarray, arms: bool) -> dict[str, float]
         xs = [x for s in segments for x in _crossings(kp, _ARM_SEGMENTS[s], c[1])] if arms else []
         crossed = any(run[0] <= x <= run[1] for x in xs)
         out[name] = np.nan if crossed else float(run[1] - run[0] + 1)
+    return out
+
+
+def _row_centres(kp: np.ndarray) -> dict[str, np.ndarray]:
+    """The image point (2,) where each of the `ROWS` crosses the torso centre line."""
+    mid = {
+        p: 0.5 * (kp[INDEX[f"left_{p}"], :2] + kp[INDEX[f"right_{p}"], :2])
+        for p in ("shoulder", "hip")
+    }
+    return {name: mid["shoulder"] + t * (mid["hip"] - mid["shoulder"]) for name, t in ROWS.items()}
+
+
+def _on_rows(xy: np.ndarray, faces: np.ndarray, kp: np.ndarray) -> np.ndarray:
+    """(F,) the faces whose projection (`xy` (V, 2)) reaches a pixel centre of a measured row,
+    with a pixel to spare: the mask of those faces alone has the same rows as the whole
+    mesh's (a pixel is covered by the triangles over its centre), at a fraction of the
+    rasterization (the ratios read three rows)."""
+    y = xy[faces, 1]
+    lo, hi = y.min(axis=1) - 1.0, y.max(axis=1) + 1.0
+    out = np.zeros(len(faces), dtype=bool)
+    for c in _row_centres(kp).values():
+        centre = round(float(c[1])) + 0.5
+        out |= (lo <= centre) & (centre <= hi)
     return out
 
 
@@ -167,8 +185,9 @@ def _template_ratios(fit, template, gender: float, camera) -> tuple[float, float
     kp = np.concatenate([kp, np.ones((len(kp), 1))], axis=1)
     labels = body.part_labels[body.faces]
     arm = np.isin(labels, [PART_INDEX["arm_l"], PART_INDEX["arm_r"]]).all(axis=1)
-    full = row_widths(rasterize(points, body.faces, camera).mask, kp, arms=False)
-    torso = row_widths(rasterize(points, body.faces[~arm], camera).mask, kp, arms=False)
+    rows = _on_rows(camera.project(points), body.faces, kp)
+    full = row_widths(rasterize(points, body.faces, camera, draw=rows).mask, kp, arms=False)
+    torso = row_widths(rasterize(points, body.faces, camera, draw=rows & ~arm).mask, kp, arms=False)
     return _ratios({"shoulder": full["shoulder"], "waist": torso["waist"], "hip": torso["hip"]})
 
 
