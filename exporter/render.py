@@ -15,7 +15,9 @@ Main entry::
 * ``colors``: per-vertex RGB (V, 3) in [0, 1] float or uint8; ``uvs`` (V, 2) in [0, 1] with v
   up plus ``texture`` (H, W, 3) uint8 RGB, row 0 = top; otherwise a light grey.
 * Lighting: Lambert with a key light from the upper left front of the view plus a headlight
-  and ambient; two-sided (back faces are lit as front faces), smooth vertex normals.
+  and ambient; two-sided (back faces are lit as front faces), smooth vertex normals, taken
+  over vertices at one position (a mesh split at UV chart seams shades smoothly across them,
+  as engines shade it with its own normals, instead of showing a crease line there).
 
 Returns RGB (convert with ``[..., ::-1]`` for ``cv2.imwrite``).
 """
@@ -128,7 +130,7 @@ def shaded(
         return (img * 255).round().astype(np.uint8)
     tri = faces[raster.tri[m]]  # (N, 3) vertex ids
     b = raster.bary[m][:, :, None]  # (N, 3, 1)
-    n = (vertex_normals(points, faces)[tri] * b).sum(1) @ rot.T  # view-frame normals
+    n = (_welded_normals(points, faces)[tri] * b).sum(1) @ rot.T  # view-frame normals
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
     key = np.array([-0.4, 0.6, 0.7])
     key /= np.linalg.norm(key)
@@ -146,6 +148,13 @@ def shaded(
         albedo = np.full((len(tri), 3), 0.8, dtype=np.float32)
     img[m] = np.clip(albedo * light[:, None], 0.0, 1.0)
     return (img * 255).round().astype(np.uint8)
+
+
+def _welded_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """`vertex_normals` with vertices at the same position merged (UV seam copies)."""
+    unique, inverse = np.unique(points, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    return vertex_normals(unique, inverse[faces])[inverse]
 
 
 def grid(images: list[np.ndarray | None], columns: int, background: int = 255) -> np.ndarray:
