@@ -76,3 +76,14 @@ def test_texture_on_more_pixels_than_cv2_remap_takes_in_one_row():
     tex[:4] = (0, 255, 0)
     img = shaded(p, f, size=256, uvs=uvs, texture=tex)  # ~47k covered pixels > 32767
     assert img[60, 128, 1] > 100 and img[200, 128, 1] < 30
+
+
+def test_a_mesh_split_at_a_uv_seam_shades_as_the_welded_one():
+    # Every built character is split where UV charts meet (front and back copies of the rim
+    # vertices): its renders must not show a crease line along that seam.
+    p, f = _sphere()
+    left = (p[f].mean(1)[:, 0] < 0)[:, None]
+    split = np.where(left, f, f + len(p))  # the right half's faces use copies of the points
+    points = np.concatenate([p, p])
+    welded = shaded(p, f, view="front", size=96)
+    assert np.array_equal(shaded(points, split, view="front", size=96), welded)
