@@ -16,6 +16,16 @@ the photo camera, some beside the same figure of the fitted template:
   the texture's nose (the keypoint), in eye distances, and ``template_nose_offset``, the
   same on the fitted template about its nose landmark.
 
+Head texture figures (`head_seam`), on the built mesh and atlas: ``seam_step``, the colour
+step across the rim where the front chart meets the back chart on the head, as a viewer
+sees it: the head rendered from the sides (`SEAM_VIEWS`), and at every pixel of a
+front face next to a back face on the same surface (depth within `SEAM_DEPTH`), the mean
+|delta| (0..255, over RGB) between the mean colour of the front pixels and that of the back
+pixels within `SEAM_RADIUS` pixels, lit as `close_up` shows it; ``smear``, the fraction of
+the head's front surface (seen through the photo camera) showing the photo's own colours
+stretched more than `SMEAR_STRETCH` times (area per photo pixel 1 / cos of the surface to the
+ray; beyond 1 / `GRAZING_COS` the texture synthesises the colours instead).
+
 `close_up` renders the head (and neck) from a yaw angle, textured or plain grey, in the bind
 pose or at a frame of the character's first clip::
 
@@ -44,7 +54,7 @@ from exporter.body.template import load_template
 from exporter.maps.raster import rasterize
 from exporter.motion.bake import clip_locals
 from exporter.photo.keypoints import KEYPOINT_NAMES
-from exporter.render import shaded
+from exporter.render import rasterize_view, shaded
 
 HEAD = PART_INDEX["head"]
 #: Radius (m) around the head joint shown in a close-up (head, neck and collar).
@@ -54,6 +64,14 @@ MIN_CONFIDENCE = 0.3
 #: Half height of the eye band, and the mouth profile's span below the nose, in eye distances.
 EYE_BAND = 0.3
 MOUTH_SPAN = (0.2, 0.7)
+#: Seam step: yaws (degrees) the head is seen from, raster side, neighbourhood radius
+#: (pixels) and the largest depth gap (m) between front and back pixels on one surface.
+SEAM_VIEWS = (90.0, -90.0, 135.0, -135.0)
+SEAM_SIZE = 400
+SEAM_RADIUS = 4
+SEAM_DEPTH = 0.01
+#: Smear: photo colours stretched more than this (1 / cos of the surface to the ray).
+SMEAR_STRETCH = 3.0
 
 
 @dataclass(frozen=True)
@@ -146,6 +164,67 @@ def _nose_offset(raster, faces, labels, nose: np.ndarray, ed: float) -> float:
     return float(np.hypot(dx[disk][k], dy[disk][k]) / ed)
 
 
+def seam_step(points, faces, face_side, uvs, texture, views=SEAM_VIEWS) -> float:
+    """Mean colour step (0..255) across the front/back rim of a textured mesh as `shaded`
+    shows it from `views` (see the module docstring); `face_side` (F,) 0 front, 1 back."""
+    import cv2
+
+    # only the faces' vertices: the views are framed on the points' bounds
+    used, faces = np.unique(np.asarray(faces, np.int64), return_inverse=True)
+    faces = faces.reshape(-1, 3)
+    points, uvs = np.asarray(points)[used], np.asarray(uvs)[used]
+    side_of = np.asarray(face_side, np.int8)
+    k = np.ones((2 * SEAM_RADIUS + 1,) * 2, np.float32)
+    steps = []
+    for view in views:
+        raster, _ = rasterize_view(points, faces, view, SEAM_SIZE, closed=True)
+        colour = shaded(
+            points, faces, view=view, size=SEAM_SIZE, uvs=uvs, texture=texture, closed=True
+        ).astype(np.float32)
+        m = raster.mask
+        side = np.full(m.shape, -1, np.int8)
+        side[m] = side_of[raster.tri[m]]
+        depth = np.where(m, raster.depth, 1e9)
+        means = []
+        for s in (0, 1):
+            w = (side == s).astype(np.float32)
+            n = cv2.filter2D(w, -1, k, borderType=cv2.BORDER_CONSTANT)
+            c = cv2.filter2D(colour * w[..., None], -1, k, borderType=cv2.BORDER_CONSTANT)
+            means.append((c / np.maximum(n, 1e-6)[..., None], n))
+        # front pixels with a back pixel beside them on the same surface
+        rim = np.zeros(m.shape, bool)
+        for dr, dc in ((0, 1), (1, 0), (0, -1), (-1, 0)):
+            nb_side = np.roll(side, (dr, dc), (0, 1))
+            nb_depth = np.roll(depth, (dr, dc), (0, 1))
+            rim |= (side == 0) & (nb_side == 1) & (np.abs(nb_depth - depth) < SEAM_DEPTH)
+        rim &= (means[0][1] > 0) & (means[1][1] > 0)
+        if rim.any():
+            steps.append(np.abs(means[0][0][rim] - means[1][0][rim]).mean(1))
+    return float(np.concatenate(steps).mean()) if steps else 0.0
+
+
+def head_seam(result) -> dict:
+    """``seam_step`` and ``smear`` of a `BuildResult`'s head (see the module docstring)."""
+    from exporter.texture.synth import GRAZING_COS, _vertex_normal_cos
+
+    mesh = result.character.mesh
+    faces = np.asarray(mesh.faces, np.int64)
+    labels = np.asarray(mesh.part_labels)
+    head = (labels[faces] == HEAD).all(1)
+    pts = np.asarray(mesh.points, np.float64)
+    side = np.asarray(result.recon.surface.face_side)  # the split mesh keeps the faces' order
+    texture = result.character.material.base_color_texture
+    step = seam_step(pts, faces[head], side[head], mesh.uvs, texture)
+    camera = result.fit.camera
+    front = rasterize(pts, faces, camera, closed=True)
+    cos = _vertex_normal_cos(pts, faces, np.asarray(mesh.normals, np.float64), front, camera)
+    on_head = front.mask & (labels[faces[np.maximum(front.tri, 0), 0]] == HEAD)
+    area = np.where(on_head, 1.0 / np.maximum(cos, 1e-3), 0.0)  # surface area per pixel
+    # the photo's own colours: the grazing band (GRAZING_COS) is refilled
+    smeared = (cos > GRAZING_COS) & (cos < 1.0 / SMEAR_STRETCH)
+    return {"seam_step": step, "smear": float(area[smeared].sum() / max(area.sum(), 1e-12))}
+
+
 def face_figures(result) -> FaceFigures:
     """The figures of a `BuildResult` (see the module docstring)."""
     mesh = result.character.mesh
@@ -215,7 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     for folder in args.folders:
         result = build_item(folder, texture_size=1024)
-        print(json.dumps({"name": str(folder), **face_figures(result).rounded()}))
+        seam = {k: round(v, 3) for k, v in head_seam(result).items()}
+        print(json.dumps({"name": str(folder), **face_figures(result).rounded(), **seam}))
         if args.out:
             args.out.mkdir(parents=True, exist_ok=True)
             sheet = contact_sheet(result.character)

@@ -25,7 +25,8 @@ two images on the same grid (the working frame, at the photo's resolution capped
   the back of the head shows hair (or, for a bald head or a hat, what is at its outline),
   never a mirrored face. The region filled so is every back pixel labelled head *or* lying
   behind a front head pixel (the back of the neck behind the chin would otherwise mirror the
-  jaw).
+  jaw). That fill is smoothed (`HEAD_BACK_BLUR`): it grows in from every side of the band and
+  would leave lines where the fronts meet.
 * Back, ``inpaint``: every body part is synthesised from the same part's front outline band
   (a quarter of the part's half-width along the silhouette), so prints, buttons and the face
   in the middle of the front do not repeat on the back.
@@ -71,6 +72,10 @@ FILL_SIDE = 512
 #: at this resolution, `BACK_RING` pixels per FSR round: they are deep, smooth regions.
 BACK_SIDE = 128
 BACK_RING = 8
+#: The back of the head's fill is then smoothed by a Gaussian of this fraction of the head's
+#: width: the fill grows inwards from every side of the hair band, and where two fronts meet
+#: (down the middle of the back of the head, across it from the temples) it left hard lines.
+HEAD_BACK_BLUR = 0.08
 #: Pixels beyond the silhouette that bilinear atlas samples can reach (filled too).
 SAMPLE_RING = 2
 #: A hidden part region is filled from the part's visible pixels within this many grid pixels.
@@ -169,8 +174,7 @@ def hair_band(
     if not head.any():
         return head
     rows = np.flatnonzero(head.any(1))
-    cols = np.flatnonzero(head.any(0))
-    width = cols[-1] - cols[0] + 1
+    width = _head_width(front_labels)
     # The head label can run down the neck; a head is at most ~1.3 widths tall.
     top, height = rows[0], min(rows[-1] - rows[0] + 1, 1.3 * width)
     yy = np.arange(head.shape[0])[:, None]
@@ -339,12 +343,32 @@ def _back_fills(
             src = fpart & (inside <= max(2.0, 0.25 * half_width))
         hole = target & ~src
         if hole.any() and src.any():
-            fills.append(
-                (hole, fill_region(photo, hole, known=src, max_side=BACK_SIDE, ring=BACK_RING))
-            )
+            filled = fill_region(photo, hole, known=src, max_side=BACK_SIDE, ring=BACK_RING)
+            if p == HEAD:
+                filled = _smoothed(filled, hole, HEAD_BACK_BLUR * _head_width(flab))
+            fills.append((hole, filled))
     if back == "mirror":
         fills += _behind_fills(photo, good, flab, blab, blab_ext, region)
     return fills
+
+
+def _head_width(front_labels: np.ndarray) -> int:
+    """Width (grid pixels) of the front's head label (0: no head)."""
+    cols = np.flatnonzero((front_labels == HEAD).any(0))
+    return int(cols[-1] - cols[0] + 1) if len(cols) else 0
+
+
+def _smoothed(image: np.ndarray, hole: np.ndarray, sigma: float) -> np.ndarray:
+    """`image` with its `hole` pixels replaced by the Gaussian (`sigma` pixels) average of the
+    hole's pixels (normalised over the hole: its sources and surroundings do not bleed in)."""
+    if sigma < 0.5:
+        return image
+    area = hole.astype(np.float32)
+    num = cv2.GaussianBlur(image.astype(np.float32) * area[..., None], (0, 0), sigma)
+    den = cv2.GaussianBlur(area, (0, 0), sigma)
+    out = image.copy()
+    out[hole] = np.clip(np.round(num[hole] / np.maximum(den[hole, None], 1e-6)), 0, 255)
+    return out
 
 
 def _behind_fills(photo, good, flab, blab, blab_ext, region) -> list[tuple[np.ndarray, np.ndarray]]:
