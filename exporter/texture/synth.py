@@ -75,7 +75,8 @@ BACK_RING = 8
 #: The back of the head's fill is then smoothed by a Gaussian of this fraction of the head's
 #: width: the fill grows inwards from every side of the hair band, and where two fronts meet
 #: (down the middle of the back of the head, across it from the temples) it left hard lines.
-HEAD_BACK_BLUR = 0.08
+#: Twice as wide also smooths away a patterned hat's stripes (the skier's).
+HEAD_BACK_BLUR = 0.04
 #: Pixels beyond the silhouette that bilinear atlas samples can reach (filled too).
 SAMPLE_RING = 2
 #: A hidden part region is filled from the part's visible pixels within this many grid pixels.
