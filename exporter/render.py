@@ -152,9 +152,26 @@ def shaded(
 
 def _welded_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """`vertex_normals` with vertices at the same position merged (UV seam copies)."""
-    unique, inverse = np.unique(points, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    return vertex_normals(unique, inverse[faces])[inverse]
+    pts = np.ascontiguousarray(points, np.float64)
+    inverse, first = _same_position(pts)
+    return vertex_normals(pts[first], inverse[faces])[inverse]
+
+
+def _same_position(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V,) group id of each row of the contiguous float64 `pts` by exact position, and
+    (G,) one row of each group.
+
+    Groups by a 64-bit hash of the coordinates' bits (a 1-D unique, 0.2 ms for 12 k points
+    against 10 ms for ``unique(axis=0)``), checked exactly; a hash collision falls back to
+    the rows' bytes.
+    """
+    bits = pts.view(np.int64)
+    key = (bits[:, 0] * 0x1E3779B97F4A7C15) ^ (bits[:, 1] * 0x42B2AE3D27D4EB4F) ^ bits[:, 2]
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    if not np.array_equal(pts[first][inverse], pts):
+        rows = pts.view(np.dtype((np.void, pts.itemsize * 3))).ravel()
+        _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    return inverse, first
 
 
 def grid(images: list[np.ndarray | None], columns: int, background: int = 255) -> np.ndarray:
