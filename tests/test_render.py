@@ -6,7 +6,7 @@ import numpy as np
 import trimesh
 
 from exporter.character import PhotoCamera
-from exporter.render import grid, shaded, view_rotation
+from exporter.render import _same_position, grid, shaded, view_rotation
 
 
 def _sphere():
@@ -87,3 +87,17 @@ def test_a_mesh_split_at_a_uv_seam_shades_as_the_welded_one():
     points = np.concatenate([p, p])
     welded = shaded(p, f, view="front", size=96)
     assert np.array_equal(shaded(points, split, view="front", size=96), welded)
+
+
+def test_positions_whose_hashes_collide_stay_apart():
+    # Two points that differ only in y and z, with z chosen so their 64-bit position hashes
+    # are equal: the exact check must keep them in two groups.
+    a = np.array([[0.25, 0.5, 0.75]])
+    bits = a.view(np.int64).copy()
+    y2 = np.array([0.125]).view(np.int64)
+    k = 0x42B2AE3D27D4EB4F  # the hash's multiplier of y (array products wrap silently)
+    bits[:, 2] ^= (bits[:, 1] * k) ^ (y2 * k)
+    bits[:, 1] = y2
+    pts = np.concatenate([a, bits.view(np.float64), a])
+    inverse, first = _same_position(pts)
+    assert inverse[0] == inverse[2] != inverse[1] and len(first) == 2
