@@ -10,7 +10,15 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from exporter.errors import OutputError
+from exporter.errors import InputError, OutputError
+
+
+def check_input_file(path: Path, what: str) -> Path:
+    """Fail early on an input file that is missing: `what` names it in the message."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{what} {path} does not exist (or is not a file)")
+    return path
 
 
 def check_output(path: Path, overwrite: bool) -> None:

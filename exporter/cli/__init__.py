@@ -9,6 +9,7 @@ bug and exits 70 with a short pointer to the traceback.
 from __future__ import annotations
 
 import argparse
+import atexit
 import importlib
 import os
 import sys
@@ -88,5 +89,31 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERNAL
 
 
+def entry() -> None:
+    """The `wakeup` console script: `main()`, then an exit that skips the interpreter's
+    teardown (freeing every object and module, the C++ libraries' static destructors: 0.2 s
+    of CPU after a build, tools/BENCHMARKS.md). The skip is an exit handler registered before
+    any other module's, so it runs last: worker threads are joined and every other exit
+    handler has run when it ends the process."""
+    atexit.register(_exit_now)
+    code = main()
+    _EXIT_CODE.append(code)
+    sys.exit(code)
+
+
+_EXIT_CODE: list[int] = []  # set by `entry` once `main()` returned
+
+
+def _exit_now() -> None:
+    if not _EXIT_CODE:  # main() did not return (argparse's exit, an escaping exception)
+        return
+    try:
+        sys.stdout.flush()
+        sys.stderr.flush()
+    except (OSError, ValueError):  # a closed pipe: the normal exit reports it
+        return
+    os._exit(_EXIT_CODE[0])
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -152,14 +152,19 @@ def item_options(args: argparse.Namespace, annotations, mask):
 
 
 def run_build(args: argparse.Namespace, photo: Path, annotations, mask) -> int:
-    from exporter.fileio import check_output, remove_leftovers
+    from exporter.fileio import check_input_file, check_output, remove_leftovers
+
+    if args.out is None:
+        raise UsageError("--out DIR is required")
+    # the commonest mistakes fail before the pipeline's imports (about a second, cold)
+    check_output(args.out, args.overwrite)
+    check_input_file(photo, "photo")
+
     from exporter.lock import folder_lock
     from exporter.output import save_build, skip_notes
     from exporter.pipeline import build
     from exporter.progress import Progress
 
-    if args.out is None:
-        raise UsageError("--out DIR is required")
     options, save = item_options(args, annotations, mask)
     progress = Progress(mode="quiet" if args.quiet else args.progress)
     with folder_lock(args.out) as stale:  # before anything is written: a second writer fails

@@ -17,6 +17,7 @@ import numpy as np
 import OpenImageIO as oiio
 
 from exporter.errors import InputError
+from exporter.fileio import check_input_file
 
 MAX_PIXELS = 120_000_000  # beyond this the photo is refused rather than read (memory)
 ANALYSIS_SIZE = 1024  # longest side of the image detection and mask refinement run on
@@ -46,9 +47,7 @@ class Photo:
 
 
 def _open(path: Path, what: str) -> oiio.ImageBuf:
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{what} {path} does not exist (or is not a file)")
+    path = check_input_file(path, what)
     if path.stat().st_size == 0:
         raise InputError(f"{what} {path} is an empty file; give a PNG, JPEG, TIFF or EXR image")
     config = oiio.ImageSpec()
