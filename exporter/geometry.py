@@ -1,5 +1,5 @@
-"""Small geometry every room needs: face and vertex normals, tangent frames, welding,
-unique edges, edge-face adjacency, point-to-segment distances, smoothstep fades."""
+"""Small geometry every room needs: bounding boxes, face and vertex normals, tangent frames,
+welding, unique edges, edge-face adjacency, point-to-segment distances, smoothstep fades."""
 
 from __future__ import annotations
 
@@ -7,6 +7,20 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+
+
+def bounds(points: np.ndarray) -> np.ndarray:
+    """(2, D) lowest and highest coordinates of (N, D) `points`, the values and dtype of
+    ``[points.min(0), points.max(0)]``, reduced along contiguous columns: numpy's axis-0
+    reduction of a narrow array is ~100x slower (tools/BENCHMARKS.md).
+
+    Examples
+    --------
+    >>> bounds(np.array([[0.0, 5.0], [2.0, -1.0], [1.0, 3.0]])).tolist()
+    [[0.0, -1.0], [2.0, 5.0]]
+    """
+    columns = np.ascontiguousarray(np.asarray(points).T)
+    return np.stack([columns.min(axis=1), columns.max(axis=1)])
 
 
 def face_normals(points: np.ndarray, faces: np.ndarray, unit: bool = False) -> np.ndarray:

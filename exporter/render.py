@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from exporter.character import PhotoCamera
-from exporter.geometry import vertex_normals
+from exporter.geometry import bounds, vertex_normals
 from exporter.maps.raster import Raster, rasterize, rasterize_screen
 from exporter.sampling import sample_bilinear
 
@@ -61,7 +61,7 @@ def rasterize_view(
     w, h = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
     rot = view_rotation(view)
     q = np.asarray(points, dtype=np.float64) @ rot.T
-    lo, hi = q.min(0), q.max(0)
+    lo, hi = bounds(q)
     extent = max((hi[0] - lo[0]) / w, (hi[1] - lo[1]) / h, 1e-12) * 1.05
     centre = (lo + hi) / 2
     xy = np.stack(
@@ -82,7 +82,7 @@ def view_camera(
     w, h = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
     rot = view_rotation(view)
     q = np.asarray(points, dtype=np.float64) @ rot.T
-    lo, hi = q.min(0), q.max(0)
+    lo, hi = bounds(q)
     centre = (lo + hi) / 2
     tan_half = np.tan(np.radians(fov_deg) / 2)
     half = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 * h / w, 1e-9) * 1.05

@@ -22,7 +22,6 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-import jsonschema
 import numpy as np
 import yaml
 
@@ -99,6 +98,8 @@ def _pick(items: list, key, what: str, path: Path, person: int | None):
 
 def _from_json(data, path: Path, size, person: int | None) -> Annotations:
     if isinstance(data, dict) and data.get("format") == FORMAT:
+        import jsonschema  # here: 0.04 s of a cold build's imports, for subject files only
+
         try:
             jsonschema.validate(data, subject_schema())
         except jsonschema.ValidationError as exc:
@@ -240,6 +241,8 @@ def subject_to_dict(
         },
         "warnings": list(subject.warnings),
     }
+    import jsonschema
+
     jsonschema.validate(doc, subject_schema())
     return doc
 

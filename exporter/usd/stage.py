@@ -23,6 +23,7 @@ from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from exporter import __version__
 from exporter.character import Character
+from exporter.geometry import bounds
 from exporter.usd.camera import define_camera
 from exporter.usd.material import TextureFile, define_material
 from exporter.usd.names import unique_prim_names
@@ -216,14 +217,15 @@ def _skinned_bounds(root: UsdSkel.Root, times: list[float]) -> np.ndarray:
         query = cache.GetSkelQuery(binding.GetSkeleton())
         for skinning in binding.GetSkinningTargets():
             rest = UsdGeom.Mesh(skinning.GetPrim()).GetPointsAttr().Get()
-            lo, hi = np.minimum(lo, np.min(rest, axis=0)), np.maximum(hi, np.max(rest, axis=0))
+            box = bounds(np.asarray(rest))
+            lo, hi = np.minimum(lo, box[0]), np.maximum(hi, box[1])
             if not skinning.HasJointInfluences():  # a prop under the root (the backdrop)
                 continue
             for t in [Usd.TimeCode(t) for t in times]:
                 points = Vt.Vec3fArray(rest)
                 skinning.ComputeSkinnedPoints(query.ComputeSkinningTransforms(t), points, t)
-                p = np.asarray(points)
-                lo, hi = np.minimum(lo, p.min(axis=0)), np.maximum(hi, p.max(axis=0))
+                box = bounds(np.asarray(points))
+                lo, hi = np.minimum(lo, box[0]), np.maximum(hi, box[1])
     return np.array([lo, hi])
 
 
