@@ -128,24 +128,35 @@ def shaded(
         return (img * 255).round().astype(np.uint8)
     tri = faces[raster.tri[m]]  # (N, 3) vertex ids
     b = raster.bary[m][:, :, None]  # (N, 3, 1)
-    n = (vertex_normals(points, faces)[tri] * b).sum(1) @ rot.T  # view-frame normals
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n = _interpolated(vertex_normals(points, faces), tri, b) @ rot.T  # view-frame normals
+    length = np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])  # norm's sums
+    n /= np.maximum(length, 1e-12)[:, None]
     key = np.array([-0.4, 0.6, 0.7])
     key /= np.linalg.norm(key)
     light = 0.25 + 0.55 * np.abs(n @ key) + 0.2 * np.abs(n[:, 2])
     if uvs is not None and texture is not None:
-        uv = (np.asarray(uvs, dtype=np.float64)[tri] * b).sum(1)
+        uv = _interpolated(np.asarray(uvs, dtype=np.float64), tri, b)
         tex = np.asarray(texture)[..., :3]
         xy = np.stack([uv[:, 0] * tex.shape[1], (1.0 - uv[:, 1]) * tex.shape[0]], 1)
         albedo = sample_bilinear(tex, xy).astype(np.float32) / 255.0
     elif colors is not None:
         c = np.asarray(colors)
         c = c.astype(np.float32) / 255.0 if c.dtype == np.uint8 else c.astype(np.float32)
-        albedo = (c[tri][..., :3] * b).sum(1)
+        albedo = _interpolated(c[:, :3], tri, b)
     else:
         albedo = np.full((len(tri), 3), 0.8, dtype=np.float32)
     img[m] = np.clip(albedo * light[:, None], 0.0, 1.0)
     return (img * 255).round().astype(np.uint8)
+
+
+def _interpolated(values: np.ndarray, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """``(values[tri] * bary).sum(1)`` (the same sums, in the same order) as three gathers:
+    numpy's reduction over a 3-long axis takes twice as long (tools/BENCHMARKS.md)."""
+    return (
+        values[tri[:, 0]] * bary[:, 0]
+        + values[tri[:, 1]] * bary[:, 1]
+        + values[tri[:, 2]] * bary[:, 2]
+    )
 
 
 def grid(images: list[np.ndarray | None], columns: int, background: int = 255) -> np.ndarray:
