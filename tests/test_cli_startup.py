@@ -91,3 +91,17 @@ def test_main_exit_escaping_entry_exits_normally():
     code = "import sys, exporter.cli; sys.argv = ['wakeup', '--version']; exporter.cli.entry()"
     proc = _python(code)
     assert proc.returncode == 0 and proc.stdout.startswith("wakeup "), proc
+
+
+def test_exit_handler_registered_before_entry_keeps_the_normal_exit():
+    """An exit handler registered before `entry` would run after the quick exit: then the
+    exit is the interpreter's own, and the handler runs."""
+    code = """
+        import atexit, sys
+        atexit.register(lambda: print("early handler ran"))
+        import exporter.cli as cli
+        cli.main = lambda: 0
+        cli.entry()
+    """
+    proc = _python(code)
+    assert proc.returncode == 0 and proc.stdout == "early handler ran\n", proc

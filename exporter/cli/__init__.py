@@ -94,8 +94,10 @@ def entry() -> None:
     teardown (freeing every object and module, the C++ libraries' static destructors: 0.2 s
     of CPU after a build, tools/BENCHMARKS.md). The skip is an exit handler registered before
     any other module's, so it runs last: worker threads are joined and every other exit
-    handler has run when it ends the process."""
-    atexit.register(_exit_now)
+    handler has run when it ends the process (none may come before it: CPython's count of
+    them is checked, and without it the exit is the normal one)."""
+    if getattr(atexit, "_ncallbacks", lambda: 1)() == 0:
+        atexit.register(_exit_now)
     code = main()
     _EXIT_CODE.append(code)
     sys.exit(code)
