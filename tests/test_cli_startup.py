@@ -105,3 +105,11 @@ def test_exit_handler_registered_before_entry_keeps_the_normal_exit():
     """
     proc = _python(code)
     assert proc.returncode == 0 and proc.stdout == "early handler ran\n", proc
+
+
+def test_bad_option_value_does_not_load_usd(tmp_path):
+    """A bad option value needs the option classes (the pipeline's imports), not USD."""
+    argv = ["build", str(SAMPLE / "image.png"), "--out", str(tmp_path / "o"), "--triangles", "5"]
+    proc = _python(LIGHT.format(heavy=("pxr",)), *argv)
+    assert proc.stdout.strip() == "2 []", proc.stdout + proc.stderr
+    assert "--triangles" in proc.stderr
