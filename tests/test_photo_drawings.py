@@ -174,6 +174,24 @@ def test_the_stick_figures_pixels_are_labelled_by_their_drawn_bone():
     assert (head == PART_INDEX["head"]).all()
 
 
+def test_the_stick_figures_head_label_stays_in_the_drawn_head():
+    """No head pixel lies outside the drawn head circle's mask: the neck stroke's top and the
+    mask between the head and the arm roots are the neck's and the arms'. Labelled head (a
+    nose-centred disk, the head winning wherever no bone was nearer), 901 pixels reached up
+    to 13 px beyond it and were built as flaps hanging under the head in motion."""
+    s = analyze(STICK / "image.png", STICK / "keypoints.json").subject
+    labels = stroke_labels(s.mask, s.keypoints)
+    centre = np.array(sf.JOINTS["head"], np.float64)
+    # the mask's reach from the drawn circle's centre: its radius, the stroke and the margin
+    reach = max(
+        kpt.inside_run(s.mask, centre, np.array(d), s.mask.shape[0])
+        for d in ((0.0, -1.0), (-1.0, 0.0), (1.0, 0.0))
+    )
+    rows, cols = np.nonzero(labels == PART_INDEX["head"])
+    beyond = np.hypot(cols - centre[0], rows - centre[1]) > reach + 1.0
+    assert not beyond.any(), int(beyond.sum())
+
+
 #: Torso and leg segments whose cross-section is measured halfway along (joint pairs).
 TUBES = (("spine_01", "spine_03"), ("thigh_l", "calf_l"), ("calf_r", "foot_r"))
 

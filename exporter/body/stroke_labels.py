@@ -5,10 +5,18 @@ The label map from the fitted template (`occlusion.labels.initial_labels`) does 
 stick figure: the template's head label covers the arm roots around the neck and the gap
 between the head and the raised upper arms, so the upper arms are built into the head's
 part mesh and stretch from it as a web. Here every pixel of the person takes the part of
-the nearest bone drawn between its keypoints (`BONES`), or the head's when it is nearer
-the head: a disk about the nose reaching up to the top of the drawn head. The map is
-handed to the occlusion stage as a user label map would be, so the arms are built as their
-own parts, each from its shoulder to its hand.
+the nearest bone drawn between its keypoints (`BONES`), or the head's when it lies in the
+head: the disk through the top of the drawn head and its left and right ends on the nose's
+row (`head_disk`), widened by `HEAD_SLACK`. The map is handed to the occlusion stage as a
+user label map would be, so the arms are built as their own parts, each from its shoulder
+to its hand.
+
+The head is its disk only, fitted to the head's outline: a nose-centred disk through the
+head's top (a drawn face sits below the head's centre) reached some 10 px below the drawn
+head, and a head winning every pixel nearer it than any bone took the neck stroke's top
+and the mask between the head and the arm roots, which no bone reaches. Built into the
+head's part, those pixels hung under the head as flaps when the arms moved
+(`tools/BENCHMARKS.md`, "Stick figure neck flaps"); now they are the neck's and the arms'.
 """
 
 from __future__ import annotations
@@ -36,6 +44,9 @@ BONES: tuple[tuple[str, str, str], ...] = (
         for a, b in (("hip", "knee"), ("knee", "ankle"))
     ),
 )
+#: Pixels of the head beyond its fitted disk (whole pixels: the disk is fitted on whole-pixel
+#: runs, so the drawn outline leaves it by up to one pixel).
+HEAD_SLACK = 1.0
 
 
 def stroke_labels(mask: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
@@ -51,9 +62,25 @@ def stroke_labels(mask: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
     part = [PART_INDEX[name] for _, _, name in bones]
     nose = kp[INDEX["nose"]]
     if nose[2] > 0:
-        radius = inside_run(mask, nose[:2], np.array([0.0, -1.0]), mask.shape[0])
-        dist.append(np.maximum(np.linalg.norm(xy - nose[:2], axis=1) - radius, 0.0))
+        centre, radius = head_disk(mask, nose[:2])
+        inside = np.linalg.norm(xy - centre, axis=1) <= radius + HEAD_SLACK
+        dist.append(np.where(inside, -1.0, np.inf))  # the head's pixels are its own
         part.append(PART_INDEX["head"])
     out = np.full(mask.shape, -1, np.int16)
     out[rows, cols] = np.asarray(part, np.int16)[np.argmin(np.stack(dist, axis=1), axis=1)]
     return out
+
+
+def head_disk(mask: np.ndarray, nose: np.ndarray) -> tuple[np.ndarray, float]:
+    """(centre (2,), radius) of the circle through the drawn head's top, straight above the
+    `nose`, and its left and right ends on the nose's row (the `mask`'s runs from it)."""
+    length = max(mask.shape)
+    up, left, right = (
+        inside_run(mask, nose, np.array(d), length) for d in ((0.0, -1.0), (-1.0, 0.0), (1.0, 0.0))
+    )
+    half = (left + right) / 2.0
+    cx = nose[0] + (right - left) / 2.0
+    # the centre (cx, cy) is as far from the top (nose x, nose y - up) as from the row's ends
+    # (cx -+ half, nose y): solved for cy
+    cy = nose[1] + (half**2 - up**2 - (nose[0] - cx) ** 2) / (2.0 * up)
+    return np.array([cx, cy]), float(np.hypot(half, nose[1] - cy))
