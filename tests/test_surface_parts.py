@@ -1,12 +1,15 @@
 """Part meshes' inputs (`exporter.surface.parts`): an arm's contour at its centre line's
-depth, and a part's side along another part rounded off."""
+depth, and a part's side along another part rounded off; their assembly: a piece wholly
+behind what it touches in the image joined to it."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from exporter.character import PhotoCamera, Skin
 from exporter.occlusion.layout import Part
-from exporter.surface.parts import PartWarps, centre_depth, rounded_at
+from exporter.surface.build import SkinnedMesh
+from exporter.surface.parts import PartWarps, centre_depth, joined, rounded_at
 from exporter.warp import PartWarp
 
 
@@ -68,3 +71,44 @@ def test_the_side_along_another_part_turns_towards_it_and_fades_inside():
     # a part beside no other is returned as it is
     far = PartWarps(part, (None, None), warps)
     assert rounded_at(far, np.zeros_like(other), radius=10.0) is far
+
+
+def _slab(camera: PhotoCamera, cols: slice, front: float, back: float) -> SkinnedMesh:
+    """A piece over rows 10-19 and `cols` of a 30 x 80 image: a front and a back vertex per
+    pixel at camera depths `front` and `back` (faces do not matter here)."""
+    domain = np.zeros((30, 80), bool)
+    domain[10:20, cols] = True
+    rows, cs = np.nonzero(domain)
+    pixel = np.tile(np.stack([cs + 0.5, rows + 0.5], 1), (2, 1))
+    depth = np.repeat([front, back], len(rows))
+    n = len(pixel)
+    return SkinnedMesh(
+        points=camera.unproject(pixel, depth).astype(np.float32),
+        faces=np.zeros((0, 3), np.int32),
+        normals=np.zeros((n, 3), np.float32),
+        skin=Skin(np.zeros((n, 1), np.int32), np.ones((n, 1), np.float32)),
+        part_labels=np.zeros(n, np.int16),
+        face_side=np.zeros(0, np.int8),
+        vertex_side=np.repeat([0, 1], len(rows)).astype(np.int8),
+        pixel=pixel.astype(np.float32),
+        front_depth=np.where(domain, front, np.nan).astype(np.float32),
+        back_depth=np.where(domain, back, np.nan).astype(np.float32),
+        domain=domain,
+    )
+
+
+def test_a_piece_behind_what_it_touches_is_moved_forward_to_abut_it():
+    camera = PhotoCamera(80, 30, 500.0, (40.0, 15.0), np.eye(4))
+    body = _slab(camera, slice(0, 20), 2.0, 2.3)
+    hand = _slab(camera, slice(20, 30), 3.0, 3.1)  # beside the body, 0.7 m behind its back
+    sleeve = _slab(camera, slice(30, 40), 3.5, 3.6)  # beside the hand only
+    front = _slab(camera, slice(15, 25), 1.8, 1.9)  # over the body, in front of it
+    apart = _slab(camera, slice(60, 70), 5.0, 5.1)  # touching nothing
+    out = joined([body, hand, sleeve, front, apart], camera)
+    assert out[0] is body and out[3] is front and out[4] is apart
+    z = [camera.depth(m.points.astype(np.float64)) for m in out]
+    np.testing.assert_allclose(z[1][: len(z[1]) // 2], 2.3, atol=1e-5)  # at the body's back
+    np.testing.assert_allclose(z[1][len(z[1]) // 2 :], 2.4, atol=1e-5)  # its shape kept
+    np.testing.assert_allclose(z[2][: len(z[2]) // 2], 2.4, atol=1e-5)  # at the hand's back
+    np.testing.assert_allclose(out[1].front_depth[10:20, 20:30], 2.3, atol=1e-5)
+    np.testing.assert_allclose(camera.project(out[1].points.astype(np.float64)), hand.pixel)

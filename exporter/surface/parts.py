@@ -10,8 +10,11 @@ Depth order: an arm in front of the body must stay in front where it overlaps it
 rim depth comes from the template's own arm (rendered alone), which sits in front of the
 template torso when the fit's arm does; any remaining overlap where the arm's back passes
 behind the body's front is pushed towards the camera by a smooth per-pixel offset (along the
-camera rays, so the silhouette is unchanged). Each part's jagged rim is Laplacian (Taubin)
-smoothed by `build_surface` before the parts are joined, as the paper does after assembly.
+camera rays, so the silhouette is unchanged). A piece wholly behind the meshes it touches
+in the image (an arm the fit put behind the back, its hand showing beside the waist) is
+moved forward along the rays until it abuts them (`joined`). Each part's jagged rim is
+Laplacian (Taubin) smoothed by `build_surface` before the parts are joined, as the paper
+does after assembly.
 
 Where a part ends inside the silhouette (beside another part, along a cut between legs
 pressed together) its side is rounded off towards the border (`rounded_at`) instead of
@@ -254,6 +257,62 @@ def depth_offset(
     return np.maximum(smooth, ndi.grey_dilation(need, size=(3, 3)))
 
 
+def behind_by(piece: SkinnedMesh, placed: list[SkinnedMesh]) -> float | None:
+    """How far (m) the whole of `piece` lies behind the `placed` meshes where they touch or
+    overlap in the image: the least, over the piece's pixels on or beside theirs, of the
+    piece's front depth minus their farthest back depth among the 3x3 pixels around (0 when
+    the piece is not wholly behind); None when they do not meet in the image.
+    """
+    with np.errstate(invalid="ignore"):  # all-NaN pixels stay NaN
+        back = np.fmax.reduce([m.back_depth for m in placed])
+    far = ndi.grey_dilation(np.nan_to_num(back, nan=-np.inf), size=(3, 3))
+    meet = piece.domain & np.isfinite(far) & np.isfinite(piece.front_depth)
+    if not meet.any():
+        return None
+    return max(float(np.min(piece.front_depth[meet] - far[meet])), 0.0)
+
+
+def thickness(mesh: SkinnedMesh) -> float:
+    """The most (m) between a mesh's back and front depth over its pixels."""
+    with np.errstate(invalid="ignore"):
+        return float(np.nanmax(mesh.back_depth - mesh.front_depth))
+
+
+def joined(meshes: list[SkinnedMesh], camera: PhotoCamera) -> list[SkinnedMesh]:
+    """`meshes` (the body first, then its part pieces) with every piece that lies wholly
+    behind the meshes it touches in the image by more than its own `thickness` moved
+    towards the camera, along the camera rays as one (the silhouette and its shape
+    unchanged), until it abuts them.
+
+    A piece's depth comes from the fitted template's part alone. Where the fit put an arm
+    behind the back and its hand shows beside the waist, the photo's pixels there (the hand
+    at the hip, a sleeve) become an arm piece a template arm's depth behind the body (a
+    skier's hand 0.48 m behind her hip, 5 times its thickness), floating detached from it; a
+    piece seen in the photo is not behind what it touches there. Within its thickness of
+    the contour it touches, a piece beside it nearly touches it in 3D too (an arm hanging a
+    little behind the hip, the woman's 3.6 cm) and stays. The pieces are placed outwards
+    from the body: each against the body and the pieces already placed that it touches (a
+    hand beside the other arm's elbow against that arm), a piece touching none of them
+    stays where it is.
+    """
+    placed, todo = [meshes[0]], list(range(1, len(meshes)))
+    out = list(meshes)
+    while todo:
+        reached = []
+        for i in todo:
+            behind = behind_by(out[i], placed)
+            if behind is None:
+                continue
+            if behind > thickness(out[i]):
+                out[i] = push_forward(out[i], np.full(out[i].domain.shape, behind), camera)
+            placed.append(out[i])
+            reached.append(i)
+        if not reached:
+            break
+        todo = [i for i in todo if i not in reached]
+    return out
+
+
 def push_forward(mesh: SkinnedMesh, offset: np.ndarray, camera: PhotoCamera) -> SkinnedMesh:
     """`mesh` with each vertex moved `offset`[its pixel] towards the camera along its ray."""
     r, c = mesh.pixel_cells(offset.shape)
@@ -405,5 +464,5 @@ def reconstruct_parts(
             gap = template_gap(w.warps[1], body_front)
             offset = depth_offset(mesh, body, gap, exclude=attachment_zone(layout, w.part))
             out.append(push_forward(mesh, offset, camera) if offset.any() else mesh)
-        mesh = out[0] if len(out) == 1 else merge_meshes(out)
+        mesh = out[0] if len(out) == 1 else merge_meshes(joined(out, camera))
     return PartsSurface(mesh, warped[0].warps)

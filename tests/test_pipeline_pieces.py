@@ -1,0 +1,72 @@
+"""No part piece behind the body: every connected component of a built mesh apart from the
+body (an arm built as its own part, a hand cut apart where it touches the body) lies, at
+the photo's camera, not wholly behind the rest of the mesh around it in the image
+(`tools/measure_pieces.py`, ``behind_cm``), and the pieces of the defect found on the
+businessman built from detection alone touch the rest in 3D (``gap_cm``).
+
+The defect: the fit put the businessman's right arm behind his back, its hand showing
+beside his elbow; the photo's pixels there became an arm piece at the template hand's
+depth, 4.00-4.11 m against the body's 3.12-3.81 m (behind 43.5 cm, gap 40.1 cm; mirrored
+47.8 / 42.8 cm, that piece touching only the other arm in the image). The surface stage now
+moves a piece lying wholly behind what it touches forward until it abuts it
+(`exporter.surface.parts.joined`): 3.52-3.63 m (behind -4.5, gap 0.9; mirrored -13.7 / 0.9).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import cv2
+import pytest
+from built import built, per_item
+from testdata import DATA, PHOTOS, items
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
+
+from measure_pieces import mesh_pieces
+
+from exporter.pipeline import BuildOptions, build
+
+pytestmark = pytest.mark.slow
+REPO = Path(__file__).resolve().parents[1]
+#: A piece's nearest point may lie at most this far (cm) behind the farthest point of the
+#: mesh around it in the image (below 0: some of it is in front of or beside the body).
+MAX_BEHIND_CM = 0.0
+#: A piece of the defect lies at most this far (cm) from the rest of the mesh in 3D (the
+#: vertex spacing leaves 0.1-2.6 cm on pieces joined at the shoulder).
+MAX_GAP_CM = 3.0
+#: The items with their shipped annotations (the feet-cut man is refused by `build`).
+ITEMS = [REPO / "samples" / "person"] + [
+    p for p in items() if p.name != "mpii_060754485_man_by_truck"
+]
+BUSINESSMAN = PHOTOS / "pixabay_businessman_suit" / "image.jpg"
+
+
+def _pieces(result):
+    ch = result.character
+    return mesh_pieces(ch.mesh.points, ch.mesh.faces, ch.mesh.part_labels, ch.camera)
+
+
+def test_items_are_there():
+    assert len(ITEMS) >= 9 and all(p.is_dir() for p in ITEMS), ITEMS
+
+
+@pytest.mark.parametrize("folder", per_item(ITEMS), ids=lambda p: p.name)
+def test_no_piece_behind_the_body(folder):
+    pieces = _pieces(built(folder))
+    print(folder.relative_to(DATA if DATA in folder.parents else REPO), pieces)
+    assert all(q.behind_cm <= MAX_BEHIND_CM for q in pieces), pieces
+
+
+@pytest.mark.parametrize("mirrored", [False, True], ids=["photo", "mirrored"])
+def test_detected_businessman_pieces_join_the_body(mirrored, tmp_path):
+    image = BUSINESSMAN
+    if mirrored:
+        image = tmp_path / "image.png"
+        cv2.imwrite(str(image), cv2.flip(cv2.imread(str(BUSINESSMAN)), 1))
+    pieces = _pieces(build(image, BuildOptions(texture_size=256)))
+    print(pieces)
+    assert pieces, "the arms crossing the body are pieces of their own"
+    assert all(q.behind_cm <= MAX_BEHIND_CM for q in pieces), pieces
+    assert all(q.gap_cm <= MAX_GAP_CM for q in pieces), pieces
