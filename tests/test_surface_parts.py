@@ -73,11 +73,13 @@ def test_the_side_along_another_part_turns_towards_it_and_fades_inside():
     assert rounded_at(far, np.zeros_like(other), radius=10.0) is far
 
 
-def _slab(camera: PhotoCamera, cols: slice, front: float, back: float) -> SkinnedMesh:
-    """A piece over rows 10-19 and `cols` of a 30 x 80 image: a front and a back vertex per
+def _slab(
+    camera: PhotoCamera, cols: slice, front: float, back: float, rows: slice = slice(10, 20)
+) -> SkinnedMesh:
+    """A piece over `rows` and `cols` of a 30 x 80 image: a front and a back vertex per
     pixel at camera depths `front` and `back` (faces do not matter here)."""
     domain = np.zeros((30, 80), bool)
-    domain[10:20, cols] = True
+    domain[rows, cols] = True
     rows, cs = np.nonzero(domain)
     pixel = np.tile(np.stack([cs + 0.5, rows + 0.5], 1), (2, 1))
     depth = np.repeat([front, back], len(rows))
@@ -104,8 +106,10 @@ def test_a_piece_behind_what_it_touches_is_moved_forward_to_abut_it():
     sleeve = _slab(camera, slice(30, 40), 3.5, 3.6)  # beside the hand only
     front = _slab(camera, slice(15, 25), 1.8, 1.9)  # over the body, in front of it
     apart = _slab(camera, slice(60, 70), 5.0, 5.1)  # touching nothing
-    out = joined([body, hand, sleeve, front, apart], camera)
-    assert out[0] is body and out[3] is front and out[4] is apart
+    # below the body, behind it by half its own thickness: beside it in 3D too
+    arm = _slab(camera, slice(0, 10), 2.35, 2.45, rows=slice(20, 30))
+    out = joined([body, hand, sleeve, front, apart, arm], camera)
+    assert out[0] is body and out[3] is front and out[4] is apart and out[5] is arm
     z = [camera.depth(m.points.astype(np.float64)) for m in out]
     np.testing.assert_allclose(z[1][: len(z[1]) // 2], 2.3, atol=1e-5)  # at the body's back
     np.testing.assert_allclose(z[1][len(z[1]) // 2 :], 2.4, atol=1e-5)  # its shape kept

@@ -278,22 +278,26 @@ def thickness(mesh: SkinnedMesh) -> float:
         return float(np.nanmax(mesh.back_depth - mesh.front_depth))
 
 
+#: A piece lying wholly behind what it touches in the image by more than this many of its
+#: own thicknesses floats detached and is moved to abut it (`joined`); tools/BENCHMARKS.md.
+JOIN_THICKNESSES = 2.0
+
+
 def joined(meshes: list[SkinnedMesh], camera: PhotoCamera) -> list[SkinnedMesh]:
     """`meshes` (the body first, then its part pieces) with every piece that lies wholly
-    behind the meshes it touches in the image by more than its own `thickness` moved
-    towards the camera, along the camera rays as one (the silhouette and its shape
-    unchanged), until it abuts them.
+    behind the meshes it touches in the image by more than `JOIN_THICKNESSES` of its own
+    `thickness` moved towards the camera, along the camera rays as one (the silhouette
+    and its shape unchanged), until it abuts them.
 
     A piece's depth comes from the fitted template's part alone. Where the fit put an arm
     behind the back and its hand shows beside the waist, the photo's pixels there (the hand
-    at the hip, a sleeve) become an arm piece a template arm's depth behind the body (a
-    skier's hand 0.48 m behind her hip, 5 times its thickness), floating detached from it; a
-    piece seen in the photo is not behind what it touches there. Within its thickness of
-    the contour it touches, a piece beside it nearly touches it in 3D too (an arm hanging a
-    little behind the hip, the woman's 3.6 cm) and stays. The pieces are placed outwards
-    from the body: each against the body and the pieces already placed that it touches (a
-    hand beside the other arm's elbow against that arm), a piece touching none of them
-    stays where it is.
+    at the hip, a sleeve) become an arm piece a template arm's depth behind the body,
+    floating detached from it; a piece seen in the photo is not behind what it touches
+    there. A piece beside the body only a little behind its contour (an arm hanging a
+    little behind the hip) nearly touches it in 3D too and stays. The pieces are placed
+    outwards from the body: each against the body and the pieces already placed that it
+    touches (a hand beside the other arm's elbow against that arm), a piece touching none
+    of them stays where it is.
     """
     placed, todo = [meshes[0]], list(range(1, len(meshes)))
     out = list(meshes)
@@ -303,7 +307,7 @@ def joined(meshes: list[SkinnedMesh], camera: PhotoCamera) -> list[SkinnedMesh]:
             behind = behind_by(out[i], placed)
             if behind is None:
                 continue
-            if behind > thickness(out[i]):
+            if behind > JOIN_THICKNESSES * thickness(out[i]):
                 out[i] = push_forward(out[i], np.full(out[i].domain.shape, behind), camera)
             placed.append(out[i])
             reached.append(i)
