@@ -24,7 +24,7 @@ from testdata import DATA, PHOTOS, items
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
-from measure_pieces import mesh_pieces
+from measure_pieces import mesh_pieces, posed_gaps
 
 from exporter.pipeline import BuildOptions, build
 
@@ -65,8 +65,10 @@ def test_detected_businessman_pieces_join_the_body(mirrored, tmp_path):
     if mirrored:
         image = tmp_path / "image.png"
         cv2.imwrite(str(image), cv2.flip(cv2.imread(str(BUSINESSMAN)), 1))
-    pieces = _pieces(build(image, BuildOptions(texture_size=256)))
-    print(pieces)
+    result = build(image, BuildOptions(texture_size=256))
+    pieces, posed = _pieces(result), posed_gaps(result.character)
+    print(pieces, posed)
     assert pieces, "the arms crossing the body are pieces of their own"
     assert all(q.behind_cm <= MAX_BEHIND_CM for q in pieces), pieces
     assert all(q.gap_cm <= MAX_GAP_CM for q in pieces), pieces
+    assert max(posed) <= MAX_GAP_CM, posed  # and stay joined in motion

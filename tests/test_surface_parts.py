@@ -4,6 +4,8 @@ behind what it touches in the image joined to it."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from exporter.character import PhotoCamera, Skin
@@ -102,6 +104,7 @@ def _slab(
 def test_a_piece_behind_what_it_touches_is_moved_forward_to_abut_it():
     camera = PhotoCamera(80, 30, 500.0, (40.0, 15.0), np.eye(4))
     body = _slab(camera, slice(0, 20), 2.0, 2.3)
+    body = replace(body, skin=Skin(np.full_like(body.skin.indices, 5), body.skin.weights))
     hand = _slab(camera, slice(20, 30), 3.0, 3.1)  # beside the body, 0.7 m behind its back
     sleeve = _slab(camera, slice(30, 40), 3.5, 3.6)  # beside the hand only
     front = _slab(camera, slice(15, 25), 1.8, 1.9)  # over the body, in front of it
@@ -116,3 +119,5 @@ def test_a_piece_behind_what_it_touches_is_moved_forward_to_abut_it():
     np.testing.assert_allclose(z[2][: len(z[2]) // 2], 2.4, atol=1e-5)  # at the hand's back
     np.testing.assert_allclose(out[1].front_depth[10:20, 20:30], 2.3, atol=1e-5)
     np.testing.assert_allclose(camera.project(out[1].points.astype(np.float64)), hand.pixel)
+    # the moved pieces move with what they abut, not with their own part's bones
+    assert (out[1].skin.indices == 5).all() and (out[2].skin.indices == 5).all()

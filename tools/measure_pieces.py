@@ -12,7 +12,8 @@ and the largest is the body. Per other component (a *piece*), at the photo's cam
   near it in the image (the rest's vertices within `NEAR` of the person's height of one of
   its vertices, projected). Above 0 the whole piece lies behind everything around it.
 * ``gap_cm``: the 3D distance from the piece's vertices to the rest's nearest surface sample
-  (vertices and face centres): about 0 where it touches, the distance it floats otherwise.
+  (vertices and face centres): about 0 where it touches, the distance it floats otherwise;
+  `posed_gaps`: its largest over the frames of the first clip.
 
 Run on built items (a photo or drawing folder, with keypoints.json / mask.png when present;
 ``--detect`` ignores them and builds from the image alone)::
@@ -102,6 +103,23 @@ def mesh_pieces(
     return out
 
 
+def posed_gaps(character, step: int = 3) -> list[float]:
+    """Per piece (as `mesh_pieces` orders them), its largest ``gap_cm`` over every `step`-th
+    frame of the character's first clip, the mesh skinned to each."""
+    from exporter.body.skinning import forward_kinematics, skin_points
+    from exporter.motion.bake import clip_locals
+
+    m, clip = character.mesh, character.clips[0]
+    local = clip_locals(clip)
+    worst: list[float] = []
+    for frame in range(0, clip.frame_count, step):
+        world = forward_kinematics(character.skeleton.parents, local[frame])
+        points = skin_points(m.points, character.skin, character.skeleton.bind_world, world)
+        gaps = [q.gap_cm for q in mesh_pieces(points, m.faces, m.part_labels, character.camera)]
+        worst = gaps if not worst else [max(a, b) for a, b in zip(worst, gaps, strict=True)]
+    return worst
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folders", nargs="+", type=Path, metavar="FOLDER")
@@ -122,7 +140,16 @@ def main(argv: list[str] | None = None) -> int:
         )
         m = build(image, options).character
         pieces = mesh_pieces(m.mesh.points, m.mesh.faces, m.mesh.part_labels, m.camera)
-        print(json.dumps({"item": folder.name, "pieces": [asdict(q) for q in pieces]}))
+        posed = posed_gaps(m)
+        print(
+            json.dumps(
+                {
+                    "item": folder.name,
+                    "pieces": [asdict(q) for q in pieces],
+                    f"posed_gap_cm ({m.clips[0].name})": posed,
+                }
+            )
+        )
     return 0
 
 

@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 from scipy import ndimage as ndi
+from scipy.spatial import cKDTree
 
 from exporter.body.parts import PART_INDEX
 from exporter.character import DEFAULT_INFLUENCES, PhotoCamera, Skin
@@ -287,7 +288,9 @@ def joined(meshes: list[SkinnedMesh], camera: PhotoCamera) -> list[SkinnedMesh]:
     """`meshes` (the body first, then its part pieces) with every piece that lies wholly
     behind the meshes it touches in the image by more than `JOIN_THICKNESSES` of its own
     `thickness` moved towards the camera, along the camera rays as one (the silhouette
-    and its shape unchanged), until it abuts them.
+    and its shape unchanged), until it abuts them, and skinned like them (`skinned_like`):
+    its own part's bones are the template part's, which the photo does not show there (the
+    run clip swung such a hand 27 cm off the body).
 
     A piece's depth comes from the fitted template's part alone. Where the fit put an arm
     behind the back and its hand shows beside the waist, the photo's pixels there (the hand
@@ -308,13 +311,20 @@ def joined(meshes: list[SkinnedMesh], camera: PhotoCamera) -> list[SkinnedMesh]:
             if behind is None:
                 continue
             if behind > JOIN_THICKNESSES * thickness(out[i]):
-                out[i] = push_forward(out[i], np.full(out[i].domain.shape, behind), camera)
+                moved = push_forward(out[i], np.full(out[i].domain.shape, behind), camera)
+                out[i] = skinned_like(moved, merge_meshes(placed))
             placed.append(out[i])
             reached.append(i)
         if not reached:
             break
         todo = [i for i in todo if i not in reached]
     return out
+
+
+def skinned_like(piece: SkinnedMesh, near: SkinnedMesh) -> SkinnedMesh:
+    """`piece` with every vertex taking the skin of `near`'s nearest vertex (3D)."""
+    _, nn = cKDTree(near.points).query(piece.points)
+    return replace(piece, skin=Skin(near.skin.indices[nn], near.skin.weights[nn]))
 
 
 def push_forward(mesh: SkinnedMesh, offset: np.ndarray, camera: PhotoCamera) -> SkinnedMesh:
