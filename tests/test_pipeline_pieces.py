@@ -2,14 +2,16 @@
 body (an arm built as its own part, a hand cut apart where it touches the body) lies, at
 the photo's camera, not wholly behind the rest of the mesh around it in the image
 (`tools/measure_pieces.py`, ``behind_cm``), and the pieces of the defect found on the
-businessman built from detection alone touch the rest in 3D (``gap_cm``).
+businessman built from detection alone touch the rest in 3D (``gap_cm``), in the photo's
+pose and over the run clip (`posed_gaps`).
 
 The defect: the fit put the businessman's right arm behind his back, its hand showing
 beside his elbow; the photo's pixels there became an arm piece at the template hand's
 depth, 4.00-4.11 m against the body's 3.12-3.81 m (behind 43.5 cm, gap 40.1 cm; mirrored
 47.8 / 42.8 cm, that piece touching only the other arm in the image). The surface stage now
-moves a piece lying wholly behind what it touches forward until it abuts it
-(`exporter.surface.parts.joined`): 3.52-3.63 m (behind -4.5, gap 0.9; mirrored -13.7 / 0.9).
+moves a piece lying wholly behind what it touches forward until it abuts it and skins it
+like that (`exporter.surface.parts.joined`): 3.52-3.63 m (behind -4.5, gap 0.9; mirrored
+-13.7 / 0.9); over the run clip its gap 25.7 -> 0.9 cm (mirrored 24.9 -> 0.6).
 """
 
 from __future__ import annotations
