@@ -24,6 +24,9 @@ from exporter.maps.raster import Raster
 from exporter.sampling import sample_bilinear as sample
 from exporter.texture.texels import uv_texels
 
+#: Samples interpolated at a time (`interpolate`).
+_SAMPLES = 1 << 18
+
 
 @dataclass(frozen=True)
 class Coverage:
@@ -36,7 +39,7 @@ class Coverage:
 
     size: int
     pix: np.ndarray  # (N,) int64 flat texel index row * size + column (row 0 = top = v 1)
-    tri: np.ndarray  # (N,) int64 face
+    tri: np.ndarray  # (N,) int32 face
     bary: np.ndarray  # (N, 3) float32
 
     @property
@@ -63,7 +66,9 @@ def texel_coverage(texels) -> Coverage:
     n = texels.size * texels.size
     # Pairs are ordered by face: of a repeated texel's pairs the last (highest face) wins.
     pix = texels.pix
-    shared = np.flatnonzero(np.bincount(pix, minlength=n)[pix] > 1)  # texels on shared edges
+    repeated = np.bincount(pix, minlength=n) > 1
+    shared = np.flatnonzero(repeated[pix])  # texels on shared edges
+    del repeated
     keep = np.ones(len(pix), bool)
     if len(shared):
         order = np.arange(1, len(shared) + 1)
@@ -81,7 +86,7 @@ def texel_coverage(texels) -> Coverage:
     total = bary[:, 0] + bary[:, 1]
     total += bary[:, 2]
     bary /= np.maximum(total, 1e-30)[:, None]
-    return Coverage(texels.size, texels.pix[win], texels.face[win].astype(np.int64), bary)
+    return Coverage(texels.size, texels.pix[win], texels.face[win], bary)
 
 
 def layout_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> Coverage:
@@ -113,7 +118,11 @@ def nearest_texels(size: int, pix: np.ndarray) -> np.ndarray | None:
     )
     # Labels number the zero pixels of the input (the filled texels) in row-major order; a
     # filled texel's label is its own, so one gather serves every texel.
-    return np.take(np.flatnonzero(src == 0).astype(np.int32), labels.ravel() - 1)
+    filled = np.flatnonzero(src == 0).astype(np.int32)
+    del src
+    labels = labels.ravel()
+    labels -= 1
+    return np.take(filled, labels)
 
 
 def dilated(size: int, pix: np.ndarray, values: np.ndarray, nearest: np.ndarray | None):
@@ -132,23 +141,34 @@ def interpolate(
     """(N, D) float32 per-vertex `values` (V, D) interpolated at N samples (face, barycentrics).
 
     Per face: the first corner's value and the two edge differences (F is small), gathered
-    once per sample; b1, b2 weight the edges.
+    once per sample; b1, b2 weight the edges. Samples are taken `_SAMPLES` at a time, so the
+    gathered (N, 3 D) table never exists whole (tens of MB at a 2048 atlas).
     """
     v = np.asarray(values, np.float32)[np.asarray(faces, np.int64)]  # (F, 3, D)
     table = np.concatenate([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]], axis=1)
-    table = np.take(table, tri, axis=0)  # a row gather: faster than fancy indexing
     d = v.shape[2]
-    out = table[:, :d] + bary[:, 1:2] * table[:, d : 2 * d]
-    out += bary[:, 2:3] * table[:, 2 * d :]
+    out = np.empty((len(tri), d), np.float32)
+    for a in range(0, len(tri), _SAMPLES):
+        b = a + _SAMPLES
+        t = np.take(table, tri[a:b], axis=0)  # a row gather: faster than fancy indexing
+        o = out[a:b]
+        np.multiply(bary[a:b, 1:2], t[:, d : 2 * d], out=o)
+        o += t[:, :d]
+        o += bary[a:b, 2:3] * t[:, 2 * d :]
     return out
 
 
 @dataclass(frozen=True)
 class ColourTexels:
     """Where each covered texel of a layout reads its colour, found before the side images
-    exist: grid position, side, the grid pixel under it, and the dilation's nearest map."""
+    exist: grid position, side, the grid pixel under it, and the dilation's nearest map.
 
-    cov: Coverage
+    Holds the coverage's texels and faces but not its barycentrics (used up in `xy`): the
+    lookup is held while the side images are made, at the stage's peak memory."""
+
+    size: int  # atlas side
+    pix: np.ndarray  # (N,) the `Coverage`'s flat texel indices
+    tri: np.ndarray  # (N,) its faces
     xy: np.ndarray  # (N, 2) float32 grid position
     side: np.ndarray  # (N,) int8 0 front, 1 back
     rows: np.ndarray  # (N,) int32 grid row (clipped to the grid)
@@ -168,7 +188,9 @@ def colour_texels(
     xy = interpolate(tri, cov.bary, faces, grid_xy)
     h, w = grid_shape
     return ColourTexels(
-        cov=cov,
+        size=cov.size,
+        pix=cov.pix,
+        tri=tri,
         xy=xy,
         side=face_side[tri].astype(np.int8),
         rows=np.clip(xy[:, 1].astype(np.int32), 0, h - 1),
@@ -194,7 +216,7 @@ def bake_colour(
     (owner (h, w): part seen at each pixel, face_owner (F,), image (h, w, 3)), texels of a
     part where another part is seen in front read `image` (that part's own colours there).
     """
-    tri, xy, side, rows, cols = texels.cov.tri, texels.xy, texels.side, texels.rows, texels.cols
+    tri, xy, side, rows, cols = texels.tri, texels.xy, texels.side, texels.rows, texels.cols
     col = np.empty((len(tri), 3), np.uint8)
     behind = np.zeros(len(tri), bool)
     if hidden is not None:
@@ -214,7 +236,7 @@ def bake_colour(
         sel = (side == s) & ~direct & ~behind
         if sel.any():
             col[sel] = sample(image, xy[sel])
-    return dilated(texels.cov.size, texels.cov.pix, col, texels.nearest)
+    return dilated(texels.size, texels.pix, col, texels.nearest)
 
 
 def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):

@@ -34,8 +34,11 @@ def overlapping_faces(
     if len(f) == 0:
         return np.zeros(0, np.int64), 0, 0
     counts = np.bincount(pix, minlength=size * size)
-    multi = counts[pix] > 1
-    return np.unique(f[multi]).astype(np.int64), int((counts > 0).sum()), int((counts > 1).sum())
+    covered = int(np.count_nonzero(counts))
+    repeated = counts > 1
+    del counts
+    multi = repeated[pix]
+    return np.unique(f[multi]).astype(np.int64), covered, int(np.count_nonzero(repeated))
 
 
 def overlapping_triangles(

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-_CHUNK = 1 << 22
+_CHUNK = 1 << 20
 #: Closed inside test (texels on a shared edge belong to both faces; the baked raster keeps one).
 _EPS_CLOSED = 1e-6
 #: Strict inside test for coverage and overlap counts (shared edges are not overlaps).
@@ -39,6 +39,75 @@ def uv_texels(uvs: np.ndarray, faces: np.ndarray, size: int) -> UVTexels:
     (plus one texel either side for rounding), then tests those candidates exactly: about
     half the work of testing every texel of the box.
     """
+    area2, f_row, j0, span, row_ax1, row_c1, row_ax2, row_c2, row_base = _row_spans(
+        uvs, faces, size
+    )
+    faces_out, pix_out, b_out, strict_out = [], [], [], []
+    ends = np.cumsum(span)
+    j0_32 = j0.astype(np.int32)
+    start = 0
+    while start < len(span):
+        base = ends[start - 1] if start else 0
+        stop = max(int(np.searchsorted(ends, base + _CHUNK, "right")), start + 1)
+        m = span[start:stop]
+        # Column offset of each candidate: its index in the chunk minus its row's first
+        # candidate, plus the row's first column (int32: a chunk and a box row are small).
+        first = (np.cumsum(m) - m).astype(np.int32) - j0_32[start:stop]
+        dj = np.arange(int(m.sum()), dtype=np.int32)
+        dj -= np.repeat(first, m)
+        djf = dj.astype(np.float32)
+        b1 = np.repeat(row_ax1[start:stop], m)
+        b1 *= djf
+        b1 += np.repeat(row_c1[start:stop], m)
+        b2 = np.repeat(row_ax2[start:stop], m)
+        b2 *= djf
+        b2 += np.repeat(row_c2[start:stop], m)
+        del djf
+        b0 = 1 - b1
+        b0 -= b2
+        inside = b0 >= -_EPS_CLOSED
+        inside &= b1 >= -_EPS_CLOSED
+        inside &= b2 >= -_EPS_CLOSED
+        sel = np.flatnonzero(inside)
+        del inside
+        b0, b1, b2 = b0[sel], b1[sel], b2[sel]
+        strict = b1 > _EPS_STRICT
+        strict &= b2 > _EPS_STRICT
+        strict &= b0 > _EPS_STRICT
+        strict_out.append(strict)
+        rows = np.repeat(np.arange(start, stop, dtype=np.int32), m)[sel]
+        faces_out.append(f_row[rows].astype(np.int32))
+        pix = row_base[rows]
+        pix += dj[sel]
+        pix_out.append(pix)
+        b_out.append(np.stack([b1, b2], 1))
+        start = stop
+
+    return UVTexels(
+        size=int(size),
+        face=_joined(faces_out, np.int32),
+        pix=_joined(pix_out, np.int64),
+        b12=_joined(b_out, np.float32, (0, 2)),
+        strict=_joined(strict_out, bool),
+        area2=area2,
+    )
+
+
+def _joined(parts: list, dtype, shape=(0,)) -> np.ndarray:
+    """The chunks' `parts` as one array, the list emptied (so each field's chunks are freed
+    as soon as that field is joined, not after all four)."""
+    if len(parts) == 1:  # one chunk: no copy
+        return parts.pop()
+    out = np.concatenate(parts) if parts else np.zeros(shape, dtype)
+    parts.clear()
+    return out
+
+
+def _row_spans(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[np.ndarray, ...]:
+    """The box rows of the layout's faces at `size` that hold candidates: (doubled signed
+    face areas, then per row: face, first candidate column, span, b1 and b2 as `ax * dj + c`
+    along the row (float32) and the flat index of the row's first box texel). A function of
+    its own so the per-row temporaries are freed before the candidates are enumerated."""
     faces = np.asarray(faces, np.int64)
     xy = np.stack([uvs[:, 0] * size, (1.0 - uvs[:, 1]) * size], 1).astype(np.float64)
     p0, p1, p2 = (xy[faces[:, k]] for k in range(3))
@@ -93,43 +162,5 @@ def uv_texels(uvs: np.ndarray, faces: np.ndarray, size: int) -> UVTexels:
     row_ax1, row_c1 = tr[:, 0], tr[:, 1] * dif32 + tr[:, 2]
     row_ax2, row_c2 = tr[:, 3], tr[:, 4] * dif32 + tr[:, 5]
     row_base = (lo[f_row, 1] + di_row) * size + lo[f_row, 0]
-    del tr, dif32
 
-    faces_out, pix_out, b_out, strict_out = [], [], [], []
-    ends = np.cumsum(span)
-    start = 0
-    while start < len(span):
-        base = ends[start - 1] if start else 0
-        stop = max(int(np.searchsorted(ends, base + _CHUNK, "right")), start + 1)
-        m = span[start:stop]
-        # Column offset of each candidate: its index in the chunk minus its row's first
-        # candidate, plus the row's first column.
-        first = np.cumsum(m) - m - j0[start:stop]
-        dj = np.arange(int(m.sum())) - np.repeat(first, m)
-        djf = dj.astype(np.float32)
-        b1 = np.repeat(row_ax1[start:stop], m) * djf + np.repeat(row_c1[start:stop], m)
-        b2 = np.repeat(row_ax2[start:stop], m) * djf + np.repeat(row_c2[start:stop], m)
-        b0 = 1 - b1 - b2
-        inside = (b0 >= -_EPS_CLOSED) & (b1 >= -_EPS_CLOSED) & (b2 >= -_EPS_CLOSED)
-        sel = np.flatnonzero(inside)
-        b0, b1, b2 = b0[sel], b1[sel], b2[sel]
-        strict_out.append((b1 > _EPS_STRICT) & (b2 > _EPS_STRICT) & (b0 > _EPS_STRICT))
-        rows = np.repeat(np.arange(start, stop), m)[sel]
-        faces_out.append(f_row[rows].astype(np.int32))
-        pix_out.append(row_base[rows] + dj[sel])
-        b_out.append(np.stack([b1, b2], 1))
-        start = stop
-
-    def cat(parts, dtype, shape=(0,)):
-        if len(parts) == 1:  # one chunk (up to 2048² atlases): no copy
-            return parts[0]
-        return np.concatenate(parts) if parts else np.zeros(shape, dtype)
-
-    return UVTexels(
-        size=int(size),
-        face=cat(faces_out, np.int32),
-        pix=cat(pix_out, np.int64),
-        b12=cat(b_out, np.float32, (0, 2)),
-        strict=cat(strict_out, bool),
-        area2=area2,
-    )
+    return area2, f_row, j0, span, row_ax1, row_c1, row_ax2, row_c2, row_base

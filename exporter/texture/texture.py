@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -43,6 +43,7 @@ from exporter.texture.metrics import (
 )
 from exporter.texture.source import colour_source, texels_per_grid_px
 from exporter.texture.synth import BACK_MODES, SideImages, grid_frame, side_images
+from exporter.texture.texels import UVTexels
 from exporter.threads import started
 
 #: Atlas side of a build, and the powers of two allowed.
@@ -176,9 +177,13 @@ def texture_mesh(
             points=points,
         )
         t2 = time.perf_counter()
+        # The packing's texel enumeration serves the colour lookup only: dropped from the
+        # layout kept (and from the lookup once read; ~50 MB at a 2048 atlas).
+        texels, packed = packed.texels, replace(packed, texels=None)
         sp, sn = points[packed.vmap], normals[packed.vmap]
         normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
-        lookup = _colour_lookup(packed, frame, photo, size, full)
+        lookup = _colour_lookup(packed, texels, frame, photo, size, full)
+        del texels
         t3 = time.perf_counter()
         sides = sides_job.result()
         t4 = time.perf_counter()
@@ -232,6 +237,7 @@ def plate_started(image: np.ndarray, mask: np.ndarray) -> Future:
 
 def _colour_lookup(
     packed: PackedCharts,
+    texels: UVTexels | None,
     frame,
     photo: np.ndarray,
     size: int,
@@ -239,19 +245,20 @@ def _colour_lookup(
 ):
     """What the colour bake reads besides the side images, found from the layout and the
     grid alone (so it runs while the side images are made): (`ColourTexels` at the baked
-    size, the photo the bake reads, its grid transform); `full` as in `texture_mesh`."""
+    size, the photo the bake reads, its grid transform); `texels`: the packing's texel
+    enumeration; `full` as in `texture_mesh`."""
     bake = min(size, BAKE_MAX)
     source, to_grid = photo, (frame.x0, frame.y0, frame.scale)
     if full is not None:
         source, to_grid = colour_source(*full, frame, texels_per_grid_px(packed, bake))
-    texels = colour_texels(
-        _layout_coverage(packed, bake),
+    lookup = colour_texels(
+        _layout_coverage(packed, texels, bake),
         packed.faces,
         packed.grid_xy,
         packed.face_side,
         (frame.height, frame.width),
     )
-    return texels, source, to_grid
+    return lookup, source, to_grid
 
 
 def _colour_atlas(lookup, sides: SideImages, size: int):
@@ -270,7 +277,7 @@ def _colour_atlas(lookup, sides: SideImages, size: int):
         grid_to_photo=to_grid,
         hidden=None if sides.owner is None else (sides.owner, sides.face_owner, sides.hidden),
     )
-    if texels.cov.size < size:
+    if texels.size < size:
         colour = cv2.resize(colour, (size, size), interpolation=cv2.INTER_CUBIC)
     return colour
 
@@ -287,7 +294,7 @@ def _normal_map(surface, packed: PackedCharts, sp, sn, work_camera: PhotoCamera,
     )
     nsize = size if size <= 1024 else min(size // 2, BAKE_MAX)
     return bake_normals(
-        _layout_coverage(packed, nsize),
+        _layout_coverage(packed, None, nsize),
         packed.faces,
         sp,
         sn,
@@ -298,10 +305,9 @@ def _normal_map(surface, packed: PackedCharts, sp, sn, work_camera: PhotoCamera,
     )
 
 
-def _layout_coverage(packed: PackedCharts, size: int):
-    """The UV layout's texel coverage at `size`, from the packing's texel enumeration when it
-    has that size (it does at the colour atlas's size up to `CHECK_MAX`)."""
-    texels = packed.texels
+def _layout_coverage(packed: PackedCharts, texels: UVTexels | None, size: int):
+    """The UV layout's texel coverage at `size`, from the packing's texel enumeration
+    `texels` when it has that size (it does at the colour atlas's size up to `CHECK_MAX`)."""
     if texels is not None and texels.size == size:
         return texel_coverage(texels)
     return layout_coverage(packed.uvs, packed.faces, size)
