@@ -102,12 +102,13 @@ def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
 def dilated_atlas(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
     """(S, S, C) uint8 image holding `values` (N, C) at the flat texels `pix`, every other
     texel taking the value of its nearest one of those."""
-    return dilated(size, pix, values, nearest_texels(size, pix))
+    return dilated(size, pix, values, nearest_sources(size, pix))
 
 
-def nearest_texels(size: int, pix: np.ndarray) -> np.ndarray | None:
-    """(S * S,) int32 flat index of the nearest of the texels `pix` to every texel (for
-    `dilated`); None when `pix` is empty or holds every texel (nothing to dilate)."""
+def nearest_sources(size: int, pix: np.ndarray) -> np.ndarray | None:
+    """(S * S,) int32: for every texel, the index into `pix` (flat texels, each once) of the
+    nearest of those texels (for `dilated`); None when `pix` is empty or holds every texel
+    (nothing to dilate)."""
     n = size * size
     if len(pix) == 0 or len(pix) == n:
         return None
@@ -116,23 +117,26 @@ def nearest_texels(size: int, pix: np.ndarray) -> np.ndarray | None:
     _, labels = cv2.distanceTransformWithLabels(
         src.reshape(size, size), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
     )
+    del src
     # Labels number the zero pixels of the input (the filled texels) in row-major order; a
     # filled texel's label is its own, so one gather serves every texel.
-    filled = np.flatnonzero(src == 0).astype(np.int32)
-    del src
+    index = np.full(n, -1, np.int32)
+    index[pix] = np.arange(len(pix), dtype=np.int32)
+    by_label = index[index >= 0]  # the filled texels' indices into `pix`, row-major
+    del index
     labels = labels.ravel()
     labels -= 1
-    return np.take(filled, labels)
+    return np.take(by_label, labels)
 
 
-def dilated(size: int, pix: np.ndarray, values: np.ndarray, nearest: np.ndarray | None):
-    """`dilated_atlas` with the nearest-texel map `nearest_texels(size, pix)` given (it
-    depends on the layout only, so it can be found before the values are known)."""
+def dilated(size: int, pix: np.ndarray, values: np.ndarray, sources: np.ndarray | None):
+    """`dilated_atlas` with `nearest_sources(size, pix)` given (it depends on the layout only,
+    so it can be found before the values are known): one gather of `values`."""
+    if sources is not None:
+        return np.take(values, sources, axis=0).reshape(size, size, -1)
     tex = np.zeros((size * size, values.shape[1]), np.uint8)
     tex[pix] = values
-    if nearest is None:
-        return tex.reshape(size, size, -1)
-    return np.take(tex, nearest, axis=0).reshape(size, size, -1)
+    return tex.reshape(size, size, -1)
 
 
 def interpolate(
@@ -161,7 +165,7 @@ def interpolate(
 @dataclass(frozen=True)
 class ColourTexels:
     """Where each covered texel of a layout reads its colour, found before the side images
-    exist: grid position, side, the grid pixel under it, and the dilation's nearest map.
+    exist: grid position, side, the grid pixel under it, and the dilation's sources.
 
     Holds the coverage's texels and faces but not its barycentrics (used up in `xy`): the
     lookup is held while the side images are made, at the stage's peak memory."""
@@ -171,9 +175,8 @@ class ColourTexels:
     tri: np.ndarray  # (N,) its faces
     xy: np.ndarray  # (N, 2) float32 grid position
     side: np.ndarray  # (N,) int8 0 front, 1 back
-    rows: np.ndarray  # (N,) int32 grid row (clipped to the grid)
-    cols: np.ndarray  # (N,) int32 grid column
-    nearest: np.ndarray | None  # `nearest_texels` of the covered texels
+    cell: np.ndarray  # (N,) int32 flat grid pixel row * w + column (clipped to the grid)
+    sources: np.ndarray | None  # `nearest_sources` of the covered texels
 
 
 def colour_texels(
@@ -193,10 +196,18 @@ def colour_texels(
         tri=tri,
         xy=xy,
         side=face_side[tri].astype(np.int8),
-        rows=np.clip(xy[:, 1].astype(np.int32), 0, h - 1),
-        cols=np.clip(xy[:, 0].astype(np.int32), 0, w - 1),
-        nearest=nearest_texels(cov.size, cov.pix),
+        cell=_grid_cells(xy, h, w),
+        sources=nearest_sources(cov.size, cov.pix),
     )
+
+
+def _grid_cells(xy: np.ndarray, h: int, w: int) -> np.ndarray:
+    """(N,) int32 flat index row * w + column of the grid pixel under each of `xy` (N, 2),
+    clipped to the (h, w) grid."""
+    cell = np.clip(xy[:, 1].astype(np.int32), 0, h - 1)
+    cell *= w
+    cell += np.clip(xy[:, 0].astype(np.int32), 0, w - 1)
+    return cell
 
 
 def bake_colour(
@@ -216,19 +227,23 @@ def bake_colour(
     (owner (h, w): part seen at each pixel, face_owner (F,), image (h, w, 3)), texels of a
     part where another part is seen in front read `image` (that part's own colours there).
     """
-    tri, xy, side, rows, cols = texels.tri, texels.xy, texels.side, texels.rows, texels.cols
+    tri, xy, side, cell = texels.tri, texels.xy, texels.side, texels.cell
     col = np.empty((len(tri), 3), np.uint8)
     behind = np.zeros(len(tri), bool)
     if hidden is not None:
         owner, face_owner, image = hidden
-        seen = owner[rows, cols]
+        seen = np.take(owner, cell)
         behind = (seen >= 0) & (seen != face_owner[tri])
         if behind.any():
             col[behind] = sample(image, xy[behind])
     direct = np.zeros(len(tri), bool)
     if photo is not None and kept is not None and grid_to_photo is not None:
         x0, y0, scale = grid_to_photo
-        direct = np.stack(kept)[side, rows, cols] & ~behind
+        on_side = side.astype(np.int32)
+        on_side *= kept[0].size
+        on_side += cell
+        direct = np.take(np.stack(kept), on_side)
+        direct &= ~behind
         if direct.any():
             col[direct] = sample(photo, xy[direct] / scale + [x0, y0])
     # The rest read their side's grid image (only those: most texels read the photo).
@@ -236,7 +251,7 @@ def bake_colour(
         sel = (side == s) & ~direct & ~behind
         if sel.any():
             col[sel] = sample(image, xy[sel])
-    return dilated(texels.size, texels.pix, col, texels.nearest)
+    return dilated(texels.size, texels.pix, col, texels.sources)
 
 
 def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):
