@@ -114,9 +114,9 @@ def nearest_sources(size: int, pix: np.ndarray) -> np.ndarray | None:
         return None
     src = np.full(n, 255, np.uint8)
     src[pix] = 0
-    _, labels = cv2.distanceTransformWithLabels(
+    labels = cv2.distanceTransformWithLabels(
         src.reshape(size, size), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
-    )
+    )[1]  # (the distances are not kept)
     del src
     # Labels number the zero pixels of the input (the filled texels) in row-major order; a
     # filled texel's label is its own, so one gather serves every texel.
