@@ -129,25 +129,27 @@ def _row_spans(uvs: np.ndarray, faces: np.ndarray, size: int) -> tuple[np.ndarra
     # Rows: one entry per (face, box row).
     f_row = np.repeat(idx, bh[idx])
     di_row = np.arange(len(f_row)) - np.repeat(np.cumsum(bh[idx]) - bh[idx], bh[idx])
-    t64 = table.astype(np.float64)[f_row]
+    t = table.astype(np.float64)
     dif = di_row.astype(np.float64)
-    # b_k(dj) = ax * dj + (ay * di + c) >= 0 for k = 1, 2 and b0 = 1 - b1 - b2 >= 0.
-    ax = np.stack([t64[:, 0], t64[:, 3], -(t64[:, 0] + t64[:, 3])], 1)
-    cst = np.stack(
-        [
-            t64[:, 1] * dif + t64[:, 2],
-            t64[:, 4] * dif + t64[:, 5],
-            1.0 - (t64[:, 1] + t64[:, 4]) * dif - (t64[:, 2] + t64[:, 5]),
-        ],
-        1,
-    )
     w_row = bw[f_row].astype(np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        root = -cst / ax
-    pos, neg = ax > 1e-12, ax < -1e-12
-    lo_b = np.where(pos, root, -np.inf).max(1)
-    hi_b = np.where(neg, root, np.inf).min(1)
-    dead = ((~pos & ~neg) & (cst < -1e-3)).any(1)  # an edge parallel to the row excludes it
+    # b_k(dj) = ax_k * dj + (ay_k * di + c_k) >= 0 for k = 1, 2 and b0 = 1 - b1 - b2 >= 0,
+    # per face; bounded edge by edge (no (rows, 3) arrays: their row reductions are slow).
+    lo_b = np.full(len(f_row), -np.inf)
+    hi_b = np.full(len(f_row), np.inf)
+    dead = np.zeros(len(f_row), bool)  # an edge parallel to the row excludes it
+    for k in range(3):
+        if k < 2:
+            ax = t[:, 3 * k][f_row]
+            cst = t[:, 3 * k + 1][f_row] * dif + t[:, 3 * k + 2][f_row]
+        else:
+            ax = -(t[:, 0] + t[:, 3])[f_row]
+            cst = 1.0 - (t[:, 1] + t[:, 4])[f_row] * dif - (t[:, 2] + t[:, 5])[f_row]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            root = -cst / ax
+        pos, neg = ax > 1e-12, ax < -1e-12
+        np.maximum(lo_b, np.where(pos, root, -np.inf), out=lo_b)
+        np.minimum(hi_b, np.where(neg, root, np.inf), out=hi_b)
+        dead |= ~pos & ~neg & (cst < -1e-3)
     j0 = np.clip(np.floor(lo_b) - 1, 0, w_row - 1)
     j1 = np.clip(np.ceil(hi_b) + 1, -1, w_row - 1)
     j1 = np.where(dead | (j1 < j0), j0 - 1, j1)
