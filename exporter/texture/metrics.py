@@ -3,6 +3,8 @@ colour difference, and the texture PSNR of the mesh rendered back through the ph
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from exporter.character import PhotoCamera
@@ -157,14 +159,38 @@ def render_unlit_box(
 ) -> tuple[np.ndarray, np.ndarray, tuple[slice, slice]]:
     """`render_unlit` on the box of the image the mesh covers: (image, covered mask, the
     box as (rows, columns) slices of the camera's image); nothing is seen outside it."""
+    view = unlit_view(points, faces, uvs, camera)
+    return rendered(view, texture), view.seen, view.box
+
+
+@dataclass(frozen=True)
+class UnlitView:
+    """What `render_unlit_box` finds without the texture: the pixels of the box that see
+    the mesh and the UVs seen there (so a build finds it before the atlas exists)."""
+
+    seen: np.ndarray  # (h, w) bool
+    uv: np.ndarray  # (n, 2) float32 UV at each seen pixel, row-major
+    box: tuple[slice, slice]  # (rows, columns) of the camera's image
+
+
+def unlit_view(
+    points: np.ndarray, faces: np.ndarray, uvs: np.ndarray, camera: PhotoCamera
+) -> UnlitView:
+    """The `UnlitView` of the mesh through `camera`."""
     r, (x0, y0) = rasterize_box(np.asarray(points, np.float64), faces, camera, closed=True)
     m = r.mask
     uv = interpolate(r.tri[m], r.bary[m], faces, uvs)
+    return UnlitView(m, uv, (slice(y0, y0 + m.shape[0]), slice(x0, x0 + m.shape[1])))
+
+
+def rendered(view: UnlitView, texture: np.ndarray) -> np.ndarray:
+    """(h, w, 3) uint8: the box of `view` with `texture` sampled at its UVs (black unseen)."""
     size_y, size_x = texture.shape[:2]
+    uv = view.uv
     xy = np.stack([uv[:, 0] * size_x, (1.0 - uv[:, 1]) * size_y], 1)
-    out = np.zeros((*m.shape, 3), np.uint8)
-    out[m] = sample(texture, xy)
-    return out, m, (slice(y0, y0 + m.shape[0]), slice(x0, x0 + m.shape[1]))
+    out = np.zeros((*view.seen.shape, 3), np.uint8)
+    out[view.seen] = sample(texture, xy)
+    return out
 
 
 def psnr(a: np.ndarray, b: np.ndarray, where: np.ndarray) -> float:

@@ -34,11 +34,13 @@ from exporter.texture.bake import (
 )
 from exporter.texture.charts import PackedCharts, face_parts, pack_charts
 from exporter.texture.metrics import (
+    UnlitView,
     atlas_colours,
     psnr,
-    render_unlit_box,
+    rendered,
     seam_difference,
     texel_density,
+    unlit_view,
     uv_areas,
 )
 from exporter.texture.source import colour_source, texels_per_grid_px
@@ -185,14 +187,6 @@ def texture_mesh(
         lookup = _colour_lookup(packed, texels, frame, photo, size, full)
         del texels
         t3 = time.perf_counter()
-        sides = sides_job.result()
-        t4 = time.perf_counter()
-        colour = _colour_atlas(lookup, sides, size)
-        timings: dict[str, float] = {
-            **sides.timings,
-            "packing_s": t2 - t1,
-            "bake_colour_s": (t3 - t2) + (time.perf_counter() - t4),  # not the wait
-        }
         mesh = Mesh(
             points=sp.astype(np.float32),
             faces=packed.faces.astype(np.int32),
@@ -204,7 +198,17 @@ def texture_mesh(
             indices=np.asarray(surface.skin.indices)[packed.vmap],
             weights=np.asarray(surface.skin.weights)[packed.vmap],
         )
-        metrics = _metrics(mesh, packed, sides, colour, image, mask, camera, size)
+        # The PSNR's view of the mesh needs no atlas: found while the side images are made.
+        view = unlit_view(mesh.points, mesh.faces, mesh.uvs, camera)
+        sides = sides_job.result()
+        t4 = time.perf_counter()
+        colour = _colour_atlas(lookup, sides, size)
+        timings: dict[str, float] = {
+            **sides.timings,
+            "packing_s": t2 - t1,
+            "bake_colour_s": (t3 - t2) + (time.perf_counter() - t4),  # not the wait
+        }
+        metrics = _metrics(mesh, packed, sides, colour, image, mask, view, size)
         normal_tex, timings["bake_normals_s"] = normal_job.result()
         plate, timings["background_s"] = plate_job.result()
     material = Material(
@@ -313,7 +317,7 @@ def _layout_coverage(packed: PackedCharts, texels: UVTexels | None, size: int):
     return layout_coverage(packed.uvs, packed.faces, size)
 
 
-def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
+def _metrics(mesh, packed, sides, colour, image, mask, view: UnlitView, size) -> dict:
     check = packed.check_size  # coverage and overlaps were counted while packing
     covered, overlap = packed.covered_texels, packed.overlap_texels
     uv_area = uv_areas(mesh.uvs, mesh.faces, size)
@@ -330,7 +334,7 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
     blended = float(np.abs(front_band - sides.back[band]).mean()) if band.any() else 0.0
     # ... and through the baked atlas: what the front and back copies of rim vertices show.
     in_atlas = seam_difference(atlas_colours(colour, mesh.uvs), packed.vmap, packed.vertex_side)
-    render, seen, box = render_unlit_box(mesh.points, mesh.faces, mesh.uvs, colour, camera)
+    render, seen, box = rendered(view, colour), view.seen, view.box
     where = seen & np.asarray(mask, bool)[box]  # PSNR over the same pixels, in the same order
     return {
         "texture_size": size,
