@@ -107,13 +107,22 @@ class SideImages:
         """(front, back) bool grids: where the side shows the photo itself (not synthesised,
         not changed by the seam blend), shrunk by a pixel so bilinear taps stay inside."""
         fk = self.covered & ~self.front_filled
-        bk = fk & np.all(self.back == self.photo, axis=2)
-        fk = fk & np.all(self.front == self.photo, axis=2)
+        bk = fk & _same_colour(self.back, self.photo)
+        fk = fk & _same_colour(self.front, self.photo)
         k = np.ones((3, 3), np.uint8)
         return (
             cv2.erode(fk.astype(np.uint8), k).astype(bool),
             cv2.erode(bk.astype(np.uint8), k).astype(bool),
         )
+
+
+def _same_colour(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(h, w) bool: pixels of the RGB images `a` and `b` that are equal, channel by channel
+    (an `all` over the three-channel axis is several times slower)."""
+    equal = a == b
+    out = equal[..., 0] & equal[..., 1]
+    out &= equal[..., 2]
+    return out
 
 
 def grid_frame(camera: PhotoCamera, work_camera: PhotoCamera) -> WorkingFrame:
