@@ -140,15 +140,23 @@ def _vertex_normal_cos(points, faces, normals, raster: Raster, camera: PhotoCame
     """|cos| between the interpolated vertex normal and the view ray at covered pixels."""
     m = raster.mask
     tri = faces[raster.tri[m]]
-    b = raster.bary[m][:, :, None]
-    n = (normals[tri] * b).sum(1)
-    p = (points[tri] * b).sum(1)
+    b = raster.bary[m]
+    n, p = _corner_sum(normals, tri, b), _corner_sum(points, tri, b)
     ray = p - camera.world_from_camera[:3, 3]
     cos = np.abs(np.einsum("ij,ij->i", n, ray)) / np.maximum(
         np.linalg.norm(n, axis=1) * np.linalg.norm(ray, axis=1), 1e-12
     )
     out = np.zeros(m.shape, np.float32)
     out[m] = cos
+    return out
+
+
+def _corner_sum(values: np.ndarray, tri: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(M, D) sum over the three corners of `values[tri] * b`, corner by corner (the sum a
+    reduction over the corner axis makes, without its (M, 3, D) temporaries)."""
+    out = values[tri[:, 0]] * b[:, 0:1]
+    out += values[tri[:, 1]] * b[:, 1:2]
+    out += values[tri[:, 2]] * b[:, 2:3]
     return out
 
 
