@@ -311,10 +311,11 @@ def bake_normals(
         if not sel.any():
             continue
         n_map, trust = side_normals[s]
-        nd = sample(n_map.astype(np.float32), xy[sel])
-        wt = sample(trust.astype(np.float32), xy[sel])[:, None]
-        agree = _row_dot(nd, nn[sel])[:, None] > 0.2  # far off: a rim artefact
-        target[sel] = np.where(agree, wt * nd + (1 - wt) * nn[sel], nn[sel])
+        at, ns = xy[sel], nn[sel]
+        nd = sample(n_map.astype(np.float32), at)
+        wt = sample(trust.astype(np.float32), at)[:, None]
+        agree = _row_dot(nd, ns)[:, None] > 0.2  # far off: a rim artefact
+        target[sel] = np.where(agree, wt * nd + (1 - wt) * ns, ns)
     target /= np.maximum(_row_norm(target), 1e-12)[:, None]
     ts = np.stack([_row_dot(target, tt), _row_dot(target, bb), _row_dot(target, nn)], 1)
     ts[:, 2] = np.maximum(ts[:, 2], 0.05)
