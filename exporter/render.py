@@ -15,7 +15,9 @@ Main entry::
 * ``colors``: per-vertex RGB (V, 3) in [0, 1] float or uint8; ``uvs`` (V, 2) in [0, 1] with v
   up plus ``texture`` (H, W, 3) uint8 RGB, row 0 = top; otherwise a light grey.
 * Lighting: Lambert with a key light from the upper left front of the view plus a headlight
-  and ambient; two-sided (back faces are lit as front faces), smooth vertex normals.
+  and ambient; two-sided (back faces are lit as front faces), smooth vertex normals, taken
+  over vertices at one position (a mesh split at UV chart seams shades smoothly across them,
+  as engines shade it with its own normals, instead of showing a crease line there).
 
 Returns RGB (convert with ``[..., ::-1]`` for ``cv2.imwrite``).
 """
@@ -25,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 
 from exporter.character import PhotoCamera
-from exporter.geometry import vertex_normals
+from exporter.geometry import bounds, vertex_normals
 from exporter.maps.raster import Raster, rasterize, rasterize_screen
 from exporter.sampling import sample_bilinear
 
@@ -61,7 +63,7 @@ def rasterize_view(
     w, h = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
     rot = view_rotation(view)
     q = np.asarray(points, dtype=np.float64) @ rot.T
-    lo, hi = q.min(0), q.max(0)
+    lo, hi = bounds(q)
     extent = max((hi[0] - lo[0]) / w, (hi[1] - lo[1]) / h, 1e-12) * 1.05
     centre = (lo + hi) / 2
     xy = np.stack(
@@ -82,7 +84,7 @@ def view_camera(
     w, h = (size, size) if np.isscalar(size) else (int(size[0]), int(size[1]))
     rot = view_rotation(view)
     q = np.asarray(points, dtype=np.float64) @ rot.T
-    lo, hi = q.min(0), q.max(0)
+    lo, hi = bounds(q)
     centre = (lo + hi) / 2
     tan_half = np.tan(np.radians(fov_deg) / 2)
     half = max((hi[1] - lo[1]) / 2, (hi[0] - lo[0]) / 2 * h / w, 1e-9) * 1.05
@@ -128,24 +130,59 @@ def shaded(
         return (img * 255).round().astype(np.uint8)
     tri = faces[raster.tri[m]]  # (N, 3) vertex ids
     b = raster.bary[m][:, :, None]  # (N, 3, 1)
-    n = (vertex_normals(points, faces)[tri] * b).sum(1) @ rot.T  # view-frame normals
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    n = _interpolated(_welded_normals(points, faces), tri, b) @ rot.T  # view-frame normals
+    length = np.sqrt(n[:, 0] * n[:, 0] + n[:, 1] * n[:, 1] + n[:, 2] * n[:, 2])  # norm's sums
+    n /= np.maximum(length, 1e-12)[:, None]
     key = np.array([-0.4, 0.6, 0.7])
     key /= np.linalg.norm(key)
     light = 0.25 + 0.55 * np.abs(n @ key) + 0.2 * np.abs(n[:, 2])
     if uvs is not None and texture is not None:
-        uv = (np.asarray(uvs, dtype=np.float64)[tri] * b).sum(1)
+        uv = _interpolated(np.asarray(uvs, dtype=np.float64), tri, b)
         tex = np.asarray(texture)[..., :3]
         xy = np.stack([uv[:, 0] * tex.shape[1], (1.0 - uv[:, 1]) * tex.shape[0]], 1)
         albedo = sample_bilinear(tex, xy).astype(np.float32) / 255.0
     elif colors is not None:
         c = np.asarray(colors)
         c = c.astype(np.float32) / 255.0 if c.dtype == np.uint8 else c.astype(np.float32)
-        albedo = (c[tri][..., :3] * b).sum(1)
+        albedo = _interpolated(c[:, :3], tri, b)
     else:
         albedo = np.full((len(tri), 3), 0.8, dtype=np.float32)
     img[m] = np.clip(albedo * light[:, None], 0.0, 1.0)
     return (img * 255).round().astype(np.uint8)
+
+
+def _welded_normals(points: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """`vertex_normals` with vertices at the same position merged (UV seam copies)."""
+    pts = np.ascontiguousarray(points, np.float64)
+    inverse, first = _same_position(pts)
+    return vertex_normals(pts[first], inverse[faces])[inverse]
+
+
+def _same_position(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(V,) group id of each row of the contiguous float64 `pts` by exact position, and
+    (G,) one row of each group.
+
+    Groups by a 64-bit hash of the coordinates' bits (a 1-D unique, 0.2 ms for 12 k points
+    against 10 ms for ``unique(axis=0)``), checked exactly; a hash collision falls back to
+    the rows' bytes.
+    """
+    bits = pts.view(np.int64)
+    key = (bits[:, 0] * 0x1E3779B97F4A7C15) ^ (bits[:, 1] * 0x42B2AE3D27D4EB4F) ^ bits[:, 2]
+    _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
+    if not np.array_equal(pts[first][inverse], pts):
+        rows = pts.view(np.dtype((np.void, pts.itemsize * 3))).ravel()
+        _, first, inverse = np.unique(rows, return_index=True, return_inverse=True)
+    return inverse, first
+
+
+def _interpolated(values: np.ndarray, tri: np.ndarray, bary: np.ndarray) -> np.ndarray:
+    """``(values[tri] * bary).sum(1)`` (the same sums, in the same order) as three gathers:
+    numpy's reduction over a 3-long axis takes twice as long (tools/BENCHMARKS.md)."""
+    return (
+        values[tri[:, 0]] * bary[:, 0]
+        + values[tri[:, 1]] * bary[:, 1]
+        + values[tri[:, 2]] * bary[:, 2]
+    )
 
 
 def grid(images: list[np.ndarray | None], columns: int, background: int = 255) -> np.ndarray:

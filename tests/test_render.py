@@ -6,7 +6,7 @@ import numpy as np
 import trimesh
 
 from exporter.character import PhotoCamera
-from exporter.render import grid, shaded, view_rotation
+from exporter.render import _same_position, grid, shaded, view_rotation
 
 
 def _sphere():
@@ -76,3 +76,28 @@ def test_texture_on_more_pixels_than_cv2_remap_takes_in_one_row():
     tex[:4] = (0, 255, 0)
     img = shaded(p, f, size=256, uvs=uvs, texture=tex)  # ~47k covered pixels > 32767
     assert img[60, 128, 1] > 100 and img[200, 128, 1] < 30
+
+
+def test_a_mesh_split_at_a_uv_seam_shades_as_the_welded_one():
+    # Every built character is split where UV charts meet (front and back copies of the rim
+    # vertices): its renders must not show a crease line along that seam.
+    p, f = _sphere()
+    left = (p[f].mean(1)[:, 0] < 0)[:, None]
+    split = np.where(left, f, f + len(p))  # the right half's faces use copies of the points
+    points = np.concatenate([p, p])
+    welded = shaded(p, f, view="front", size=96)
+    assert np.array_equal(shaded(points, split, view="front", size=96), welded)
+
+
+def test_positions_whose_hashes_collide_stay_apart():
+    # Two points that differ only in y and z, with z chosen so their 64-bit position hashes
+    # are equal: the exact check must keep them in two groups.
+    a = np.array([[0.25, 0.5, 0.75]])
+    bits = a.view(np.int64).copy()
+    y2 = np.array([0.125]).view(np.int64)
+    k = 0x42B2AE3D27D4EB4F  # the hash's multiplier of y (array products wrap silently)
+    bits[:, 2] ^= (bits[:, 1] * k) ^ (y2 * k)
+    bits[:, 1] = y2
+    pts = np.concatenate([a, bits.view(np.float64), a])
+    inverse, first = _same_position(pts)
+    assert inverse[0] == inverse[2] != inverse[1] and len(first) == 2
