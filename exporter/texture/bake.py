@@ -24,6 +24,9 @@ from exporter.maps.raster import Raster
 from exporter.sampling import sample_bilinear as sample
 from exporter.texture.texels import uv_texels
 
+#: Samples interpolated at a time (`interpolate`).
+_SAMPLES = 1 << 18
+
 
 @dataclass(frozen=True)
 class Coverage:
@@ -36,7 +39,7 @@ class Coverage:
 
     size: int
     pix: np.ndarray  # (N,) int64 flat texel index row * size + column (row 0 = top = v 1)
-    tri: np.ndarray  # (N,) int64 face
+    tri: np.ndarray  # (N,) int32 face
     bary: np.ndarray  # (N, 3) float32
 
     @property
@@ -63,7 +66,9 @@ def texel_coverage(texels) -> Coverage:
     n = texels.size * texels.size
     # Pairs are ordered by face: of a repeated texel's pairs the last (highest face) wins.
     pix = texels.pix
-    shared = np.flatnonzero(np.bincount(pix, minlength=n)[pix] > 1)  # texels on shared edges
+    repeated = np.bincount(pix, minlength=n) > 1
+    shared = np.flatnonzero(repeated[pix])  # texels on shared edges
+    del repeated
     keep = np.ones(len(pix), bool)
     if len(shared):
         order = np.arange(1, len(shared) + 1)
@@ -81,7 +86,7 @@ def texel_coverage(texels) -> Coverage:
     total = bary[:, 0] + bary[:, 1]
     total += bary[:, 2]
     bary /= np.maximum(total, 1e-30)[:, None]
-    return Coverage(texels.size, texels.pix[win], texels.face[win].astype(np.int64), bary)
+    return Coverage(texels.size, texels.pix[win], texels.face[win], bary)
 
 
 def layout_coverage(uvs: np.ndarray, faces: np.ndarray, size: int) -> Coverage:
@@ -97,33 +102,41 @@ def rasterize_uvs(uvs: np.ndarray, faces: np.ndarray, size: int) -> Raster:
 def dilated_atlas(size: int, pix: np.ndarray, values: np.ndarray) -> np.ndarray:
     """(S, S, C) uint8 image holding `values` (N, C) at the flat texels `pix`, every other
     texel taking the value of its nearest one of those."""
-    return dilated(size, pix, values, nearest_texels(size, pix))
+    return dilated(size, pix, values, nearest_sources(size, pix))
 
 
-def nearest_texels(size: int, pix: np.ndarray) -> np.ndarray | None:
-    """(S * S,) int32 flat index of the nearest of the texels `pix` to every texel (for
-    `dilated`); None when `pix` is empty or holds every texel (nothing to dilate)."""
+def nearest_sources(size: int, pix: np.ndarray) -> np.ndarray | None:
+    """(S * S,) int32: for every texel, the index into `pix` (flat texels, each once) of the
+    nearest of those texels (for `dilated`); None when `pix` is empty or holds every texel
+    (nothing to dilate)."""
     n = size * size
     if len(pix) == 0 or len(pix) == n:
         return None
     src = np.full(n, 255, np.uint8)
     src[pix] = 0
-    _, labels = cv2.distanceTransformWithLabels(
+    labels = cv2.distanceTransformWithLabels(
         src.reshape(size, size), cv2.DIST_L2, 3, labelType=cv2.DIST_LABEL_PIXEL
-    )
+    )[1]  # (the distances are not kept)
+    del src
     # Labels number the zero pixels of the input (the filled texels) in row-major order; a
     # filled texel's label is its own, so one gather serves every texel.
-    return np.take(np.flatnonzero(src == 0).astype(np.int32), labels.ravel() - 1)
+    index = np.full(n, -1, np.int32)
+    index[pix] = np.arange(len(pix), dtype=np.int32)
+    by_label = index[index >= 0]  # the filled texels' indices into `pix`, row-major
+    del index
+    labels = labels.ravel()
+    labels -= 1
+    return np.take(by_label, labels)
 
 
-def dilated(size: int, pix: np.ndarray, values: np.ndarray, nearest: np.ndarray | None):
-    """`dilated_atlas` with the nearest-texel map `nearest_texels(size, pix)` given (it
-    depends on the layout only, so it can be found before the values are known)."""
+def dilated(size: int, pix: np.ndarray, values: np.ndarray, sources: np.ndarray | None):
+    """`dilated_atlas` with `nearest_sources(size, pix)` given (it depends on the layout only,
+    so it can be found before the values are known): one gather of `values`."""
+    if sources is not None:
+        return np.take(values, sources, axis=0).reshape(size, size, -1)
     tex = np.zeros((size * size, values.shape[1]), np.uint8)
     tex[pix] = values
-    if nearest is None:
-        return tex.reshape(size, size, -1)
-    return np.take(tex, nearest, axis=0).reshape(size, size, -1)
+    return tex.reshape(size, size, -1)
 
 
 def interpolate(
@@ -132,28 +145,38 @@ def interpolate(
     """(N, D) float32 per-vertex `values` (V, D) interpolated at N samples (face, barycentrics).
 
     Per face: the first corner's value and the two edge differences (F is small), gathered
-    once per sample; b1, b2 weight the edges.
+    once per sample; b1, b2 weight the edges. Samples are taken `_SAMPLES` at a time, so the
+    gathered (N, 3 D) table never exists whole (tens of MB at a 2048 atlas).
     """
     v = np.asarray(values, np.float32)[np.asarray(faces, np.int64)]  # (F, 3, D)
     table = np.concatenate([v[:, 0], v[:, 1] - v[:, 0], v[:, 2] - v[:, 0]], axis=1)
-    table = np.take(table, tri, axis=0)  # a row gather: faster than fancy indexing
     d = v.shape[2]
-    out = table[:, :d] + bary[:, 1:2] * table[:, d : 2 * d]
-    out += bary[:, 2:3] * table[:, 2 * d :]
+    out = np.empty((len(tri), d), np.float32)
+    for a in range(0, len(tri), _SAMPLES):
+        b = a + _SAMPLES
+        t = np.take(table, tri[a:b], axis=0)  # a row gather: faster than fancy indexing
+        o = out[a:b]
+        np.multiply(bary[a:b, 1:2], t[:, d : 2 * d], out=o)
+        o += t[:, :d]
+        o += bary[a:b, 2:3] * t[:, 2 * d :]
     return out
 
 
 @dataclass(frozen=True)
 class ColourTexels:
     """Where each covered texel of a layout reads its colour, found before the side images
-    exist: grid position, side, the grid pixel under it, and the dilation's nearest map."""
+    exist: grid position, side, the grid pixel under it, and the dilation's sources.
 
-    cov: Coverage
+    Holds the coverage's texels and faces but not its barycentrics (used up in `xy`): the
+    lookup is held while the side images are made, at the stage's peak memory."""
+
+    size: int  # atlas side
+    pix: np.ndarray  # (N,) the `Coverage`'s flat texel indices
+    tri: np.ndarray  # (N,) its faces
     xy: np.ndarray  # (N, 2) float32 grid position
     side: np.ndarray  # (N,) int8 0 front, 1 back
-    rows: np.ndarray  # (N,) int32 grid row (clipped to the grid)
-    cols: np.ndarray  # (N,) int32 grid column
-    nearest: np.ndarray | None  # `nearest_texels` of the covered texels
+    cell: np.ndarray  # (N,) int32 flat grid pixel row * w + column (clipped to the grid)
+    sources: np.ndarray | None  # `nearest_sources` of the covered texels
 
 
 def colour_texels(
@@ -168,13 +191,23 @@ def colour_texels(
     xy = interpolate(tri, cov.bary, faces, grid_xy)
     h, w = grid_shape
     return ColourTexels(
-        cov=cov,
+        size=cov.size,
+        pix=cov.pix,
+        tri=tri,
         xy=xy,
         side=face_side[tri].astype(np.int8),
-        rows=np.clip(xy[:, 1].astype(np.int32), 0, h - 1),
-        cols=np.clip(xy[:, 0].astype(np.int32), 0, w - 1),
-        nearest=nearest_texels(cov.size, cov.pix),
+        cell=_grid_cells(xy, h, w),
+        sources=nearest_sources(cov.size, cov.pix),
     )
+
+
+def _grid_cells(xy: np.ndarray, h: int, w: int) -> np.ndarray:
+    """(N,) int32 flat index row * w + column of the grid pixel under each of `xy` (N, 2),
+    clipped to the (h, w) grid."""
+    cell = np.clip(xy[:, 1].astype(np.int32), 0, h - 1)
+    cell *= w
+    cell += np.clip(xy[:, 0].astype(np.int32), 0, w - 1)
+    return cell
 
 
 def bake_colour(
@@ -194,19 +227,23 @@ def bake_colour(
     (owner (h, w): part seen at each pixel, face_owner (F,), image (h, w, 3)), texels of a
     part where another part is seen in front read `image` (that part's own colours there).
     """
-    tri, xy, side, rows, cols = texels.cov.tri, texels.xy, texels.side, texels.rows, texels.cols
+    tri, xy, side, cell = texels.tri, texels.xy, texels.side, texels.cell
     col = np.empty((len(tri), 3), np.uint8)
     behind = np.zeros(len(tri), bool)
     if hidden is not None:
         owner, face_owner, image = hidden
-        seen = owner[rows, cols]
+        seen = np.take(owner, cell)
         behind = (seen >= 0) & (seen != face_owner[tri])
         if behind.any():
             col[behind] = sample(image, xy[behind])
     direct = np.zeros(len(tri), bool)
     if photo is not None and kept is not None and grid_to_photo is not None:
         x0, y0, scale = grid_to_photo
-        direct = np.stack(kept)[side, rows, cols] & ~behind
+        on_side = side.astype(np.int32)
+        on_side *= kept[0].size
+        on_side += cell
+        direct = np.take(np.stack(kept), on_side)
+        direct &= ~behind
         if direct.any():
             col[direct] = sample(photo, xy[direct] / scale + [x0, y0])
     # The rest read their side's grid image (only those: most texels read the photo).
@@ -214,7 +251,7 @@ def bake_colour(
         sel = (side == s) & ~direct & ~behind
         if sel.any():
             col[sel] = sample(image, xy[sel])
-    return dilated(texels.cov.size, texels.cov.pix, col, texels.nearest)
+    return dilated(texels.size, texels.pix, col, texels.sources)
 
 
 def depth_normals(depth: np.ndarray, camera: PhotoCamera, outward_away: bool):
@@ -274,10 +311,11 @@ def bake_normals(
         if not sel.any():
             continue
         n_map, trust = side_normals[s]
-        nd = sample(n_map.astype(np.float32), xy[sel])
-        wt = sample(trust.astype(np.float32), xy[sel])[:, None]
-        agree = _row_dot(nd, nn[sel])[:, None] > 0.2  # far off: a rim artefact
-        target[sel] = np.where(agree, wt * nd + (1 - wt) * nn[sel], nn[sel])
+        at, ns = xy[sel], nn[sel]
+        nd = sample(n_map.astype(np.float32), at)
+        wt = sample(trust.astype(np.float32), at)[:, None]
+        agree = _row_dot(nd, ns)[:, None] > 0.2  # far off: a rim artefact
+        target[sel] = np.where(agree, wt * nd + (1 - wt) * ns, ns)
     target /= np.maximum(_row_norm(target), 1e-12)[:, None]
     ts = np.stack([_row_dot(target, tt), _row_dot(target, bb), _row_dot(target, nn)], 1)
     ts[:, 2] = np.maximum(ts[:, 2], 0.05)

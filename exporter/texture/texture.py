@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -34,15 +34,18 @@ from exporter.texture.bake import (
 )
 from exporter.texture.charts import PackedCharts, face_parts, pack_charts
 from exporter.texture.metrics import (
+    UnlitView,
     atlas_colours,
     psnr,
-    render_unlit_box,
+    rendered,
     seam_difference,
     texel_density,
+    unlit_view,
     uv_areas,
 )
 from exporter.texture.source import colour_source, texels_per_grid_px
 from exporter.texture.synth import BACK_MODES, SideImages, grid_frame, side_images
+from exporter.texture.texels import UVTexels
 from exporter.threads import started
 
 #: Atlas side of a build, and the powers of two allowed.
@@ -176,18 +179,14 @@ def texture_mesh(
             points=points,
         )
         t2 = time.perf_counter()
+        # The packing's texel enumeration serves the colour lookup only: dropped from the
+        # layout kept (and from the lookup once read; ~50 MB at a 2048 atlas).
+        texels, packed = packed.texels, replace(packed, texels=None)
         sp, sn = points[packed.vmap], normals[packed.vmap]
         normal_job = pool.submit(_timed, _normal_map, surface, packed, sp, sn, work_camera, size)
-        lookup = _colour_lookup(packed, frame, photo, size, full)
+        lookup = _colour_lookup(packed, texels, frame, photo, size, full)
+        del texels
         t3 = time.perf_counter()
-        sides = sides_job.result()
-        t4 = time.perf_counter()
-        colour = _colour_atlas(lookup, sides, size)
-        timings: dict[str, float] = {
-            **sides.timings,
-            "packing_s": t2 - t1,
-            "bake_colour_s": (t3 - t2) + (time.perf_counter() - t4),  # not the wait
-        }
         mesh = Mesh(
             points=sp.astype(np.float32),
             faces=packed.faces.astype(np.int32),
@@ -199,7 +198,17 @@ def texture_mesh(
             indices=np.asarray(surface.skin.indices)[packed.vmap],
             weights=np.asarray(surface.skin.weights)[packed.vmap],
         )
-        metrics = _metrics(mesh, packed, sides, colour, image, mask, camera, size)
+        # The PSNR's view of the mesh needs no atlas: found while the side images are made.
+        view = unlit_view(mesh.points, mesh.faces, mesh.uvs, camera)
+        sides = sides_job.result()
+        t4 = time.perf_counter()
+        colour = _colour_atlas(lookup, sides, size)
+        timings: dict[str, float] = {
+            **sides.timings,
+            "packing_s": t2 - t1,
+            "bake_colour_s": (t3 - t2) + (time.perf_counter() - t4),  # not the wait
+        }
+        metrics = _metrics(mesh, packed, sides, colour, image, mask, view, size)
         normal_tex, timings["bake_normals_s"] = normal_job.result()
         plate, timings["background_s"] = plate_job.result()
     material = Material(
@@ -232,6 +241,7 @@ def plate_started(image: np.ndarray, mask: np.ndarray) -> Future:
 
 def _colour_lookup(
     packed: PackedCharts,
+    texels: UVTexels | None,
     frame,
     photo: np.ndarray,
     size: int,
@@ -239,19 +249,20 @@ def _colour_lookup(
 ):
     """What the colour bake reads besides the side images, found from the layout and the
     grid alone (so it runs while the side images are made): (`ColourTexels` at the baked
-    size, the photo the bake reads, its grid transform); `full` as in `texture_mesh`."""
+    size, the photo the bake reads, its grid transform); `texels`: the packing's texel
+    enumeration; `full` as in `texture_mesh`."""
     bake = min(size, BAKE_MAX)
     source, to_grid = photo, (frame.x0, frame.y0, frame.scale)
     if full is not None:
         source, to_grid = colour_source(*full, frame, texels_per_grid_px(packed, bake))
-    texels = colour_texels(
-        _layout_coverage(packed, bake),
+    lookup = colour_texels(
+        _layout_coverage(packed, texels, bake),
         packed.faces,
         packed.grid_xy,
         packed.face_side,
         (frame.height, frame.width),
     )
-    return texels, source, to_grid
+    return lookup, source, to_grid
 
 
 def _colour_atlas(lookup, sides: SideImages, size: int):
@@ -270,7 +281,7 @@ def _colour_atlas(lookup, sides: SideImages, size: int):
         grid_to_photo=to_grid,
         hidden=None if sides.owner is None else (sides.owner, sides.face_owner, sides.hidden),
     )
-    if texels.cov.size < size:
+    if texels.size < size:
         colour = cv2.resize(colour, (size, size), interpolation=cv2.INTER_CUBIC)
     return colour
 
@@ -287,7 +298,7 @@ def _normal_map(surface, packed: PackedCharts, sp, sn, work_camera: PhotoCamera,
     )
     nsize = size if size <= 1024 else min(size // 2, BAKE_MAX)
     return bake_normals(
-        _layout_coverage(packed, nsize),
+        _layout_coverage(packed, None, nsize),
         packed.faces,
         sp,
         sn,
@@ -298,16 +309,15 @@ def _normal_map(surface, packed: PackedCharts, sp, sn, work_camera: PhotoCamera,
     )
 
 
-def _layout_coverage(packed: PackedCharts, size: int):
-    """The UV layout's texel coverage at `size`, from the packing's texel enumeration when it
-    has that size (it does at the colour atlas's size up to `CHECK_MAX`)."""
-    texels = packed.texels
+def _layout_coverage(packed: PackedCharts, texels: UVTexels | None, size: int):
+    """The UV layout's texel coverage at `size`, from the packing's texel enumeration
+    `texels` when it has that size (it does at the colour atlas's size up to `CHECK_MAX`)."""
     if texels is not None and texels.size == size:
         return texel_coverage(texels)
     return layout_coverage(packed.uvs, packed.faces, size)
 
 
-def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
+def _metrics(mesh, packed, sides, colour, image, mask, view: UnlitView, size) -> dict:
     check = packed.check_size  # coverage and overlaps were counted while packing
     covered, overlap = packed.covered_texels, packed.overlap_texels
     uv_area = uv_areas(mesh.uvs, mesh.faces, size)
@@ -324,7 +334,7 @@ def _metrics(mesh, packed, sides, colour, image, mask, camera, size) -> dict:
     blended = float(np.abs(front_band - sides.back[band]).mean()) if band.any() else 0.0
     # ... and through the baked atlas: what the front and back copies of rim vertices show.
     in_atlas = seam_difference(atlas_colours(colour, mesh.uvs), packed.vmap, packed.vertex_side)
-    render, seen, box = render_unlit_box(mesh.points, mesh.faces, mesh.uvs, colour, camera)
+    render, seen, box = rendered(view, colour), view.seen, view.box
     where = seen & np.asarray(mask, bool)[box]  # PSNR over the same pixels, in the same order
     return {
         "texture_size": size,
