@@ -133,6 +133,18 @@ class RimContour:
     inside: np.ndarray  # (N,) pixels from the silhouette's edge to the centres, in [0, 1]
     points: np.ndarray  # (N, 3) world: the shared rim vertices, where front and back meet
     edges: np.ndarray  # (E, 2) neighbouring rim pixels along the rim loops (indices)
+    distance: np.ndarray  # (H, W) float64 distance of each pixel centre to the nearest rim one
+    nearest: np.ndarray  # (H, W) int64 index of that nearest rim pixel in the arrays above
+
+
+def _rim_transform(dom: GridDomain, rows: np.ndarray, cols: np.ndarray):
+    """``(distance, nearest)`` of `RimContour`: one distance transform of the rim, shared by
+    every step that looks for the rim pixel nearest a pixel (both sides, both bands, the
+    parting)."""
+    dist, (ri, ci) = ndi.distance_transform_edt(~dom.rim, return_indices=True)
+    rim_at = np.full(dom.rim.shape, -1, np.int64)
+    rim_at[rows, cols] = np.arange(len(rows))
+    return dist, rim_at[ri, ci]
 
 
 def _to_front(a: np.ndarray, mirrored: bool) -> np.ndarray:
@@ -168,7 +180,7 @@ def _premerged(g, dom: GridDomain, points: np.ndarray, faces: np.ndarray, triang
 
 
 def _parted(
-    points: np.ndarray, g: StitchedGrid, dom: GridDomain, camera: PhotoCamera
+    points: np.ndarray, g: StitchedGrid, dom: GridDomain, rim: RimContour, camera: PhotoCamera
 ) -> np.ndarray:
     """`points` (dense grid vertices) with front and back pushed apart along `camera`'s rays
     where the integrated front passes behind the back.
@@ -190,7 +202,7 @@ def _parted(
     if not cross.any():
         return points
     rows, cols = np.nonzero(dom.pixels)
-    dist = ndi.distance_transform_edt(~dom.rim)[rows, cols]
+    dist = rim.distance[rows, cols]
     mid = 0.5 * (z_f + z_b)
     floor = np.zeros(dom.pixels.shape)
     floor[rows[cross], cols[cross]] = (PART_WEDGE * dist * mid / camera.focal_px)[cross]
@@ -361,15 +373,12 @@ def _nearest_rim(dom: GridDomain, rim: RimContour, band: float, mirrored: bool):
     """The domain's pixels within `band` of a rim pixel centre: ``(rows, cols, distance,
     the nearest rim pixel's outward direction)``, columns and directions in this side's
     image (flipped left-right when `mirrored`)."""
-    dist, (ri, ci) = ndi.distance_transform_edt(~dom.rim, return_indices=True)
-    rim_at = np.full(dom.rim.shape, -1, np.int64)
-    rim_at[rim.rows, rim.cols] = np.arange(len(rim.rows))
-    rr, cc = np.nonzero(dom.pixels & (dist < band))
-    outward = rim.outward[rim_at[ri[rr, cc], ci[rr, cc]]]
+    rr, cc = np.nonzero(dom.pixels & (rim.distance < band))
+    outward = rim.outward[rim.nearest[rr, cc]]
     if mirrored:
         cc = dom.pixels.shape[1] - 1 - cc
         outward = outward * [-1.0, 1.0]
-    return rr, cc, dist[rr, cc], outward
+    return rr, cc, rim.distance[rr, cc], outward
 
 
 def _along_rim(
@@ -613,7 +622,9 @@ def build_surface(
     # The contour: each side's Z_dS lifted at the mask's edge, the two met halfway.
     edge_b = xy_b[rim_ids] + rim_offset * outward * ([-1.0, 1.0] if back.mirrored else 1.0)
     meet = 0.5 * (cam_f.unproject(edge_xy, rim_f) + cam_b.unproject(edge_b, rim_b))
-    rim = RimContour(rr, rc, outward, np.clip(inside, 0.0, 1.0), meet, rim_edges)
+    rim = RimContour(
+        rr, rc, outward, np.clip(inside, 0.0, 1.0), meet, rim_edges, *_rim_transform(dom, rr, rc)
+    )
     own_f, own_b = (None, None) if anchor_contour else (rim_f, rim_b)
     solver = DepthSolver(dom.pixels, dom.rim) if integrate else None
     z_front = _side_depth(front, cam_f, dom, solver, rim, own_f, normal_sigma, contour_band)
@@ -624,7 +635,7 @@ def build_surface(
     pb = cam_b.unproject(xy_b, z_back[rows, bcols])
     points = np.where((side == 1)[:, None], pb, pf)
     points[rim_ids] = meet
-    points = _parted(points, g, dom, cam_f)
+    points = _parted(points, g, dom, rim, cam_f)
 
     faces = g.faces
     # Orientation: outward normals give positive volume.
