@@ -121,20 +121,6 @@ class _BandBound:
         return np.minimum(left, right).sum(axis=1)
 
 
-def _range_min_table(x: np.ndarray, levels: int, out: np.ndarray) -> np.ndarray:
-    """Fill sparse table `out` (levels, len(x)): row j = min(x[c : c + 2**j]), inf past the end."""
-    t = len(x)
-    out[0, :t] = x
-    span = 1
-    for j in range(1, levels):
-        if span < t:
-            np.minimum(out[j - 1, : t - span], out[j - 1, span:t], out=out[j, : t - span])
-        tail = max(t - span, 0)
-        out[j, tail:t] = out[j - 1, tail:t]
-        span *= 2
-    return out
-
-
 def _solve(
     dist: np.ndarray, starts: np.ndarray, lo: np.ndarray, hi: np.ndarray, kappa: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -167,8 +153,8 @@ def _solve(
     cell = np.repeat(
         (np.arange(k_count)[None, :] * m + np.arange(m)[:, None]).reshape(-1), width.T.reshape(-1)
     )
-    lo_f, hi_f, seg_f = lo.reshape(-1), hi.reshape(-1), seg.reshape(-1)
-    phi = lo_f.take(cell) + (np.arange(total) - seg_f.take(cell))
+    lo_f, hi_f = lo.reshape(-1), hi.reshape(-1)
+    phi = np.arange(total) + (lo - seg).reshape(-1).take(cell)
     # Predecessor window φ' in [φ − κ, φ] ∩ [lo, hi] of the previous row, as a range of the
     # previous row's flat slice, answered with a sparse table (two lookups per element).
     levels = int(np.floor(np.log2(kappa + 1))) + 1
@@ -177,28 +163,47 @@ def _solve(
     first = int(row_start[1])
     pc = cell[first:] - 1  # the same start's cell in the previous row
     pr = phi[first:]
-    ir = pc % m  # previous row index
-    plo = lo_f.take(pc)
-    a_lo = np.maximum(pr - kappa, plo)
+    a_lo = np.maximum(pr - kappa, lo_f.take(pc))
     b_hi = np.minimum(pr, hi_f.take(pc))
     ok = b_hi >= a_lo
     j = log2.take(np.where(ok, b_hi - a_lo + 1, 1))
-    base = seg_f.take(pc) - row_start.take(ir) - plo + row_len.take(ir) * j
+    # Per previous cell: φ' sits at offset + φ' in its row's slice, level j j·length later.
+    offset = (seg - row_start[None, :-1] - lo).reshape(-1)
+    length = np.broadcast_to(row_len, (k_count, m)).reshape(-1)
+    base = offset.take(pc) + length.take(pc) * j
     left = np.where(ok, base + a_lo, 0)
     right = np.where(ok, base + b_hi - (1 << j) + 1, 0)
     wrapped = np.where(pr >= n, pr - n, pr)
-    unary = np.where(ok, dist.reshape(-1).take((ir + 1) * n + wrapped), np.inf)
+    row_at = np.broadcast_to((np.arange(m) + 1) * n, (k_count, m)).reshape(-1)  # next row's
+    unary = np.where(ok, dist.reshape(-1).take(row_at.take(pc) + wrapped), np.inf)
     cost = np.empty(total, dtype=np.float64)
     cost[: row_len[0]] = dist[0, starts % n]
+    # Sparse table of the previous row: level j holds min(prev[c : c + 2**j]) for the c
+    # where that range stays in the row (a lookup never reads past it, so the tail is left
+    # unset); one buffer for every row.
+    table = np.empty(levels * int(row_len.max()))
     for i in range(1, m):
         prev = cost[row_start[i - 1] : row_start[i]]
-        t = _range_min_table(prev, levels, np.empty((levels, len(prev)))).reshape(-1)
+        t = len(prev)
+        table[:t] = prev
+        span = 1
+        for j in range(1, levels):
+            if span >= t:
+                break
+            np.minimum(
+                table[(j - 1) * t : j * t - span],
+                table[(j - 1) * t + span : j * t],
+                out=table[j * t : (j + 1) * t - span],
+            )
+            span *= 2
         e0, e1 = row_start[i] - row_start[1], row_start[i + 1] - row_start[1]
-        cost[row_start[i] : row_start[i + 1]] = unary[e0:e1] + np.minimum(
-            t.take(left[e0:e1]), t.take(right[e0:e1])
-        )
-    # Backtrack all K paths together in the flat layout: (k, i, φ) sits at base[k, i] + φ;
-    # candidates outside the band read the +inf appended at the end.
+        low = table.take(left[e0:e1])
+        np.minimum(low, table.take(right[e0:e1]), out=low)
+        np.add(unary[e0:e1], low, out=cost[row_start[i] : row_start[i + 1]])
+    # Backtrack all K paths together. The costs are laid out again with κ +inf pads before,
+    # between and after the cells (k, i), so every candidate φ[i − 1] in [φ[i] − κ, φ[i]]
+    # outside its band reads a pad (the band's ends are within κ of φ[i]): (k, i, φ) sits at
+    # base[k, i] + φ.
     last = cost[row_start[m - 1] :]
     kk = np.repeat(np.arange(k_count), width[:, -1])
     order = np.lexsort((np.arange(len(last)), last, kk))  # per k: smallest cost, then index
@@ -207,14 +212,14 @@ def _solve(
     best_val = last[best_pos].astype(np.float64)
     if not np.all(np.isfinite(best_val)):
         raise ValueError("no valid boundary matching within the bounds")
-    path = np.zeros((k_count, m), dtype=np.int64)
-    path[:, -1] = lo[:, -1] + (best_pos - (seg[:, -1] - row_start[m - 1]))
-    cost_ext = np.append(cost, np.inf)
-    base = seg - lo  # (K, m)
+    ordinal = np.arange(m)[None, :] * k_count + np.arange(k_count)[:, None]  # cells in layout
+    padded = np.full(total + kappa * (m * k_count + 1), np.inf)
+    padded[np.arange(total) + kappa * (ordinal.reshape(-1).take(cell) + 1)] = cost
+    base = (seg + kappa * (ordinal + 1) - lo).T.copy()  # (m, K)
     steps = np.arange(kappa + 1)
+    path = np.empty((m, k_count), dtype=np.int64)
+    path[-1] = lo[:, -1] + (best_pos - (seg[:, -1] - row_start[m - 1]))
     for i in range(m - 1, 0, -1):
-        cand = path[:, i, None] - steps[None, :]  # (K, kappa + 1) candidate φ[i − 1]
-        inband = (cand >= lo[:, i - 1, None]) & (cand <= hi[:, i - 1, None])
-        flat = np.where(inband, base[:, i - 1, None] + cand, total)
-        path[:, i - 1] = path[:, i] - np.argmin(cost_ext.take(flat), axis=1)
-    return path, best_val
+        cand = padded.take((base[i - 1] + path[i])[:, None] - steps)  # (K, κ + 1)
+        np.subtract(path[i], cand.argmin(axis=1), out=path[i - 1])
+    return path.T.copy(), best_val
