@@ -186,13 +186,19 @@ def _far_field(out, pixels, poly, vals, theta: float, tile: int) -> None:
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     ends = np.r_[starts[1:], len(key)]
     half_diag = tile / np.sqrt(2.0)
-    for a, b in zip(starts, ends, strict=True):
-        r, c = rows[a:b], cols[a:b]
-        centre = np.array([(c[0] // tile + 0.5) * tile, (r[0] // tile + 0.5) * tile])
-        delta = np.maximum(np.hypot(*(poly - centre).T) - half_diag, 0.0)
-        level = np.floor(np.log2(np.maximum(theta * delta / spacing, 1.0))).astype(np.int64)
-        keep = (index & ((1 << np.minimum(level, 30)) - 1)) == 0
-        out[r, c] = _block(np.stack([c + 0.5, r + 0.5], 1), poly[keep], vals[keep])
+    # The thinning of every tile at once: (T, N) vertices kept per tile.
+    cx = (cols[starts] // tile + 0.5) * tile
+    cy = (rows[starts] // tile + 0.5) * tile
+    delta = np.maximum(
+        np.hypot(poly[:, 0] - cx[:, None], poly[:, 1] - cy[:, None]) - half_diag, 0.0
+    )
+    level = np.floor(np.log2(np.maximum(theta * delta / spacing, 1.0))).astype(np.int64)
+    keep = (index & ((1 << np.minimum(level, 30)) - 1)) == 0
+    xy = np.stack([cols + 0.5, rows + 0.5], 1)
+    res = np.empty((len(key), vals.shape[1]))
+    for t, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        res[a:b] = _block(xy[a:b], poly[keep[t]], vals[keep[t]])
+    out[rows, cols] = res
 
 
 def _interpolate_interior(out: np.ndarray, where: np.ndarray) -> None:
