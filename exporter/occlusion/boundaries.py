@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
-from scipy import ndimage as ndi
 
 from exporter.body.parts import PART_NAMES
 from exporter.maps.views import View
@@ -70,8 +70,9 @@ def occlusion_boundary(
     if radius is None:
         height = np.flatnonzero(mask.any(axis=1))
         radius = max(2, round(0.02 * (height[-1] - height[0] + 1)))
-    disk = _disk(radius)
-    o = ndi.binary_dilation(pixels, structure=disk) & mask if pixels.any() else pixels.copy()
+    # OpenCV's dilation: the same set as scipy's binary_dilation, faster (tools/BENCHMARKS.md)
+    disk = _disk(radius).astype(np.uint8)
+    o = cv2.dilate(pixels.astype(np.uint8), disk).astype(bool) & mask
     return OcclusionBoundary(pixels=pixels, mask=o, vertex=distances.vertex, warps=distances.warps)
 
 
