@@ -61,8 +61,22 @@ def meshable_cells(mask: np.ndarray, max_rounds: int = 50) -> GridDomain:
 
 
 def largest_meshable(mask: np.ndarray, max_rounds: int = 50) -> np.ndarray:
-    """(H-1, W-1) bool: the cells of `meshable_cells`, possibly fewer than `MIN_CELLS`."""
+    """(H-1, W-1) bool: the cells of `meshable_cells`, possibly fewer than `MIN_CELLS`.
+
+    Found inside the mask's bounding box (a cell needs its four corners in the mask, and
+    every step looks at neighbouring cells only, so the cells are the same as over the
+    whole grid; a small part or piece is a small box).
+    """
     m = np.asarray(mask, bool)
+    cells = np.zeros((m.shape[0] - 1, m.shape[1] - 1), bool)
+    rows, cols = np.flatnonzero(m.any(axis=1)), np.flatnonzero(m.any(axis=0))
+    if len(rows) and rows[-1] > rows[0] and cols[-1] > cols[0]:  # room for one cell
+        r0, r1, c0, c1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+        cells[r0 : r1 - 1, c0 : c1 - 1] = _meshable_in_box(m[r0:r1, c0:c1], max_rounds)
+    return cells
+
+
+def _meshable_in_box(m: np.ndarray, max_rounds: int) -> np.ndarray:
     cells = m[:-1, :-1] & m[:-1, 1:] & m[1:, :-1] & m[1:, 1:]
     for _ in range(max_rounds):
         cells = _largest_component(cells)
