@@ -94,7 +94,7 @@ def save_build(
             pics, sheet = pictures.result()  # rendered once for the sheet and the debug folder
             (tmp / "preview.png").write_bytes(sheet)
             if options.debug_dir is not None:
-                write_debug(result, Path(options.debug_dir), pics)
+                write_debug(result, _inside(Path(options.debug_dir), out_dir, tmp), pics)
         report = {
             "assets": written + ([SCENE] if options.ar_scene else []),
             "timings_s": {**result.timings, **progress.timings},  # the build's, then ours
@@ -110,6 +110,15 @@ def save_build(
                 "Run `wakeup validate` on a --debug-dir build for details."
             )
     return report
+
+
+def _inside(folder: Path, out_dir: Path, tmp: Path) -> Path:
+    """`folder`, or where it will be once `tmp` replaces `out_dir` when it lies inside it (a
+    debug folder written into the old output would go with it)."""
+    try:
+        return tmp / folder.resolve().relative_to(out_dir.resolve())
+    except ValueError:  # not inside
+        return folder
 
 
 def _export(result: BuildResult, tmp: Path, options: SaveOptions, running: ExitStack) -> list:

@@ -426,6 +426,22 @@ def test_existing_output_without_overwrite(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
+@pytest.mark.slow
+def test_debug_folder_inside_the_replaced_output(tmp_path):
+    # `--out OUT --overwrite --debug-dir OUT/debug`: the pictures belong to the new output,
+    # not to the old one that the new output replaces
+    out = tmp_path / "out"
+    (out / "debug").mkdir(parents=True)
+    (out / "debug" / "stale.png").write_bytes(b"old")
+    code, io_ = run_cli(build_args(out, *CHEAP, "--overwrite", "--debug-dir", out / "debug"))
+    assert code == 0, io_
+    names = {p.name for p in (out / "debug").iterdir()} if (out / "debug").is_dir() else set()
+    assert "stale.png" not in names, names
+    assert any(n.endswith("_photo.png") for n in names), names
+    assert any(n.endswith("_mesh_front.png") for n in names), names
+    assert (out / "character.usdz").is_file()
+
+
 def test_unwritable_output(tmp_path):
     blocker = tmp_path / "a_file"
     blocker.write_text("not a folder")
