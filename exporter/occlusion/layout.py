@@ -16,6 +16,7 @@ from scipy import ndimage as ndi
 from exporter.body.parts import PART_INDEX, PART_NAMES
 from exporter.grid import MIN_CELLS, largest_meshable
 from exporter.maps.views import View, faces_of_parts, label_map, render
+from exporter.occlusion.arm_roots import arm_roots
 from exporter.occlusion.boundaries import GEODESIC_THRESHOLD, occlusion_boundary
 from exporter.occlusion.completion import complete_region
 from exporter.occlusion.contacts import (
@@ -292,6 +293,13 @@ def body_layout(
     labels = l_init if image is None else refine_labels(image, mask, l_init, occ.mask)
     if given is not None:  # the colour MRF only decides what the user left unlabelled
         labels = np.where(given, l_init, labels).astype(np.int16)
+    whole_arms = {
+        lab: render_part(
+            view.points, view.faces, vertex_labels, [lab], view.camera, "front", cull=False
+        ).mask
+        for lab in arms
+    }
+    labels = arm_roots(labels, view, vertex_labels, whole_arms, given)
     b_smpl = render_part(
         view.points, view.faces, vertex_labels, body, view.camera, "front", cull=False
     ).mask
