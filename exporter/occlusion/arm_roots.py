@@ -9,15 +9,16 @@ skinned to the arm with a slot of torso at the shoulder, and in motion it floats
 The template's own arm, rendered alone, still covers the arm from its shoulder. Within it
 (inside S, over the torso and arm labels), pixels are measured by their path length from the
 arm's root, the template's torso-arm seam projected; torso pixels there nearer the root than
-the arm's nearest labelled pixel lie between the shoulder and the arm: they become arm. An
-arm that reaches its root keeps its labels, as does an arm with no labelled pixel on the
-template's arm (hidden, or built from the other labels by the user).
+the nearest pixel of the arm's largest labelled piece (specks do not count) lie between the
+shoulder and the arm: they become arm. An arm that reaches its root keeps its labels, as
+does an arm with no labelled piece on the template's arm (hidden, or all the user's).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+from scipy import ndimage as ndi
 from scipy.sparse.csgraph import dijkstra
 
 from exporter.body.parts import PART_INDEX
@@ -43,16 +44,25 @@ def arm_roots(
         if keep is not None:
             region &= ~keep
         seeds = _seam_pixels(view, vertex_labels, arm, torso) & region
-        if not seeds.any() or not (region & (out == arm)).any():
+        limb = _largest_piece(out == arm) & region
+        if not seeds.any() or not limb.any():
             continue
         dist = _path_lengths(region, seeds)
         rows, cols = np.nonzero(region)
-        reach = dist[out[rows, cols] == arm].min()
+        reach = dist[limb[rows, cols]].min()
         if not np.isfinite(reach):
             continue
         lead = (dist < reach) & (out[rows, cols] == torso)
         out[rows[lead], cols[lead]] = arm
     return out
+
+
+def _largest_piece(mask: np.ndarray) -> np.ndarray:
+    """(H, W) bool the largest 8-connected piece of `mask` (specks beside it do not count)."""
+    pieces, n = ndi.label(mask, structure=np.ones((3, 3)))
+    if n == 0:
+        return mask
+    return pieces == 1 + int(np.argmax(np.bincount(pieces.ravel())[1:]))
 
 
 def _seam_pixels(view: View, vertex_labels: np.ndarray, arm: int, torso: int) -> np.ndarray:
