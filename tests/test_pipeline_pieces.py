@@ -12,6 +12,12 @@ depth, 4.00-4.11 m against the body's 3.12-3.81 m (behind 43.5 cm, gap 40.1 cm; 
 moves a piece lying wholly behind what it touches forward until it abuts it and skins it
 like that (`exporter.surface.parts.joined`): 3.52-3.63 m (behind -4.5, gap 0.9; mirrored
 -13.7 / 0.9); over the run clip its gap 25.7 -> 0.9 cm (mirrored 24.9 -> 0.6).
+
+The woman built from detection alone lost her left upper arm: its sleeve, the shirt's colour,
+went to the torso (and L_init had lost the template arm lying on S's outline), so her arm
+piece started mid-arm and over the run clip floated 6.29 cm off the body (1.16 cm at rest).
+The label stage now leads an arm that stops short of its shoulder back up to it
+(`exporter.occlusion.arm_roots`): 0.35 cm (a darkened crop 5.95 -> 0.33 cm).
 """
 
 from __future__ import annotations
@@ -43,6 +49,7 @@ ITEMS = [REPO / "samples" / "person"] + [
     p for p in items() if p.name != "mpii_060754485_man_by_truck"
 ]
 BUSINESSMAN = PHOTOS / "pixabay_businessman_suit" / "image.jpg"
+WOMAN = PHOTOS / "pixabay_woman_standing_render" / "image.png"
 
 
 def _pieces(result):
@@ -74,3 +81,11 @@ def test_detected_businessman_pieces_join_the_body(mirrored, tmp_path):
     assert all(q.behind_cm <= MAX_BEHIND_CM for q in pieces), pieces
     assert all(q.gap_cm <= MAX_GAP_CM for q in pieces), pieces
     assert max(posed) <= MAX_GAP_CM, posed  # and stay joined in motion
+
+
+def test_detected_woman_arm_stays_on_the_shoulder():
+    result = build(WOMAN, BuildOptions(texture_size=256))
+    posed = posed_gaps(result.character)
+    print(_pieces(result), posed)
+    assert posed, "her arms are pieces of their own"
+    assert max(posed) <= MAX_GAP_CM, posed
