@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 
+from exporter.occlusion.arm_roots import lead_to_root
 from exporter.occlusion.completion import (
     complete_outline,
     complete_region,
@@ -145,3 +146,32 @@ def test_thin_pieces_are_the_strips_beside_the_body_not_a_hand():
     pieces = [strip, hand, away]
     np.testing.assert_array_equal(thin_pieces(pieces, 3.0, body), strip)
     np.testing.assert_array_equal(thin_pieces(pieces, 5.0, body), strip | hand)
+
+
+def _arm_beside_torso():
+    """A torso block with an arm strip on its right whose label covers only its lower half."""
+    labels = np.full((40, 40), -1, np.int16)
+    labels[5:35, 5:30] = 0  # torso
+    labels[20:35, 30:35] = 2  # arm_l, the upper half (rows 5-19) lost to the torso
+    labels[5:20, 30:35] = 0
+    silhouette = np.zeros((40, 40), bool)
+    silhouette[5:35, 29:35] = True  # the template's arm, a little wider
+    root = np.zeros((40, 40), bool)
+    root[5, 29:35] = True  # its seam with the torso at the shoulder
+    return labels, silhouette, root
+
+
+def test_an_arm_short_of_its_shoulder_is_led_up_to_it():
+    labels, silhouette, root = _arm_beside_torso()
+    out = lead_to_root(labels, 2, silhouette, root)
+    assert (out[5:20, 30:35] == 2).all() and (out[20:35, 30:35] == 2).all()
+    assert (out[:, :29] == labels[:, :29]).all()  # nothing outside the template's arm
+    assert (out[20:35, 29] == 0).all()  # beside the arm's own piece the torso stays
+    # an arm reaching its root, a user's pixel, an arm with no path to its root: unchanged
+    assert (lead_to_root(out, 2, silhouette, root) == out).all()
+    keep = np.zeros((40, 40), bool)
+    keep[10, 30:35] = True
+    assert (lead_to_root(labels, 2, silhouette, root, keep)[10, 30:35] == 0).all()
+    apart = silhouette.copy()
+    apart[19] = False
+    assert (lead_to_root(labels, 2, apart, root) == labels).all()

@@ -36,24 +36,39 @@ def arm_roots(
     """`labels` (H, W, -1 outside S) with each arm led up to its shoulder (see the module
     doc); `silhouettes` maps each arm label to the template's arm rendered alone (H, W)
     bool; pixels of `keep` (the user's labels) never change."""
+    out = np.asarray(labels).astype(np.int16)
+    torso = PART_INDEX["torso"]
+    for arm, silhouette in silhouettes.items():
+        root = _seam_pixels(view, np.asarray(vertex_labels), arm, torso)
+        out = lead_to_root(out, arm, silhouette, root, keep)
+    return out
+
+
+def lead_to_root(
+    labels: np.ndarray,
+    arm: int,
+    silhouette: np.ndarray,
+    root: np.ndarray,
+    keep: np.ndarray | None = None,
+) -> np.ndarray:
+    """`labels` with the torso pixels of `silhouette` that lie nearer `root` (path length
+    inside the silhouette's torso and `arm` pixels) than the arm's largest piece made `arm`."""
     out = np.asarray(labels).astype(np.int16).copy()
     torso = PART_INDEX["torso"]
-    vertex_labels = np.asarray(vertex_labels)
-    for arm, silhouette in silhouettes.items():
-        region = silhouette & np.isin(out, (torso, arm))
-        if keep is not None:
-            region &= ~keep
-        seeds = _seam_pixels(view, vertex_labels, arm, torso) & region
-        limb = _largest_piece(out == arm) & region
-        if not seeds.any() or not limb.any():
-            continue
-        dist = _path_lengths(region, seeds)
-        rows, cols = np.nonzero(region)
-        reach = dist[limb[rows, cols]].min()
-        if not np.isfinite(reach):
-            continue
-        lead = (dist < reach) & (out[rows, cols] == torso)
-        out[rows[lead], cols[lead]] = arm
+    region = silhouette & np.isin(out, (torso, arm))
+    if keep is not None:
+        region &= ~keep
+    seeds = root & region
+    limb = _largest_piece(out == arm) & region
+    if not seeds.any() or not limb.any():
+        return out
+    dist = _path_lengths(region, seeds)
+    rows, cols = np.nonzero(region)
+    reach = dist[limb[rows, cols]].min()
+    if not np.isfinite(reach):  # no path from the root to the arm: nothing to lead along
+        return out
+    lead = (dist < reach) & (out[rows, cols] == torso)
+    out[rows[lead], cols[lead]] = arm
     return out
 
 
