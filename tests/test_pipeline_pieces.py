@@ -17,7 +17,8 @@ The woman built from detection alone lost her left upper arm: its sleeve, the sh
 went to the torso (and L_init had lost the template arm lying on S's outline), so her arm
 piece started mid-arm and over the run clip floated 6.29 cm off the body (1.16 cm at rest).
 The label stage now leads an arm that stops short of its shoulder back up to it
-(`exporter.occlusion.arm_roots`): 0.35 cm (a darkened crop 5.95 -> 0.33 cm).
+(`exporter.occlusion.arm_roots`): 0.26 cm (mirrored 4.71 -> 0.19, a darkened crop
+5.95 -> 0.24 cm).
 """
 
 from __future__ import annotations

@@ -6,12 +6,14 @@ visible arm lies mostly outside S (a strip a few pixels wide along S's outline) 
 Potts term smooths it away. The arm's label then starts mid-arm, its part is a loose rod
 skinned to the arm with a slot of torso at the shoulder, and in motion it floats off the body.
 
-The template's own arm, rendered alone, still covers the arm from its shoulder. Within it
-(inside S, over the torso and arm labels), pixels are measured by their path length from the
-arm's root, the template's torso-arm seam projected; torso pixels there nearer the root than
-the nearest pixel of the arm's largest labelled piece (specks do not count) lie between the
-shoulder and the arm: they become arm. An arm that reaches its root keeps its labels, as
-does an arm with no labelled piece on the template's arm (hidden, or all the user's).
+The template's own arm, rendered alone, still covers the arm from its shoulder. Within it,
+near where it shows (within the labelled arm's own radius of L_SMPL's arm: not where the
+template's arm runs hidden behind its body, as a fitted arm behind the back does across the
+chest), inside S over the torso and arm labels, pixels are measured by their path length
+from the arm's root, the template's torso-arm seam projected. Torso pixels there nearer the
+root than the nearest pixel of the arm's largest labelled piece (specks do not count) lie
+between the shoulder and the arm: they become arm. An arm that reaches its root keeps its
+labels, as does one with no such path (or no labelled piece on the template's arm).
 """
 
 from __future__ import annotations
@@ -31,16 +33,21 @@ def arm_roots(
     view: View,
     vertex_labels: np.ndarray,
     silhouettes: dict[int, np.ndarray],
+    template_labels: np.ndarray,
     keep: np.ndarray | None = None,
 ) -> np.ndarray:
     """`labels` (H, W, -1 outside S) with each arm led up to its shoulder (see the module
     doc); `silhouettes` maps each arm label to the template's arm rendered alone (H, W)
-    bool; pixels of `keep` (the user's labels) never change."""
+    bool, `template_labels` is L_SMPL; pixels of `keep` (the user's labels) never change."""
     out = np.asarray(labels).astype(np.int16)
     torso = PART_INDEX["torso"]
     for arm, silhouette in silhouettes.items():
         root = _seam_pixels(view, np.asarray(vertex_labels), arm, torso)
-        out = lead_to_root(out, arm, silhouette, root, keep)
+        # the template's arm where it shows, or beside that within the arm's own radius
+        limb = _largest_piece(out == arm)
+        radius = ndi.distance_transform_edt(limb).max() if limb.any() else 0.0
+        near = ndi.distance_transform_edt(np.asarray(template_labels) != arm) <= radius
+        out = lead_to_root(out, arm, silhouette & near, root, keep)
     return out
 
 

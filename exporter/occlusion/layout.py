@@ -299,7 +299,7 @@ def body_layout(
         ).mask
         for lab in arms
     }
-    labels = arm_roots(labels, view, vertex_labels, whole_arms, given)
+    labels = arm_roots(labels, view, vertex_labels, whole_arms, l_smpl, given)
     b_smpl = render_part(
         view.points, view.faces, vertex_labels, body, view.camera, "front", cull=False
     ).mask
