@@ -44,7 +44,7 @@ def arm_roots(
     for arm, silhouette in silhouettes.items():
         root = _seam_pixels(view, np.asarray(vertex_labels), arm, torso)
         # the template's arm where it shows, or beside that within the arm's own radius
-        limb = _largest_piece(out == arm)
+        limb = _main_piece(out == arm)
         radius = ndi.distance_transform_edt(limb).max() if limb.any() else 0.0
         near = ndi.distance_transform_edt(np.asarray(template_labels) != arm) <= radius
         out = lead_to_root(out, arm, silhouette & near, root, keep)
@@ -66,7 +66,7 @@ def lead_to_root(
     if keep is not None:
         region &= ~keep
     seeds = root & region
-    limb = _largest_piece(out == arm) & region
+    limb = _main_piece(out == arm) & region
     if not seeds.any() or not limb.any():
         return out
     dist = _path_lengths(region, seeds)
@@ -79,7 +79,7 @@ def lead_to_root(
     return out
 
 
-def _largest_piece(mask: np.ndarray) -> np.ndarray:
+def _main_piece(mask: np.ndarray) -> np.ndarray:
     """(H, W) bool the largest 8-connected piece of `mask` (specks beside it do not count)."""
     pieces, n = ndi.label(mask, structure=np.ones((3, 3)))
     if n == 0:

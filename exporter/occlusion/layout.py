@@ -1,9 +1,10 @@
 """`body_layout`: label map, occlusion mask and completed parts for one photo (§4.2 entry).
 
 Flow: L_SMPL (template label map) → L_init (MRF, γ = 16) → occlusion boundaries and O
-(part-by-part warps, geodesic test) → L (colour MRF inside O, γ = 8) → completed body region
-B → `PartLayout`. When no arm crosses the body the layout says ``occluded=False`` and holds
-one part (the whole silhouette, every label) so the caller keeps its single-part path.
+(part-by-part warps, geodesic test) → L (colour MRF inside O, γ = 8; arms short of their
+shoulders led up to them, `arm_roots`) → completed body region B → `PartLayout`. When no
+arm crosses the body the layout says ``occluded=False`` and holds one part (the whole
+silhouette, every label) so the caller keeps its single-part path.
 """
 
 from __future__ import annotations
