@@ -145,3 +145,21 @@ def test_thin_pieces_are_the_strips_beside_the_body_not_a_hand():
     pieces = [strip, hand, away]
     np.testing.assert_array_equal(thin_pieces(pieces, 3.0, body), strip)
     np.testing.assert_array_equal(thin_pieces(pieces, 5.0, body), strip | hand)
+
+
+def test_stray_islands_join_what_surrounds_them():
+    from exporter.occlusion.layout import stray_islands
+
+    labels = np.full((80, 80), -1, np.int16)
+    labels[10:70, 10:50] = 0  # torso
+    labels[10:40, 50:60] = 2  # arm_l, at the shoulder
+    labels[42:60, 20:40] = 3  # arm_r's hand across the torso
+    labels[45:57, 28:38] = 2  # arm_l's hand over it, apart from arm_l: an island
+    labels[62:66, 20:40] = 2  # a strip of arm_l below it: stays (`thin_pieces`)
+    out = stray_islands(labels, (2, 3), 3.0, labels == 0)
+    want = labels.copy()
+    want[45:57, 28:38] = 3  # most of its border is arm_r
+    np.testing.assert_array_equal(out, want)
+    given = np.zeros(labels.shape, bool)
+    given[50, 33] = True  # the user painted it: it stays
+    np.testing.assert_array_equal(stray_islands(labels, (2, 3), 3.0, labels == 0, given), labels)

@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 
 from measure_pieces import mesh_pieces, posed_gaps
 
+from exporter.occlusion.layout import ARM_PARTS
 from exporter.pipeline import BuildOptions, build
 
 pytestmark = pytest.mark.slow
@@ -43,6 +44,7 @@ ITEMS = [REPO / "samples" / "person"] + [
     p for p in items() if p.name != "mpii_060754485_man_by_truck"
 ]
 BUSINESSMAN = PHOTOS / "pixabay_businessman_suit" / "image.jpg"
+YOGA = PHOTOS / "pixabay_yoga_tree_pose" / "image.jpg"
 
 
 def _pieces(result):
@@ -74,3 +76,18 @@ def test_detected_businessman_pieces_join_the_body(mirrored, tmp_path):
     assert all(q.behind_cm <= MAX_BEHIND_CM for q in pieces), pieces
     assert all(q.gap_cm <= MAX_GAP_CM for q in pieces), pieces
     assert max(posed) <= MAX_GAP_CM, posed  # and stay joined in motion
+
+
+def test_detected_yoga_hand_is_no_piece_of_its_own():
+    """The yoga pose from detection (426 x 640): the labels lost the left forearm in front
+    of the chest, and the left hand, pressed to the right one, was an island of ``arm_l``
+    built as a piece of its own (``arm_l.2``, 252 vertices) at the template hand's depth on
+    its bones: 7.6 cm off the body at rest, 11.7 cm over the run clip. It is relabelled to
+    the right arm it lies on (`exporter.occlusion.layout.stray_islands`): each arm is one
+    piece, the right one 0.05 cm from the body at rest, 4.0 cm over the run clip."""
+    result = build(YOGA, BuildOptions(texture_size=256))
+    pieces, parts = _pieces(result), [p.name for p in result.recon.layout.parts]
+    print(parts, pieces)
+    assert not [n for n in parts if n.split(".")[0] in ARM_PARTS and "." in n], parts
+    arms = [max(q.parts, key=q.parts.get) for q in pieces]
+    assert len(arms) == len(set(arms)), pieces  # no arm in two pieces

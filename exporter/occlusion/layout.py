@@ -176,6 +176,38 @@ def thin_pieces(pieces: list[np.ndarray], radius: float, beside: np.ndarray) -> 
     return out
 
 
+def stray_islands(
+    labels: np.ndarray,
+    arms: tuple[int, ...],
+    radius: float,
+    beside: np.ndarray,
+    keep: np.ndarray | None = None,
+) -> np.ndarray:
+    """`labels` with every island of an arm label (a piece apart from its largest that
+    `split_part` would build on its own, not a strip of `thin_pieces`) relabelled to the
+    label most of its 8-neighbours inside the silhouette carry.
+
+    Such an island is cut off from its limb's chain (the yoga pose's left hand, pressed to
+    the right one, its forearm lost to the torso): built as a part of its own it lay at the
+    template hand's depth and moved on the template hand's bones, floating 7.6 cm off the
+    body at rest and 11.7 cm in the run clip. Relabelled, it joins what it lies on and moves
+    with it. Islands touching the user's `keep` pixels stay as painted.
+    """
+    out = labels.copy()
+    ring = np.ones((3, 3), bool)
+    for lab in arms:
+        pieces = [p.mask for p in split_part(Part("arm", out == lab, (lab,)))[1:]]
+        strips = thin_pieces(pieces, radius, beside)
+        for piece in pieces:
+            if (piece & strips).any() or (keep is not None and (piece & keep).any()):
+                continue
+            around = labels[ndi.binary_dilation(piece, structure=ring) & ~piece]
+            around = around[around >= 0]
+            if around.size:
+                out[piece] = np.bincount(around).argmax()
+    return out
+
+
 def _ids(names) -> tuple[int, ...]:
     return tuple(PART_INDEX[n] for n in names)
 
@@ -305,6 +337,7 @@ def body_layout(
         return one_part(labels, occ.mask, occ.pixels, (note,))
     body_mask, body_labels, parts = completed.copy(), list(body), []
     strip_radius = MIN_PIECE_RADIUS * (np.ptp(np.flatnonzero(mask.any(axis=1))) + 1)
+    labels = stray_islands(labels, arms, strip_radius, completed, given)
     for name, lab in zip(ARM_PARTS, arms, strict=True):
         arm = labels == lab
         if not arm.any():
