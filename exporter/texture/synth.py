@@ -379,13 +379,20 @@ def _head_width(front_labels: np.ndarray) -> int:
 def _smoothed(image: np.ndarray, hole: np.ndarray, sigma: float) -> np.ndarray:
     """`image` with its `hole` pixels replaced by the Gaussian (`sigma` pixels) average of the
     hole's pixels (normalised over the hole: its sources and surroundings do not bleed in)."""
-    if sigma < 0.5:
+    if sigma < 0.5 or not hole.any():
         return image
-    area = hole.astype(np.float32)
-    num = cv2.GaussianBlur(image.astype(np.float32) * area[..., None], (0, 0), sigma)
+    # Only the hole's box, widened by the kernel's reach, is read: exact, since every pixel
+    # outside the hole weighs zero (and the image's own border is kept where the box meets it).
+    reach = int(np.ceil(4 * sigma)) + 2
+    rows, cols = np.flatnonzero(hole.any(1)), np.flatnonzero(hole.any(0))
+    r0, r1 = max(rows[0] - reach, 0), min(rows[-1] + 1 + reach, hole.shape[0])
+    c0, c1 = max(cols[0] - reach, 0), min(cols[-1] + 1 + reach, hole.shape[1])
+    box = hole[r0:r1, c0:c1]
+    area = box.astype(np.float32)
+    num = cv2.GaussianBlur(image[r0:r1, c0:c1].astype(np.float32) * area[..., None], (0, 0), sigma)
     den = cv2.GaussianBlur(area, (0, 0), sigma)
     out = image.copy()
-    out[hole] = np.clip(np.round(num[hole] / np.maximum(den[hole, None], 1e-6)), 0, 255)
+    out[r0:r1, c0:c1][box] = np.clip(np.round(num[box] / np.maximum(den[box, None], 1e-6)), 0, 255)
     return out
 
 
