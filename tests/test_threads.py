@@ -1,12 +1,14 @@
 """exporter.threads: thread_map keeps the serial loop's results, order and errors."""
 
+import subprocess
+import sys
 import threading
 
 import numpy as np
 import pytest
 
 import exporter.threads
-from exporter.threads import release_memory, started, thread_map
+from exporter.threads import started, thread_map
 
 
 def test_results_in_input_order_and_equal_to_serial():
@@ -77,25 +79,38 @@ def test_started_runs_beside_the_caller_and_hands_back_result_or_error():
         started(fail).result(timeout=10)
 
 
-def _rss_mb() -> int:
+#: Run in a fresh interpreter: in a test worker that has already built characters, the
+#: thread may reuse an arena whose other blocks stay in use, so less of it can be returned.
+_FREED_IN_A_THREAD = """
+import threading
+import numpy as np
+from exporter.threads import release_memory
+
+def rss_mb():
     with open("/proc/self/status") as status:
         return next(int(line.split()[1]) // 1024 for line in status if line.startswith("VmRSS"))
+
+keep = []
+
+def work():
+    freed = []
+    for _ in range(2000):
+        freed.append(np.ones(60_000 // 8))  # 60 kB blocks: the thread's heap, not mmap
+        keep.append(np.ones(8))  # pins the heap between the freed blocks
+    freed.clear()
+
+worker = threading.Thread(target=work)
+worker.start()
+worker.join()
+before = rss_mb()
+release_memory()
+print(before - rss_mb())
+"""
 
 
 @pytest.mark.skipif(exporter.threads._TRIM is None, reason="glibc's malloc_trim only")
 def test_release_memory_returns_what_a_worker_thread_freed():
-    keep = []
-
-    def work():
-        freed = []
-        for _ in range(2000):
-            freed.append(np.ones(60_000 // 8))  # 60 kB blocks: the thread's heap, not mmap
-            keep.append(np.ones(8))  # pins the heap between the freed blocks
-        freed.clear()
-
-    worker = threading.Thread(target=work)
-    worker.start()
-    worker.join()
-    before = _rss_mb()
-    release_memory()
-    assert before - _rss_mb() > 60  # ~115 MB freed in the thread's heap
+    run = subprocess.run(
+        [sys.executable, "-c", _FREED_IN_A_THREAD], capture_output=True, text=True, check=True
+    )
+    assert int(run.stdout) > 60  # ~115 MB freed in the thread's heap
